@@ -1,0 +1,32 @@
+#pragma once
+// A single lock-in with its own reference oscillator, for offline use (Python's
+// stmarray.LockIn): process() runs a block of samples and returns X, Y, amplitude, phase.
+// Implemented on LockInBank / OscillatorBank of size 1, so it is the same arithmetic the
+// engine runs.
+
+#include <Eigen/Core>
+
+#include "multiplexer/lock_in_bank.hpp"
+#include "multiplexer/oscillator_bank.hpp"
+
+namespace stmarray::mux {
+
+struct LockInOutput {
+  Eigen::ArrayXd x, y, amplitude, phase_rad;
+};
+
+class LockIn {
+ public:
+  LockIn(double sample_rate_hz, const LockInParams& params);
+  void reset() noexcept;
+  LockInOutput process(const Eigen::ArrayXd& input);
+  const LockInParams& params() const { return bank_.params(0); }
+  double sample_rate_hz() const noexcept { return fs_; }
+
+ private:
+  double fs_;
+  OscillatorBank osc_;
+  LockInBank bank_;
+};
+
+}  // namespace stmarray::mux

@@ -1,0 +1,47 @@
+#pragma once
+// Phasor oscillators, one per tip: p[n+1] = p[n] * exp(j w T), with (c, s) = (cos, sin).
+//
+//   c' = c cos(wT) - s sin(wT);  s' = s cos(wT) + c sin(wT)
+//   then renormalise: (c, s) *= (3 - c^2 - s^2) / 2   (first-order Newton step to |p| = 1)
+//
+// No sin() per sample. Phase accuracy: the rotation constants are computed once in long double;
+// every resync_interval samples (default 2^16) the phasor is re-seeded exactly from an integer
+// sample counter (phase = phase0 + w T n evaluated with a wrapped integer n), so the phase error
+// stays bounded forever instead of random-walking.
+//
+// At sample n (before step()), sin()[k] = sin(2 pi f_k n T + phase0_k).
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+namespace stmarray::mux {
+
+class OscillatorBank {
+ public:
+  OscillatorBank() = default;
+  OscillatorBank(Eigen::Index n, double sample_rate_hz);
+  Eigen::Index size() const noexcept { return n_; }
+  double sample_rate_hz() const noexcept { return fs_; }
+  // Validates 0 <= f < fs/2; resets that oscillator's sample counter.
+  void set_frequency(Eigen::Index k, double frequency_hz, double phase0_rad = 0.0);
+  double frequency_hz(Eigen::Index k) const;
+  void reset() noexcept;  // every oscillator back to n = 0
+  void step() noexcept;
+  const Eigen::ArrayXd& sin() const noexcept { return s_; }
+  const Eigen::ArrayXd& cos() const noexcept { return c_; }
+  // The exact phase that sin()/cos() should represent now (from the counter), wrapped to
+  // [-pi, pi). For tests of drift.
+  double exact_phase_rad(Eigen::Index k) const;
+
+ private:
+  Eigen::Index n_ = 0;
+  double fs_ = 1.0;
+  std::uint32_t resync_interval_ = 1u << 16;
+  std::uint32_t since_resync_ = 0;
+  Eigen::ArrayXd c_, s_, rc_, rs_;  // phasor and per-sample rotation
+  std::vector<double> f_hz_, phase0_;
+  std::vector<std::uint64_t> count_;
+};
+
+}  // namespace stmarray::mux

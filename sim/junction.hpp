@@ -1,0 +1,31 @@
+#pragma once
+// Tunnelling junction.
+//
+//   i = sigma * V_b * exp(-2 kappa * delta),   2 kappa = 10.25 * sqrt(phi[eV]) per nm
+//
+// delta = gap in nm (tip apex to surface), sigma in S, V_b the sample bias in V, i in A (sign of
+// V_b: negative sample bias gives negative current). For delta <= 0 the tip is in contact and the
+// current saturates at sigma * V_b (sigma defaults to the conductance quantum, so that is the
+// point-contact limit): the model never overflows and never returns NaN.
+
+#include <Eigen/Core>
+
+namespace stmarray::sim {
+
+struct Junction {
+  // 2 kappa in 1/nm for a barrier of phi eV.
+  static double two_kappa_per_nm(double barrier_eV) noexcept;
+  static double current_A(double gap_nm, double barrier_eV, double conductance_S,
+                          double bias_V) noexcept;
+  // Batch over tips (same formula, vectorisable).
+  static void current_A(const Eigen::ArrayXd& gap_nm, const Eigen::ArrayXd& barrier_eV,
+                        const Eigen::ArrayXd& conductance_S, const Eigen::ArrayXd& bias_V,
+                        Eigen::ArrayXd& current_A) noexcept;
+  // Gap in nm at which |i| equals current_A (inverse of the law above).
+  static double gap_for_current_nm(double current_A, double barrier_eV, double conductance_S,
+                                   double bias_V);
+  // Barrier height phi = 0.952 * (d ln|i| / dz[angstrom])^2 from di/dz in A/m and i in A.
+  static double barrier_from_didz_eV(double didz_A_per_m, double current_A) noexcept;
+};
+
+}  // namespace stmarray::sim

@@ -1,0 +1,1 @@
+#include "tips/tip_bank.hpp"
