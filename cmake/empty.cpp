@@ -1,0 +1,1 @@
+// Intentionally empty: lets a room library exist before its first source file.
