@@ -3,6 +3,10 @@
 //   dedicated(n):    tip k -> channel k
 //   shared(n, m):    tips [m c, m c + m) -> channel c (the last channel may hold fewer)
 //   custom:          any assignment, every channel non-empty
+//
+// Not a per-sample object: the engine reads it once to build its channel sums. tips_on(c) lists
+// tips in ascending order. dedicated / shared need n_tips >= 1 (and tips_per_channel >= 1);
+// every factory throws std::invalid_argument naming the bad value.
 
 #include <Eigen/Core>
 #include <string>
