@@ -1,0 +1,69 @@
+#pragma once
+// The tip bank: the only thing the engine calls to move a tip or read a current. A bank hosts
+// n_tips tips whose currents sum into n_channels current channels (preamps) as its topology
+// says. A hardware bank implements the same interface over real DACs and ADCs.
+//
+// Per sample (sample period T = 1 / sample_rate_hz), for all tips at once:
+//
+//   z_command_V[k] (DAC volts, before the HV amplifier)  ┐
+//   x_nm[k], y_nm[k] (lateral command, scanner frame)     ├─► step() ─► channel_V[c] (ADC volts)
+//                                                          ┘
+// The command written at sample n acts over [n, n+1); the ADC value returned is sampled at the
+// end of that interval. Positive z command extends the tip toward the sample.
+//
+// Slow settings (bias, coarse positioner) are changed between steps, never inside one.
+
+#include <Eigen/Core>
+#include <complex>
+#include <cstdint>
+#include <string>
+
+#include "multiplexer/channel_topology.hpp"
+
+namespace stmarray::tips {
+
+// Faults the bank itself can observe (hardware: e.g. actuator capacitance; simulation: model).
+enum class BankFault : std::uint8_t { none = 0, pull_in = 1 };
+
+class TipBank {
+ public:
+  virtual ~TipBank() = default;
+
+  virtual Eigen::Index n_tips() const noexcept = 0;
+  virtual const mux::ChannelTopology& topology() const noexcept = 0;
+  virtual double sample_rate_hz() const noexcept = 0;
+  virtual std::string describe() const = 0;
+
+  // The DAC's usable z-command range (V).
+  virtual double z_command_min_V() const noexcept { return -10.0; }
+  virtual double z_command_max_V() const noexcept { return 10.0; }
+
+  virtual void set_bias_V(Eigen::Index tip, double bias_V) = 0;
+  virtual double bias_V(Eigen::Index tip) const = 0;
+  // Coarse positioner: moves the tip's base toward (positive) or away from the sample.
+  virtual void coarse_step_nm(Eigen::Index tip, double step_nm) = 0;
+  // Time one coarse step occupies (the engine keeps the tip retracted meanwhile).
+  virtual double coarse_step_duration_s() const noexcept { return 5e-3; }
+
+  // One sample for every tip. channel_V must have n_channels() entries. Never throws.
+  virtual void step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
+                    const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept = 0;
+  // Per-tip faults observed by the bank after the last step (BankFault values).
+  virtual void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept = 0;
+  // Clear sticky faults of a tip once it is withdrawn (e.g. a released MEMS after pull-in).
+  virtual void clear_fault(Eigen::Index tip) = 0;
+
+  // Calibration, as a hardware bank would know it from its calibration data:
+  // small-signal tip extension per z-command volt at frequency f (DAC → HV amp → actuator),
+  // evaluated at the tip's present operating point.
+  virtual std::complex<double> z_response_nm_per_V(Eigen::Index tip, double frequency_hz) const = 0;
+  // ADC volts per ampere of channel current at frequency f (0 for DC).
+  virtual std::complex<double> current_response_V_per_A(Eigen::Index channel,
+                                                          double frequency_hz) const = 0;
+  // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
+  virtual double adc_full_scale_V() const noexcept { return 10.0; }
+
+  Eigen::Index n_channels() const noexcept { return topology().n_channels(); }
+};
+
+}  // namespace stmarray::tips

@@ -1,0 +1,395 @@
+#include "core/engine/array_engine.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "sim/units.hpp"
+
+namespace stmarray::engine {
+
+namespace {
+constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
+
+std::string tip_msg(Eigen::Index tip, const std::string& what) {
+  return "tip " + std::to_string(tip) + ": " + what;
+}
+
+// y = 2 I1(x) / I0(x): ratio of the first harmonic to the DC current of an exponential junction
+// under gap modulation x = 2 kappa a. Monotonic from 0 to 2; inverted by safeguarded Newton.
+double bessel_ratio(double x) {
+  return 2.0 * std::cyl_bessel_i(1.0, x) / std::cyl_bessel_i(0.0, x);
+}
+double invert_bessel_ratio(double y) {
+  if (!(y > 0.0) || !(y < 2.0)) return std::numeric_limits<double>::quiet_NaN();
+  double lo = 0.0, hi = 50.0, x = y;  // y ~ x for small x
+  for (int it = 0; it < 60; ++it) {
+    const double i0 = std::cyl_bessel_i(0.0, x), i1 = std::cyl_bessel_i(1.0, x);
+    const double f = 2.0 * i1 / i0 - y;
+    if (std::abs(f) < 1e-14) break;
+    if (f > 0) hi = x; else lo = x;
+    // d/dx (2 I1/I0) = 2 (I1' I0 - I1 I1) / I0^2, I1' = I0 - I1/x
+    const double d1 = x > 1e-12 ? i0 - i1 / x : 0.5;
+    const double df = 2.0 * (d1 * i0 - i1 * i1) / (i0 * i0);
+    double next = df > 0 ? x - f / df : 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    x = next;
+  }
+  return x;
+}
+}  // namespace
+
+void EngineConfig::validate(double fs) const {
+  lock_in.validate(fs);
+  notch.validate();
+  if (!(modulation_amplitude_V >= 0.0 && modulation_amplitude_V < 1.0))
+    throw std::invalid_argument("engine: modulation_amplitude_V must be in [0, 1) V, got " +
+                                std::to_string(modulation_amplitude_V));
+  if (!(nominal_barrier_eV > 0.0 && nominal_barrier_eV < 20.0))
+    throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
+  if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz > 0.0))
+    throw std::invalid_argument("engine: loop crossovers must be > 0 Hz");
+  if (threads < 1 || threads > 256)
+    throw std::invalid_argument("engine: threads must be in [1, 256], got " + std::to_string(threads));
+}
+
+ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig& config)
+    : bank_(std::move(bank)), config_(config) {
+  if (!bank_) throw std::invalid_argument("ArrayEngine: a tip bank is required");
+  n_ = bank_->n_tips();
+  n_channels_ = bank_->n_channels();
+  fs_ = bank_->sample_rate_hz();
+  config_.validate(fs_);
+  threads_ = config_.threads;
+
+  const mux::ChannelTopology& topo = bank_->topology();
+  channel_of_ = topo.channel_of_tip();
+  osc_ = mux::OscillatorBank(n_, fs_);
+  lock_in_ = mux::LockInBank(n_, fs_);
+  notch_ = mux::NotchBank(n_channels_, fs_, static_cast<int>(topo.max_tips_per_channel()), config_.notch);
+  loops_ = loop::ZLoopBank(n_, fs_, bank_->z_command_min_V(), bank_->z_command_max_V());
+
+  const auto zeros = Eigen::ArrayXd::Zero(n_);
+  modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);
+  u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
+  u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = ln_current_A_ = ln_didz_A_ = coarse_nm_ = amp_tmp_ = zeros;
+  z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = frequency_hz_ = zeros;
+  channel_V_ = notch_V_ = Eigen::ArrayXd::Zero(n_channels_);
+  inv_gain_V_per_A_ = ln_gain_ = Eigen::ArrayXd::Zero(n_channels_);
+  for (Eigen::Index c = 0; c < n_channels_; ++c) {
+    const double r = std::abs(bank_->current_response_V_per_A(c, 0.0));
+    if (!(r > 0)) throw std::invalid_argument("ArrayEngine: channel " + std::to_string(c) + " has zero gain");
+    inv_gain_V_per_A_[c] = 1.0 / r;
+    ln_gain_[c] = std::log(r);
+  }
+  modulation_on_ = channel_saturated_ = bank_fault_ = MaskArray::Zero(n_);
+  chan_sat_ = MaskArray::Zero(n_channels_);
+  acc_u_ = acc_i_ = acc_a_ = acc_e_ = blk_u_ = blk_i_ = blk_a_ = blk_e_ = zeros;
+
+  // Default tones: tips on one channel get evenly spread frequencies inside the lock-in band
+  // only when the caller does not plan them; here every tip starts at the configured frequency
+  // plus a per-channel-slot offset so a shared channel is at least separable. A frequency plan
+  // (multiplexer/frequency_planner) should replace these for real work.
+  for (Eigen::Index c = 0; c < n_channels_; ++c) {
+    const auto& tips_on = topo.tips_on(c);
+    for (std::size_t j = 0; j < tips_on.size(); ++j) {
+      const Eigen::Index k = tips_on[j];
+      lock_in_.configure(k, config_.lock_in);
+      const double f = config_.lock_in.frequency_hz * (1.0 + 0.37 * static_cast<double>(j));
+      frequency_hz_[k] = std::min(f, 0.45 * fs_);
+      osc_.set_frequency(k, frequency_hz_[k]);
+      mux::LockInParams p = config_.lock_in;
+      p.frequency_hz = frequency_hz_[k];
+      lock_in_.configure(k, p);
+    }
+  }
+  for (Eigen::Index c = 0; c < n_channels_; ++c) refresh_notches(static_cast<int>(c));
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    update_calibration(k);
+    loops_.set_gains(k, designed_gains(k));
+  }
+}
+
+ArrayEngine::~ArrayEngine() = default;
+
+void ArrayEngine::check(Eigen::Index tip) const {
+  if (tip < 0 || tip >= n_)
+    throw std::out_of_range("tip index " + std::to_string(tip) + " out of range [0, " +
+                            std::to_string(n_) + ")");
+}
+
+void ArrayEngine::refresh_notches(int channel) {
+  std::vector<double> tones;
+  for (int k : bank_->topology().tips_on(channel)) tones.push_back(frequency_hz_[k]);
+  notch_.set_tones(channel, tones);
+}
+
+void ArrayEngine::update_calibration(Eigen::Index k) {
+  const double f = frequency_hz_[k];
+  z_gain_nm_per_V_[k] = std::abs(bank_->z_response_nm_per_V(k, 0.0));
+  tip_mod_nm_[k] = modulation_V_[k] * std::abs(bank_->z_response_nm_per_V(k, f));
+  const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[k], f));
+  const double r = 1.0 / inv_gain_V_per_A_[channel_of_[k]];
+  // raw (A) * R -> ADC volts; / |G_pre(f)| -> first-harmonic current (A); / a (m) -> A/m
+  didz_scale_[k] = tip_mod_nm_[k] > 0 ? r / pre_f / (tip_mod_nm_[k] * 1e-9) : 0.0;
+}
+
+void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V) {
+  check(tip);
+  if (!(frequency_hz > 0.0 && frequency_hz < 0.5 * fs_))
+    throw std::invalid_argument(tip_msg(tip, "modulation frequency must be in (0, fs/2) = (0, " +
+                                                 std::to_string(0.5 * fs_) + ") Hz, got " +
+                                                 std::to_string(frequency_hz)));
+  if (amplitude_V >= 0.0) {
+    if (!(amplitude_V < 1.0))
+      throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be below 1 V"));
+    modulation_V_[tip] = amplitude_V;
+  }
+  mux::LockInParams p = lock_in_.params(tip);
+  p.frequency_hz = frequency_hz;
+  lock_in_.configure(tip, p);
+  osc_.set_frequency(tip, frequency_hz);
+  frequency_hz_[tip] = frequency_hz;
+  refresh_notches(channel_of_[tip]);
+  update_calibration(tip);
+}
+
+double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {
+  check(tip);
+  return frequency_hz_[tip];
+}
+double ArrayEngine::modulation_amplitude_V(Eigen::Index tip) const {
+  check(tip);
+  return modulation_V_[tip];
+}
+
+void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params) {
+  check(tip);
+  mux::LockInParams p = params;
+  p.validate(fs_);
+  lock_in_.configure(tip, p);
+  osc_.set_frequency(tip, p.frequency_hz);
+  frequency_hz_[tip] = p.frequency_hz;
+  refresh_notches(channel_of_[tip]);
+  update_calibration(tip);
+}
+
+void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
+  check(tip);
+  loops_.set_gains(tip, gains);
+}
+
+loop::LoopGains ArrayEngine::designed_gains(Eigen::Index tip) const {
+  check(tip);
+  const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+  const double g = two_kappa * z_gain_nm_per_V_[tip];
+  loop::LoopGains out;
+  out.cc_ki_V_per_s = loop::design_ki_for_crossover(config_.cc_crossover_hz, g);
+  out.didz_ki_V_per_s = loop::design_ki_for_crossover(config_.didz_crossover_hz, g);
+  return out;
+}
+
+void ArrayEngine::set_threads(int threads) {
+  if (threads < 1 || threads > 256)
+    throw std::invalid_argument("threads must be in [1, 256], got " + std::to_string(threads));
+  threads_ = threads;
+}
+
+bool ArrayEngine::channel_is_shared(Eigen::Index tip) const {
+  check(tip);
+  return bank_->topology().tips_on(channel_of_[tip]).size() > 1;
+}
+
+double ArrayEngine::tip_modulation_nm(Eigen::Index tip) const {
+  check(tip);
+  return tip_mod_nm_[tip];
+}
+
+double ArrayEngine::predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const {
+  check(tip);
+  const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+  const double x = two_kappa * tip_mod_nm_[tip];
+  const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[tip], frequency_hz_[tip]));
+  return setpoint_A * bessel_ratio(x) * pre_f * inv_gain_V_per_A_[channel_of_[tip]];
+}
+
+void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                                 const loop::ApproachParams& params) {
+  check(tip);
+  if (loops_.busy(tip) || loops_.mode(tip) == loop::ZMode::constant_current ||
+      loops_.mode(tip) == loop::ZMode::constant_didz)
+    throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
+                                            loop::to_string(loops_.mode(tip))));
+  bank_->set_bias_V(tip, bias_V);
+  loop::ApproachParams p = params;
+  p.setpoint_A = setpoint_A;
+  if (channel_is_shared(tip)) {
+    if (!(tip_mod_nm_[tip] > 0))
+      throw std::invalid_argument(tip_msg(tip, "a shared channel needs a modulation amplitude > 0 "
+                                               "to detect tunnelling from the tip's own tone"));
+    p.detection = loop::Detection::tone;
+    p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
+  }
+  const double gain = z_gain_nm_per_V_[tip];
+  if (p.speed_V_per_s <= 0.0) {
+    // Current detection reacts within the preamp's delay; tone detection within the lock-in's
+    // settling, so the fine extension may advance only ~0.1 nm (under the detection margin)
+    // in that time.
+    double speed_nm_per_s = 400.0;
+    if (p.detection == loop::Detection::tone)
+      speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lock_in_.settle_time_s(tip, 0.1));
+    p.speed_V_per_s = speed_nm_per_s / gain;
+  }
+  if (p.coarse_step_nm <= 0.0)
+    p.coarse_step_nm = 0.6 * gain * (bank_->z_command_max_V() - bank_->z_command_min_V());
+  bank_->clear_fault(tip);
+  loops_.clear_fault(tip);
+  loops_.begin_approach(tip, p);
+}
+
+void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params) {
+  check(tip);
+  if (!(tip_mod_nm_[tip] > 0))
+    throw std::invalid_argument(tip_msg(tip, "switch-over needs a modulation amplitude > 0"));
+  loops_.begin_switch_over(tip, params);
+}
+
+void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
+  check(tip);
+  if (channel_is_shared(tip)) {
+    for (int j : bank_->topology().tips_on(channel_of_[tip])) {
+      if (j == tip) continue;
+      const loop::ZMode m = loops_.mode(j);
+      if (m != loop::ZMode::withdrawn)
+        throw std::logic_error(
+            tip_msg(tip, "constant-current mode is refused on a shared channel while another tip "
+                         "on it is engaged (tip " + std::to_string(j) + " is " + loop::to_string(m) +
+                         "): the DC current is the sum of all its tips; use constant di/dz"));
+    }
+  }
+  loops_.set_cc_setpoint_A(tip, setpoint_A);
+  loops_.engage_constant_current(tip, ln_current_A_[tip]);
+}
+
+void ArrayEngine::withdraw(Eigen::Index tip) {
+  check(tip);
+  loops_.withdraw(tip);
+}
+
+void ArrayEngine::hold(Eigen::Index tip) {
+  check(tip);
+  loops_.hold(tip);
+}
+
+void ArrayEngine::set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm) {
+  check(tip);
+  if (!std::isfinite(x_nm) || !std::isfinite(y_nm))
+    throw std::invalid_argument(tip_msg(tip, "lateral position must be finite"));
+  x_nm_[tip] = x_nm;
+  y_nm_[tip] = y_nm;
+}
+
+double ArrayEngine::barrier_eV(Eigen::Index tip, double raw_A, double current_A) const noexcept {
+  const int c = channel_of_[tip];
+  if (bank_->topology().tips_on(c).size() > 1 || !(tip_mod_nm_[tip] > 0))
+    return std::numeric_limits<double>::quiet_NaN();
+  const double pre_f = std::abs(bank_->current_response_V_per_A(c, frequency_hz_[tip]));
+  const double h1 = raw_A / inv_gain_V_per_A_[c] / pre_f;  // first-harmonic current amplitude (A)
+  const double dc = std::abs(current_A);
+  if (!(dc > 0)) return std::numeric_limits<double>::quiet_NaN();
+  const double x = invert_bessel_ratio(h1 / dc);
+  const double two_kappa = x / tip_mod_nm_[tip];
+  const double r = two_kappa / kTwoKappa_per_nm_per_sqrt_eV;
+  return r * r;
+}
+
+void ArrayEngine::step_sample() noexcept {
+  const Eigen::ArrayXd& s = osc_.sin();
+  for (Eigen::Index k = 0; k < n_; ++k)
+    u_cmd_[k] = u_[k] + (modulation_on_[k] ? modulation_V_[k] * s[k] : 0.0);
+
+  bank_->step(u_cmd_, x_nm_, y_nm_, channel_V_);
+
+  const double rail = 0.999 * bank_->adc_full_scale_V();
+  for (Eigen::Index c = 0; c < n_channels_; ++c) chan_sat_[c] = std::abs(channel_V_[c]) >= rail;
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    lock_in_in_[k] = channel_V_[channel_of_[k]];
+    channel_saturated_[k] = chan_sat_[channel_of_[k]];
+  }
+  notch_V_ = channel_V_;
+  notch_.step(notch_V_);
+  lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos());
+  osc_.step();
+
+  lock_in_.log_amplitude(amp_tmp_);
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const int c = channel_of_[k];
+    const double i_abs = std::abs(notch_V_[c]) * inv_gain_V_per_A_[c];
+    ln_current_A_[k] = i_abs > 1e-300 ? std::log(i_abs) : kLnFloor;
+    ln_didz_A_[k] = amp_tmp_[k] - ln_gain_[c];
+  }
+  bank_->faults(bank_fault_);
+  loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
+              coarse_nm_);
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    if (coarse_nm_[k] != 0.0) bank_->coarse_step_nm(k, coarse_nm_[k]);
+  }
+
+  // Block accumulators (the recorded quantities).
+  acc_u_ += u_;
+  acc_e_ += loops_.error();
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const int c = channel_of_[k];
+    acc_i_[k] += notch_V_[c] * inv_gain_V_per_A_[c];
+    acc_a_[k] += std::exp(ln_didz_A_[k]);
+  }
+  ++sample_;
+}
+
+RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
+  if (samples < 0) throw std::invalid_argument("run: samples must be >= 0");
+  if (control.decimation < 1) throw std::invalid_argument("run: decimation must be >= 1");
+  RunResult result;
+  const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
+  std::int64_t in_block = 0;
+  acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero();
+  for (std::int64_t i = 0; i < samples; ++i) {
+    if (control.trajectory) control.trajectory->positions(sample_, x_nm_, y_nm_);
+    step_sample();
+    if (++in_block == control.decimation) {
+      const double inv = 1.0 / static_cast<double>(in_block);
+      blk_u_ = acc_u_ * inv; blk_i_ = acc_i_ * inv; blk_a_ = acc_a_ * inv; blk_e_ = acc_e_ * inv;
+      acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero();
+      in_block = 0;
+      if (control.observer) control.observer->on_block(*this, sample_);
+      if (control.cancel && control.cancel->load(std::memory_order_relaxed)) {
+        result.cancelled = true;
+        result.samples = i + 1;
+        return result;
+      }
+      if (control.until_idle) {
+        bool busy = false;
+        for (Eigen::Index k = 0; k < n_ && !busy; ++k) busy = loops_.busy(k);
+        if (!busy) {
+          result.idle = true;
+          result.samples = i + 1;
+          return result;
+        }
+      }
+    }
+    if (control.progress && (i + 1) % progress_every == 0)
+      control.progress(static_cast<double>(i + 1) / static_cast<double>(samples));
+  }
+  result.samples = samples;
+  return result;
+}
+
+RunResult ArrayEngine::run_seconds(double seconds, const RunControl& control) {
+  if (!(seconds >= 0.0) || !std::isfinite(seconds))
+    throw std::invalid_argument("run: seconds must be finite and >= 0, got " + std::to_string(seconds));
+  return run(static_cast<std::int64_t>(std::llround(seconds * fs_)), control);
+}
+
+}  // namespace stmarray::engine

@@ -1,0 +1,171 @@
+#pragma once
+// The sample-synchronous array engine. Every sample period T = 1/fs (default 100 kHz) it steps,
+// for all tips at once (structure of arrays over tips):
+//
+//   u_k + z_m,k sin(w_k t)  ──► tip bank (DAC, HV amp, actuator, junction, channel sums, preamp,
+//                               ADC) ──► channel_V[c]
+//   channel_V[c(k)] ──► lock-in k at w_k ──► A_k (raw, A) ──► ln A_k ─┐
+//   channel_V[c]    ──► notch bank (all tones on c, 5 harmonics) ──► ln|i_c| ─┴► z loops ──► u_k
+//
+// Nothing per sample allocates, throws or blocks. Procedures (approach, switch-over) run inside
+// the loops' state machines; the API starts them and run() advances time. Threads, when asked
+// for, own whole current channels (contiguous tip ranges); results do not depend on their count.
+//
+// Units: u in V (DAC), currents in A, lock-in amplitudes in A (ADC volts / preamp DC gain),
+// calibrated di/dz in A/m, topography in nm (−u times the tip's DC z sensitivity).
+
+#include <Eigen/Core>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/loop/z_loop_bank.hpp"
+#include "multiplexer/lock_in_bank.hpp"
+#include "multiplexer/notch_bank.hpp"
+#include "multiplexer/oscillator_bank.hpp"
+#include "tips/tip_bank.hpp"
+
+namespace stmarray::engine {
+
+using loop::MaskArray;
+
+struct EngineConfig {
+  mux::LockInParams lock_in;          // default for every tip (frequency per tip via set_modulation)
+  mux::NotchParams notch;
+  double modulation_amplitude_V = 0.8e-3;  // [paper] on the z command
+  double nominal_barrier_eV = 2.0;    // for gain design and set-point prediction [model]
+  double cc_crossover_hz = 150.0;     // default constant-current loop crossover [model]
+  double didz_crossover_hz = 40.0;    // default di/dz loop crossover (under the lock-in LPF)
+  int threads = 1;
+  void validate(double sample_rate_hz) const;
+};
+
+// Called at every decimation point with the block means of the last `decimation` samples.
+class Observer {
+ public:
+  virtual ~Observer() = default;
+  virtual void on_block(const class ArrayEngine& engine, std::int64_t sample) = 0;
+};
+
+// Lateral commands per sample (scanner frame, nm). One virtual call per sample for all tips.
+class LateralTrajectory {
+ public:
+  virtual ~LateralTrajectory() = default;
+  virtual void positions(std::int64_t sample, Eigen::ArrayXd& x_nm, Eigen::ArrayXd& y_nm) noexcept = 0;
+};
+
+struct RunControl {
+  std::int64_t decimation = 100;          // samples per recorded block
+  Observer* observer = nullptr;
+  LateralTrajectory* trajectory = nullptr;
+  std::function<void(double fraction)> progress;  // called from the calling thread, ~20 times
+  const std::atomic<bool>* cancel = nullptr;       // checked every block
+  // Stop early once no tip is approaching or switching over (for procedures).
+  bool until_idle = false;
+};
+
+struct RunResult {
+  std::int64_t samples = 0;
+  bool cancelled = false;
+  bool idle = false;
+};
+
+class ArrayEngine {
+ public:
+  ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig& config = {});
+  ~ArrayEngine();
+
+  Eigen::Index n_tips() const noexcept { return n_; }
+  double sample_rate_hz() const noexcept { return fs_; }
+  double time_s() const noexcept { return static_cast<double>(sample_) / fs_; }
+  std::int64_t sample() const noexcept { return sample_; }
+  tips::TipBank& bank() noexcept { return *bank_; }
+  const tips::TipBank& bank() const noexcept { return *bank_; }
+  const EngineConfig& config() const noexcept { return config_; }
+  loop::ZLoopBank& loops() noexcept { return loops_; }
+  const loop::ZLoopBank& loops() const noexcept { return loops_; }
+  const mux::LockInBank& lock_ins() const noexcept { return lock_in_; }
+
+  // --- per-tip configuration (between runs; validated) ---
+  // Sets the tip's modulation tone: oscillator, its lock-in's reference, and the notches on its
+  // channel. amplitude_V < 0 keeps the present amplitude.
+  void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
+  double modulation_frequency_hz(Eigen::Index tip) const;
+  double modulation_amplitude_V(Eigen::Index tip) const;
+  void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
+  void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
+  // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
+  loop::LoopGains designed_gains(Eigen::Index tip) const;
+  void set_threads(int threads);
+  int threads() const noexcept { return threads_; }
+
+  // --- procedures (start them; run() advances them) ---
+  // Per tip. On a shared channel detection is by the tip's own tone and the tip engages di/dz
+  // feedback at the raw amplitude predicted for setpoint_A (constant current cannot separate
+  // tips that share a preamp).
+  void begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                      const loop::ApproachParams& params = {});
+  void begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params = {});
+  void engage_constant_current(Eigen::Index tip, double setpoint_A);
+  void withdraw(Eigen::Index tip);
+  void hold(Eigen::Index tip);
+  // Predicted raw lock-in amplitude (A) for a DC current setpoint_A on this tip's junction at the
+  // nominal barrier: 2 I1(x)/I0(x) * I * |G_pre(f)| / R with x = 2 kappa a.
+  double predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const;
+  // Modulation amplitude at the tip (nm), from the bank's calibration.
+  double tip_modulation_nm(Eigen::Index tip) const;
+  bool channel_is_shared(Eigen::Index tip) const;
+
+  // Lateral command held between samples (when no trajectory is given).
+  void set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm);
+
+  RunResult run(std::int64_t samples, const RunControl& control = {});
+  RunResult run_seconds(double seconds, const RunControl& control = {});
+
+  // --- block means of the last recorded block (valid inside Observer::on_block) ---
+  const Eigen::ArrayXd& block_u_V() const noexcept { return blk_u_; }
+  const Eigen::ArrayXd& block_current_A() const noexcept { return blk_i_; }   // notch-filtered, signed
+  const Eigen::ArrayXd& block_didz_raw_A() const noexcept { return blk_a_; }   // raw lock-in amplitude
+  const Eigen::ArrayXd& block_error() const noexcept { return blk_e_; }
+  const Eigen::ArrayXd& lateral_x_nm() const noexcept { return x_nm_; }
+  const Eigen::ArrayXd& lateral_y_nm() const noexcept { return y_nm_; }
+  // Derived per tip from block means:
+  double topography_nm(Eigen::Index tip, double u_V) const noexcept { return -u_V * z_gain_nm_per_V_[tip]; }
+  double didz_A_per_m(Eigen::Index tip, double raw_A) const noexcept { return raw_A * didz_scale_[tip]; }
+  // Barrier height (eV) from the first harmonic and the DC current by exact Bessel inversion;
+  // NaN on a shared channel (the DC current is the sum of several tips).
+  double barrier_eV(Eigen::Index tip, double raw_A, double current_A) const noexcept;
+  double z_gain_nm_per_V(Eigen::Index tip) const noexcept { return z_gain_nm_per_V_[tip]; }
+
+ private:
+  void update_calibration(Eigen::Index tip);
+  void refresh_notches(int channel);
+  void step_sample() noexcept;
+  void check(Eigen::Index tip) const;
+
+  std::shared_ptr<tips::TipBank> bank_;
+  EngineConfig config_;
+  Eigen::Index n_;
+  Eigen::Index n_channels_;
+  double fs_;
+  int threads_ = 1;
+  std::int64_t sample_ = 0;
+
+  mux::OscillatorBank osc_;
+  mux::LockInBank lock_in_;
+  mux::NotchBank notch_;
+  loop::ZLoopBank loops_;
+
+  std::vector<int> channel_of_;
+  Eigen::ArrayXd modulation_V_, u_, u_cmd_, x_nm_, y_nm_, channel_V_, notch_V_, lock_in_in_;
+  Eigen::ArrayXd ln_current_A_, ln_didz_A_, coarse_nm_, amp_tmp_, inv_gain_V_per_A_, ln_gain_;
+  Eigen::ArrayXd z_gain_nm_per_V_, didz_scale_, tip_mod_nm_, frequency_hz_;
+  MaskArray modulation_on_, channel_saturated_, bank_fault_, chan_sat_;
+  // block accumulators and means
+  Eigen::ArrayXd acc_u_, acc_i_, acc_a_, acc_e_, blk_u_, blk_i_, blk_a_, blk_e_;
+};
+
+}  // namespace stmarray::engine

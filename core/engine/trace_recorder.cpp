@@ -1,0 +1,64 @@
+#include "core/engine/trace_recorder.hpp"
+
+#include <stdexcept>
+
+#include "tips/simulated_tip_bank.hpp"
+
+namespace stmarray::engine {
+
+TraceRecorder::TraceRecorder(Eigen::Index n_tips, std::int64_t expected_blocks, bool truth)
+    : n_(n_tips), want_truth_(truth) {
+  if (n_tips < 1) throw std::invalid_argument("TraceRecorder: n_tips must be >= 1");
+  if (expected_blocks < 0) throw std::invalid_argument("TraceRecorder: expected_blocks must be >= 0");
+  const auto rows = static_cast<std::size_t>(expected_blocks);
+  const auto cells = rows * static_cast<std::size_t>(n_);
+  time_s.reserve(rows);
+  for (auto* v : {&topography_nm, &current_A, &didz_raw_A, &didz_A_per_m, &barrier_eV, &u_V, &error})
+    v->reserve(cells);
+  mode.reserve(cells);
+  status.reserve(cells);
+  if (truth) {
+    gap_nm.reserve(cells);
+    height_nm.reserve(cells);
+  }
+}
+
+void TraceRecorder::clear() {
+  time_s.clear();
+  for (auto* v : {&topography_nm, &current_A, &didz_raw_A, &didz_A_per_m, &barrier_eV, &u_V,
+                  &error, &gap_nm, &height_nm})
+    v->clear();
+  mode.clear();
+  status.clear();
+}
+
+void TraceRecorder::on_block(const ArrayEngine& engine, std::int64_t sample) {
+  if (engine.n_tips() != n_) throw std::logic_error("TraceRecorder: tip count mismatch");
+  time_s.push_back(static_cast<double>(sample) / engine.sample_rate_hz());
+  const auto& u = engine.block_u_V();
+  const auto& i = engine.block_current_A();
+  const auto& a = engine.block_didz_raw_A();
+  const auto& e = engine.block_error();
+  const auto& loops = engine.loops();
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    topography_nm.push_back(engine.topography_nm(k, u[k]));
+    current_A.push_back(i[k]);
+    didz_raw_A.push_back(a[k]);
+    didz_A_per_m.push_back(engine.didz_A_per_m(k, a[k]));
+    barrier_eV.push_back(engine.barrier_eV(k, a[k], i[k]));
+    u_V.push_back(u[k]);
+    error.push_back(e[k]);
+    mode.push_back(static_cast<std::uint8_t>(loops.mode(k)));
+    status.push_back(static_cast<std::uint8_t>(loops.status(k)));
+  }
+  const auto* sim = want_truth_ ? dynamic_cast<const tips::SimulatedTipBank*>(&engine.bank()) : nullptr;
+  if (sim) {
+    has_truth_ = true;
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      gap_nm.push_back(sim->gap_nm()[k]);
+      height_nm.push_back(sim->height_nm()[k]);
+    }
+  }
+}
+
+}  // namespace stmarray::engine

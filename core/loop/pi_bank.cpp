@@ -1,0 +1,85 @@
+#include "core/loop/pi_bank.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace stmarray::loop {
+
+void PiParams::validate() const {
+  if (!(ki_V_per_s >= 0.0) || !std::isfinite(ki_V_per_s))
+    throw std::invalid_argument("PI: ki_V_per_s must be finite and >= 0, got " +
+                                std::to_string(ki_V_per_s));
+  if (!(omega_c_rad_s > 0.0) || !std::isfinite(omega_c_rad_s))
+    throw std::invalid_argument("PI: omega_c_rad_s must be > 0, got " + std::to_string(omega_c_rad_s));
+  if (!(u_min_V < u_max_V))
+    throw std::invalid_argument("PI: u_min_V must be below u_max_V");
+}
+
+PiBank::PiBank(Eigen::Index n, double sample_rate_hz) : period_s_(1.0 / sample_rate_hz) {
+  if (n < 1 || !(sample_rate_hz > 0.0)) throw std::invalid_argument("PiBank: n >= 1 and fs > 0 required");
+  ki_T_half_ = kp_ = integral_ = prev_error_ = Eigen::ArrayXd::Zero(n);
+  u_min_ = Eigen::ArrayXd::Constant(n, -10.0);
+  u_max_ = Eigen::ArrayXd::Constant(n, 10.0);
+  saturated_ = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>::Zero(n);
+  for (Eigen::Index k = 0; k < n; ++k) configure(k, PiParams{});
+}
+
+void PiBank::configure(Eigen::Index k, const PiParams& p) {
+  if (k < 0 || k >= size()) throw std::out_of_range("PiBank: tip index out of range");
+  p.validate();
+  ki_T_half_[k] = 0.5 * p.ki_V_per_s * period_s_;
+  kp_[k] = p.ki_V_per_s / p.omega_c_rad_s;
+  u_min_[k] = p.u_min_V;
+  u_max_[k] = p.u_max_V;
+}
+
+PiParams PiBank::params(Eigen::Index k) const {
+  PiParams p;
+  p.ki_V_per_s = 2.0 * ki_T_half_[k] / period_s_;
+  p.omega_c_rad_s = kp_[k] > 0 ? p.ki_V_per_s / kp_[k] : 1e4;
+  p.u_min_V = u_min_[k];
+  p.u_max_V = u_max_[k];
+  return p;
+}
+
+void PiBank::preset(Eigen::Index k, double u_V, double e0) noexcept {
+  // u[n] = I[n-1] + ki T (e0 + e[n-1])/2 + kp e0 with e[n-1] := e0  ->  I[n-1] = u - (ki T + kp) e0
+  prev_error_[k] = e0;
+  integral_[k] = u_V - (2.0 * ki_T_half_[k] + kp_[k]) * e0;
+  saturated_[k] = 0;
+}
+
+void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
+                  Eigen::ArrayXd& u_V) noexcept {
+  const Eigen::Index n = size();
+  for (Eigen::Index k = 0; k < n; ++k) {
+    if (!active[k]) continue;
+    const double e = error[k];
+    double integral = integral_[k] + ki_T_half_[k] * (e + prev_error_[k]);
+    const double p = kp_[k] * e;
+    double u = integral + p;
+    std::uint8_t sat = 0;
+    if (u > u_max_[k]) {
+      u = u_max_[k];
+      integral = u - p;
+      sat = 1;
+    } else if (u < u_min_[k]) {
+      u = u_min_[k];
+      integral = u - p;
+      sat = 1;
+    }
+    integral_[k] = integral;
+    prev_error_[k] = e;
+    saturated_[k] = sat;
+    u_V[k] = u;
+  }
+}
+
+double design_ki_for_crossover(double crossover_hz, double plant_gain_per_V) {
+  if (!(crossover_hz > 0.0) || !(plant_gain_per_V > 0.0))
+    throw std::invalid_argument("design_ki_for_crossover: crossover_hz and plant gain must be > 0");
+  return 2.0 * 3.14159265358979323846 * crossover_hz / plant_gain_per_V;
+}
+
+}  // namespace stmarray::loop

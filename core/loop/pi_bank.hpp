@@ -1,0 +1,58 @@
+#pragma once
+// PI controllers, one per tip, stepped together (state as arrays over tips).
+//
+//   K(s) = k_i (1/s + 1/w_c) = k_i / s + k_p,   k_p = k_i / w_c          [paper]
+//
+// Discretised with the bilinear (Tustin) rule for the integral term, which maps the PI zero at
+// w_c and the integrator exactly onto the unit circle's frequency axis (warping is negligible
+// at w_c = 1e4 rad/s, fs = 100 kHz):
+//
+//   I[n] = I[n-1] + k_i T (e[n] + e[n-1]) / 2
+//   u[n] = I[n] + k_p e[n],   clamped to [u_min, u_max]
+//
+// Anti-windup by integrator clamping: when u would leave the limits, I is set so that u sits
+// exactly on the limit, so the controller leaves saturation as soon as the error changes sign
+// (no stored excess to unwind).
+//
+// Units: e is dimensionless (a difference of natural logs), k_i in V/s, u in V, T = 1/fs.
+
+#include <Eigen/Core>
+#include <cstdint>
+
+namespace stmarray::loop {
+
+struct PiParams {
+  double ki_V_per_s = 1.0;
+  double omega_c_rad_s = 1e4;  // [paper]
+  double u_min_V = -10.0;
+  double u_max_V = 10.0;
+  void validate() const;  // throws std::invalid_argument
+};
+
+class PiBank {
+ public:
+  PiBank() = default;
+  PiBank(Eigen::Index n, double sample_rate_hz);
+  Eigen::Index size() const noexcept { return integral_.size(); }
+  void configure(Eigen::Index k, const PiParams& params);
+  PiParams params(Eigen::Index k) const;
+  // Bumpless start: the next step with error e0 outputs exactly u.
+  void preset(Eigen::Index k, double u_V, double e0) noexcept;
+  // One sample for the tips whose active[k] != 0; inactive tips keep their state and output.
+  void step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
+            Eigen::ArrayXd& u_V) noexcept;
+  bool saturated(Eigen::Index k) const noexcept { return saturated_[k] != 0; }
+  double integral(Eigen::Index k) const noexcept { return integral_[k]; }
+
+ private:
+  double period_s_ = 1e-5;
+  Eigen::ArrayXd ki_T_half_, kp_, u_min_, u_max_, integral_, prev_error_;
+  Eigen::Array<std::uint8_t, Eigen::Dynamic, 1> saturated_;
+};
+
+// Integral gain for a target crossover: below w_c the loop is k_i g / s, so |L| = 1 at
+// w = 2 pi f_x when k_i = 2 pi f_x / g, with g the plant's DC gain (per V) from u to the
+// controlled log signal (2 kappa dz/du for both modes).
+double design_ki_for_crossover(double crossover_hz, double plant_gain_per_V);
+
+}  // namespace stmarray::loop

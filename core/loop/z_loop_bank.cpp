@@ -1,0 +1,409 @@
+#include "core/loop/z_loop_bank.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace stmarray::loop {
+
+namespace {
+constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2;
+constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
+// A channel clipped this long blinds every lock-in on it: withdraw all its engaged tips.
+constexpr int kBlindSaturationSamples = 50;
+
+void require(bool ok, const std::string& message) {
+  if (!ok) throw std::invalid_argument(message);
+}
+std::int64_t samples_for(double seconds, double fs) {
+  return static_cast<std::int64_t>(std::llround(seconds * fs));
+}
+}  // namespace
+
+const char* to_string(ZMode m) noexcept {
+  switch (m) {
+    case ZMode::withdrawn: return "withdrawn";
+    case ZMode::approaching: return "approaching";
+    case ZMode::constant_current: return "constant_current";
+    case ZMode::switching_over: return "switching_over";
+    case ZMode::constant_didz: return "constant_didz";
+    case ZMode::hold: return "hold";
+  }
+  return "unknown";
+}
+
+const char* to_string(TipStatus s) noexcept {
+  switch (s) {
+    case TipStatus::idle: return "idle";
+    case TipStatus::tracking: return "tracking";
+    case TipStatus::saturated: return "saturated";
+    case TipStatus::tip_crash: return "tip_crash";
+    case TipStatus::pull_in: return "pull_in";
+    case TipStatus::fault: return "fault";
+    case TipStatus::approaching: return "approaching";
+  }
+  return "unknown";
+}
+
+const char* to_string(LoopEvent e) noexcept {
+  switch (e) {
+    case LoopEvent::none: return "none";
+    case LoopEvent::tunnelling_detected: return "tunnelling_detected";
+    case LoopEvent::coarse_step: return "coarse_step";
+    case LoopEvent::approach_failed: return "approach_failed";
+    case LoopEvent::switch_over_done: return "switch_over_done";
+    case LoopEvent::crash_withdrawn: return "crash_withdrawn";
+    case LoopEvent::pull_in_withdrawn: return "pull_in_withdrawn";
+    case LoopEvent::withdrawn: return "withdrawn";
+  }
+  return "unknown";
+}
+
+void LoopGains::validate() const {
+  require(std::isfinite(cc_ki_V_per_s) && cc_ki_V_per_s > 0,
+          "gains: cc_ki_V_per_s must be > 0, got " + std::to_string(cc_ki_V_per_s));
+  require(std::isfinite(didz_ki_V_per_s) && didz_ki_V_per_s > 0,
+          "gains: didz_ki_V_per_s must be > 0, got " + std::to_string(didz_ki_V_per_s));
+  require(std::isfinite(omega_c_rad_s) && omega_c_rad_s > 0,
+          "gains: omega_c_rad_s must be > 0, got " + std::to_string(omega_c_rad_s));
+}
+
+void ApproachParams::validate() const {
+  require(std::isfinite(setpoint_A) && setpoint_A > 0 && setpoint_A < 1e-6,
+          "approach: setpoint_A must be in (0, 1 uA), got " + std::to_string(setpoint_A));
+  require(detection == Detection::current || (std::isfinite(didz_setpoint_A) && didz_setpoint_A > 0),
+          "approach: tone detection needs didz_setpoint_A > 0");
+  require(std::isfinite(speed_V_per_s) && speed_V_per_s > 0,
+          "approach: speed_V_per_s must be > 0, got " + std::to_string(speed_V_per_s));
+  require(detect_fraction > 0 && detect_fraction <= 1,
+          "approach: detect_fraction must be in (0, 1], got " + std::to_string(detect_fraction));
+  require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
+          "approach: coarse_step_nm must be > 0, got " + std::to_string(coarse_step_nm));
+  require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
+  require(retract_wait_s >= 0 && coarse_step_s >= 0, "approach: waits must be >= 0 s");
+}
+
+void SwitchOverParams::validate() const {
+  require(std::isfinite(settle_s) && settle_s >= 0, "switch-over: settle_s must be >= 0");
+  require(std::isfinite(average_s) && average_s > 0, "switch-over: average_s must be > 0");
+}
+
+void SafetyParams::validate() const {
+  require(std::isfinite(crash_ln_margin) && crash_ln_margin > 0,
+          "safety: crash_ln_margin must be > 0");
+  require(crash_samples >= 1, "safety: crash_samples must be >= 1");
+}
+
+ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
+    : fs_(fs), u_min_(u_min_V), u_max_(u_max_V), pi_(n, fs) {
+  require(n >= 1, "ZLoopBank: n must be >= 1");
+  require(fs > 0, "ZLoopBank: sample rate must be > 0");
+  require(u_min_V < u_max_V, "ZLoopBank: u_min_V must be below u_max_V");
+  gains_.assign(n, LoopGains{});
+  approach_.assign(n, ApproachParams{});
+  switch_.assign(n, SwitchOverParams{});
+  safety_.assign(n, SafetyParams{});
+  mode_ = status_ = event_ = phase_ = active_ = modulation_ = MaskArray::Zero(n);
+  u_ = Eigen::ArrayXd::Constant(n, u_min_);
+  error_ = ln_sum_ = hold_u_ = Eigen::ArrayXd::Zero(n);
+  ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
+  ln_dz_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.165e-9));
+  timer_ = event_sample_ = count_ = Eigen::Array<std::int64_t, Eigen::Dynamic, 1>::Zero(n);
+  coarse_steps_ = crash_count_ = sat_count_ = Eigen::ArrayXi::Zero(n);
+  for (Eigen::Index k = 0; k < n; ++k) configure_pi(k, gains_[k].cc_ki_V_per_s);
+}
+
+void ZLoopBank::check(Eigen::Index k) const {
+  if (k < 0 || k >= size())
+    throw std::out_of_range("tip index " + std::to_string(k) + " out of range [0, " +
+                            std::to_string(size()) + ")");
+}
+
+void ZLoopBank::configure_pi(Eigen::Index k, double ki) {
+  PiParams p;
+  p.ki_V_per_s = ki;
+  p.omega_c_rad_s = gains_[k].omega_c_rad_s;
+  p.u_min_V = u_min_;
+  p.u_max_V = u_max_;
+  pi_.configure(k, p);
+}
+
+void ZLoopBank::set_gains(Eigen::Index k, const LoopGains& g) {
+  check(k);
+  g.validate();
+  gains_[k] = g;
+  // Reconfigure the running controller without a bump: keep u, re-preset the integrator.
+  const ZMode m = mode(k);
+  const double ki = (m == ZMode::constant_didz) ? g.didz_ki_V_per_s : g.cc_ki_V_per_s;
+  configure_pi(k, ki);
+  pi_.preset(k, u_[k], error_[k]);
+}
+
+void ZLoopBank::set_safety(Eigen::Index k, const SafetyParams& p) {
+  check(k);
+  p.validate();
+  safety_[k] = p;
+}
+
+void ZLoopBank::set_cc_setpoint_A(Eigen::Index k, double sp) {
+  check(k);
+  require(std::isfinite(sp) && sp > 0 && sp < 1e-6,
+          "constant-current set-point must be in (0, 1 uA), got " + std::to_string(sp));
+  ln_cc_sp_[k] = std::log(sp);
+}
+
+void ZLoopBank::set_didz_setpoint_A(Eigen::Index k, double sp) {
+  check(k);
+  require(std::isfinite(sp) && sp > 0 && sp < 1e-6,
+          "di/dz set-point (raw lock-in amplitude) must be in (0, 1 uA), got " + std::to_string(sp));
+  ln_dz_sp_[k] = std::log(sp);
+}
+
+double ZLoopBank::cc_setpoint_A(Eigen::Index k) const {
+  check(k);
+  return std::exp(ln_cc_sp_[k]);
+}
+double ZLoopBank::didz_setpoint_A(Eigen::Index k) const {
+  check(k);
+  return std::exp(ln_dz_sp_[k]);
+}
+
+void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
+  check(k);
+  p.validate();
+  approach_[k] = p;
+  ln_cc_sp_[k] = std::log(p.setpoint_A);
+  if (p.detection == Detection::tone) ln_dz_sp_[k] = std::log(p.didz_setpoint_A);
+  mode_[k] = static_cast<std::uint8_t>(ZMode::approaching);
+  status_[k] = static_cast<std::uint8_t>(TipStatus::approaching);
+  phase_[k] = kPhaseExtend;
+  coarse_steps_[k] = 0;
+  crash_count_[k] = 0;
+  count_[k] = 0;
+  if (u_[k] > u_min_) u_[k] = u_min_;  // always start a fine sweep from full retraction
+}
+
+void ZLoopBank::begin_switch_over(Eigen::Index k, const SwitchOverParams& p) {
+  check(k);
+  p.validate();
+  if (mode(k) != ZMode::constant_current)
+    throw std::logic_error("switch-over needs the tip in constant_current mode; tip " +
+                           std::to_string(k) + " is " + to_string(mode(k)));
+  switch_[k] = p;
+  mode_[k] = static_cast<std::uint8_t>(ZMode::switching_over);
+  phase_[k] = kPhaseSettle;
+  timer_[k] = samples_for(p.settle_s, fs_);
+  ln_sum_[k] = 0.0;
+  count_[k] = 0;
+}
+
+void ZLoopBank::engage_constant_current(Eigen::Index k, double ln_current_now) {
+  check(k);
+  configure_pi(k, gains_[k].cc_ki_V_per_s);
+  const double e0 = ln_cc_sp_[k] - ln_current_now;
+  pi_.preset(k, u_[k], e0);
+  mode_[k] = static_cast<std::uint8_t>(ZMode::constant_current);
+  status_[k] = static_cast<std::uint8_t>(TipStatus::tracking);
+  crash_count_[k] = 0;
+}
+
+void ZLoopBank::engage_didz(Eigen::Index k, double ln_didz_now) {
+  check(k);
+  configure_pi(k, gains_[k].didz_ki_V_per_s);
+  const double e0 = ln_dz_sp_[k] - ln_didz_now;
+  pi_.preset(k, u_[k], e0);
+  mode_[k] = static_cast<std::uint8_t>(ZMode::constant_didz);
+  status_[k] = static_cast<std::uint8_t>(TipStatus::tracking);
+  crash_count_[k] = 0;
+}
+
+void ZLoopBank::hold(Eigen::Index k) noexcept {
+  hold_u_[k] = u_[k];
+  mode_[k] = static_cast<std::uint8_t>(ZMode::hold);
+  status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
+}
+
+void ZLoopBank::withdraw(Eigen::Index k) noexcept {
+  mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
+  const auto s = static_cast<TipStatus>(status_[k]);
+  if (s != TipStatus::tip_crash && s != TipStatus::pull_in && s != TipStatus::fault)
+    status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
+  u_[k] = u_min_;
+  event_[k] = static_cast<std::uint8_t>(LoopEvent::withdrawn);
+  event_sample_[k] = sample_;
+}
+
+void ZLoopBank::clear_fault(Eigen::Index k) noexcept {
+  if (mode(k) == ZMode::withdrawn) status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
+}
+
+bool ZLoopBank::busy(Eigen::Index k) const noexcept {
+  const ZMode m = mode(k);
+  return m == ZMode::approaching || m == ZMode::switching_over;
+}
+
+void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept {
+  mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
+  status_[k] = static_cast<std::uint8_t>(status);
+  event_[k] = static_cast<std::uint8_t>(event);
+  event_sample_[k] = sample_;
+  u_[k] = u_min_;
+}
+
+void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
+                     const MaskArray& channel_saturated, const MaskArray& bank_fault,
+                     Eigen::ArrayXd& u_V, MaskArray& modulation_on,
+                     Eigen::ArrayXd& coarse_request_nm) noexcept {
+  const Eigen::Index n = size();
+  const double T = 1.0 / fs_;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    coarse_request_nm[k] = 0.0;
+    active_[k] = 0;
+    const ZMode m = static_cast<ZMode>(mode_[k]);
+
+    if (bank_fault[k] && m != ZMode::withdrawn) {
+      trip(k, TipStatus::pull_in, LoopEvent::pull_in_withdrawn);
+      continue;
+    }
+
+    // Which signal is this tip's own? Tone when di/dz is engaged or detection is by tone.
+    const bool tone = m == ZMode::constant_didz ||
+                      (m == ZMode::approaching && approach_[k].detection == Detection::tone);
+    const bool engaged = m == ZMode::constant_current || m == ZMode::switching_over ||
+                         m == ZMode::constant_didz || m == ZMode::approaching;
+    if (engaged) {
+      const double over = tone ? ln_didz_A[k] - ln_dz_sp_[k] : ln_current_A[k] - ln_cc_sp_[k];
+      bool crash = over > safety_[k].crash_ln_margin;
+      if (!tone && channel_saturated[k]) crash = true;
+      crash_count_[k] = crash ? crash_count_[k] + 1 : 0;
+      if (crash_count_[k] >= safety_[k].crash_samples) {
+        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn);
+        continue;
+      }
+      // A long-clipped channel blinds the lock-ins too.
+      sat_count_[k] = channel_saturated[k] ? sat_count_[k] + 1 : 0;
+      if (tone && sat_count_[k] >= kBlindSaturationSamples) {
+        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn);
+        continue;
+      }
+    }
+
+    switch (m) {
+      case ZMode::withdrawn:
+        u_[k] = u_min_;
+        break;
+      case ZMode::hold:
+        u_[k] = hold_u_[k];
+        break;
+      case ZMode::approaching: {
+        const ApproachParams& p = approach_[k];
+        if (phase_[k] == kPhaseExtend) {
+          const bool detected =
+              p.detection == Detection::tone
+                  ? ln_didz_A[k] > ln_dz_sp_[k] + std::log(p.detect_fraction)
+                  : ln_current_A[k] > ln_cc_sp_[k] + std::log(p.detect_fraction);
+          if (detected) {
+            if (p.detection == Detection::tone) {
+              configure_pi(k, gains_[k].didz_ki_V_per_s);
+              pi_.preset(k, u_[k], ln_dz_sp_[k] - ln_didz_A[k]);
+              mode_[k] = static_cast<std::uint8_t>(ZMode::constant_didz);
+            } else {
+              configure_pi(k, gains_[k].cc_ki_V_per_s);
+              pi_.preset(k, u_[k], ln_cc_sp_[k] - ln_current_A[k]);
+              mode_[k] = static_cast<std::uint8_t>(ZMode::constant_current);
+            }
+            status_[k] = static_cast<std::uint8_t>(TipStatus::tracking);
+            event_[k] = static_cast<std::uint8_t>(LoopEvent::tunnelling_detected);
+            event_sample_[k] = sample_;
+            crash_count_[k] = 0;
+            active_[k] = 1;
+          } else {
+            u_[k] += p.speed_V_per_s * T;
+            if (u_[k] >= u_max_) {
+              u_[k] = u_min_;
+              phase_[k] = kPhaseRetract;
+              timer_[k] = samples_for(p.retract_wait_s, fs_);
+            }
+          }
+        } else if (phase_[k] == kPhaseRetract) {
+          u_[k] = u_min_;
+          if (--timer_[k] <= 0) {
+            if (coarse_steps_[k] >= p.max_coarse_steps) {
+              trip(k, TipStatus::fault, LoopEvent::approach_failed);
+              break;
+            }
+            coarse_request_nm[k] = p.coarse_step_nm;
+            ++coarse_steps_[k];
+            event_[k] = static_cast<std::uint8_t>(LoopEvent::coarse_step);
+            event_sample_[k] = sample_;
+            phase_[k] = kPhaseCoarse;
+            timer_[k] = samples_for(p.coarse_step_s, fs_);
+          }
+        } else {  // coarse step in progress
+          u_[k] = u_min_;
+          if (--timer_[k] <= 0) phase_[k] = kPhaseExtend;
+        }
+        break;
+      }
+      case ZMode::constant_current:
+        error_[k] = ln_cc_sp_[k] - ln_current_A[k];
+        active_[k] = 1;
+        break;
+      case ZMode::switching_over: {
+        error_[k] = ln_cc_sp_[k] - ln_current_A[k];
+        active_[k] = 1;
+        if (phase_[k] == kPhaseSettle) {
+          if (--timer_[k] <= 0) {
+            phase_[k] = kPhaseAverage;
+            timer_[k] = std::max<std::int64_t>(1, samples_for(switch_[k].average_s, fs_));
+            ln_sum_[k] = 0.0;
+            count_[k] = 0;
+          }
+        } else {
+          ln_sum_[k] += ln_didz_A[k];
+          ++count_[k];
+          if (--timer_[k] <= 0) {
+            ln_dz_sp_[k] = ln_sum_[k] / static_cast<double>(count_[k]);
+            // Bumpless swap: the di/dz controller starts from the present u.
+            configure_pi(k, gains_[k].didz_ki_V_per_s);
+            error_[k] = ln_dz_sp_[k] - ln_didz_A[k];
+            pi_.preset(k, u_[k], error_[k]);
+            mode_[k] = static_cast<std::uint8_t>(ZMode::constant_didz);
+            event_[k] = static_cast<std::uint8_t>(LoopEvent::switch_over_done);
+            event_sample_[k] = sample_;
+            count_[k] = 0;
+          }
+        }
+        break;
+      }
+      case ZMode::constant_didz:
+        error_[k] = ln_dz_sp_[k] - ln_didz_A[k];
+        active_[k] = 1;
+        break;
+    }
+  }
+
+  // In the approach branch, detection engages the loop this very sample: fill its error.
+  for (Eigen::Index k = 0; k < n; ++k) {
+    if (!active_[k]) continue;
+    const ZMode m = static_cast<ZMode>(mode_[k]);
+    error_[k] = (m == ZMode::constant_didz) ? ln_dz_sp_[k] - ln_didz_A[k]
+                                            : ln_cc_sp_[k] - ln_current_A[k];
+  }
+  pi_.step(error_, active_, u_);
+
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const ZMode m = static_cast<ZMode>(mode_[k]);
+    if (active_[k]) {
+      status_[k] = static_cast<std::uint8_t>(pi_.saturated(k) ? TipStatus::saturated : TipStatus::tracking);
+    }
+    const bool tone_approach = m == ZMode::approaching && approach_[k].detection == Detection::tone;
+    modulation_[k] = (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach) ? 1 : 0;
+  }
+  u_V = u_;
+  modulation_on = modulation_;
+  ++sample_;
+}
+
+}  // namespace stmarray::loop

@@ -1,0 +1,176 @@
+#pragma once
+// The z loops of all tips: modes, procedures and the PI controllers, stepped once per sample.
+//
+// Per tip, per sample (T = 1/fs), with the measured log signals of that sample:
+//
+//   constant current:  e = ln(I_sp) − ln|i_notch|        (i_notch: notch-filtered DC current, A)
+//   constant di/dz:    e = ln(A_sp) − ln A               (A: raw lock-in amplitude, A)
+//   u = PI(e)  (see pi_bank.hpp);  topography follows from −u scaled by the z sensitivity
+//
+// Modes and procedures (DESIGN.md "The seed"):
+//   withdrawn       u held at u_min (fully retracted), modulation off
+//   approaching     fine extension: u ramps up until tunnelling is detected (DC current above a
+//                   fraction of the set-point, or, on a shared channel, the tip's own tone
+//                   amplitude above a fraction of its expected di/dz); at full extension without
+//                   contact: retract, one coarse step, repeat [paper]; detection engages the loop
+//                   bumplessly (constant current, or constant di/dz on a shared channel)
+//   constant_current
+//   switching_over  modulation on while constant current keeps holding the DC current; wait for
+//                   the lock-in (and the loop's answer to the Bessel DC rise) to settle, average
+//                   ln A, take it as the di/dz set-point, swap controllers without a bump [paper]
+//   constant_didz
+//   hold            u frozen (a fixed gap, for measurements with the loop open)
+//
+// Safety, every sample: a measured signal far above its set-point (by crash_ln_margin, for
+// crash_samples in a row) or a saturated current channel is a tip crash; an actuator pull-in
+// reported by the bank is a pull-in fault. Both withdraw that tip only.
+//
+// step() is noexcept and allocation-free; procedures are started from the API between steps.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/loop/pi_bank.hpp"
+
+namespace stmarray::loop {
+
+using MaskArray = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>;
+
+enum class ZMode : std::uint8_t {
+  withdrawn = 0,
+  approaching = 1,
+  constant_current = 2,
+  switching_over = 3,
+  constant_didz = 4,
+  hold = 5,
+};
+
+enum class TipStatus : std::uint8_t {
+  idle = 0,       // withdrawn or holding, nothing wrong
+  tracking = 1,   // a loop is engaged and within its limits
+  saturated = 2,  // a loop is engaged but its output sits on a limit
+  tip_crash = 3,  // withdrawn after a crash
+  pull_in = 4,    // withdrawn after an actuator pull-in
+  fault = 5,      // withdrawn after a procedure failed (e.g. approach found no surface)
+  approaching = 6,
+};
+
+enum class Detection : std::uint8_t { current = 0, tone = 1 };
+
+// What happened most recently to a tip (for status reporting and tests).
+enum class LoopEvent : std::uint8_t {
+  none = 0,
+  tunnelling_detected,
+  coarse_step,
+  approach_failed,
+  switch_over_done,
+  crash_withdrawn,
+  pull_in_withdrawn,
+  withdrawn,
+};
+
+const char* to_string(ZMode mode) noexcept;
+const char* to_string(TipStatus status) noexcept;
+const char* to_string(LoopEvent event) noexcept;
+
+struct LoopGains {
+  double cc_ki_V_per_s = 1.0;
+  double didz_ki_V_per_s = 0.5;
+  double omega_c_rad_s = 1e4;  // [paper]
+  void validate() const;
+};
+
+struct ApproachParams {
+  double setpoint_A = 0.5e-9;         // constant-current set-point to engage at [paper]
+  double didz_setpoint_A = 0.0;       // tone detection: expected raw lock-in amplitude at contact
+  Detection detection = Detection::current;
+  double speed_V_per_s = 0.0;         // fine-extension ramp of u; 0 = engine chooses
+  double detect_fraction = 0.25;      // detection threshold relative to the set-point
+  double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
+  int max_coarse_steps = 40;
+  double retract_wait_s = 2e-3;       // let the actuator settle retracted before a coarse step
+  double coarse_step_s = 5e-3;        // time one coarse step occupies
+  void validate() const;
+};
+
+struct SwitchOverParams {
+  double settle_s = 0.4;   // modulation on, lock-in and CC loop settle
+  double average_s = 0.2;  // average ln A over this window for the set-point
+  void validate() const;
+};
+
+struct SafetyParams {
+  double crash_ln_margin = 3.4;  // ln(30): a signal 30x above its set-point is a crash
+  int crash_samples = 3;
+  void validate() const;
+};
+
+class ZLoopBank {
+ public:
+  ZLoopBank() = default;
+  ZLoopBank(Eigen::Index n, double sample_rate_hz, double u_min_V, double u_max_V);
+  Eigen::Index size() const noexcept { return static_cast<Eigen::Index>(mode_.size()); }
+  double sample_rate_hz() const noexcept { return fs_; }
+
+  // --- per-tip settings (between steps; validate and throw) ---
+  void set_gains(Eigen::Index k, const LoopGains& gains);
+  const LoopGains& gains(Eigen::Index k) const { return gains_.at(k); }
+  void set_safety(Eigen::Index k, const SafetyParams& p);
+  void set_cc_setpoint_A(Eigen::Index k, double setpoint_A);
+  void set_didz_setpoint_A(Eigen::Index k, double setpoint_A);
+  double cc_setpoint_A(Eigen::Index k) const;
+  double didz_setpoint_A(Eigen::Index k) const;
+
+  // --- procedures ---
+  void begin_approach(Eigen::Index k, const ApproachParams& p);
+  // Requires constant_current; throws std::logic_error otherwise.
+  void begin_switch_over(Eigen::Index k, const SwitchOverParams& p);
+  // Engage constant current / di/dz directly from the present u (bumpless).
+  void engage_constant_current(Eigen::Index k, double ln_current_now);
+  void engage_didz(Eigen::Index k, double ln_didz_now);
+  void hold(Eigen::Index k) noexcept;
+  void withdraw(Eigen::Index k) noexcept;  // operator withdraw: status idle
+  void clear_fault(Eigen::Index k) noexcept;  // after a crash/pull-in, back to idle
+
+  // --- per sample ---
+  // ln_current_A: ln of |notch-filtered current| per tip (A); ln_didz_A: ln of the raw lock-in
+  // amplitude per tip (A); channel_saturated / bank_fault per tip. Writes u_V, modulation_on,
+  // and coarse_request_nm (non-zero: ask the bank to move that tip's base by this much).
+  void step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
+            const MaskArray& channel_saturated, const MaskArray& bank_fault, Eigen::ArrayXd& u_V,
+            MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm) noexcept;
+
+  ZMode mode(Eigen::Index k) const noexcept { return static_cast<ZMode>(mode_[k]); }
+  TipStatus status(Eigen::Index k) const noexcept { return static_cast<TipStatus>(status_[k]); }
+  LoopEvent last_event(Eigen::Index k) const noexcept { return static_cast<LoopEvent>(event_[k]); }
+  std::int64_t event_sample(Eigen::Index k) const noexcept { return event_sample_[k]; }
+  int coarse_steps_taken(Eigen::Index k) const noexcept { return coarse_steps_[k]; }
+  const MaskArray& modes() const noexcept { return mode_; }
+  const MaskArray& statuses() const noexcept { return status_; }
+  const Eigen::ArrayXd& error() const noexcept { return error_; }
+  const Eigen::ArrayXd& u_V() const noexcept { return u_; }
+  bool busy(Eigen::Index k) const noexcept;  // approaching or switching over
+  std::int64_t sample() const noexcept { return sample_; }
+
+ private:
+  void check(Eigen::Index k) const;
+  void trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept;
+  void configure_pi(Eigen::Index k, double ki) ;
+
+  double fs_ = 1e5;
+  double u_min_ = -10.0, u_max_ = 10.0;
+  PiBank pi_;
+  std::vector<LoopGains> gains_;
+  std::vector<ApproachParams> approach_;
+  std::vector<SwitchOverParams> switch_;
+  std::vector<SafetyParams> safety_;
+  MaskArray mode_, status_, event_, phase_, active_, modulation_;
+  Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, ki_cc_pi_, ki_dz_pi_;
+  Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
+  Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
+  std::int64_t sample_ = 0;
+};
+
+}  // namespace stmarray::loop

@@ -1,0 +1,299 @@
+// Bindings for tips/ (simulated bank) and core/engine + core/loop (the array engine).
+
+#include <pybind11/complex.h>
+#include <pybind11/eigen.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Python.h>
+
+#include <atomic>
+#include <memory>
+
+#include "core/engine/array_engine.hpp"
+#include "core/engine/trace_recorder.hpp"
+#include "core/engine/version.hpp"
+#include "python/bindings/bindings.hpp"
+#include "tips/simulated_tip_bank.hpp"
+
+namespace py = pybind11;
+
+namespace stmarray::python {
+
+namespace {
+
+// Runs the engine without the GIL; progress is reported to a Python callable (with the GIL),
+// and Ctrl-C is honoured: the run stops at the next block and KeyboardInterrupt is raised.
+py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t decimation,
+                    py::object progress, bool truth, bool until_idle) {
+  if (decimation < 1) throw std::invalid_argument("decimation must be >= 1, got " + std::to_string(decimation));
+  if (samples < 0) throw std::invalid_argument("samples must be >= 0");
+  const std::int64_t blocks = samples / decimation;
+  engine::TraceRecorder rec(eng.n_tips(), blocks, truth);
+  std::atomic<bool> cancel{false};
+  bool interrupted = false;
+  engine::RunControl ctl;
+  ctl.decimation = decimation;
+  ctl.observer = &rec;
+  ctl.cancel = &cancel;
+  ctl.until_idle = until_idle;
+  ctl.progress = [&](double fraction) {
+    py::gil_scoped_acquire acquire;
+    if (PyErr_CheckSignals() != 0) {
+      PyErr_Clear();
+      interrupted = true;
+      cancel = true;
+      return;
+    }
+    if (!progress.is_none()) progress(fraction);
+  };
+  engine::RunResult result;
+  {
+    py::gil_scoped_release release;
+    result = eng.run(samples, ctl);
+  }
+  if (interrupted) {
+    PyErr_SetNone(PyExc_KeyboardInterrupt);
+    throw py::error_already_set();
+  }
+  const auto n = static_cast<py::ssize_t>(eng.n_tips());
+  const auto b = static_cast<py::ssize_t>(rec.n_blocks());
+  py::dict out;
+  out["samples"] = result.samples;
+  out["cancelled"] = result.cancelled;
+  out["idle"] = result.idle;
+  out["time_s"] = to_numpy(std::move(rec.time_s), {b});
+  out["topography_nm"] = to_numpy(std::move(rec.topography_nm), {b, n});
+  out["current_A"] = to_numpy(std::move(rec.current_A), {b, n});
+  out["didz_raw_A"] = to_numpy(std::move(rec.didz_raw_A), {b, n});
+  out["didz_A_per_m"] = to_numpy(std::move(rec.didz_A_per_m), {b, n});
+  out["barrier_eV"] = to_numpy(std::move(rec.barrier_eV), {b, n});
+  out["u_V"] = to_numpy(std::move(rec.u_V), {b, n});
+  out["error"] = to_numpy(std::move(rec.error), {b, n});
+  out["mode"] = to_numpy(std::move(rec.mode), {b, n});
+  out["status"] = to_numpy(std::move(rec.status), {b, n});
+  if (rec.has_truth()) {
+    out["gap_nm"] = to_numpy(std::move(rec.gap_nm), {b, n});
+    out["height_nm"] = to_numpy(std::move(rec.height_nm), {b, n});
+  }
+  return out;
+}
+
+}  // namespace
+
+void bind_engine(py::module_& m) {
+  m.def("version", &stmarray::version);
+
+  py::class_<mux::ChannelTopology>(m, "ChannelTopology")
+      .def_static("dedicated", &mux::ChannelTopology::dedicated, py::arg("n_tips"))
+      .def_static("shared", &mux::ChannelTopology::shared, py::arg("n_tips"), py::arg("tips_per_channel"))
+      .def_static("from_assignment", &mux::ChannelTopology::from_assignment, py::arg("channel_of_tip"))
+      .def_property_readonly("n_tips", &mux::ChannelTopology::n_tips)
+      .def_property_readonly("n_channels", &mux::ChannelTopology::n_channels)
+      .def_property_readonly("channel_of_tip", &mux::ChannelTopology::channel_of_tip)
+      .def("tips_on", &mux::ChannelTopology::tips_on, py::arg("channel"))
+      .def("__repr__", &mux::ChannelTopology::describe);
+
+  using XT = tips::CrosstalkParams;
+  py::class_<XT>(m, "CrosstalkParams")
+      .def(py::init<>())
+      .def_readwrite("mechanical_coupling", &XT::mechanical_coupling)
+      .def_readwrite("self_capacitance_F", &XT::self_capacitance_F)
+      .def_readwrite("neighbour_capacitance_F", &XT::neighbour_capacitance_F);
+
+  using LE = tips::LateralError;
+  py::class_<LE>(m, "LateralError")
+      .def(py::init<>())
+      .def_readwrite("scale", &LE::scale)
+      .def_readwrite("rotation_rad", &LE::rotation_rad)
+      .def_readwrite("offset_x_nm", &LE::offset_x_nm)
+      .def_readwrite("offset_y_nm", &LE::offset_y_nm)
+      .def_readwrite("drift_x_nm_per_s", &LE::drift_x_nm_per_s)
+      .def_readwrite("drift_y_nm_per_s", &LE::drift_y_nm_per_s);
+
+  using BC = tips::SimulatedTipBankConfig;
+  py::class_<BC>(m, "SimulatedTipBankConfig")
+      .def(py::init<>())
+      .def_readwrite("n_tips", &BC::n_tips)
+      .def_readwrite("topology", &BC::topology)
+      .def_readwrite("sample_rate_hz", &BC::sample_rate_hz)
+      .def_readwrite("seed", &BC::seed)
+      .def_readwrite("first_tip_id", &BC::first_tip_id)
+      .def_readwrite("actuator", &BC::actuator)
+      .def_readwrite("hv_amplifier", &BC::hv_amplifier)
+      .def_readwrite("preamp", &BC::preamp)
+      .def_readwrite("dac", &BC::dac)
+      .def_readwrite("adc", &BC::adc)
+      .def_readwrite("bias_V", &BC::bias_V)
+      .def_readwrite("initial_gap_nm", &BC::initial_gap_nm)
+      .def_readwrite("shot_noise", &BC::shot_noise)
+      .def_readwrite("preamp_noise", &BC::preamp_noise)
+      .def_readwrite("thermal_noise", &BC::thermal_noise)
+      .def_readwrite("quantization", &BC::quantization)
+      .def_readwrite("crosstalk", &BC::crosstalk)
+      .def_readwrite("origin_nm", &BC::origin_nm)
+      .def_readwrite("grid_cols", &BC::grid_cols)
+      .def_readwrite("pitch_nm", &BC::pitch_nm)
+      .def_readwrite("lateral_error", &BC::lateral_error)
+      .def("validate", &BC::validate);
+
+  py::class_<tips::TipBank, std::shared_ptr<tips::TipBank>>(m, "TipBank")
+      .def_property_readonly("n_tips", &tips::TipBank::n_tips)
+      .def_property_readonly("n_channels", &tips::TipBank::n_channels)
+      .def_property_readonly("sample_rate_hz", &tips::TipBank::sample_rate_hz)
+      .def_property_readonly("topology", &tips::TipBank::topology)
+      .def("set_bias_V", &tips::TipBank::set_bias_V, py::arg("tip"), py::arg("bias_V"))
+      .def("bias_V", &tips::TipBank::bias_V, py::arg("tip"))
+      .def("z_response_nm_per_V", &tips::TipBank::z_response_nm_per_V, py::arg("tip"), py::arg("frequency_hz"))
+      .def("current_response_V_per_A", &tips::TipBank::current_response_V_per_A, py::arg("channel"),
+           py::arg("frequency_hz"))
+      .def("__repr__", &tips::TipBank::describe);
+
+  py::class_<tips::SimulatedTipBank, tips::TipBank, std::shared_ptr<tips::SimulatedTipBank>>(m, "SimulatedTipBank")
+      .def(py::init<const BC&, std::shared_ptr<const sim::Surface>>(), py::arg("config"), py::arg("surface"))
+      .def_property_readonly("config", &tips::SimulatedTipBank::config)
+      .def_property_readonly("gap_nm", &tips::SimulatedTipBank::gap_nm)
+      .def_property_readonly("current_A", &tips::SimulatedTipBank::current_A)
+      .def_property_readonly("height_nm", &tips::SimulatedTipBank::height_nm)
+      .def_property_readonly("barrier_eV", &tips::SimulatedTipBank::barrier_eV)
+      .def_property_readonly("conductance_S", &tips::SimulatedTipBank::conductance_S)
+      .def_property_readonly("extension_nm", &tips::SimulatedTipBank::extension_nm)
+      .def_property_readonly("base_nm", &tips::SimulatedTipBank::base_nm)
+      .def_property_readonly("true_x_nm", &tips::SimulatedTipBank::true_x_nm)
+      .def_property_readonly("true_y_nm", &tips::SimulatedTipBank::true_y_nm)
+      .def("min_gap_nm", &tips::SimulatedTipBank::min_gap_nm, py::arg("tip"))
+      .def("contact_samples", &tips::SimulatedTipBank::contact_samples, py::arg("tip"))
+      .def("set_surface", &tips::SimulatedTipBank::set_surface, py::arg("surface"))
+      .def("origin_nm", &tips::SimulatedTipBank::origin_nm, py::arg("tip"));
+
+  py::enum_<loop::ZMode>(m, "ZMode")
+      .value("withdrawn", loop::ZMode::withdrawn)
+      .value("approaching", loop::ZMode::approaching)
+      .value("constant_current", loop::ZMode::constant_current)
+      .value("switching_over", loop::ZMode::switching_over)
+      .value("constant_didz", loop::ZMode::constant_didz)
+      .value("hold", loop::ZMode::hold);
+  py::enum_<loop::TipStatus>(m, "TipStatus")
+      .value("idle", loop::TipStatus::idle)
+      .value("tracking", loop::TipStatus::tracking)
+      .value("saturated", loop::TipStatus::saturated)
+      .value("tip_crash", loop::TipStatus::tip_crash)
+      .value("pull_in", loop::TipStatus::pull_in)
+      .value("fault", loop::TipStatus::fault)
+      .value("approaching", loop::TipStatus::approaching);
+  py::enum_<loop::LoopEvent>(m, "LoopEvent")
+      .value("none", loop::LoopEvent::none)
+      .value("tunnelling_detected", loop::LoopEvent::tunnelling_detected)
+      .value("coarse_step", loop::LoopEvent::coarse_step)
+      .value("approach_failed", loop::LoopEvent::approach_failed)
+      .value("switch_over_done", loop::LoopEvent::switch_over_done)
+      .value("crash_withdrawn", loop::LoopEvent::crash_withdrawn)
+      .value("pull_in_withdrawn", loop::LoopEvent::pull_in_withdrawn)
+      .value("withdrawn", loop::LoopEvent::withdrawn);
+  py::enum_<loop::Detection>(m, "Detection")
+      .value("current", loop::Detection::current)
+      .value("tone", loop::Detection::tone);
+
+  py::class_<loop::LoopGains>(m, "LoopGains")
+      .def(py::init<>())
+      .def_readwrite("cc_ki_V_per_s", &loop::LoopGains::cc_ki_V_per_s)
+      .def_readwrite("didz_ki_V_per_s", &loop::LoopGains::didz_ki_V_per_s)
+      .def_readwrite("omega_c_rad_s", &loop::LoopGains::omega_c_rad_s)
+      .def("__repr__", [](const loop::LoopGains& g) {
+        return "LoopGains(cc_ki_V_per_s=" + std::to_string(g.cc_ki_V_per_s) + ", didz_ki_V_per_s=" +
+               std::to_string(g.didz_ki_V_per_s) + ", omega_c_rad_s=" + std::to_string(g.omega_c_rad_s) + ")";
+      });
+  py::class_<loop::ApproachParams>(m, "ApproachParams")
+      .def(py::init<>())
+      .def_readwrite("speed_V_per_s", &loop::ApproachParams::speed_V_per_s)
+      .def_readwrite("detect_fraction", &loop::ApproachParams::detect_fraction)
+      .def_readwrite("coarse_step_nm", &loop::ApproachParams::coarse_step_nm)
+      .def_readwrite("max_coarse_steps", &loop::ApproachParams::max_coarse_steps)
+      .def_readwrite("retract_wait_s", &loop::ApproachParams::retract_wait_s)
+      .def_readwrite("coarse_step_s", &loop::ApproachParams::coarse_step_s);
+  py::class_<loop::SwitchOverParams>(m, "SwitchOverParams")
+      .def(py::init<>())
+      .def_readwrite("settle_s", &loop::SwitchOverParams::settle_s)
+      .def_readwrite("average_s", &loop::SwitchOverParams::average_s);
+  py::class_<loop::SafetyParams>(m, "SafetyParams")
+      .def(py::init<>())
+      .def_readwrite("crash_ln_margin", &loop::SafetyParams::crash_ln_margin)
+      .def_readwrite("crash_samples", &loop::SafetyParams::crash_samples);
+
+  using EC = engine::EngineConfig;
+  py::class_<EC>(m, "EngineConfig")
+      .def(py::init<>())
+      .def_readwrite("lock_in", &EC::lock_in)
+      .def_readwrite("modulation_amplitude_V", &EC::modulation_amplitude_V)
+      .def_readwrite("nominal_barrier_eV", &EC::nominal_barrier_eV)
+      .def_readwrite("cc_crossover_hz", &EC::cc_crossover_hz)
+      .def_readwrite("didz_crossover_hz", &EC::didz_crossover_hz)
+      .def_readwrite("threads", &EC::threads)
+      .def_property(
+          "notch_bandwidth_hz", [](const EC& c) { return c.notch.bandwidth_hz; },
+          [](EC& c, double v) { c.notch.bandwidth_hz = v; })
+      .def_property(
+          "notch_depth_db", [](const EC& c) { return c.notch.depth_db; },
+          [](EC& c, double v) { c.notch.depth_db = v; })
+      .def_property(
+          "notch_harmonics", [](const EC& c) { return c.notch.harmonics; },
+          [](EC& c, int v) { c.notch.harmonics = v; });
+
+  using E = engine::ArrayEngine;
+  py::class_<E, std::shared_ptr<E>>(m, "ArrayEngine")
+      .def(py::init<std::shared_ptr<tips::TipBank>, const EC&>(), py::arg("bank"), py::arg("config") = EC{})
+      .def_property_readonly("n_tips", &E::n_tips)
+      .def_property_readonly("sample_rate_hz", &E::sample_rate_hz)
+      .def_property_readonly("time_s", &E::time_s)
+      .def_property_readonly("sample", &E::sample)
+      .def_property_readonly("threads", &E::threads)
+      .def("set_threads", &E::set_threads, py::arg("threads"))
+      .def("set_modulation", &E::set_modulation, py::arg("tip"), py::arg("frequency_hz"),
+           py::arg("amplitude_V") = -1.0)
+      .def("modulation_frequency_hz", &E::modulation_frequency_hz, py::arg("tip"))
+      .def("modulation_amplitude_V", &E::modulation_amplitude_V, py::arg("tip"))
+      .def("set_lock_in", &E::set_lock_in, py::arg("tip"), py::arg("params"))
+      .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(k); }, py::arg("tip"))
+      .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"))
+      .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(k); }, py::arg("tip"))
+      .def("designed_gains", &E::designed_gains, py::arg("tip"))
+      .def("begin_approach", &E::begin_approach, py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"),
+           py::arg("params") = loop::ApproachParams{})
+      .def("begin_switch_over", &E::begin_switch_over, py::arg("tip"),
+           py::arg("params") = loop::SwitchOverParams{})
+      .def("engage_constant_current", &E::engage_constant_current, py::arg("tip"), py::arg("setpoint_A"))
+      .def("withdraw", &E::withdraw, py::arg("tip"))
+      .def("hold", &E::hold, py::arg("tip"))
+      .def("predicted_didz_raw_A", &E::predicted_didz_raw_A, py::arg("tip"), py::arg("setpoint_A"))
+      .def("tip_modulation_nm", &E::tip_modulation_nm, py::arg("tip"))
+      .def("channel_is_shared", &E::channel_is_shared, py::arg("tip"))
+      .def("set_lateral_nm", &E::set_lateral_nm, py::arg("tip"), py::arg("x_nm"), py::arg("y_nm"))
+      .def("z_gain_nm_per_V", &E::z_gain_nm_per_V, py::arg("tip"))
+      .def("mode", [](const E& e, Eigen::Index k) { return e.loops().mode(k); }, py::arg("tip"))
+      .def("status", [](const E& e, Eigen::Index k) { return e.loops().status(k); }, py::arg("tip"))
+      .def("last_event", [](const E& e, Eigen::Index k) { return e.loops().last_event(k); }, py::arg("tip"))
+      .def("event_time_s",
+           [](const E& e, Eigen::Index k) { return static_cast<double>(e.loops().event_sample(k)) / e.sample_rate_hz(); },
+           py::arg("tip"))
+      .def("coarse_steps_taken", [](const E& e, Eigen::Index k) { return e.loops().coarse_steps_taken(k); },
+           py::arg("tip"))
+      .def("cc_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().cc_setpoint_A(k); }, py::arg("tip"))
+      .def("didz_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().didz_setpoint_A(k); },
+           py::arg("tip"))
+      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_cc_setpoint_A(k, v); },
+           py::arg("tip"), py::arg("setpoint_A"))
+      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_didz_setpoint_A(k, v); },
+           py::arg("tip"), py::arg("setpoint_A"))
+      .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(k, p); },
+           py::arg("tip"), py::arg("params"))
+      .def("busy", [](const E& e, Eigen::Index k) { return e.loops().busy(k); }, py::arg("tip"))
+      .def("u_V", [](const E& e) { return e.loops().u_V(); })
+      .def_property_readonly("bank", [](E& e) { return &e.bank(); }, py::return_value_policy::reference_internal)
+      .def("run", &run_engine, py::arg("samples"), py::arg("decimation") = 100,
+           py::arg("progress") = py::none(), py::arg("truth") = true, py::arg("until_idle") = false,
+           "Advance the engine; returns a dict of NumPy arrays shaped (blocks, n_tips) of block means.");
+}
+
+}  // namespace stmarray::python

@@ -1,0 +1,312 @@
+#include "tips/simulated_tip_bank.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+#include "sim/junction.hpp"
+#include "sim/noise.hpp"
+#include "sim/units.hpp"
+
+namespace stmarray::tips {
+
+namespace {
+// Stream ids for derive_seed(seed, tip_id * kStreams + stream).
+constexpr std::uint64_t kStreams = 8;
+constexpr std::uint64_t kStreamThermal = 1;
+constexpr std::uint64_t kStreamShot = 2;
+constexpr std::uint64_t kStreamPreamp = 3;
+
+std::string where(const char* what) { return std::string("SimulatedTipBank: ") + what; }
+}  // namespace
+
+void CrosstalkParams::validate() const {
+  if (!(mechanical_coupling >= 0.0 && mechanical_coupling < 0.25))
+    throw std::invalid_argument(where("crosstalk.mechanical_coupling must be in [0, 0.25), got ") +
+                                std::to_string(mechanical_coupling));
+  if (!(self_capacitance_F >= 0.0 && self_capacitance_F < 1e-9) ||
+      !(neighbour_capacitance_F >= 0.0 && neighbour_capacitance_F < 1e-9))
+    throw std::invalid_argument(where("crosstalk capacitances must be in [0, 1 nF) (typical 1-10 fF)"));
+}
+
+void SimulatedTipBankConfig::validate() const {
+  if (n_tips < 1) throw std::invalid_argument(where("n_tips must be >= 1, got ") + std::to_string(n_tips));
+  if (!(sample_rate_hz > 0.0) || !std::isfinite(sample_rate_hz))
+    throw std::invalid_argument(where("sample_rate_hz must be > 0"));
+  if (first_tip_id < 0) throw std::invalid_argument(where("first_tip_id must be >= 0"));
+  if (topology.n_tips() != 0 && topology.n_tips() != n_tips)
+    throw std::invalid_argument(where("topology has ") + std::to_string(topology.n_tips()) +
+                                " tips but n_tips is " + std::to_string(n_tips));
+  actuator.validate();
+  hv_amplifier.validate();
+  preamp.validate();
+  dac.validate();
+  adc.validate();
+  if (!std::isfinite(bias_V) || std::abs(bias_V) > 20.0)
+    throw std::invalid_argument(where("bias_V must be within +-20 V, got ") + std::to_string(bias_V));
+  if (!(initial_gap_nm > 0.0) || !std::isfinite(initial_gap_nm))
+    throw std::invalid_argument(where("initial_gap_nm must be > 0"));
+  crosstalk.validate();
+  if (!origin_nm.empty() && static_cast<Eigen::Index>(origin_nm.size()) != n_tips)
+    throw std::invalid_argument(where("origin_nm must be empty or have one entry per tip"));
+  if (!lateral_error.empty() && static_cast<Eigen::Index>(lateral_error.size()) != n_tips)
+    throw std::invalid_argument(where("lateral_error must be empty or have one entry per tip"));
+  if (grid_cols < 0 || pitch_nm < 0.0)
+    throw std::invalid_argument(where("grid_cols and pitch_nm must be >= 0"));
+}
+
+SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
+                                   std::shared_ptr<const sim::Surface> surface)
+    : config_(config),
+      surface_(std::move(surface)),
+      n_(config.n_tips),
+      hv_(config.n_tips, config.sample_rate_hz),
+      actuators_(config.n_tips, config.sample_rate_hz),
+      preamps_(config.topology.n_tips() ? config.topology.n_channels() : config.n_tips,
+               config.sample_rate_hz) {
+  config_.validate();
+  if (!surface_) throw std::invalid_argument(where("a surface is required"));
+  topology_ = config_.topology.n_tips() ? config_.topology : mux::ChannelTopology::dedicated(n_);
+  channel_of_ = topology_.channel_of_tip();
+
+  const auto zeros = Eigen::ArrayXd::Zero(n_);
+  bias_V_ = Eigen::ArrayXd::Constant(n_, config_.bias_V);
+  dac_V_ = zeros;
+  drive_prev_V_ = zeros;
+  extra_force_N_ = zeros;
+  true_x_nm_ = true_y_nm_ = h_nm_ = phi_eV_ = sigma_S_ = gap_nm_ = current_A_ = zeros;
+  node_current_A_ = zeros;
+  channel_current_A_ = Eigen::ArrayXd::Zero(topology_.n_channels());
+  min_gap_nm_ = Eigen::ArrayXd::Constant(n_, 1e300);
+  contact_samples_ = Eigen::Array<std::int64_t, Eigen::Dynamic, 1>::Zero(n_);
+
+  // Geometry.
+  const int cols = config_.grid_cols > 0
+                       ? config_.grid_cols
+                       : static_cast<int>(std::ceil(std::sqrt(static_cast<double>(n_))));
+  config_.grid_cols = cols;
+  origin_.resize(n_);
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    if (!config_.origin_nm.empty()) {
+      origin_[k] = config_.origin_nm[k];
+    } else {
+      const Eigen::Index g = k + config_.first_tip_id;
+      origin_[k] = Eigen::Vector2d(static_cast<double>(g % cols) * config_.pitch_nm,
+                                   static_cast<double>(g / cols) * config_.pitch_nm);
+    }
+  }
+  cos_rot_ = Eigen::ArrayXd::Ones(n_);
+  sin_rot_ = zeros;
+  scale_ = Eigen::ArrayXd::Ones(n_);
+  if (!config_.lateral_error.empty()) {
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      const LateralError& e = config_.lateral_error[k];
+      cos_rot_[k] = std::cos(e.rotation_rad);
+      sin_rot_[k] = std::sin(e.rotation_rad);
+      scale_[k] = 1.0 + e.scale;
+    }
+    any_lateral_error_ = true;
+  }
+  build_neighbours();
+
+  // Per-tip physics and seeds.
+  actuators_.set_thermal_noise(config_.thermal_noise);
+  shot_rng_.resize(n_);
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const std::uint64_t id = static_cast<std::uint64_t>(config_.first_tip_id + k);
+    hv_.configure(k, config_.hv_amplifier);
+    actuators_.configure(k, config_.actuator);
+    actuators_.set_seed(k, sim::derive_seed(config_.seed, id * kStreams + kStreamThermal));
+    shot_rng_[k].seed(sim::derive_seed(config_.seed, id * kStreams + kStreamShot));
+  }
+  preamps_.set_noise(config_.preamp_noise);
+  for (Eigen::Index c = 0; c < topology_.n_channels(); ++c) {
+    preamps_.configure(c, config_.preamp);
+    const std::uint64_t id =
+        static_cast<std::uint64_t>(config_.first_tip_id + topology_.tips_on(c).front());
+    preamps_.set_seed(c, sim::derive_seed(config_.seed, id * kStreams + kStreamPreamp));
+  }
+
+  // Start fully retracted at initial_gap_nm.
+  dac_V_.setConstant(config_.quantization ? config_.dac.quantize(z_command_min_V()) : z_command_min_V());
+  hv_.reset(dac_V_);
+  actuators_.reset(hv_.output_V());
+  drive_prev_V_ = hv_.output_V();
+  base_nm_ = Eigen::ArrayXd::Constant(n_, config_.initial_gap_nm) + actuators_.displacement_nm();
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const sim::SurfaceSample s = surface_->sample(origin_[k].x(), origin_[k].y());
+    base_nm_[k] += s.height_nm;
+  }
+  preamps_.reset(channel_current_A_);
+}
+
+void SimulatedTipBank::build_neighbours() {
+  // 4-connected grid neighbours by global tip id, restricted to tips hosted by this bank.
+  const int cols = config_.grid_cols;
+  neighbour_start_.assign(n_ + 1, 0);
+  neighbour_index_.clear();
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const Eigen::Index g = k + config_.first_tip_id;
+    const Eigen::Index r = g / cols, c = g % cols;
+    const Eigen::Index cand[4][2] = {{r - 1, c}, {r + 1, c}, {r, c - 1}, {r, c + 1}};
+    for (const auto& rc : cand) {
+      if (rc[0] < 0 || rc[1] < 0 || rc[1] >= cols) continue;
+      const Eigen::Index gj = rc[0] * cols + rc[1];
+      const Eigen::Index j = gj - config_.first_tip_id;
+      if (j < 0 || j >= n_) continue;
+      neighbour_index_.push_back(static_cast<int>(j));
+    }
+    neighbour_start_[k + 1] = static_cast<int>(neighbour_index_.size());
+  }
+}
+
+Eigen::Index SimulatedTipBank::check(Eigen::Index tip) const {
+  if (tip < 0 || tip >= n_)
+    throw std::out_of_range(where("tip index ") + std::to_string(tip) + " out of range [0, " +
+                            std::to_string(n_) + ")");
+  return tip;
+}
+
+std::string SimulatedTipBank::describe() const {
+  std::ostringstream s;
+  s << "SimulatedTipBank(" << n_ << " tips, " << topology_.describe() << ", "
+    << (config_.actuator.kind == sim::ActuatorKind::mems ? "MEMS" : "piezotube") << ", "
+    << config_.sample_rate_hz << " Hz, seed " << config_.seed << ")";
+  return s.str();
+}
+
+void SimulatedTipBank::set_bias_V(Eigen::Index tip, double bias_V) {
+  check(tip);
+  if (!std::isfinite(bias_V) || std::abs(bias_V) > 20.0)
+    throw std::invalid_argument(where("bias_V must be finite and within +-20 V, got ") +
+                                std::to_string(bias_V));
+  bias_V_[tip] = bias_V;
+}
+
+void SimulatedTipBank::coarse_step_nm(Eigen::Index tip, double step_nm) {
+  check(tip);
+  if (!std::isfinite(step_nm) || std::abs(step_nm) > 1e5)
+    throw std::invalid_argument(where("coarse step must be finite and below 100 um"));
+  base_nm_[tip] -= step_nm;
+}
+
+void SimulatedTipBank::set_base_nm(Eigen::Index tip, double base_nm) { base_nm_[check(tip)] = base_nm; }
+
+void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) {
+  if (!surface) throw std::invalid_argument(where("a surface is required"));
+  surface_ = std::move(surface);
+}
+
+void SimulatedTipBank::step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
+                            const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept {
+  const double fs = config_.sample_rate_hz;
+  const double t = static_cast<double>(sample_count_) / fs;
+
+  // DAC and HV amplifier; the actuator sees the HV output held over this sample.
+  if (config_.quantization) {
+    for (Eigen::Index k = 0; k < n_; ++k) dac_V_[k] = config_.dac.quantize(z_command_V[k]);
+  } else {
+    dac_V_ = z_command_V.max(z_command_min_V()).min(z_command_max_V());
+  }
+  const Eigen::ArrayXd& drive = hv_.output_V();
+
+  // Mechanical crosstalk: neighbours' extensions push on each tip through the chip.
+  const bool mech = config_.crosstalk.mechanical_coupling > 0.0;
+  if (mech) {
+    const double c = config_.crosstalk.mechanical_coupling * config_.actuator.stiffness_N_per_m * 1e-9;
+    const Eigen::ArrayXd& z = actuators_.displacement_nm();
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      double s = 0.0;
+      for (int m = neighbour_start_[k]; m < neighbour_start_[k + 1]; ++m) s += z[neighbour_index_[m]];
+      extra_force_N_[k] = c * s;
+    }
+  }
+  actuators_.step(drive, extra_force_N_);
+  hv_.step(dac_V_);
+
+  // Lateral position in the surface frame.
+  if (any_lateral_error_) {
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      const LateralError& e = config_.lateral_error[k];
+      const double cx = scale_[k] * (cos_rot_[k] * x_nm[k] - sin_rot_[k] * y_nm[k]);
+      const double cy = scale_[k] * (sin_rot_[k] * x_nm[k] + cos_rot_[k] * y_nm[k]);
+      true_x_nm_[k] = origin_[k].x() + cx + e.offset_x_nm + e.drift_x_nm_per_s * t;
+      true_y_nm_[k] = origin_[k].y() + cy + e.offset_y_nm + e.drift_y_nm_per_s * t;
+    }
+  } else {
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      true_x_nm_[k] = origin_[k].x() + x_nm[k];
+      true_y_nm_[k] = origin_[k].y() + y_nm[k];
+    }
+  }
+  surface_->sample_many(true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_);
+
+  // Junction.
+  gap_nm_ = base_nm_ - actuators_.displacement_nm() - h_nm_;
+  sim::Junction::current_A(gap_nm_, phi_eV_, sigma_S_, bias_V_, current_A_);
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    if (gap_nm_[k] < min_gap_nm_[k]) min_gap_nm_[k] = gap_nm_[k];
+    if (gap_nm_[k] <= 0.0) ++contact_samples_[k];
+  }
+  if (config_.shot_noise) {
+    for (Eigen::Index k = 0; k < n_; ++k)
+      node_current_A_[k] =
+          current_A_[k] + sim::shot_noise_sigma_A(current_A_[k], fs) * shot_rng_[k].normal();
+  } else {
+    node_current_A_ = current_A_;
+  }
+  const CrosstalkParams& xt = config_.crosstalk;
+  if (xt.self_capacitance_F > 0.0 || xt.neighbour_capacitance_F > 0.0) {
+    // i = C dV/dt of the actuator drives (backward difference over the sample).
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      double dv = xt.self_capacitance_F * (drive[k] - drive_prev_V_[k]);
+      for (int m = neighbour_start_[k]; m < neighbour_start_[k + 1]; ++m) {
+        const int j = neighbour_index_[m];
+        dv += xt.neighbour_capacitance_F * (drive[j] - drive_prev_V_[j]);
+      }
+      node_current_A_[k] += dv * fs;
+    }
+  }
+  drive_prev_V_ = drive;
+
+  // Channel sums, preamps, ADC.
+  channel_current_A_.setZero();
+  for (Eigen::Index k = 0; k < n_; ++k) channel_current_A_[channel_of_[k]] += node_current_A_[k];
+  preamps_.step(channel_current_A_);
+  const Eigen::ArrayXd& out = preamps_.output_V();
+  if (config_.quantization) {
+    for (Eigen::Index c = 0; c < out.size(); ++c) channel_V[c] = config_.adc.quantize(out[c]);
+  } else {
+    channel_V = out.max(-config_.adc.range_V).min(config_.adc.range_V);
+  }
+  ++sample_count_;
+}
+
+void SimulatedTipBank::faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept {
+  for (Eigen::Index k = 0; k < n_; ++k)
+    out[k] = actuators_.pulled_in(k) ? static_cast<std::uint8_t>(BankFault::pull_in)
+                                     : static_cast<std::uint8_t>(BankFault::none);
+}
+
+void SimulatedTipBank::clear_fault(Eigen::Index tip) {
+  check(tip);
+  actuators_.clear_pull_in(tip);
+}
+
+std::complex<double> SimulatedTipBank::z_response_nm_per_V(Eigen::Index tip,
+                                                           double frequency_hz) const {
+  check(tip);
+  const double op_drive = hv_.output_V()[tip];
+  return hv_.response(tip, frequency_hz) * actuators_.response_nm_per_V(tip, frequency_hz, op_drive);
+}
+
+std::complex<double> SimulatedTipBank::current_response_V_per_A(Eigen::Index channel,
+                                                                double frequency_hz) const {
+  if (channel < 0 || channel >= topology_.n_channels())
+    throw std::out_of_range(where("channel index out of range"));
+  return preamps_.response_V_per_A(channel, frequency_hz);
+}
+
+}  // namespace stmarray::tips

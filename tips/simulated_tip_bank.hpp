@@ -1,0 +1,146 @@
+#pragma once
+// A simulated tip bank: the physics of sim/ wired into the TipBank interface.
+//
+// Per sample, for every tip k (T = 1 / sample_rate_hz):
+//
+//   u_k ──DAC(20 bit)──► HV amp ──► z actuator (+ crosstalk force, thermal force) ──► z_k
+//   gap_k  = base_k − z_k − h(x_k, y_k)                       (nm; base set by the coarse motor)
+//   i_k    = sigma · V_b · exp(−10.25 √phi · gap_k) + shot noise + C dV/dt feedthrough
+//   I_c    = Σ_{k on c} i_k  ──► preamp (R, pole, input noise) ──ADC(20 bit)──► channel_V[c]
+//
+// Seeds: tip k's random streams derive from (seed, first_tip_id + k) only, so a tip behaves the
+// same whatever the size or grouping of the bank it sits in; a channel's preamp noise derives
+// from the global id of its first tip.
+
+#include <Eigen/Core>
+#include <memory>
+#include <vector>
+
+#include "multiplexer/channel_topology.hpp"
+#include "sim/hv_amplifier_bank.hpp"
+#include "sim/preamp_bank.hpp"
+#include "sim/quantizer.hpp"
+#include "sim/random.hpp"
+#include "sim/surface.hpp"
+#include "sim/z_actuator_bank.hpp"
+#include "tips/tip_bank.hpp"
+
+namespace stmarray::tips {
+
+struct CrosstalkParams {
+  // Mechanical coupling c_kj / k between grid neighbours (dimensionless) [model: 1e-3..1e-2].
+  double mechanical_coupling = 0.0;
+  // Capacitive feedthrough of a tip's actuator drive into its own current node and into its
+  // grid neighbours' nodes (F) [model: 1..10 fF].
+  double self_capacitance_F = 0.0;
+  double neighbour_capacitance_F = 0.0;
+  void validate() const;
+};
+
+// Per-tip lateral calibration error: true = origin + (1 + scale) R(rotation) cmd + offset.
+struct LateralError {
+  double scale = 0.0;
+  double rotation_rad = 0.0;
+  double offset_x_nm = 0.0, offset_y_nm = 0.0;
+  double drift_x_nm_per_s = 0.0, drift_y_nm_per_s = 0.0;
+};
+
+struct SimulatedTipBankConfig {
+  Eigen::Index n_tips = 1;
+  mux::ChannelTopology topology;  // empty = dedicated
+  double sample_rate_hz = 1e5;     // [paper]
+  std::uint64_t seed = 1;
+  Eigen::Index first_tip_id = 0;   // global id of local tip 0 (a node may host part of an array)
+  sim::ZActuatorParams actuator = sim::ZActuatorParams::piezotube();
+  sim::HvAmplifierParams hv_amplifier;
+  sim::PreampParams preamp;
+  sim::Quantizer dac;
+  sim::Quantizer adc;
+  double bias_V = -2.5;              // [paper]
+  double initial_gap_nm = 600.0;     // gap with the actuator fully retracted, before approach
+  bool shot_noise = true;
+  bool preamp_noise = true;
+  bool thermal_noise = true;
+  bool quantization = true;
+  CrosstalkParams crosstalk;
+  // Chip geometry: tip k sits at origin_nm[k] on the surface (scanner frame origin). Empty =
+  // a grid of grid_cols columns at pitch_nm.
+  std::vector<Eigen::Vector2d> origin_nm;
+  int grid_cols = 0;                 // 0 = ceil(sqrt(n))
+  double pitch_nm = 0.0;             // 0 = all tips over the same spot
+  std::vector<LateralError> lateral_error;  // empty = perfect scanners
+
+  void validate() const;
+};
+
+class SimulatedTipBank final : public TipBank {
+ public:
+  SimulatedTipBank(const SimulatedTipBankConfig& config, std::shared_ptr<const sim::Surface> surface);
+
+  Eigen::Index n_tips() const noexcept override { return n_; }
+  const mux::ChannelTopology& topology() const noexcept override { return topology_; }
+  double sample_rate_hz() const noexcept override { return config_.sample_rate_hz; }
+  std::string describe() const override;
+  double z_command_min_V() const noexcept override { return -config_.dac.range_V; }
+  double z_command_max_V() const noexcept override { return config_.dac.range_V; }
+
+  void set_bias_V(Eigen::Index tip, double bias_V) override;
+  double bias_V(Eigen::Index tip) const override { return bias_V_[check(tip)]; }
+  void coarse_step_nm(Eigen::Index tip, double step_nm) override;
+
+  void step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
+            const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept override;
+  void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept override;
+  void clear_fault(Eigen::Index tip) override;
+
+  std::complex<double> z_response_nm_per_V(Eigen::Index tip, double frequency_hz) const override;
+  std::complex<double> current_response_V_per_A(Eigen::Index channel,
+                                                  double frequency_hz) const override;
+  double adc_full_scale_V() const noexcept override { return config_.adc.range_V; }
+
+  // --- simulation truth (not available from hardware) ---------------------------------------
+  const SimulatedTipBankConfig& config() const noexcept { return config_; }
+  const Eigen::ArrayXd& gap_nm() const noexcept { return gap_nm_; }
+  const Eigen::ArrayXd& current_A() const noexcept { return current_A_; }   // noiseless junction
+  const Eigen::ArrayXd& height_nm() const noexcept { return h_nm_; }        // h under each tip
+  const Eigen::ArrayXd& barrier_eV() const noexcept { return phi_eV_; }
+  const Eigen::ArrayXd& conductance_S() const noexcept { return sigma_S_; }
+  const Eigen::ArrayXd& extension_nm() const noexcept { return actuators_.displacement_nm(); }
+  const Eigen::ArrayXd& base_nm() const noexcept { return base_nm_; }
+  const Eigen::ArrayXd& true_x_nm() const noexcept { return true_x_nm_; }
+  const Eigen::ArrayXd& true_y_nm() const noexcept { return true_y_nm_; }
+  double min_gap_nm(Eigen::Index tip) const { return min_gap_nm_[check(tip)]; }
+  std::int64_t contact_samples(Eigen::Index tip) const { return contact_samples_[check(tip)]; }
+  double time_s() const noexcept { return static_cast<double>(sample_count_) / config_.sample_rate_hz; }
+  const sim::Surface& surface() const noexcept { return *surface_; }
+  // Replace the surface (between steps), e.g. to raise a step for a crash scenario.
+  void set_surface(std::shared_ptr<const sim::Surface> surface);
+  void set_base_nm(Eigen::Index tip, double base_nm);
+  // Hold the lateral position of a tip (x, y) in the surface frame (used by tests).
+  Eigen::Vector2d origin_nm(Eigen::Index tip) const { return origin_[check(tip)]; }
+
+ private:
+  Eigen::Index check(Eigen::Index tip) const;
+  void build_neighbours();
+
+  SimulatedTipBankConfig config_;
+  std::shared_ptr<const sim::Surface> surface_;
+  Eigen::Index n_;
+  mux::ChannelTopology topology_;
+  sim::HvAmplifierBank hv_;
+  sim::ZActuatorBank actuators_;
+  sim::PreampBank preamps_;
+  std::vector<sim::Rng> shot_rng_;
+  std::vector<Eigen::Vector2d> origin_;
+  std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
+  std::vector<int> channel_of_;
+  Eigen::ArrayXd bias_V_, base_nm_, dac_V_, drive_prev_V_, extra_force_N_;
+  Eigen::ArrayXd true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, gap_nm_, current_A_;
+  Eigen::ArrayXd node_current_A_, channel_current_A_, min_gap_nm_;
+  Eigen::ArrayXd cos_rot_, sin_rot_, scale_;
+  Eigen::Array<std::int64_t, Eigen::Dynamic, 1> contact_samples_;
+  std::int64_t sample_count_ = 0;
+  bool any_lateral_error_ = false;
+};
+
+}  // namespace stmarray::tips
