@@ -86,7 +86,10 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   }
   modulation_on_ = channel_saturated_ = bank_fault_ = MaskArray::Zero(n_);
   chan_sat_ = MaskArray::Zero(n_channels_);
-  acc_u_ = acc_i_ = acc_a_ = acc_e_ = blk_u_ = blk_i_ = blk_a_ = blk_e_ = zeros;
+  acc_u_ = acc_i_ = acc_a_ = acc_e_ = acc_dc_ = blk_u_ = blk_i_ = blk_a_ = blk_e_ = blk_dc_ = zeros;
+  dc_tmp_ = zeros;
+  matched_dc_ = topo.is_dedicated();
+  if (matched_dc_) dc_lpf_ = mux::BiquadCascadeBank(n_, 4);
 
   // Default tones: tips on one channel get evenly spread frequencies inside the lock-in band
   // only when the caller does not plan them; here every tip starts at the configured frequency
@@ -109,7 +112,14 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   for (Eigen::Index k = 0; k < n_; ++k) {
     update_calibration(k);
     loops_.set_gains(k, designed_gains(k));
+    configure_matched_lpf(k);
   }
+}
+
+void ArrayEngine::configure_matched_lpf(Eigen::Index k) {
+  if (!matched_dc_) return;
+  const mux::LockInParams& p = lock_in_.params(k);
+  dc_lpf_.set_lane(k, mux::design_lowpass(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_));
 }
 
 ArrayEngine::~ArrayEngine() = default;
@@ -174,6 +184,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   frequency_hz_[tip] = p.frequency_hz;
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);
+  configure_matched_lpf(tip);
 }
 
 void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
@@ -345,6 +356,13 @@ void ArrayEngine::step_sample() noexcept {
     acc_i_[k] += notch_V_[c] * inv_gain_V_per_A_[c];
     acc_a_[k] += std::exp(ln_didz_A_[k]);
   }
+  if (matched_dc_) {
+    for (Eigen::Index k = 0; k < n_; ++k) dc_tmp_[k] = std::abs(notch_V_[k]) * inv_gain_V_per_A_[k];
+    dc_lpf_.step(dc_tmp_);
+    acc_dc_ += dc_tmp_;
+  } else {
+    for (Eigen::Index k = 0; k < n_; ++k) acc_dc_[k] += std::abs(notch_V_[channel_of_[k]]) * inv_gain_V_per_A_[channel_of_[k]];
+  }
   ++sample_;
 }
 
@@ -354,14 +372,15 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   RunResult result;
   const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
   std::int64_t in_block = 0;
-  acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero();
+  acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
   for (std::int64_t i = 0; i < samples; ++i) {
     if (control.trajectory) control.trajectory->positions(sample_, x_nm_, y_nm_);
     step_sample();
     if (++in_block == control.decimation) {
       const double inv = 1.0 / static_cast<double>(in_block);
       blk_u_ = acc_u_ * inv; blk_i_ = acc_i_ * inv; blk_a_ = acc_a_ * inv; blk_e_ = acc_e_ * inv;
-      acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero();
+      blk_dc_ = acc_dc_ * inv;
+      acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
       in_block = 0;
       if (control.observer) control.observer->on_block(*this, sample_);
       if (control.cancel && control.cancel->load(std::memory_order_relaxed)) {

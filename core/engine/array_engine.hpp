@@ -130,6 +130,9 @@ class ArrayEngine {
   const Eigen::ArrayXd& block_current_A() const noexcept { return blk_i_; }   // notch-filtered, signed
   const Eigen::ArrayXd& block_didz_raw_A() const noexcept { return blk_a_; }   // raw lock-in amplitude
   const Eigen::ArrayXd& block_error() const noexcept { return blk_e_; }
+  // |DC current| through a copy of each tip's lock-in LPF, time-aligned with the amplitude
+  // (dedicated channels only; otherwise the plain block mean of |current|).
+  const Eigen::ArrayXd& block_matched_current_A() const noexcept { return blk_dc_; }
   const Eigen::ArrayXd& lateral_x_nm() const noexcept { return x_nm_; }
   const Eigen::ArrayXd& lateral_y_nm() const noexcept { return y_nm_; }
   // Derived per tip from block means:
@@ -164,8 +167,13 @@ class ArrayEngine {
   Eigen::ArrayXd ln_current_A_, ln_didz_A_, coarse_nm_, amp_tmp_, inv_gain_V_per_A_, ln_gain_;
   Eigen::ArrayXd z_gain_nm_per_V_, didz_scale_, tip_mod_nm_, frequency_hz_;
   MaskArray modulation_on_, channel_saturated_, bank_fault_, chan_sat_;
+  // Matched low-pass on the DC current for the barrier ratio (dedicated topologies).
+  bool matched_dc_ = false;
+  mux::BiquadCascadeBank dc_lpf_;
+  Eigen::ArrayXd dc_tmp_;
   // block accumulators and means
-  Eigen::ArrayXd acc_u_, acc_i_, acc_a_, acc_e_, blk_u_, blk_i_, blk_a_, blk_e_;
+  Eigen::ArrayXd acc_u_, acc_i_, acc_a_, acc_e_, acc_dc_, blk_u_, blk_i_, blk_a_, blk_e_, blk_dc_;
+  void configure_matched_lpf(Eigen::Index tip);
 };
 
 }  // namespace stmarray::engine

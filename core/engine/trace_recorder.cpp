@@ -45,7 +45,7 @@ void TraceRecorder::on_block(const ArrayEngine& engine, std::int64_t sample) {
     current_A.push_back(i[k]);
     didz_raw_A.push_back(a[k]);
     didz_A_per_m.push_back(engine.didz_A_per_m(k, a[k]));
-    barrier_eV.push_back(engine.barrier_eV(k, a[k], i[k]));
+    barrier_eV.push_back(engine.barrier_eV(k, a[k], engine.block_matched_current_A()[k]));
     u_V.push_back(u[k]);
     error.push_back(e[k]);
     mode.push_back(static_cast<std::uint8_t>(loops.mode(k)));

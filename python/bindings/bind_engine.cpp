@@ -15,6 +15,7 @@
 #include "core/engine/array_engine.hpp"
 #include "core/engine/trace_recorder.hpp"
 #include "core/engine/version.hpp"
+#include "core/scan/line_scan_trajectory.hpp"
 #include "python/bindings/bindings.hpp"
 #include "tips/simulated_tip_bank.hpp"
 
@@ -27,7 +28,7 @@ namespace {
 // Runs the engine without the GIL; progress is reported to a Python callable (with the GIL),
 // and Ctrl-C is honoured: the run stops at the next block and KeyboardInterrupt is raised.
 py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t decimation,
-                    py::object progress, bool truth, bool until_idle) {
+                    py::object progress, bool truth, bool until_idle, py::object line_scan) {
   if (decimation < 1) throw std::invalid_argument("decimation must be >= 1, got " + std::to_string(decimation));
   if (samples < 0) throw std::invalid_argument("samples must be >= 0");
   const std::int64_t blocks = samples / decimation;
@@ -39,6 +40,16 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
   ctl.observer = &rec;
   ctl.cancel = &cancel;
   ctl.until_idle = until_idle;
+  std::unique_ptr<scan::LineScanTrajectory> traj;
+  if (!line_scan.is_none()) {
+    // (length_nm, speed_nm_per_s[, x0_nm, y0_nm])
+    auto t = line_scan.cast<std::vector<double>>();
+    if (t.size() != 2 && t.size() != 4)
+      throw std::invalid_argument("line_scan must be (length_nm, speed_nm_per_s[, x0_nm, y0_nm])");
+    traj = std::make_unique<scan::LineScanTrajectory>(eng.sample_rate_hz(), eng.sample(), t[0], t[1],
+                                                      t.size() == 4 ? t[2] : 0.0, t.size() == 4 ? t[3] : 0.0);
+    ctl.trajectory = traj.get();
+  }
   ctl.progress = [&](double fraction) {
     py::gil_scoped_acquire acquire;
     if (PyErr_CheckSignals() != 0) {
@@ -293,6 +304,7 @@ void bind_engine(py::module_& m) {
       .def_property_readonly("bank", [](E& e) { return &e.bank(); }, py::return_value_policy::reference_internal)
       .def("run", &run_engine, py::arg("samples"), py::arg("decimation") = 100,
            py::arg("progress") = py::none(), py::arg("truth") = true, py::arg("until_idle") = false,
+           py::arg("line_scan") = py::none(),
            "Advance the engine; returns a dict of NumPy arrays shaped (blocks, n_tips) of block means.");
 }
 

@@ -376,7 +376,7 @@ class Array:
         return out
 
     def _run(self, seconds: float, *, decimation: int, progress, label: str, until_idle: bool = False,
-             truth: bool = True) -> Record:
+             truth: bool = True, line_scan=None) -> Record:
         seconds = float(seconds)
         if not (seconds >= 0 and math.isfinite(seconds)):
             raise ValueError(f"seconds must be finite and >= 0, got {seconds!r}")
@@ -384,7 +384,7 @@ class Array:
         bar = ProgressBar(label, enabled=progress)
         try:
             d = self.engine.run(samples, decimation=int(decimation), progress=bar, truth=truth,
-                                until_idle=until_idle)
+                                until_idle=until_idle, line_scan=line_scan)
         except KeyboardInterrupt:
             self.withdraw()
             self.engine.run(int(0.005 * self.sample_rate_hz), decimation=int(decimation))
@@ -467,6 +467,8 @@ class Array:
         timeout_s: float = 10.0,
         progress: bool | None = None,
         record_rate_hz: float | None = 1000.0,
+        line_length_nm: float | None = None,
+        line_speed_nm_per_s: float | None = None,
     ) -> SwitchOverReport:
         """Switch tips from constant current to constant di/dz (the paper's procedure).
 
@@ -487,8 +489,11 @@ class Array:
         for k in todo:
             self.engine.begin_switch_over(k, p)
         t0 = self.time_s
+        line = None
+        if line_length_nm is not None:
+            line = (float(line_length_nm), _positive("line_speed_nm_per_s", line_speed_nm_per_s))
         rec = self._run(_positive("timeout_s", timeout_s), decimation=self._decimation(record_rate_hz, None),
-                        progress=progress, label="switch-over", until_idle=True)
+                        progress=progress, label="switch-over", until_idle=True, line_scan=line)
         switched = [self.engine.mode(k) == _core.ZMode.constant_didz for k in idx]
         return SwitchOverReport(
             tips=idx,
@@ -505,10 +510,23 @@ class Array:
         record_rate_hz: float | None = None,
         decimation: int | None = None,
         progress: bool | None = None,
+        line_length_nm: float | None = None,
+        line_speed_nm_per_s: float | None = None,
+        line_origin_nm: tuple[float, float] = (0.0, 0.0),
     ) -> Record:
-        """Advance every tip by ``seconds``; returns a :class:`Record` of block means."""
+        """Advance every tip by ``seconds``; returns a :class:`Record` of block means.
+
+        With ``line_length_nm`` and ``line_speed_nm_per_s`` every tip scans that line back and
+        forth along x (trace and retrace) from ``line_origin_nm`` while the loops run.
+        """
         d = self._decimation(record_rate_hz, decimation)
-        return self._run(seconds, decimation=d, progress=progress, label="run")
+        line = None
+        if line_length_nm is not None or line_speed_nm_per_s is not None:
+            if line_length_nm is None or line_speed_nm_per_s is None:
+                raise ValueError("give both line_length_nm and line_speed_nm_per_s for a line scan")
+            line = (float(line_length_nm), _positive("line_speed_nm_per_s", line_speed_nm_per_s),
+                    float(line_origin_nm[0]), float(line_origin_nm[1]))
+        return self._run(seconds, decimation=d, progress=progress, label="run", line_scan=line)
 
     def withdraw(self, tips=None) -> None:
         """Withdraw tips (default: all) to full retraction."""
