@@ -7,8 +7,7 @@
 //
 //   n           terrace index at (x, y); height n * 0.136 nm (single-layer steps); rows along x on
 //               even terraces, along y on odd ones (s = along rows, t = across rows)
-//   h_lat       = A_row cos(2 pi t / 0.768) + A_dimer cos(2 pi s / 0.384) (1 + cos(2 pi t /
-//   0.768))/2
+//   h_lat       = A_row cos(2 pi t/0.768) + A_dimer cos(2 pi s/0.384) (1 + cos(2 pi t/0.768))/2
 //               one bright maximum per dimer (on the row centre), troughs between rows
 //   F           lattice fade, 0 on a step edge, 1 from step_edge_width_nm away (keeps h continuous)
 //   e_phi       = -(sqrt(1-f) F E(s,t) + sqrt(f) G1(x,y))   unit-rms textures: E the lattice
@@ -24,9 +23,13 @@
 // (sim/lattice_hash.hpp), dangling bonds on 64-site blocks of the H-site index
 // (sim/si100_sites.hpp), defects on 8 nm cells; lithographed sites are the only stored state (a
 // sparse block -> mask map). The same seed gives bit-identical fields; coordinates 1e5 nm from the
-// origin work the same. Cost: ~tens of ns per sample (measured in
-// tests/sim/si100_surface_test.cpp); Si100SurfaceCache (sim/surface_cache.hpp) caches the
-// sparse-feature lookups per tip.
+// origin work the same. Cost (bench_si100_surface, this 2-core machine): ~50 ns per tip sample
+// for scanning tips, ~90 ns at random points; Si100SurfaceCache (sim/surface_cache.hpp) caches
+// the sparse-feature lookups per tip: ~25 ns.
+//
+// Heights: with the default vicinal staircase and level_mean_plane, terraces tilt by
+// step/terrace width (3.4 mrad); to measure a step height from terrace medians use
+// Steps::kSingleStraight (or level_mean_plane = false).
 //
 // Thread safety: all const members are pure. depassivate() and clear_lithography() must not
 // run while another thread samples (lithography changes occupancy between engine steps).
