@@ -129,6 +129,8 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
     preamps_.set_seed(c, sim::derive_seed(config_.seed, id * kStreams + kStreamPreamp));
   }
 
+  build_calibration();
+
   // Start fully retracted at initial_gap_nm.
   dac_V_.setConstant(config_.quantization ? config_.dac.quantize(z_command_min_V()) : z_command_min_V());
   hv_.reset(dac_V_);
@@ -140,6 +142,44 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
     base_nm_[k] += s.height_nm;
   }
   preamps_.reset(channel_current_A_);
+}
+
+void SimulatedTipBank::build_calibration() {
+  const int points = 1024;
+  const double lo = -config_.dac.range_V, hi = config_.dac.range_V;
+  cal_u0_ = lo;
+  cal_du_ = (hi - lo) / (points - 1);
+  cal_ext_nm_.assign(points, 0.0);
+  z_max_V_ = hi;
+  const double limit_nm = 0.8 * config_.actuator.gap_nm / 3.0;
+  const double gain = config_.hv_amplifier.gain;
+  bool capped = false;
+  for (int i = 0; i < points; ++i) {
+    const double u = lo + cal_du_ * i;
+    bool pull_in = false;
+    double z = actuators_.static_displacement_nm(0, gain * u, &pull_in);
+    if (config_.actuator.kind == sim::ActuatorKind::mems && !capped && (pull_in || z > limit_nm)) {
+      z_max_V_ = i > 0 ? lo + cal_du_ * (i - 1) : lo;
+      capped = true;
+    }
+    if (pull_in) z = config_.actuator.gap_nm / 3.0;
+    cal_ext_nm_[i] = z;
+  }
+}
+
+double SimulatedTipBank::static_extension_nm(Eigen::Index tip, double u) const {
+  (void)tip;
+  const double x = (std::clamp(u, cal_u0_, -cal_u0_) - cal_u0_) / cal_du_;
+  const int i = std::min(static_cast<int>(x), static_cast<int>(cal_ext_nm_.size()) - 2);
+  const double f = x - i;
+  return cal_ext_nm_[i] * (1.0 - f) + cal_ext_nm_[i + 1] * f;
+}
+
+double SimulatedTipBank::z_sensitivity_nm_per_V(Eigen::Index tip, double u) const {
+  (void)tip;
+  const double x = (std::clamp(u, cal_u0_, -cal_u0_) - cal_u0_) / cal_du_;
+  const int i = std::min(static_cast<int>(x), static_cast<int>(cal_ext_nm_.size()) - 2);
+  return (cal_ext_nm_[i + 1] - cal_ext_nm_[i]) / cal_du_;
 }
 
 void SimulatedTipBank::build_neighbours() {

@@ -82,7 +82,9 @@ class SimulatedTipBank final : public TipBank {
   double sample_rate_hz() const noexcept override { return config_.sample_rate_hz; }
   std::string describe() const override;
   double z_command_min_V() const noexcept override { return -config_.dac.range_V; }
-  double z_command_max_V() const noexcept override { return config_.dac.range_V; }
+  // A MEMS actuator's usable range ends before pull-in: the command whose static extension is
+  // 80 % of g0/3 (the DAC rail for a piezotube).
+  double z_command_max_V() const noexcept override { return z_max_V_; }
 
   void set_bias_V(Eigen::Index tip, double bias_V) override;
   double bias_V(Eigen::Index tip) const override { return bias_V_[check(tip)]; }
@@ -97,6 +99,8 @@ class SimulatedTipBank final : public TipBank {
   std::complex<double> current_response_V_per_A(Eigen::Index channel,
                                                   double frequency_hz) const override;
   double adc_full_scale_V() const noexcept override { return config_.adc.range_V; }
+  double static_extension_nm(Eigen::Index tip, double z_command_V) const override;
+  double z_sensitivity_nm_per_V(Eigen::Index tip, double z_command_V) const override;
 
   // --- simulation truth (not available from hardware) ---------------------------------------
   const SimulatedTipBankConfig& config() const noexcept { return config_; }
@@ -122,6 +126,7 @@ class SimulatedTipBank final : public TipBank {
  private:
   Eigen::Index check(Eigen::Index tip) const;
   void build_neighbours();
+  void build_calibration();
 
   SimulatedTipBankConfig config_;
   std::shared_ptr<const sim::Surface> surface_;
@@ -141,6 +146,10 @@ class SimulatedTipBank final : public TipBank {
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> contact_samples_;
   std::int64_t sample_count_ = 0;
   bool any_lateral_error_ = false;
+  // Calibration curve on a uniform command grid (shared: every tip has the same actuator).
+  std::vector<double> cal_ext_nm_;
+  double cal_u0_ = -10.0, cal_du_ = 1.0;
+  double z_max_V_ = 10.0;
 };
 
 }  // namespace stmarray::tips

@@ -57,6 +57,10 @@ class TipBank {
   // small-signal tip extension per z-command volt at frequency f (DAC → HV amp → actuator),
   // evaluated at the tip's present operating point.
   virtual std::complex<double> z_response_nm_per_V(Eigen::Index tip, double frequency_hz) const = 0;
+  // Static calibration curve: tip extension (nm, toward the sample) for a constant z command,
+  // and its slope. Linear for a piezotube; the electrostatic V^2 law makes a MEMS curve bend.
+  virtual double static_extension_nm(Eigen::Index tip, double z_command_V) const = 0;
+  virtual double z_sensitivity_nm_per_V(Eigen::Index tip, double z_command_V) const = 0;
   // ADC volts per ampere of channel current at frequency f (0 for DC).
   virtual std::complex<double> current_response_V_per_A(Eigen::Index channel,
                                                           double frequency_hz) const = 0;

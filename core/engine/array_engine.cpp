@@ -138,7 +138,11 @@ void ArrayEngine::refresh_notches(int channel) {
 
 void ArrayEngine::update_calibration(Eigen::Index k) {
   const double f = frequency_hz_[k];
-  z_gain_nm_per_V_[k] = std::abs(bank_->z_response_nm_per_V(k, 0.0));
+  double gmax = 0.0;
+  const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
+  for (int i = 0; i <= 32; ++i)
+    gmax = std::max(gmax, bank_->z_sensitivity_nm_per_V(k, lo + (hi - lo) * i / 32.0));
+  z_gain_nm_per_V_[k] = gmax;
   tip_mod_nm_[k] = modulation_V_[k] * std::abs(bank_->z_response_nm_per_V(k, f));
   const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[k], f));
   const double r = 1.0 / inv_gain_V_per_A_[channel_of_[k]];
@@ -254,7 +258,8 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
     p.speed_V_per_s = speed_nm_per_s / gain;
   }
   if (p.coarse_step_nm <= 0.0)
-    p.coarse_step_nm = 0.6 * gain * (bank_->z_command_max_V() - bank_->z_command_min_V());
+    p.coarse_step_nm = 0.6 * (bank_->static_extension_nm(tip, bank_->z_command_max_V()) -
+                              bank_->static_extension_nm(tip, bank_->z_command_min_V()));
   bank_->clear_fault(tip);
   loops_.clear_fault(tip);
   loops_.begin_approach(tip, p);

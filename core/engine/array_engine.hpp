@@ -136,11 +136,16 @@ class ArrayEngine {
   const Eigen::ArrayXd& lateral_x_nm() const noexcept { return x_nm_; }
   const Eigen::ArrayXd& lateral_y_nm() const noexcept { return y_nm_; }
   // Derived per tip from block means:
-  double topography_nm(Eigen::Index tip, double u_V) const noexcept { return -u_V * z_gain_nm_per_V_[tip]; }
+  // Topography from the controller output through the bank's calibration curve (nm).
+  double topography_nm(Eigen::Index tip, double u_V) const noexcept {
+    return -bank_->static_extension_nm(tip, u_V);
+  }
   double didz_A_per_m(Eigen::Index tip, double raw_A) const noexcept { return raw_A * didz_scale_[tip]; }
   // Barrier height (eV) from the first harmonic and the DC current by exact Bessel inversion;
   // NaN on a shared channel (the DC current is the sum of several tips).
   double barrier_eV(Eigen::Index tip, double raw_A, double current_A) const noexcept;
+  // The largest z sensitivity over the command range (nm/V): gains and approach speeds are
+  // designed for it, so a nonlinear (MEMS) actuator is never driven faster than intended.
   double z_gain_nm_per_V(Eigen::Index tip) const noexcept { return z_gain_nm_per_V_[tip]; }
 
  private:

@@ -1,0 +1,362 @@
+#include "core/stitch/stitcher.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <thread>
+#include <unordered_map>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/stitch/lattice_period.hpp"
+#include "core/stitch/overlap.hpp"
+
+namespace stmarray::stitch {
+
+const char* to_string(PairFlag f) noexcept {
+  switch (f) {
+    case PairFlag::kOk: return "ok";
+    case PairFlag::kAmbiguous: return "ambiguous";
+    case PairFlag::kNoMatch: return "no_match";
+    case PairFlag::kLowOverlap: return "low_overlap";
+    case PairFlag::kOutlier: return "outlier";
+  }
+  return "?";
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+int thread_count(int requested) {
+  if (requested > 0) return requested;
+  return static_cast<int>(std::min(2u, std::max(1u, std::thread::hardware_concurrency())));
+}
+
+template <typename F>
+void parallel_for(std::size_t n, int threads, F&& body) {
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t k = next++; k < n; k = next++) body(k);
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads && static_cast<std::size_t>(t) < n; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& th : pool) th.join();
+}
+
+// Pairs of tiles whose nominal rectangles overlap, via a hash grid of cell = largest tile side.
+std::vector<std::pair<int, int>> candidate_pairs(const std::vector<Tile>& tiles) {
+  double cell = 0;
+  for (const Tile& t : tiles)
+    cell = std::max(cell, std::max(t.height_nm.cols(), t.height_nm.rows()) * t.pixel_nm);
+  auto key = [](long x, long y) { return (static_cast<long long>(x) << 32) ^ (y & 0xffffffffLL); };
+  std::unordered_map<long long, std::vector<int>> grid;
+  for (int k = 0; k < static_cast<int>(tiles.size()); ++k) {
+    const Eigen::Vector2d o = tiles[k].nominal_origin_nm / cell;
+    grid[key(static_cast<long>(std::floor(o.x())), static_cast<long>(std::floor(o.y())))].push_back(k);
+  }
+  std::vector<std::pair<int, int>> out;
+  for (int k = 0; k < static_cast<int>(tiles.size()); ++k) {
+    const Tile& a = tiles[k];
+    const Eigen::Vector2d o = a.nominal_origin_nm / cell;
+    const long gx = static_cast<long>(std::floor(o.x())), gy = static_cast<long>(std::floor(o.y()));
+    for (long dy = -1; dy <= 1; ++dy)
+      for (long dx = -1; dx <= 1; ++dx) {
+        const auto it = grid.find(key(gx + dx, gy + dy));
+        if (it == grid.end()) continue;
+        for (int j : it->second) {
+          if (j <= k) continue;
+          const Tile& b = tiles[j];
+          const double ax1 = a.nominal_origin_nm.x() + (a.height_nm.cols() - 1) * a.pixel_nm;
+          const double ay1 = a.nominal_origin_nm.y() + (a.height_nm.rows() - 1) * a.pixel_nm;
+          const double bx1 = b.nominal_origin_nm.x() + (b.height_nm.cols() - 1) * b.pixel_nm;
+          const double by1 = b.nominal_origin_nm.y() + (b.height_nm.rows() - 1) * b.pixel_nm;
+          const double ox = std::min(ax1, bx1) - std::max(a.nominal_origin_nm.x(), b.nominal_origin_nm.x());
+          const double oy = std::min(ay1, by1) - std::max(a.nominal_origin_nm.y(), b.nominal_origin_nm.y());
+          if (ox > 0 && oy > 0) out.emplace_back(k, j);
+        }
+      }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+void register_pair(const std::vector<Tile>& tiles, const std::vector<Image>& images,
+                   const std::vector<TileTransform>& tr, const RegistrationOptions& ropt,
+                   const StitchOptions& opt, PairResult& pr) {
+  const Tile& a = tiles[pr.i];
+  const Tile& b = tiles[pr.j];
+  pr.windows.clear();
+  pr.peak_ncc = -1;
+  pr.peak_ratio = 0;
+  pr.measured_offset_nm.setZero();
+  const Eigen::Vector2i M = registration_margin_px(ropt.search_radius_px);
+  const Eigen::Vector2d inset_b(M.x() + 3.0, M.y() + 3.0);
+  const auto rect = overlap_in_a(a, tr[pr.i], b, tr[pr.j], 1.0, inset_b);
+  if (!rect || std::min(rect->cols, rect->rows) < opt.min_overlap_px ||
+      std::max(rect->cols, rect->rows) < opt.min_window_px ||
+      static_cast<long>(rect->cols) * rect->rows < opt.min_overlap_area_px) {
+    pr.flag = PairFlag::kLowOverlap;
+    return;
+  }
+  const bool along_x = rect->cols >= rect->rows;
+  const int length = along_x ? rect->cols : rect->rows;
+  const int n_win = std::max(1, std::min(opt.windows_per_pair, length / opt.min_window_px));
+  std::vector<PixelRect> wins;
+  std::vector<Eigen::Vector2d> preds, ub_pred;
+  for (int w = 0; w < n_win; ++w) {
+    const int begin = length * w / n_win, end = length * (w + 1) / n_win;
+    PixelRect win = *rect;
+    if (along_x) {
+      win.c0 = rect->c0 + begin;
+      win.cols = end - begin;
+    } else {
+      win.r0 = rect->r0 + begin;
+      win.rows = end - begin;
+    }
+    const Eigen::Vector2d ua(win.c0 + 0.5 * (win.cols - 1), win.r0 + 0.5 * (win.rows - 1));
+    const Eigen::Vector2d ub = tr[pr.j].to_tile(tr[pr.i].to_mosaic(ua, a.pixel_nm), b.pixel_nm);
+    wins.push_back(win);
+    preds.push_back(ub - ua);
+    ub_pred.push_back(ub);
+  }
+  pr.windows = register_windows(images[pr.i], images[pr.j], wins, preds, ropt);
+  int n_ok = 0;
+  bool any_ambiguous = false;
+  for (std::size_t w = 0; w < pr.windows.size(); ++w) {
+    const WindowMatch& m = pr.windows[w];
+    any_ambiguous = any_ambiguous || m.status == WindowStatus::kAmbiguous;
+    pr.peak_ncc = std::max(pr.peak_ncc, m.peak_ncc);
+    pr.peak_ratio = std::max(pr.peak_ratio, m.peak_ratio);
+    if (m.status == WindowStatus::kOk) {
+      pr.measured_offset_nm += (m.u_b - ub_pred[w]) * b.pixel_nm;
+      ++n_ok;
+    }
+  }
+  if (n_ok > 0) pr.measured_offset_nm /= static_cast<double>(n_ok);
+  pr.flag = any_ambiguous ? PairFlag::kAmbiguous : (n_ok > 0 ? PairFlag::kOk : PairFlag::kNoMatch);
+}
+
+}  // namespace
+
+StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
+  const auto t_start = Clock::now();
+  validate_tiles(tiles);
+  if (opt.windows_per_pair < 1 || opt.min_window_px < 4 || opt.min_overlap_px < 4)
+    throw std::invalid_argument("stitch: windows_per_pair ≥ 1, min_window_px ≥ 4, min_overlap_px ≥ 4");
+  if (!(opt.radius_fraction_of_period > 0 && opt.radius_fraction_of_period < 0.5))
+    throw std::invalid_argument("stitch: radius_fraction_of_period must be in (0, 0.5): a wider "
+                                "window would contain the next lattice-equivalent match");
+  StitchResult res;
+  const int n = static_cast<int>(tiles.size());
+  if (n == 0) return res;
+  double px_mean = 0;
+  for (const Tile& t : tiles) px_mean += t.pixel_nm;
+  px_mean /= n;
+  for (const Tile& t : tiles)
+    if (std::abs(t.pixel_nm / px_mean - 1) > 0.005)
+      throw std::invalid_argument("stitch: tile " + std::to_string(t.id) + " has pixel_nm " +
+                                  std::to_string(t.pixel_nm) + ", mean is " +
+                                  std::to_string(px_mean) + "; resample tiles to one pixel size "
+                                  "(within 0.5 %) first");
+  const int threads = thread_count(opt.threads);
+
+  // tips → compact indices
+  std::map<int, int> tip_index;
+  for (const Tile& t : tiles) tip_index.emplace(t.tip, 0);
+  {
+    int k = 0;
+    for (auto& kv : tip_index) kv.second = k++;
+  }
+
+  // 1. search radius
+  Eigen::Vector2d radius_nm = opt.search_radius_nm;
+  if (!(radius_nm.x() > 0 && radius_nm.y() > 0)) {
+    std::vector<double> px_, py_;
+    for (int k = 0; k < std::min(n, 3); ++k) {
+      const Eigen::Vector2d p = estimate_lattice_period_px(tiles[k * (n - 1) / std::max(1, std::min(n, 3) - 1)].height_nm);
+      if (p.x() > 0) px_.push_back(p.x() * px_mean);
+      if (p.y() > 0) py_.push_back(p.y() * px_mean);
+    }
+    auto med = [](std::vector<double> v) {
+      if (v.empty()) return 0.0;
+      std::sort(v.begin(), v.end());
+      return v[v.size() / 2];
+    };
+    res.summary.lattice_period_nm = Eigen::Vector2d(med(px_), med(py_));
+    for (int ax = 0; ax < 2; ++ax) {
+      if (radius_nm(ax) > 0) continue;
+      const double period = res.summary.lattice_period_nm(ax);
+      radius_nm(ax) = period > 0 ? opt.radius_fraction_of_period * period
+                                 : opt.fallback_radius_px * px_mean;
+    }
+  }
+  res.summary.search_radius_nm = radius_nm;
+  RegistrationOptions ropt;
+  ropt.search_radius_px = radius_nm / px_mean;
+  ropt.ambiguity_ratio = opt.ambiguity_ratio;
+  ropt.min_peak_ncc = opt.min_peak_ncc;
+
+  // 2.–3. pairs and registration around the nominal positions
+  std::vector<TileTransform> tr(tiles.size());
+  for (int k = 0; k < n; ++k) {
+    tr[k].id = tiles[k].id;
+    tr[k].tip = tiles[k].tip;
+    tr[k].translation_nm = tiles[k].nominal_origin_nm;
+  }
+  const auto t_reg = Clock::now();
+  // Registration works on lightly smoothed copies: interpolating white noise changes its
+  // variance with the sub-pixel shift, which biases Lucas–Kanade towards half-pixel positions
+  // by ~0.1–0.2 px at STM noise levels; a Gaussian of ~1 px removes that bias and keeps the
+  // lattice (features of ≥ 1.5 px).
+  std::vector<Image> smoothed;
+  if (opt.registration_blur_px > 0) {
+    smoothed.resize(tiles.size());
+    parallel_for(tiles.size(), threads, [&](std::size_t k) {
+      smoothed[k] = tiles[k].height_nm;
+      cv::Mat m(static_cast<int>(smoothed[k].rows()), static_cast<int>(smoothed[k].cols()), CV_32F,
+                smoothed[k].data());
+      cv::GaussianBlur(m, m, cv::Size(0, 0), opt.registration_blur_px, opt.registration_blur_px,
+                       cv::BORDER_REFLECT);
+    });
+  }
+  std::vector<Image> heights_view;
+  if (smoothed.empty()) {
+    heights_view.reserve(tiles.size());
+    for (const Tile& t : tiles) heights_view.push_back(t.height_nm);
+  }
+  const std::vector<Image>& images = smoothed.empty() ? heights_view : smoothed;
+  const auto cand = candidate_pairs(tiles);
+  res.pairs.resize(cand.size());
+  for (std::size_t q = 0; q < cand.size(); ++q) {
+    res.pairs[q].i = cand[q].first;
+    res.pairs[q].j = cand[q].second;
+    res.pairs[q].id_i = tiles[cand[q].first].id;
+    res.pairs[q].id_j = tiles[cand[q].second].id;
+  }
+  parallel_for(res.pairs.size(), threads,
+               [&](std::size_t q) { register_pair(tiles, images, tr, ropt, opt, res.pairs[q]); });
+  res.summary.registration_s = seconds_since(t_reg);
+
+  // 4. global solve
+  std::vector<SolveTile> stiles(tiles.size());
+  for (int k = 0; k < n; ++k)
+    stiles[k] = SolveTile{tiles[k].nominal_origin_nm, tiles[k].pixel_nm, tip_index.at(tiles[k].tip)};
+  SolveOptions sopt;
+  sopt.prior_sigma_nm = opt.prior_sigma_nm > 0 ? opt.prior_sigma_nm : radius_nm.maxCoeff();
+  sopt.scale_prior_sigma = opt.scale_prior_sigma;
+  sopt.estimate_similarity = opt.estimate_similarity;
+  sopt.outlier_k = opt.outlier_k;
+  sopt.min_outlier_px = opt.min_outlier_px;
+  auto to_solve_pairs = [&] {
+    std::vector<SolvePair> sp(res.pairs.size());
+    for (std::size_t q = 0; q < res.pairs.size(); ++q) {
+      const PairResult& p = res.pairs[q];
+      sp[q].i = p.i;
+      sp[q].j = p.j;
+      sp[q].active = p.flag == PairFlag::kOk;
+      if (!sp[q].active) continue;
+      for (const WindowMatch& w : p.windows)
+        if (w.status == WindowStatus::kOk) sp[q].windows.push_back(SolveWindow{w.u_a, w.u_b, w.information});
+    }
+    return sp;
+  };
+  const int n_tips = static_cast<int>(tip_index.size());
+  auto t_solve = Clock::now();
+  SolveResult sol = solve_global(stiles, n_tips, to_solve_pairs(), sopt);
+  res.summary.solve_s = seconds_since(t_solve);
+  auto apply = [&](const SolveResult& s) {
+    for (int k = 0; k < n; ++k) {
+      const int t = stiles[k].tip_index;
+      tr[k].translation_nm = s.translation_nm[k];
+      tr[k].scale = s.scale[t];
+      tr[k].rotation_rad = s.rotation_rad[t];
+      tr[k].connected = s.tile_connected[k];
+    }
+  };
+  apply(sol);
+
+  // 5. re-register flagged pairs around the solved geometry
+  if (opt.reregister_flagged) {
+    std::vector<std::size_t> redo;
+    for (std::size_t q = 0; q < res.pairs.size(); ++q)
+      if (res.pairs[q].flag == PairFlag::kAmbiguous || res.pairs[q].flag == PairFlag::kNoMatch)
+        redo.push_back(q);
+    if (!redo.empty()) {
+      const auto t2 = Clock::now();
+      parallel_for(redo.size(), threads, [&](std::size_t k) {
+        register_pair(tiles, images, tr, ropt, opt, res.pairs[redo[k]]);
+        res.pairs[redo[k]].registrations = 2;
+      });
+      res.summary.registration_s += seconds_since(t2);
+      for (std::size_t q : redo) res.summary.reregistered_ok += res.pairs[q].flag == PairFlag::kOk;
+      if (res.summary.reregistered_ok > 0) {
+        t_solve = Clock::now();
+        sol = solve_global(stiles, n_tips, to_solve_pairs(), sopt);
+        res.summary.solve_s += seconds_since(t_solve);
+        apply(sol);
+      }
+    }
+  }
+  for (std::size_t q = 0; q < res.pairs.size(); ++q) {
+    res.pairs[q].residual_px = sol.pair_residual_px[q];
+    if (res.pairs[q].flag == PairFlag::kOk && sol.pair_outlier[q]) res.pairs[q].flag = PairFlag::kOutlier;
+  }
+
+  // 6. levelling
+  std::vector<std::pair<int, int>> accepted;
+  for (const PairResult& p : res.pairs)
+    if (p.flag == PairFlag::kOk) accepted.emplace_back(p.i, p.j);
+  if (opt.level) {
+    const auto t_level = Clock::now();
+    const LevelResult lr = level_tiles(tiles, tr, accepted, opt.levelling);
+    res.summary.overlap_height_rms_nm = lr.overlap_rms_nm;
+    res.summary.level_s = seconds_since(t_level);
+  }
+
+  // 7. blending
+  if (opt.make_mosaic) {
+    const auto t_blend = Clock::now();
+    BlendOptions bopt = opt.blend;
+    if (bopt.threads <= 0) bopt.threads = threads;
+    Mosaic m = blend_mosaic(tiles, tr, bopt);
+    res.mosaic_height_nm = std::move(m.height_nm);
+    res.weight = std::move(m.weight);
+    res.mosaic_channels = std::move(m.channels);
+    res.pixel_nm = m.pixel_nm;
+    res.origin_nm = m.origin_nm;
+    res.summary.blend_s = seconds_since(t_blend);
+  }
+  res.transforms = std::move(tr);
+
+  // summary
+  StitchSummary& s = res.summary;
+  s.pairs = static_cast<int>(res.pairs.size());
+  for (const PairResult& p : res.pairs) {
+    switch (p.flag) {
+      case PairFlag::kOk:
+        ++s.ok;
+        s.residual_max_px = std::max(s.residual_max_px, p.residual_px);
+        break;
+      case PairFlag::kAmbiguous: ++s.ambiguous; break;
+      case PairFlag::kNoMatch: ++s.no_match; break;
+      case PairFlag::kLowOverlap: ++s.low_overlap; break;
+      case PairFlag::kOutlier: ++s.outlier; break;
+    }
+  }
+  s.residual_rms_px = sol.residual_rms_px;
+  for (const TileTransform& t : res.transforms) s.disconnected_tiles += !t.connected;
+  for (const Tile& t : tiles) s.tile_pixels += static_cast<long long>(t.height_nm.size());
+  s.mosaic_pixels = static_cast<long long>(res.mosaic_height_nm.size());
+  s.total_s = seconds_since(t_start);
+  return res;
+}
+
+}  // namespace stmarray::stitch

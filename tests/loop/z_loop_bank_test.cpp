@@ -1,0 +1,152 @@
+#include "core/loop/z_loop_bank.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace stmarray::loop {
+namespace {
+
+constexpr double kFs = 1e5;
+
+// A static toy plant: gap = base - s*u, ln i = ln(i_ref) - 2k (gap - gap_ref); di/dz tracks i.
+struct ToyPlant {
+  double base_nm = 1200.0, s_nm_per_V = 47.0, two_kappa = 14.5, gap_ref = 0.9;
+  double ln_i_ref = std::log(0.5e-9), ln_ratio = std::log(0.33);
+  double gap(double u) const { return base_nm - s_nm_per_V * u; }
+  double ln_i(double u) const { return ln_i_ref - two_kappa * (gap(u) - gap_ref); }
+};
+
+struct Harness {
+  ZLoopBank loops{1, kFs, -10.0, 10.0};
+  ToyPlant plant;
+  Eigen::ArrayXd ln_i = Eigen::ArrayXd::Zero(1), ln_a = Eigen::ArrayXd::Zero(1), u = Eigen::ArrayXd::Zero(1),
+                 coarse = Eigen::ArrayXd::Zero(1);
+  MaskArray sat = MaskArray::Zero(1), fault = MaskArray::Zero(1), mod = MaskArray::Zero(1);
+  double min_gap = 1e9;
+  int coarse_moves = 0;
+  void run(int samples, double extra_ln = 0.0) {
+    for (int i = 0; i < samples; ++i) {
+      const double uu = loops.u_V()[0];
+      ln_i[0] = std::min(plant.ln_i(uu) + extra_ln, 0.0);
+      ln_a[0] = ln_i[0] + plant.ln_ratio + (mod[0] ? 0.0 : -20.0);
+      min_gap = std::min(min_gap, plant.gap(uu));
+      loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+      if (coarse[0] != 0.0) {
+        plant.base_nm -= coarse[0];
+        ++coarse_moves;
+      }
+    }
+  }
+};
+
+TEST(ZLoopBank, ApproachTakesCoarseStepsThenEngagesConstantCurrent) {
+  Harness h;
+  ApproachParams p;
+  p.setpoint_A = 0.5e-9;
+  p.speed_V_per_s = 8.0;
+  p.coarse_step_nm = 300.0;
+  h.loops.set_gains(0, LoopGains{2.0, 0.5, 1e4});
+  h.loops.begin_approach(0, p);
+  EXPECT_EQ(h.loops.mode(0), ZMode::approaching);
+  h.run(30 * 100000);
+  ASSERT_EQ(h.loops.mode(0), ZMode::constant_current) << to_string(h.loops.status(0));
+  // Full extension (+470 nm) leaves gaps of 730, 430, 130 nm after 0, 1, 2 coarse steps of
+  // 300 nm; the third step brings the surface within reach.
+  EXPECT_EQ(h.loops.coarse_steps_taken(0), 3);
+  EXPECT_EQ(h.coarse_moves, 3);
+  EXPECT_NEAR(h.ln_i[0], std::log(0.5e-9), 1e-3);
+  EXPECT_GT(h.min_gap, 0.5);  // detection at 0.25 x set-point stops the ramp in time
+  EXPECT_EQ(h.loops.status(0), TipStatus::tracking);
+}
+
+TEST(ZLoopBank, ApproachFailsCleanlyWhenTheSurfaceIsOutOfReach) {
+  Harness h;
+  h.plant.base_nm = 1e5;
+  ApproachParams p;
+  p.speed_V_per_s = 200.0;
+  p.coarse_step_nm = 300.0;
+  p.max_coarse_steps = 2;
+  h.loops.begin_approach(0, p);
+  h.run(200000);
+  EXPECT_EQ(h.loops.mode(0), ZMode::withdrawn);
+  EXPECT_EQ(h.loops.status(0), TipStatus::fault);
+  EXPECT_EQ(h.loops.last_event(0), LoopEvent::approach_failed);
+  EXPECT_EQ(h.coarse_moves, 2);
+  EXPECT_DOUBLE_EQ(h.u[0], -10.0);
+}
+
+TEST(ZLoopBank, SwitchOverTakesTheMeanLnAmplitudeAndSwapsWithoutABump) {
+  Harness h;
+  h.plant.base_nm = 500.0;
+  ApproachParams p;
+  p.speed_V_per_s = 8.0;
+  p.coarse_step_nm = 300.0;
+  h.loops.begin_approach(0, p);
+  h.run(5 * 100000);
+  ASSERT_EQ(h.loops.mode(0), ZMode::constant_current);
+  const double u_before = h.u[0];
+  SwitchOverParams sp;
+  sp.settle_s = 0.1;
+  sp.average_s = 0.05;
+  h.loops.begin_switch_over(0, sp);
+  h.run(14999);
+  EXPECT_EQ(h.loops.mode(0), ZMode::switching_over);
+  EXPECT_EQ(h.mod[0], 1);
+  h.run(2);
+  ASSERT_EQ(h.loops.mode(0), ZMode::constant_didz);
+  EXPECT_EQ(h.loops.last_event(0), LoopEvent::switch_over_done);
+  EXPECT_NEAR(std::log(h.loops.didz_setpoint_A(0)), std::log(0.5e-9) + h.plant.ln_ratio, 1e-6);
+  h.run(20000);
+  EXPECT_NEAR(h.u[0], u_before, 1e-6);  // no bump: the plant sits at the same gap
+}
+
+TEST(ZLoopBank, SwitchOverRefusedOutsideConstantCurrent) {
+  ZLoopBank loops(1, kFs, -10, 10);
+  EXPECT_THROW(loops.begin_switch_over(0, SwitchOverParams{}), std::logic_error);
+}
+
+TEST(ZLoopBank, CrashWithdrawsOnlyTheCrashedTip) {
+  ZLoopBank loops(2, kFs, -10, 10);
+  Eigen::ArrayXd ln_i = Eigen::ArrayXd::Constant(2, std::log(0.5e-9)), ln_a = ln_i, u(2), c(2);
+  MaskArray sat = MaskArray::Zero(2), fault = MaskArray::Zero(2), mod(2);
+  for (int k = 0; k < 2; ++k) loops.engage_constant_current(k, ln_i[k]);
+  loops.step(ln_i, ln_a, sat, fault, u, mod, c);
+  ln_i[1] += 5.0;  // 150x the set-point
+  for (int i = 0; i < 3; ++i) loops.step(ln_i, ln_a, sat, fault, u, mod, c);
+  EXPECT_EQ(loops.mode(0), ZMode::constant_current);
+  EXPECT_EQ(loops.mode(1), ZMode::withdrawn);
+  EXPECT_EQ(loops.status(1), TipStatus::tip_crash);
+  EXPECT_DOUBLE_EQ(u[1], -10.0);
+  // A bank fault (pull-in) is a pull-in status.
+  fault[0] = 1;
+  loops.step(ln_i, ln_a, sat, fault, u, mod, c);
+  EXPECT_EQ(loops.status(0), TipStatus::pull_in);
+  EXPECT_EQ(loops.last_event(0), LoopEvent::pull_in_withdrawn);
+}
+
+TEST(ZLoopBank, SaturatedChannelIsACrashInConstantCurrent) {
+  ZLoopBank loops(1, kFs, -10, 10);
+  Eigen::ArrayXd ln_i = Eigen::ArrayXd::Constant(1, std::log(0.5e-9)), ln_a = ln_i, u(1), c(1);
+  MaskArray sat = MaskArray::Ones(1), fault = MaskArray::Zero(1), mod(1);
+  loops.engage_constant_current(0, ln_i[0]);
+  for (int i = 0; i < 3; ++i) loops.step(ln_i, ln_a, sat, fault, u, mod, c);
+  EXPECT_EQ(loops.status(0), TipStatus::tip_crash);
+}
+
+TEST(ZLoopBank, ValidatesSettings) {
+  ZLoopBank loops(1, kFs, -10, 10);
+  EXPECT_THROW(loops.set_cc_setpoint_A(0, -1e-9), std::invalid_argument);
+  EXPECT_THROW(loops.set_didz_setpoint_A(0, 0.0), std::invalid_argument);
+  EXPECT_THROW(loops.set_gains(0, LoopGains{0.0, 1.0, 1e4}), std::invalid_argument);
+  ApproachParams bad;
+  bad.speed_V_per_s = 1.0;
+  bad.coarse_step_nm = 10.0;
+  bad.detect_fraction = 2.0;
+  EXPECT_THROW(loops.begin_approach(0, bad), std::invalid_argument);
+  EXPECT_THROW(loops.set_cc_setpoint_A(5, 1e-9), std::out_of_range);
+  EXPECT_THROW(ZLoopBank(1, kFs, 1.0, -1.0), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace stmarray::loop
