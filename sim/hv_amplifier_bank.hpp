@@ -5,7 +5,10 @@
 //   discrete (exact for u held over the sample, ZOH):  v[n+1] = a v[n] + (1 - a) G_h u[n],
 //   a = exp(-T / tau),  T = 1 / sample_rate_hz
 //
-// in: u (DAC output, V) per tip;  out: v (actuator drive, V) per tip.
+// in: u (DAC output, V) per tip;  out: v (actuator drive, V) per tip. step(u[n]) leaves v[n+1]
+// in output_V(), so response() = b / (e^{jwT} - a) includes that one-sample delay; its DC
+// value is G_h. Defaults: 13.5 [paper], 20 kHz pole [model]. Any pole > 0 is exact (no
+// stability limit); gain may be any finite value (negative for an inverting amplifier).
 
 #include <Eigen/Core>
 #include <complex>
@@ -14,8 +17,8 @@
 namespace stmarray::sim {
 
 struct HvAmplifierParams {
-  double gain = 13.5;        // [paper]
-  double pole_hz = 20e3;     // [model]
+  double gain = 13.5;     // [paper]
+  double pole_hz = 20e3;  // [model]
   void validate() const;
 };
 

@@ -6,7 +6,13 @@
 // delta = gap in nm (tip apex to surface), sigma in S, V_b the sample bias in V, i in A (sign of
 // V_b: negative sample bias gives negative current). For delta <= 0 the tip is in contact and the
 // current saturates at sigma * V_b (sigma defaults to the conductance quantum, so that is the
-// point-contact limit): the model never overflows and never returns NaN.
+// point-contact limit): the model never overflows and never returns NaN. A NaN gap counts as
+// contact, a NaN or non-positive barrier as no barrier (i = sigma * V_b), and the gap and
+// barrier are capped at 1e6 so 2 kappa * delta is finite (exp underflows to 0 long before).
+// At phi = 2 eV the current falls one decade per ln(10) / 14.496 = 0.1588 nm.
+//
+// Stateless; no sample period. Barrier height from gap modulation (PHYSICS.md):
+//   phi[eV] = 0.952 * (d ln|i| / dz[angstrom])^2
 
 #include <Eigen/Core>
 
@@ -21,10 +27,12 @@ struct Junction {
   static void current_A(const Eigen::ArrayXd& gap_nm, const Eigen::ArrayXd& barrier_eV,
                         const Eigen::ArrayXd& conductance_S, const Eigen::ArrayXd& bias_V,
                         Eigen::ArrayXd& current_A) noexcept;
-  // Gap in nm at which |i| equals current_A (inverse of the law above).
+  // Gap in nm at which |i| equals |current_A| (inverse of the law above); 0 at the contact
+  // current. Throws std::invalid_argument unless 0 < |current_A| <= |sigma V_b| and phi > 0.
   static double gap_for_current_nm(double current_A, double barrier_eV, double conductance_S,
                                    double bias_V);
-  // Barrier height phi = 0.952 * (d ln|i| / dz[angstrom])^2 from di/dz in A/m and i in A.
+  // Barrier height phi = 0.952 * (d ln|i| / dz[angstrom])^2 from di/dz in A/m and i in A
+  // (signs cancel). Returns 0 for i == 0 or non-finite input.
   static double barrier_from_didz_eV(double didz_A_per_m, double current_A) noexcept;
 };
 

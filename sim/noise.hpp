@@ -4,6 +4,8 @@
 //
 //   shot noise of a current i:   S = 2 e |i|            -> sigma = sqrt(e |i| fs)
 //   preamp input current noise:  S = density^2         -> sigma = density * sqrt(fs / 2)
+//
+// Negative PSDs, rates or NaN give 0 (never NaN); shot noise uses |i| so either bias sign works.
 
 namespace stmarray::sim {
 

@@ -1,6 +1,12 @@
 #pragma once
 // DAC / ADC quantisation: bits over +-range_V, mid-tread rounding to the LSB 2*range/2^bits,
-// clipping at the rails. saturated() tells whether the last value hit a rail.
+// clipping at the rails.
+//
+//   q(v) = lsb * clamp(floor(v / lsb + 1/2), -2^(bits-1), 2^(bits-1) - 1),  lsb = 2 range / 2^bits
+//
+// Two's-complement codes, so the rails are -range_V and +range_V - lsb (20 bits on +-10 V:
+// lsb = 19.07 uV). NaN maps to 0, +-inf to the rails. saturates(v) tells whether v lies at or
+// beyond a rail. Stateless; no sample period.
 
 namespace stmarray::sim {
 
@@ -8,7 +14,7 @@ struct Quantizer {
   int bits = 20;
   double range_V = 10.0;
 
-  void validate() const;  // throws std::invalid_argument
+  void validate() const;  // throws std::invalid_argument: bits in 1..52, range_V > 0
   double lsb_V() const noexcept;
   double quantize(double v) const noexcept;  // never NaN: NaN maps to 0
   bool saturates(double v) const noexcept;   // |v| at or beyond the rail

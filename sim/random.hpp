@@ -3,8 +3,14 @@
 // controls; derive_seed() splits one user seed into independent per-tip / per-purpose streams
 // so that a tip's noise does not depend on how many other tips exist or how they are grouped.
 //
-// Generator: xoshiro256++ (seeded through splitmix64); normals by a fast exact method (e.g.
-// Marsaglia polar or ziggurat) whose output depends only on the seed.
+// Generator: xoshiro256++ (Blackman & Vigna), its 256-bit state filled from the seed by
+// splitmix64. uniform() takes the top 53 bits. normal() is an exact 256-layer ziggurat
+// (Marsaglia & Tsang 2000; one 64-bit draw for ~99 % of normals, exact rejection and tail
+// methods for the rest), so its output depends only on the seed and costs a few ns.
+//
+// derive_seed(base, stream) mixes both words through splitmix64's finaliser; for a fixed base it
+// is a bijection in stream (no two streams share a seed) and every input bit flips about half
+// of the output bits, so neighbouring tip ids give unrelated generators.
 
 #include <cstdint>
 
@@ -22,8 +28,6 @@ class Rng {
 
  private:
   std::uint64_t s_[4];
-  double spare_ = 0.0;
-  bool has_spare_ = false;
 };
 
 }  // namespace stmarray::sim
