@@ -16,7 +16,9 @@
 // exponential of the 2x2 state matrix. For the MEMS the force depends on z, and a Q = 100
 // resonator at w0 T = 1.57 (25 kHz at 100 kHz) is very sensitive to how that dependence is
 // integrated: holding F(z[n]) over the sample (explicit) delays the electrostatic stiffness
-// ke = dF/dz by ~T/2, which acts as a damping ke T/2 ~ 8 c at the default bias (Q 100 -> 11).
+// ke = dF/dz by ~T/2, which acts as a damping ~ke T/2 ~ 8 c: at the default bias the explicit
+// map has Q 12 at 24.14 kHz instead of the linearised Q_eff 94.6 at 23.66 kHz (computed from
+// its Jacobian).
 // So each step linearises F about z[n] and integrates the stiffness k - ke(z[n]) exactly:
 //
 //   x[n+1] = Psi(ke) x[n] + Gamma(ke) (F(z[n], v[n]) + F_ext[n]) + w[n],
