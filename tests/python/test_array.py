@@ -1,0 +1,96 @@
+import numpy as np
+import pytest
+
+import stmarray as sa
+
+
+@pytest.fixture(scope="module")
+def didz_array():
+    array = sa.Array.simulated(n_tips=1, seed=3)
+    approach = array.approach(setpoint_A=0.5e-9, bias_V=-2.5, progress=False)
+    switch = array.switch_to_didz(progress=False)
+    return array, approach, switch
+
+
+def test_approach_engages_constant_current(didz_array):
+    _, approach, _ = didz_array
+    assert approach.ok
+    assert approach.coarse_steps == [0]
+    assert approach.mode == ["constant_current"]
+
+
+def test_switch_over_setpoint_near_the_papers_value(didz_array):
+    array, _, switch = didz_array
+    assert switch.switched == [True]
+    assert switch.didz_setpoint_A[0] == pytest.approx(0.165e-9, rel=0.03)
+    assert switch.duration_s <= 1.0
+    assert array.tips[0].mode == "constant_didz"
+    assert array.tips[0].didz_setpoint_A == pytest.approx(switch.didz_setpoint_A[0])
+
+
+def test_run_returns_numpy_record_per_tip(didz_array):
+    array, _, switch = didz_array
+    rec = array.run(0.2, record_rate_hz=1000)
+    assert isinstance(rec, sa.Record)
+    assert rec.time_s.shape == (200,)
+    for name in ("topography_nm", "current_A", "didz_raw_A", "didz_A_per_m", "u_V", "mode", "status"):
+        assert getattr(rec, name).shape == (1, 200), name
+    assert np.all(rec.mode == int(sa.ZMode.constant_didz))
+    assert np.all(rec.status == int(sa.TipStatus.tracking))
+    assert np.mean(rec.didz_raw_A) == pytest.approx(switch.didz_setpoint_A[0], rel=0.01)
+    assert np.nanmean(rec.barrier_eV) == pytest.approx(2.0, rel=0.05)
+    assert np.all(rec.gap_nm > 0.5)
+    assert np.all(np.diff(rec.time_s) > 0)
+
+
+def test_mems_actuator_array_runs():
+    array = sa.Array.simulated(n_tips=1, actuator="mems", seed=5, initial_gap_nm=300)
+    array.approach(progress=False)
+    array.switch_to_didz(progress=False)
+    rec = array.run(0.1)
+    assert np.all(rec.status == int(sa.TipStatus.tracking))
+
+
+def test_tip_view_controls_and_withdraw():
+    array = sa.Array.simulated(n_tips=1, seed=4)
+    tip = array.tips[0]
+    assert tip.mode == "withdrawn"
+    assert tip.frequency_hz == pytest.approx(2000.0)
+    tip.set_gains(cc_ki_V_per_s=1.0)
+    assert tip.gains.cc_ki_V_per_s == pytest.approx(1.0)
+    with pytest.raises(IndexError):
+        array.tips[5]
+    array.approach(progress=False)
+    tip.withdraw()
+    rec = array.run(0.01)
+    assert tip.mode == "withdrawn"
+    assert rec.gap_nm[0, -1] > 100
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n_tips=0), "n_tips"),
+        (dict(actuator="voicecoil"), "actuator"),
+        (dict(channels="optical"), "channels"),
+        (dict(sample_rate_hz=-1), "sample_rate_hz"),
+        (dict(lpf_order=12), "order"),
+        (dict(seed=-3), "seed"),
+        (dict(bias_V=100.0), "bias"),
+    ],
+)
+def test_bad_construction_raises_value_error(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sa.Array.simulated(**kwargs)
+
+
+def test_bad_calls_raise_clear_errors():
+    array = sa.Array.simulated(n_tips=1, seed=1)
+    with pytest.raises(ValueError, match="setpoint_A"):
+        array.approach(setpoint_A=-1e-9)
+    with pytest.raises(ValueError, match="seconds"):
+        array.run(-1.0)
+    with pytest.raises(RuntimeError, match="approach first"):
+        array.switch_to_didz()
+    with pytest.raises(IndexError):
+        array.approach(tips=[3])
