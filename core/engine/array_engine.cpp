@@ -379,7 +379,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   std::int64_t in_block = 0;
   acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
   for (std::int64_t i = 0; i < samples; ++i) {
-    if (control.trajectory) control.trajectory->positions(sample_, x_nm_, y_nm_);
+    if (control.trajectory) control.trajectory->positions(sample_, 0, n_, x_nm_, y_nm_);
     step_sample();
     if (++in_block == control.decimation) {
       const double inv = 1.0 / static_cast<double>(in_block);

@@ -50,11 +50,14 @@ class Observer {
   virtual void on_block(const class ArrayEngine& engine, std::int64_t sample) = 0;
 };
 
-// Lateral commands per sample (scanner frame, nm). One virtual call per sample for all tips.
+// Lateral commands per sample (scanner frame, nm). Called once per sample for each thread's
+// contiguous tip range [begin, end); it must write x_nm[k], y_nm[k] for exactly those tips and
+// be safe to call concurrently for disjoint ranges (no shared mutable state).
 class LateralTrajectory {
  public:
   virtual ~LateralTrajectory() = default;
-  virtual void positions(std::int64_t sample, Eigen::ArrayXd& x_nm, Eigen::ArrayXd& y_nm) noexcept = 0;
+  virtual void positions(std::int64_t sample, Eigen::Index begin, Eigen::Index end,
+                         Eigen::ArrayXd& x_nm, Eigen::ArrayXd& y_nm) noexcept = 0;
 };
 
 struct RunControl {

@@ -26,9 +26,11 @@ double LineScanTrajectory::x_at(std::int64_t sample) const noexcept {
   return x0_ + length_nm_ * tri;
 }
 
-void LineScanTrajectory::positions(std::int64_t sample, Eigen::ArrayXd& x_nm, Eigen::ArrayXd& y_nm) noexcept {
-  x_nm.setConstant(x_at(sample));
-  y_nm.setConstant(y0_);
+void LineScanTrajectory::positions(std::int64_t sample, Eigen::Index begin, Eigen::Index end,
+                                   Eigen::ArrayXd& x_nm, Eigen::ArrayXd& y_nm) noexcept {
+  const double x = x_at(sample);
+  x_nm.segment(begin, end - begin).setConstant(x);
+  y_nm.segment(begin, end - begin).setConstant(y0_);
 }
 
 }  // namespace stmarray::scan

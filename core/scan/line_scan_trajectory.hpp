@@ -16,7 +16,8 @@ class LineScanTrajectory final : public engine::LateralTrajectory {
  public:
   LineScanTrajectory(double sample_rate_hz, std::int64_t start_sample, double length_nm,
                      double speed_nm_per_s, double x0_nm = 0.0, double y0_nm = 0.0);
-  void positions(std::int64_t sample, Eigen::ArrayXd& x_nm, Eigen::ArrayXd& y_nm) noexcept override;
+  void positions(std::int64_t sample, Eigen::Index begin, Eigen::Index end, Eigen::ArrayXd& x_nm,
+                 Eigen::ArrayXd& y_nm) noexcept override;
   double x_at(std::int64_t sample) const noexcept;
 
  private:

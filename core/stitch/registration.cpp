@@ -118,7 +118,9 @@ bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vec
   const double sigma2 = std::max(sse / dof, 1e-30);
   // covariance of the shift = σ²·[(JᵀJ)⁻¹]₂ₓ₂ (marginal over the photometric terms)
   const Eigen::Matrix<double, 6, 6> cov = sigma2 * JtJ.inverse();
-  information = cov.topLeftCorner<2, 2>().inverse();
+  information = (cov.topLeftCorner<2, 2>() +
+                 opt.min_sigma_px * opt.min_sigma_px * Eigen::Matrix2d::Identity())
+                    .inverse();
   return information.allFinite();
 }
 

@@ -14,7 +14,8 @@
 //  3. Sub-pixel: parabolic fit on the NCC peak, then Gauss–Newton (Lucas–Kanade) on the cubic-
 //     interpolated image with gain, offset and plane terms (tiles of different tips differ in
 //     z offset and tilt), iterated to |Δs| < lk_tolerance_px.
-//  4. information = (σ²·(JᵀJ)⁻¹)⁻¹ for s, px⁻², from the LK residual σ² — the global solve's weight.
+//  4. information = (σ²·(JᵀJ)⁻¹ + σ_min²·I)⁻¹ for s, px⁻², from the LK residual σ² and a floor
+//     σ_min for model error — the global solve's weight.
 // Units: pixels of the two tiles (which have equal nominal pixel size). Allocates small buffers.
 #pragma once
 
@@ -32,6 +33,10 @@ struct RegistrationOptions {
   Eigen::Vector2d search_radius_px{2.0, 2.0};  // R per axis (x, y)
   double ambiguity_ratio = 1.5;               // see step 2; > 1
   double min_peak_ncc = 0.3;                  // below: low quality
+  // Floor on the shift's standard deviation: the LK covariance only knows about noise, not
+  // about model error (interpolation, intensity model, sharp features), so without a floor a
+  // few windows on sharp edges would claim 10x the weight of the rest and bend the solve.
+  double min_sigma_px = 0.02;
   int lk_max_iterations = 20;
   double lk_tolerance_px = 1e-4;
 };

@@ -34,7 +34,8 @@ void require(bool ok, const std::string& what) {
 
 SyntheticSurface::SyntheticSurface(const SyntheticLatticeParams& p) : p_(p) {
   require(p.dimer_spacing_nm > 0 && p.row_spacing_nm > 0, "lattice spacings must be positive");
-  require(p.bump_sigma_nm > 0 && p.dangling_bond_sigma_nm > 0, "bump widths must be positive");
+  require(p.bump_sigma_nm > 0 && p.dangling_bond_sigma_nm > 0 && p.step_width_nm > 0,
+          "bump and step widths must be positive");
   require(p.vacancy_fraction >= 0 && p.dangling_bond_fraction >= 0 &&
               p.vacancy_fraction + p.dangling_bond_fraction < 1,
           "defect fractions must be ≥ 0 with a sum below 1");
@@ -46,8 +47,29 @@ int SyntheticSurface::terrace(double x_nm) const noexcept {
                           p_.step_x_nm.begin());
 }
 
+double SyntheticSurface::steps_nm(double x_nm) const noexcept {
+  double h = 0;
+  const double k = 1.0 / (std::sqrt(2.0) * p_.step_width_nm);
+  for (double xs : p_.step_x_nm) h += 0.5 * (1.0 + std::erf((x_nm - xs) * k));
+  return h * p_.step_height_nm;
+}
+
 double SyntheticSurface::lattice_nm(double x_nm, double y_nm) const noexcept {
+  // cross-fade between the lattices of the two terraces nearest to x across the step edge
   const int n = terrace(x_nm);
+  const double k = 1.0 / (std::sqrt(2.0) * p_.step_width_nm);
+  for (int m : {n - 1, n}) {
+    if (m < 0 || m >= static_cast<int>(p_.step_x_nm.size())) continue;
+    const double d = x_nm - p_.step_x_nm[m];
+    if (std::abs(d) < 4 * p_.step_width_nm) {
+      const double w_up = 0.5 * (1.0 + std::erf(d * k));
+      return (1 - w_up) * lattice_on(m, x_nm, y_nm) + w_up * lattice_on(m + 1, x_nm, y_nm);
+    }
+  }
+  return lattice_on(n, x_nm, y_nm);
+}
+
+double SyntheticSurface::lattice_on(int n, double x_nm, double y_nm) const noexcept {
   const bool turned = p_.rows_turn_at_steps && (n % 2 == 1);
   const double X = turned ? y_nm : x_nm, Y = turned ? x_nm : y_nm;
   const double a = p_.dimer_spacing_nm, b = p_.row_spacing_nm, half = 0.5 * p_.h_separation_nm;
@@ -78,7 +100,7 @@ double SyntheticSurface::lattice_nm(double x_nm, double y_nm) const noexcept {
 }
 
 double SyntheticSurface::height_nm(double x_nm, double y_nm) const noexcept {
-  return lattice_nm(x_nm, y_nm) + terrace(x_nm) * p_.step_height_nm;
+  return lattice_nm(x_nm, y_nm) + steps_nm(x_nm);
 }
 
 SyntheticTiles make_synthetic_tiles(const SyntheticLatticeParams& p) {
@@ -150,7 +172,7 @@ SyntheticTiles make_synthetic_tiles(const SyntheticLatticeParams& p) {
         const Eigen::Vector2d q = tr.to_mosaic(Eigen::Vector2d(c, r), p.pixel_nm);
         const double xt = (c - uc.x()) * p.pixel_nm, yt = (r - uc.y()) * p.pixel_nm;
         const double lat = surface.lattice_nm(q.x(), q.y());
-        const double z = lat + surface.terrace(q.x()) * p.step_height_nm + tr.z_offset_nm +
+        const double z = lat + surface.steps_nm(q.x()) + tr.z_offset_nm +
                          tr.slope_x * xt + tr.slope_y * yt + p.noise_nm * noise(noise_rng);
         t.height_nm(r, c) = static_cast<float>(z);
         if (p.didz_channel)

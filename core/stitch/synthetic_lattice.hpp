@@ -7,7 +7,9 @@
 // (i, j, terrace, seed): a vacancy (no bumps) or a dangling bond (one H replaced by a brighter,
 // wider bump). These sparse non-periodic defects are what makes the true offset identifiable
 // among lattice-equivalent ones. Steps are lines x = step_x_nm[k]; every step raises the
-// surface by step_height_nm and (physically, for Si(100)) turns the rows by 90°.
+// surface by step_height_nm along an erf edge of width step_width_nm (a discontinuity would
+// alias when sampled) and (physically, for Si(100)) turns the rows by 90°, the two lattices
+// cross-fading over the same edge.
 // Tiles: a tips_x × tips_y array of tips, each scanning tiles_per_tip_x × tiles_per_tip_y
 // tiles on a regular grid with the given overlap. Tile k of tip t samples, at pixel (c, r),
 //   z(c, r) = h(T_k + s_t·R(θ_t)·[c, r]·pixel_nm) + z_k + gx_k·x_t + gy_k·y_t + noise
@@ -37,6 +39,7 @@ struct SyntheticLatticeParams {
   double dangling_bond_sigma_nm = 0.15;
   std::vector<double> step_x_nm;
   double step_height_nm = 0.136;
+  double step_width_nm = 0.3;  // σ of the erf edge: a tip images a step over ~0.5–1 nm
   bool rows_turn_at_steps = true;
   // layout
   int tips_x = 2, tips_y = 2;
@@ -62,7 +65,13 @@ class SyntheticSurface {
   explicit SyntheticSurface(const SyntheticLatticeParams& p);
   double height_nm(double x_nm, double y_nm) const noexcept;
   double lattice_nm(double x_nm, double y_nm) const noexcept;  // without the steps
+  double steps_nm(double x_nm) const noexcept;                  // the steps alone
   int terrace(double x_nm) const noexcept;
+
+ private:
+  double lattice_on(int terrace, double x_nm, double y_nm) const noexcept;
+
+ public:
 
  private:
   SyntheticLatticeParams p_;
