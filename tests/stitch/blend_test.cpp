@@ -1,0 +1,58 @@
+// Tests for core/stitch/blend: feather weights, levelling applied, coverage, channels.
+#include "core/stitch/blend.hpp"
+
+#include <gtest/gtest.h>
+
+namespace stmarray::stitch {
+namespace {
+
+Tile flat(float value, const Eigen::Vector2d& origin, int id) {
+  Tile t;
+  t.height_nm = Image::Constant(40, 50, value);
+  t.channels["current"] = Image::Constant(40, 50, 10 * value);
+  t.pixel_nm = 0.1;
+  t.nominal_origin_nm = origin;
+  t.id = id;
+  return t;
+}
+
+TEST(Blend, FeatherWeightsAndCoverage) {
+  std::vector<Tile> tiles{flat(1.f, {0, 0}, 0), flat(3.f, {3.0, 0.0}, 1)};  // 20 px overlap
+  std::vector<TileTransform> tr(2);
+  tr[0].translation_nm = {0, 0};
+  tr[1].translation_nm = {3.0, 0.0};
+  tr[1].z_offset_nm = 2.0;  // levelled tile 1 reads 3 − 2 = 1
+  BlendOptions o;
+  o.feather_px = 8;
+  o.threads = 2;
+  const Mosaic m = blend_mosaic(tiles, tr, o);
+  EXPECT_EQ(m.height_nm.cols(), 80);  // 0 … 7.9 nm at 0.1 nm
+  EXPECT_EQ(m.height_nm.rows(), 40);
+  EXPECT_DOUBLE_EQ(m.origin_nm.x(), 0.0);
+  // levelled heights agree, so the mosaic is 1 everywhere it is covered
+  EXPECT_LT((m.height_nm - 1.f).abs().maxCoeff(), 1e-5f);
+  EXPECT_TRUE((m.weight > 0).all());
+  // channel (unlevelled 10 vs 30) blends with the feather: tile 0 dominates left of the seam
+  const Image& ch = m.channels.at("current");
+  EXPECT_NEAR(ch(20, 10), 10.f, 1e-4);
+  EXPECT_NEAR(ch(20, 70), 30.f, 1e-4);
+  EXPECT_GT(ch(20, 45), 10.f);
+  EXPECT_LT(ch(20, 45), 30.f);
+  EXPECT_GT(ch(20, 48), ch(20, 42));  // monotonic across the overlap
+  // weights fall towards the edges: corner pixel weight = (0.5/8)²
+  EXPECT_NEAR(m.weight(0, 0), (0.5 / 8) * (0.5 / 8), 1e-6);
+}
+
+TEST(Blend, UncoveredPixelsHaveZeroWeight) {
+  std::vector<Tile> tiles{flat(1.f, {0, 0}, 0), flat(1.f, {10.0, 10.0}, 1)};
+  std::vector<TileTransform> tr(2);
+  tr[1].translation_nm = {10.0, 10.0};
+  const Mosaic m = blend_mosaic(tiles, tr, BlendOptions{});
+  EXPECT_EQ(m.weight(m.weight.rows() - 1, 0), 0.f);
+  EXPECT_EQ(m.height_nm(m.weight.rows() - 1, 0), 0.f);
+  EXPECT_GT(m.weight(0, 0), 0.f);
+  EXPECT_THROW(blend_mosaic(tiles, {tr[0]}, BlendOptions{}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace stmarray::stitch
