@@ -41,9 +41,12 @@ bool wait_on_status(EntityHandle waitset, double timeout_s, Ready ready) {
 
 InstanceState to_instance_state(dds_instance_state_t state) noexcept {
   switch (state) {
-    case DDS_IST_NOT_ALIVE_DISPOSED: return InstanceState::disposed;
-    case DDS_IST_NOT_ALIVE_NO_WRITERS: return InstanceState::no_writers;
-    case DDS_IST_ALIVE: break;
+    case DDS_IST_NOT_ALIVE_DISPOSED:
+      return InstanceState::disposed;
+    case DDS_IST_NOT_ALIVE_NO_WRITERS:
+      return InstanceState::no_writers;
+    case DDS_IST_ALIVE:
+      break;
   }
   return InstanceState::alive;
 }
@@ -73,8 +76,8 @@ void take_each(EntityHandle reader, Visit visit) {
   dds_sample_info_t info[kTakeBatch];
   for (;;) {
     buffer[0] = nullptr;  // ask Cyclone to lend its own sample memory
-    const std::int32_t n = check_dds(dds_take(reader, buffer, info, kTakeBatch, kTakeBatch),
-                                     "dds_take");
+    const std::int32_t n =
+        check_dds(dds_take(reader, buffer, info, kTakeBatch, kTakeBatch), "dds_take");
     if (n == 0) return;
     LoanGuard guard(reader, buffer, n);
     for (std::int32_t i = 0; i < n; ++i) {
@@ -96,8 +99,8 @@ template <class Msg>
 Topic<Msg>::Topic(const Domain& domain, std::string name, const QosOptions& options)
     : name_(std::move(name)), options_(options), participant_(domain.participant()) {
   const QosPtr qos = make_qos_ptr(TopicTraits<Msg>::profile, options_);
-  topic_ = check_dds(dds_create_topic(participant_, wire::Traits<Msg>::descriptor(),
-                                      name_.c_str(), qos.get(), nullptr),
+  topic_ = check_dds(dds_create_topic(participant_, wire::Traits<Msg>::descriptor(), name_.c_str(),
+                                      qos.get(), nullptr),
                      "dds_create_topic");
 }
 
@@ -316,9 +319,8 @@ std::size_t Reader<Msg>::take_samples(std::vector<Sample<Msg>>& out) {
 
 template <class Msg>
 bool Reader<Msg>::wait_for_data(double timeout_s) const {
-  const dds_return_t n =
-      check_dds(dds_waitset_wait(data_waitset_, nullptr, 0, to_duration(timeout_s)),
-                "dds_waitset_wait");
+  const dds_return_t n = check_dds(
+      dds_waitset_wait(data_waitset_, nullptr, 0, to_duration(timeout_s)), "dds_waitset_wait");
   return n > 0;
 }
 

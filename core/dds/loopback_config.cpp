@@ -51,9 +51,9 @@ void LoopbackOptions::validate() const {
                                 " must be in [0, " + std::to_string(kMaxDomainId) + "]");
   }
   if (local_domain_id && *local_domain_id > kMaxDomainId) {
-    throw std::invalid_argument("LoopbackOptions.local_domain_id = " +
-                                std::to_string(*local_domain_id) + " must be in [0, " +
-                                std::to_string(kMaxDomainId) + "]");
+    throw std::invalid_argument(
+        "LoopbackOptions.local_domain_id = " + std::to_string(*local_domain_id) +
+        " must be in [0, " + std::to_string(kMaxDomainId) + "]");
   }
   if (!is_xml_safe(discovery_tag)) {
     throw std::invalid_argument("LoopbackOptions.discovery_tag = '" + discovery_tag +

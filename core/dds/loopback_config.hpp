@@ -37,7 +37,7 @@ struct LoopbackOptions {
   // (Discovery/ExternalDomainId): lets one process host several participants that talk
   // over loopback as separate hosts would, e.g. a node and an orchestrator in one test.
   std::optional<std::uint32_t> local_domain_id;
-  double participant_lease_s = 10.0;    // Discovery/LeaseDuration, (0, 3600]
+  double participant_lease_s = 10.0;         // Discovery/LeaseDuration, (0, 3600]
   std::uint32_t max_participant_index = 31;  // Discovery/MaxAutoParticipantIndex, [0, 119]
 
   // domain_id and discovery_tag derived from `name` and this process's pid.

@@ -35,16 +35,15 @@ void require_finite(double value, const char* message, const char* field) {
 void validate(const NodeInfoMsg& msg) {
   require_key(msg.node_id, "NodeInfo", "node_id");
   const std::size_t n = msg.tip_ids.size();
-  require_empty_or_size(msg.tip_positions.size(), n, "NodeInfo", "tip_positions",
-                        "tip_ids.size()");
+  require_empty_or_size(msg.tip_positions.size(), n, "NodeInfo", "tip_positions", "tip_ids.size()");
   require_empty_or_size(msg.channel_of_tip.size(), n, "NodeInfo", "channel_of_tip",
                         "tip_ids.size()");
   for (std::size_t k = 0; k < msg.channel_of_tip.size(); ++k) {
     const auto c = msg.channel_of_tip[k];
     if (c < 0 || static_cast<std::uint32_t>(c) >= msg.n_channels) {
-      throw std::invalid_argument("NodeInfo.channel_of_tip[" + std::to_string(k) + "] = " +
-                                  std::to_string(c) + " is outside [0, n_channels = " +
-                                  std::to_string(msg.n_channels) + ")");
+      throw std::invalid_argument(
+          "NodeInfo.channel_of_tip[" + std::to_string(k) + "] = " + std::to_string(c) +
+          " is outside [0, n_channels = " + std::to_string(msg.n_channels) + ")");
     }
   }
   require_finite(msg.pitch_nm, "NodeInfo", "pitch_nm");

@@ -17,12 +17,18 @@ dds_duration_t to_duration(double seconds) {
 
 const char* to_string(QosProfile profile) noexcept {
   switch (profile) {
-    case QosProfile::command: return "command";
-    case QosProfile::status: return "status";
-    case QosProfile::scan_line: return "scan_line";
-    case QosProfile::telemetry: return "telemetry";
-    case QosProfile::node_info: return "node_info";
-    case QosProfile::litho_record: return "litho_record";
+    case QosProfile::command:
+      return "command";
+    case QosProfile::status:
+      return "status";
+    case QosProfile::scan_line:
+      return "scan_line";
+    case QosProfile::telemetry:
+      return "telemetry";
+    case QosProfile::node_info:
+      return "node_info";
+    case QosProfile::litho_record:
+      return "litho_record";
   }
   return "unknown";
 }

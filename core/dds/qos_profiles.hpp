@@ -40,10 +40,10 @@ enum class QosProfile : std::uint8_t {
 const char* to_string(QosProfile profile) noexcept;
 
 struct QosOptions {
-  double liveliness_lease_s = 1.0;          // (0, 3600]
-  std::int32_t telemetry_depth = 4;         // keep-last depth for telemetry, [1, 8]
+  double liveliness_lease_s = 1.0;             // (0, 3600]
+  std::int32_t telemetry_depth = 4;            // keep-last depth for telemetry, [1, 8]
   std::int32_t scan_line_max_samples = 65536;  // reader cache bound for scan lines, >= 1024
-  double max_blocking_time_s = 1.0;         // reliable writer blocking bound, (0, 60]
+  double max_blocking_time_s = 1.0;            // reliable writer blocking bound, (0, 60]
 
   // Throws std::invalid_argument naming the field and its valid range.
   void validate() const;

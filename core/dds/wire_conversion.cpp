@@ -112,8 +112,7 @@ void from_wire(const stmarray_dds_NodeInfo& in, NodeInfoMsg& out) {
 
 // --- JobCommand ------------------------------------------------------------------------------
 
-void to_wire(const JobCommandMsg& msg, stmarray_dds_JobCommand& out,
-             JobCommandScratch& scratch) {
+void to_wire(const JobCommandMsg& msg, stmarray_dds_JobCommand& out, JobCommandScratch& scratch) {
   out.job_id = borrow(msg.job_id);
   out.kind = static_cast<stmarray_dds_JobKind>(msg.kind);
   out.target_node_id = borrow(msg.target_node_id);

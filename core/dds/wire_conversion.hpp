@@ -33,8 +33,7 @@ void to_wire(const JobCommandMsg& msg, stmarray_dds_JobCommand& out, JobCommandS
 void to_wire(const JobStatusMsg& msg, stmarray_dds_JobStatus& out, NoScratch& scratch);
 void to_wire(const ScanLineMsg& msg, stmarray_dds_ScanLine& out, NoScratch& scratch);
 void to_wire(const TelemetryMsg& msg, stmarray_dds_Telemetry& out, NoScratch& scratch);
-void to_wire(const LithoRecordMsg& msg, stmarray_dds_LithoRecord& out,
-             LithoRecordScratch& scratch);
+void to_wire(const LithoRecordMsg& msg, stmarray_dds_LithoRecord& out, LithoRecordScratch& scratch);
 
 // Copy a received sample into `out` (reusing its capacity). Null strings (key-only samples
 // carry no payload) become empty strings.
@@ -49,11 +48,11 @@ void from_wire(const stmarray_dds_LithoRecord& in, LithoRecordMsg& out);
 template <class Msg>
 struct Traits;
 
-#define STMARRAY_DDS_WIRE_TRAITS(MSG, WIRE, SCRATCH)                        \
-  template <>                                                               \
-  struct Traits<MSG> {                                                      \
-    using wire_type = WIRE;                                                 \
-    using scratch_type = SCRATCH;                                           \
+#define STMARRAY_DDS_WIRE_TRAITS(MSG, WIRE, SCRATCH)                           \
+  template <>                                                                  \
+  struct Traits<MSG> {                                                         \
+    using wire_type = WIRE;                                                    \
+    using scratch_type = SCRATCH;                                              \
     static const dds_topic_descriptor_t* descriptor() { return &WIRE##_desc; } \
   };
 

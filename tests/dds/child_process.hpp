@@ -1,0 +1,41 @@
+#pragma once
+// Child processes for the DDS tests: test_dds re-executes itself (/proc/self/exe) with
+//   --stmarray-dds-child ROLE DOMAIN_ID DISCOVERY_TAG [SECONDS]
+// and the child plays ROLE on that loopback domain (see child_process_test.cpp, which also
+// holds test_dds's main()). Each child prints "ready" on its stdout pipe once its endpoints
+// exist, dies with its parent (PR_SET_PDEATHSIG) and exits by itself after SECONDS.
+//
+// Roles:
+//   node_info_writer   one NodeInfo writer (node_id "child-node"), one sample, then idle
+//   demo_publisher     every topic, one sample of each per 100 ms (for external DDS tools)
+//   print_config       prints the loopback XML for DOMAIN_ID and TAG (for CYCLONEDDS_URI)
+
+#include <sys/types.h>
+
+#include <string>
+
+#include "core/dds/loopback_config.hpp"
+
+namespace stmarray::dds::test {
+
+class ChildProcess {
+ public:
+  ChildProcess(const std::string& role, const LoopbackOptions& options, double lifetime_s);
+  ~ChildProcess();  // SIGKILL if still running, then reap
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+
+  // True once the child printed "ready" within timeout_s.
+  bool wait_ready(double timeout_s);
+  void kill_now();  // SIGKILL, no goodbye messages
+  // Waits for exit; returns the exit status (or -1 if it did not exit within timeout_s).
+  int wait_exit(double timeout_s);
+  pid_t pid() const noexcept { return pid_; }
+
+ private:
+  pid_t pid_ = -1;
+  int stdout_fd_ = -1;
+  bool reaped_ = false;
+};
+
+}  // namespace stmarray::dds::test
