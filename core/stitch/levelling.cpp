@@ -4,6 +4,8 @@
 #include <Eigen/Sparse>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
+#include <atomic>
+#include <thread>
 #include <cmath>
 #include <stdexcept>
 
@@ -83,13 +85,13 @@ LevelResult level_tiles(const std::vector<Tile>& tiles, std::vector<TileTransfor
   std::vector<std::vector<double>> weights(pairs.size());
   std::vector<Eigen::Matrix<double, 6, 6>> A(pairs.size());
   std::vector<Eigen::Matrix<double, 6, 1>> bvec(pairs.size());
-  for (std::size_t q = 0; q < pairs.size(); ++q) {
+  // per pair: samples, robust weights and 6x6 normal equations (independent: two threads)
+  auto one_pair = [&](std::size_t q) {
     const auto [i, j] = pairs[q];
-    // sample the raw data: temporarily ignore any previous levelling
     samples[q] = overlap_samples(tiles[i], tr[i], tiles[j], tr[j], opt.stride_px, opt.edge_margin_px);
     A[q].setZero();
     bvec[q].setZero();
-    if (samples[q].size() < 8) continue;
+    if (samples[q].size() < 8) return;
     weights[q] = robust_weights(samples[q], opt.huber_k, opt.irls_iterations);
     for (std::size_t k = 0; k < samples[q].size(); ++k) {
       const Sample& s = samples[q][k];
@@ -99,6 +101,18 @@ LevelResult level_tiles(const std::vector<Tile>& tiles, std::vector<TileTransfor
       bvec[q] += weights[q][k] * s.d * f;
     }
     A[q] = A[q].selfadjointView<Eigen::Upper>();
+  };
+  {
+    std::atomic<std::size_t> next{0};
+    auto worker = [&] {
+      for (std::size_t q = next++; q < pairs.size(); q = next++) one_pair(q);
+    };
+    const int threads = std::max(1, std::min(opt.threads > 0 ? opt.threads : 2,
+                                             static_cast<int>(std::thread::hardware_concurrency())));
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+    worker();
+    for (auto& th : pool) th.join();
   }
 
   const int dim = 3 * n;

@@ -25,6 +25,7 @@ struct LevelOptions {
   double huber_k = 2.0;     // in units of the robust residual sigma
   int irls_iterations = 5;
   int edge_margin_px = 1;   // ignore this many pixels at tile borders
+  int threads = 0;          // over pairs; 0 = 2
 };
 
 struct LevelResult {

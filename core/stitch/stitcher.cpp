@@ -316,7 +316,9 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     if (p.flag == PairFlag::kOk) accepted.emplace_back(p.i, p.j);
   if (opt.level) {
     const auto t_level = Clock::now();
-    const LevelResult lr = level_tiles(tiles, tr, accepted, opt.levelling);
+    LevelOptions lopt = opt.levelling;
+    if (lopt.threads <= 0) lopt.threads = threads;
+    const LevelResult lr = level_tiles(tiles, tr, accepted, lopt);
     res.summary.overlap_height_rms_nm = lr.overlap_rms_nm;
     res.summary.level_s = seconds_since(t_level);
   }
