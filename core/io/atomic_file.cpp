@@ -19,7 +19,8 @@ std::string errno_text() { return std::strerror(errno); }
 }  // namespace
 
 void write_file_atomic(const std::string& path, std::string_view bytes) {
-  if (path.empty()) throw std::invalid_argument("write_file_atomic: path is empty; give a file path");
+  if (path.empty())
+    throw std::invalid_argument("write_file_atomic: path is empty; give a file path");
   const std::string tmp = path + ".tmp." + std::to_string(static_cast<long>(::getpid())) + "." +
                           std::to_string(g_temp_counter.fetch_add(1));
   std::FILE* f = std::fopen(tmp.c_str(), "wb");

@@ -14,7 +14,7 @@ namespace stmarray::io {
 namespace {
 
 constexpr std::string_view kMagic = "Gwyddion Simple Field 1.0\n";
-constexpr const char* kStandardKeys[] = {"XRes",    "YRes",  "XReal",   "YReal",  "XOffset",
+constexpr const char* kStandardKeys[] = {"XRes",    "YRes",  "XReal",   "YReal", "XOffset",
                                          "YOffset", "Title", "XYUnits", "ZUnits"};
 
 bool is_identifier(const std::string& k) {
@@ -149,16 +149,26 @@ GsfField decode_gsf(const std::string& bytes, const std::string& name) {
       bad_file(name, "header line '" + std::string(raw) + "' has no '='");
     const std::string key = trim(raw.substr(0, eq));
     const std::string value = trim(raw.substr(eq + 1));
-    if (key == "XRes") xres = parse_res(name, key, value);
-    else if (key == "YRes") yres = parse_res(name, key, value);
-    else if (key == "XReal") f.meta.x_real_m = parse_double(name, key, value);
-    else if (key == "YReal") f.meta.y_real_m = parse_double(name, key, value);
-    else if (key == "XOffset") f.meta.x_offset_m = parse_double(name, key, value);
-    else if (key == "YOffset") f.meta.y_offset_m = parse_double(name, key, value);
-    else if (key == "Title") f.meta.title = value;
-    else if (key == "XYUnits") f.meta.xy_units = value;
-    else if (key == "ZUnits") f.meta.z_units = value;
-    else f.meta.extra.emplace_back(key, value);
+    if (key == "XRes")
+      xres = parse_res(name, key, value);
+    else if (key == "YRes")
+      yres = parse_res(name, key, value);
+    else if (key == "XReal")
+      f.meta.x_real_m = parse_double(name, key, value);
+    else if (key == "YReal")
+      f.meta.y_real_m = parse_double(name, key, value);
+    else if (key == "XOffset")
+      f.meta.x_offset_m = parse_double(name, key, value);
+    else if (key == "YOffset")
+      f.meta.y_offset_m = parse_double(name, key, value);
+    else if (key == "Title")
+      f.meta.title = value;
+    else if (key == "XYUnits")
+      f.meta.xy_units = value;
+    else if (key == "ZUnits")
+      f.meta.z_units = value;
+    else
+      f.meta.extra.emplace_back(key, value);
   }
   if (xres < 0 || yres < 0) bad_file(name, "mandatory XRes or YRes is missing");
   if (!(f.meta.x_real_m > 0) || !(f.meta.y_real_m > 0))
@@ -166,8 +176,9 @@ GsfField decode_gsf(const std::string& bytes, const std::string& name) {
   const std::size_t n = static_cast<std::size_t>(xres) * static_cast<std::size_t>(yres);
   const std::size_t expected = data_start + 4 * n;
   if (bytes.size() != expected)
-    bad_file(name, "holds " + std::to_string(bytes.size() - data_start) + " data bytes, XRes*YRes=" +
-                       std::to_string(n) + " float32 need " + std::to_string(4 * n));
+    bad_file(name, "holds " + std::to_string(bytes.size() - data_start) +
+                       " data bytes, XRes*YRes=" + std::to_string(n) + " float32 need " +
+                       std::to_string(4 * n));
   f.data.resize(yres, xres);
   const char* in = bytes.data() + data_start;
   float* dst = f.data.data();

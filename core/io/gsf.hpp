@@ -25,8 +25,8 @@
 namespace stmarray::io {
 
 struct GsfMeta {
-  double x_real_m = 1.0;   // physical width of the whole field, XRes pixels (XReal)
-  double y_real_m = 1.0;   // physical height of the whole field, YRes pixels (YReal)
+  double x_real_m = 1.0;    // physical width of the whole field, XRes pixels (XReal)
+  double y_real_m = 1.0;    // physical height of the whole field, YRes pixels (YReal)
   double x_offset_m = 0.0;  // position of the field's left edge (XOffset)
   double y_offset_m = 0.0;  // position of the field's top edge (YOffset)
   std::string xy_units = "m";

@@ -10,14 +10,22 @@ namespace stmarray::io {
 
 const char* json_type_name(Json::Type t) noexcept {
   switch (t) {
-    case Json::Type::kNull: return "null";
-    case Json::Type::kBool: return "bool";
-    case Json::Type::kInt: return "integer";
-    case Json::Type::kUint: return "unsigned integer";
-    case Json::Type::kDouble: return "double";
-    case Json::Type::kString: return "string";
-    case Json::Type::kArray: return "array";
-    case Json::Type::kObject: return "object";
+    case Json::Type::kNull:
+      return "null";
+    case Json::Type::kBool:
+      return "bool";
+    case Json::Type::kInt:
+      return "integer";
+    case Json::Type::kUint:
+      return "unsigned integer";
+    case Json::Type::kDouble:
+      return "double";
+    case Json::Type::kString:
+      return "string";
+    case Json::Type::kArray:
+      return "array";
+    case Json::Type::kObject:
+      return "object";
   }
   return "?";
 }
@@ -86,21 +94,35 @@ void dump_string(std::string& out, std::string_view s) {
     if (uc >= 0x80) {
       const std::size_t n = utf8_sequence_length(s, i);
       if (n == 0) {
-        throw std::invalid_argument("Json: string is not valid UTF-8 at byte " +
-                                    std::to_string(i) + "; only UTF-8 text can be written");
+        throw std::invalid_argument("Json: string is not valid UTF-8 at byte " + std::to_string(i) +
+                                    "; only UTF-8 text can be written");
       }
       out.append(s.substr(i, n));
       i += n;
       continue;
     }
     switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\b': out += "\\b"; break;
-      case '\f': out += "\\f"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\b':
+        out += "\\b";
+        break;
+      case '\f':
+        out += "\\f";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (uc < 0x20) {
           static constexpr char kHex[] = "0123456789abcdef";
@@ -237,10 +259,14 @@ class Parser {
     for (int k = 0; k < 4; ++k) {
       const char h = t_[p_++];
       v <<= 4;
-      if (h >= '0' && h <= '9') v |= static_cast<std::uint32_t>(h - '0');
-      else if (h >= 'a' && h <= 'f') v |= static_cast<std::uint32_t>(h - 'a' + 10);
-      else if (h >= 'A' && h <= 'F') v |= static_cast<std::uint32_t>(h - 'A' + 10);
-      else fail("invalid hex digit in \\u escape");
+      if (h >= '0' && h <= '9')
+        v |= static_cast<std::uint32_t>(h - '0');
+      else if (h >= 'a' && h <= 'f')
+        v |= static_cast<std::uint32_t>(h - 'a' + 10);
+      else if (h >= 'A' && h <= 'F')
+        v |= static_cast<std::uint32_t>(h - 'A' + 10);
+      else
+        fail("invalid hex digit in \\u escape");
     }
     return v;
   }
@@ -261,14 +287,30 @@ class Parser {
         if (p_ >= t_.size()) fail("truncated escape");
         const char e = t_[p_++];
         switch (e) {
-          case '"': out.push_back('"'); break;
-          case '\\': out.push_back('\\'); break;
-          case '/': out.push_back('/'); break;
-          case 'b': out.push_back('\b'); break;
-          case 'f': out.push_back('\f'); break;
-          case 'n': out.push_back('\n'); break;
-          case 'r': out.push_back('\r'); break;
-          case 't': out.push_back('\t'); break;
+          case '"':
+            out.push_back('"');
+            break;
+          case '\\':
+            out.push_back('\\');
+            break;
+          case '/':
+            out.push_back('/');
+            break;
+          case 'b':
+            out.push_back('\b');
+            break;
+          case 'f':
+            out.push_back('\f');
+            break;
+          case 'n':
+            out.push_back('\n');
+            break;
+          case 'r':
+            out.push_back('\r');
+            break;
+          case 't':
+            out.push_back('\t');
+            break;
           case 'u': {
             std::uint32_t cp = parse_hex4();
             if (cp >= 0xD800 && cp <= 0xDBFF) {
@@ -282,7 +324,8 @@ class Parser {
             append_utf8(out, cp);
             break;
           }
-          default: fail("invalid escape character");
+          default:
+            fail("invalid escape character");
         }
         continue;
       }
@@ -357,17 +400,23 @@ bool Json::as_bool() const {
 
 double Json::as_double() const {
   switch (type()) {
-    case Type::kInt: return static_cast<double>(std::get<std::int64_t>(v_));
-    case Type::kUint: return static_cast<double>(std::get<std::uint64_t>(v_));
-    case Type::kDouble: return std::get<double>(v_);
-    case Type::kNull: return std::numeric_limits<double>::quiet_NaN();  // how NaN is written
-    default: wrong_type("number", type());
+    case Type::kInt:
+      return static_cast<double>(std::get<std::int64_t>(v_));
+    case Type::kUint:
+      return static_cast<double>(std::get<std::uint64_t>(v_));
+    case Type::kDouble:
+      return std::get<double>(v_);
+    case Type::kNull:
+      return std::numeric_limits<double>::quiet_NaN();  // how NaN is written
+    default:
+      wrong_type("number", type());
   }
 }
 
 std::int64_t Json::as_int64() const {
   switch (type()) {
-    case Type::kInt: return std::get<std::int64_t>(v_);
+    case Type::kInt:
+      return std::get<std::int64_t>(v_);
     case Type::kUint: {
       const auto u = std::get<std::uint64_t>(v_);
       if (u > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
@@ -380,7 +429,8 @@ std::int64_t Json::as_int64() const {
         throw std::invalid_argument("Json: double is not an exactly representable integer");
       return static_cast<std::int64_t>(d);
     }
-    default: wrong_type("integer", type());
+    default:
+      wrong_type("integer", type());
   }
 }
 
@@ -455,17 +505,29 @@ std::size_t Json::size() const {
 
 void Json::dump_to(std::string& out, int indent, int level) const {
   switch (type()) {
-    case Type::kNull: out += "null"; break;
-    case Type::kBool: out += std::get<bool>(v_) ? "true" : "false"; break;
-    case Type::kInt: dump_number(out, std::get<std::int64_t>(v_)); break;
-    case Type::kUint: dump_number(out, std::get<std::uint64_t>(v_)); break;
+    case Type::kNull:
+      out += "null";
+      break;
+    case Type::kBool:
+      out += std::get<bool>(v_) ? "true" : "false";
+      break;
+    case Type::kInt:
+      dump_number(out, std::get<std::int64_t>(v_));
+      break;
+    case Type::kUint:
+      dump_number(out, std::get<std::uint64_t>(v_));
+      break;
     case Type::kDouble: {
       const double d = std::get<double>(v_);
-      if (std::isfinite(d)) dump_number(out, d);
-      else out += "null";
+      if (std::isfinite(d))
+        dump_number(out, d);
+      else
+        out += "null";
       break;
     }
-    case Type::kString: dump_string(out, std::get<std::string>(v_)); break;
+    case Type::kString:
+      dump_string(out, std::get<std::string>(v_));
+      break;
     case Type::kArray: {
       const Array& a = std::get<Array>(v_);
       out.push_back('[');

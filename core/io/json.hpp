@@ -56,7 +56,8 @@ class Json {
   bool is_object() const noexcept { return type() == Type::kObject; }
 
   // Typed access; throws std::invalid_argument naming the actual type when it does not match
-  // (integers convert to double; a double converts to an integer only if it is integral and in range).
+  // (integers convert to double; a double converts to an integer only if it is integral and in
+  // range).
   bool as_bool() const;
   double as_double() const;
   std::int64_t as_int64() const;

@@ -24,7 +24,8 @@ struct Placed {
 
 Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransform>& tr,
                     const BlendOptions& opt) {
-  if (tiles.size() != tr.size()) throw std::invalid_argument("blend_mosaic: one transform per tile");
+  if (tiles.size() != tr.size())
+    throw std::invalid_argument("blend_mosaic: one transform per tile");
   Mosaic m;
   if (tiles.empty()) return m;
   double px = opt.pixel_nm;
@@ -80,7 +81,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
     double bx0 = 1e300, by0 = 1e300, bx1 = -1e300, by1 = -1e300;
     for (double y : {0.0, t.height_nm.rows() - 1.0})
       for (double x : {0.0, t.height_nm.cols() - 1.0}) {
-        const Eigen::Vector2d q = (tr[k].to_mosaic(Eigen::Vector2d(x, y), t.pixel_nm) - m.origin_nm) / px;
+        const Eigen::Vector2d q =
+            (tr[k].to_mosaic(Eigen::Vector2d(x, y), t.pixel_nm) - m.origin_nm) / px;
         bx0 = std::min(bx0, q.x());
         bx1 = std::max(bx1, q.x());
         by0 = std::min(by0, q.y());
@@ -112,7 +114,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
       const Eigen::Vector2d du = p.inv.col(0) * px;
       const float inv_f = static_cast<float>(1.0 / F);
       const float z0 = static_cast<float>(tk.z_offset_nm);
-      const float sx = static_cast<float>(tk.slope_x * p.px), sy = static_cast<float>(tk.slope_y * p.px);
+      const float sx = static_cast<float>(tk.slope_x * p.px),
+                  sy = static_cast<float>(tk.slope_y * p.px);
       for (int r = r_lo; r <= r_hi; ++r) {
         const Eigen::Vector2d u0 = p.inv * (m.origin_nm + Eigen::Vector2d(p.c0, r) * px - p.t);
         float* out_h = m.height_nm.data() + static_cast<Eigen::Index>(r) * cols;
@@ -123,7 +126,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
           const float dx = static_cast<float>(std::min(ux, wmax_x - ux) + 0.5);
           const float dy = static_cast<float>(std::min(uy, wmax_y - uy) + 0.5);
           const float w = std::min(1.f, dx * inv_f) * std::min(1.f, dy * inv_f);
-          const float lev = z0 + sx * static_cast<float>(ux - p.xc) + sy * static_cast<float>(uy - p.yc);
+          const float lev =
+              z0 + sx * static_cast<float>(ux - p.xc) + sy * static_cast<float>(uy - p.yc);
           out_h[c] += w * (sample(t.height_nm, ux, uy) - lev);
           out_w[c] += w;
           for (std::size_t n = 0; n < ch_out.size(); ++n)
@@ -140,8 +144,10 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
         }
       }
   };
-  int threads = opt.threads > 0 ? opt.threads
-                                : static_cast<int>(std::min(2u, std::max(1u, std::thread::hardware_concurrency())));
+  int threads =
+      opt.threads > 0
+          ? opt.threads
+          : static_cast<int>(std::min(2u, std::max(1u, std::thread::hardware_concurrency())));
   threads = std::max(1, std::min<int>(threads, static_cast<int>(rows)));
   std::vector<std::thread> pool;
   const int per = static_cast<int>((rows + threads - 1) / threads);

@@ -18,17 +18,17 @@
 namespace stmarray::stitch {
 
 struct BlendOptions {
-  double pixel_nm = 0;     // mosaic pixel; 0: mean tile pixel size
-  double feather_px = 0;   // F; 0: automatic (a quarter of the smaller tile side)
-  int threads = 0;         // 0: hardware concurrency, at most 2 on this project's machines
+  double pixel_nm = 0;    // mosaic pixel; 0: mean tile pixel size
+  double feather_px = 0;  // F; 0: automatic (a quarter of the smaller tile side)
+  int threads = 0;        // 0: hardware concurrency, at most 2 on this project's machines
 };
 
 struct Mosaic {
   Image height_nm;
-  Image weight;                            // Σ w_k; 0 = not covered
-  std::map<std::string, Image> channels;   // channels present in every tile
+  Image weight;                           // Σ w_k; 0 = not covered
+  std::map<std::string, Image> channels;  // channels present in every tile
   double pixel_nm = 0;
-  Eigen::Vector2d origin_nm{0, 0};         // mosaic position of pixel (0, 0) centre
+  Eigen::Vector2d origin_nm{0, 0};  // mosaic position of pixel (0, 0) centre
 };
 
 // Throws std::invalid_argument for size mismatches or a mosaic above 2^28 pixels.

@@ -42,8 +42,9 @@ std::vector<std::string> write_stitch_gsf(const std::string& dir, const std::str
   if (r.mosaic_height_nm.size() == 0)
     throw std::invalid_argument("write_stitch_gsf: result has no mosaic (make_mosaic was off)");
   if (r.transforms.size() != tiles.size())
-    throw std::invalid_argument("write_stitch_gsf: result has " + std::to_string(r.transforms.size()) +
-                                " transforms for " + std::to_string(tiles.size()) + " tiles");
+    throw std::invalid_argument("write_stitch_gsf: result has " +
+                                std::to_string(r.transforms.size()) + " transforms for " +
+                                std::to_string(tiles.size()) + " tiles");
   std::vector<std::string> written;
   const std::string base = (dir.empty() ? std::string(".") : dir) + "/" + stem;
   auto put = [&](const std::string& path, const Image& im, const io::GsfMeta& m) {
@@ -52,8 +53,10 @@ std::vector<std::string> write_stitch_gsf(const std::string& dir, const std::str
   };
   {
     const Image h_m = r.mosaic_height_nm * static_cast<float>(kNmToM);
-    put(base + "_mosaic_height.gsf", h_m, field_meta(h_m, r.pixel_nm, r.origin_nm, "mosaic height", "m"));
-    put(base + "_mosaic_weight.gsf", r.weight, field_meta(r.weight, r.pixel_nm, r.origin_nm, "mosaic weight", ""));
+    put(base + "_mosaic_height.gsf", h_m,
+        field_meta(h_m, r.pixel_nm, r.origin_nm, "mosaic height", "m"));
+    put(base + "_mosaic_weight.gsf", r.weight,
+        field_meta(r.weight, r.pixel_nm, r.origin_nm, "mosaic weight", ""));
     for (const auto& [name, im] : r.mosaic_channels)
       put(base + "_mosaic_" + name + ".gsf", im,
           field_meta(im, r.pixel_nm, r.origin_nm, "mosaic " + name, units_of(channel_units, name)));

@@ -23,9 +23,8 @@ namespace stmarray::stitch {
 
 // Returns the paths written. Throws like io::write_gsf; std::invalid_argument if `result`
 // has no mosaic or its transforms do not match `tiles`.
-std::vector<std::string> write_stitch_gsf(const std::string& dir, const std::string& stem,
-                                          const std::vector<Tile>& tiles,
-                                          const StitchResult& result,
-                                          const std::map<std::string, std::string>& channel_units = {});
+std::vector<std::string> write_stitch_gsf(
+    const std::string& dir, const std::string& stem, const std::vector<Tile>& tiles,
+    const StitchResult& result, const std::map<std::string, std::string>& channel_units = {});
 
 }  // namespace stmarray::stitch

@@ -98,7 +98,8 @@ SolveResult solve_global(const std::vector<SolveTile>& tiles, int n_tips,
       for (int r = 0; r < 8; ++r)
         for (int c = 0; c < 8; ++c) {  // zeros kept so the sparsity pattern never changes
           const bool tip_part = r >= 4 || c >= 4;
-          trip.emplace_back(cols[q][r], cols[q][c], (pinned && tip_part ? 0.0 : on) * blocks[q](r, c));
+          trip.emplace_back(cols[q][r], cols[q][c],
+                            (pinned && tip_part ? 0.0 : on) * blocks[q](r, c));
         }
     }
     H.setFromTriplets(trip.begin(), trip.end());
@@ -141,7 +142,8 @@ SolveResult solve_global(const std::vector<SolveTile>& tiles, int n_tips,
     const double tau = std::max(med + opt.outlier_k * 1.4826 * median(dev), opt.min_outlier_px);
     std::vector<std::size_t> cand;
     for (std::size_t q = 0; q < pairs.size(); ++q)
-      if (pairs[q].active && !res.pair_outlier[q] && res.pair_residual_px[q] > tau) cand.push_back(q);
+      if (pairs[q].active && !res.pair_outlier[q] && res.pair_residual_px[q] > tau)
+        cand.push_back(q);
     if (cand.empty()) break;
     std::sort(cand.begin(), cand.end(), [&](std::size_t a, std::size_t b) {
       return res.pair_residual_px[a] > res.pair_residual_px[b];

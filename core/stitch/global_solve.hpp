@@ -27,7 +27,7 @@ struct SolveTile {
 };
 
 struct SolveWindow {
-  Eigen::Vector2d u_i{0, 0}, u_j{0, 0};                    // px in tiles i and j
+  Eigen::Vector2d u_i{0, 0}, u_j{0, 0};                       // px in tiles i and j
   Eigen::Matrix2d information = Eigen::Matrix2d::Identity();  // px⁻²
 };
 

@@ -17,7 +17,7 @@ namespace stmarray::stitch {
 
 struct PeriodOptions {
   int max_lag_px = 64;
-  int line_stride = 2;        // use every n-th line (speed)
+  int line_stride = 2;  // use every n-th line (speed)
   double min_peak = 0.15;
   double min_prominence = 0.1;
 };

@@ -5,9 +5,9 @@
 #include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <atomic>
-#include <thread>
 #include <cmath>
 #include <stdexcept>
+#include <thread>
 
 #include "core/stitch/interpolation.hpp"
 #include "core/stitch/overlap.hpp"
@@ -61,7 +61,8 @@ std::vector<double> robust_weights(const std::vector<Sample>& s, double k, int i
     for (std::size_t n = 0; n < s.size(); ++n)
       absres[n] = std::abs(s[n].d - q(0) - q(1) * s[n].xi - q(2) * s[n].yi);
     std::vector<double> tmp = absres;
-    std::nth_element(tmp.begin(), tmp.begin() + static_cast<std::ptrdiff_t>(tmp.size() / 2), tmp.end());
+    std::nth_element(tmp.begin(), tmp.begin() + static_cast<std::ptrdiff_t>(tmp.size() / 2),
+                     tmp.end());
     const double sigma = std::max(1.4826 * tmp[tmp.size() / 2], 1e-12);
     for (std::size_t n = 0; n < s.size(); ++n)
       w[n] = absres[n] <= k * sigma ? 1.0 : k * sigma / absres[n];
@@ -88,7 +89,8 @@ LevelResult level_tiles(const std::vector<Tile>& tiles, std::vector<TileTransfor
   // per pair: samples, robust weights and 6x6 normal equations (independent: two threads)
   auto one_pair = [&](std::size_t q) {
     const auto [i, j] = pairs[q];
-    samples[q] = overlap_samples(tiles[i], tr[i], tiles[j], tr[j], opt.stride_px, opt.edge_margin_px);
+    samples[q] =
+        overlap_samples(tiles[i], tr[i], tiles[j], tr[j], opt.stride_px, opt.edge_margin_px);
     A[q].setZero();
     bvec[q].setZero();
     if (samples[q].size() < 8) return;
@@ -107,8 +109,9 @@ LevelResult level_tiles(const std::vector<Tile>& tiles, std::vector<TileTransfor
     auto worker = [&] {
       for (std::size_t q = next++; q < pairs.size(); q = next++) one_pair(q);
     };
-    const int threads = std::max(1, std::min(opt.threads > 0 ? opt.threads : 2,
-                                             static_cast<int>(std::thread::hardware_concurrency())));
+    const int threads =
+        std::max(1, std::min(opt.threads > 0 ? opt.threads : 2,
+                             static_cast<int>(std::thread::hardware_concurrency())));
     std::vector<std::thread> pool;
     for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
     worker();
@@ -165,14 +168,14 @@ LevelResult level_tiles(const std::vector<Tile>& tiles, std::vector<TileTransfor
   return res;
 }
 
-double overlap_height_rms_nm(const std::vector<Tile>& tiles,
-                             const std::vector<TileTransform>& tr,
+double overlap_height_rms_nm(const std::vector<Tile>& tiles, const std::vector<TileTransform>& tr,
                              const std::vector<std::pair<int, int>>& pairs, int stride_px,
                              int edge_margin_px) {
   double total = 0;
   std::size_t count = 0;
   for (const auto& [i, j] : pairs) {
-    for (const Sample& s : overlap_samples(tiles[i], tr[i], tiles[j], tr[j], stride_px, edge_margin_px)) {
+    for (const Sample& s :
+         overlap_samples(tiles[i], tr[i], tiles[j], tr[j], stride_px, edge_margin_px)) {
       const double e = s.d - level_of(tr[i], s.xi, s.yi) + level_of(tr[j], s.xj, s.yj);
       total += e * e;
       ++count;

@@ -21,11 +21,11 @@
 namespace stmarray::stitch {
 
 struct LevelOptions {
-  int stride_px = 2;        // sample every n-th pixel of the overlap
-  double huber_k = 2.0;     // in units of the robust residual sigma
+  int stride_px = 2;     // sample every n-th pixel of the overlap
+  double huber_k = 2.0;  // in units of the robust residual sigma
   int irls_iterations = 5;
-  int edge_margin_px = 1;   // ignore this many pixels at tile borders
-  int threads = 0;          // over pairs; 0 = 2
+  int edge_margin_px = 1;  // ignore this many pixels at tile borders
+  int threads = 0;         // over pairs; 0 = 2
 };
 
 struct LevelResult {

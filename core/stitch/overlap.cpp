@@ -19,7 +19,8 @@ std::optional<PixelRect> overlap_in_a(const Tile& a, const TileTransform& ta, co
   int k = 0;
   for (double y : ys)
     for (double x : xs) {
-      const Eigen::Vector2d u = ta.to_tile(tb.to_mosaic(Eigen::Vector2d(x, y), b.pixel_nm), a.pixel_nm);
+      const Eigen::Vector2d u =
+          ta.to_tile(tb.to_mosaic(Eigen::Vector2d(x, y), b.pixel_nm), a.pixel_nm);
       cx[k] = u.x();
       cy[k] = u.y();
       ++k;

@@ -14,12 +14,18 @@ namespace stmarray::stitch {
 
 const char* to_string(WindowStatus s) noexcept {
   switch (s) {
-    case WindowStatus::kOk: return "ok";
-    case WindowStatus::kAmbiguous: return "ambiguous";
-    case WindowStatus::kNoPeak: return "no_peak";
-    case WindowStatus::kLowQuality: return "low_quality";
-    case WindowStatus::kRefineFailed: return "refine_failed";
-    case WindowStatus::kOutOfBounds: return "out_of_bounds";
+    case WindowStatus::kOk:
+      return "ok";
+    case WindowStatus::kAmbiguous:
+      return "ambiguous";
+    case WindowStatus::kNoPeak:
+      return "no_peak";
+    case WindowStatus::kLowQuality:
+      return "low_quality";
+    case WindowStatus::kRefineFailed:
+      return "refine_failed";
+    case WindowStatus::kOutOfBounds:
+      return "out_of_bounds";
   }
   return "?";
 }
@@ -65,8 +71,8 @@ bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vec
     const CubicWeights wx = cubic_weights(p(0) - fx), wy = cubic_weights(p(1) - fy);
     // horizontal pass over rows r0+iy−1 … r0+iy+H+1 of b
     for (int rr = 0; rr < H + 3; ++rr) {
-      const float* src = b.data() + static_cast<Eigen::Index>(w.r0 + iy - 1 + rr) * b.cols() +
-                         (w.c0 + ix - 1);
+      const float* src =
+          b.data() + static_cast<Eigen::Index>(w.r0 + iy - 1 + rr) * b.cols() + (w.c0 + ix - 1);
       float* dv = hv.data() + static_cast<std::size_t>(rr * W);
       float* dd = hd.data() + static_cast<std::size_t>(rr * W);
       for (int c = 0; c < W; ++c) {
@@ -180,7 +186,8 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
   double total_w = 0;
   Eigen::Vector2d mean_frac(0, 0);  // mean (k0 − s_pred): where integer shifts sit vs the prior
   for (std::size_t w = 0; w < wins.size(); ++w) {
-    out[w].u_a = Eigen::Vector2d(wins[w].c0 + 0.5 * (wins[w].cols - 1), wins[w].r0 + 0.5 * (wins[w].rows - 1));
+    out[w].u_a = Eigen::Vector2d(wins[w].c0 + 0.5 * (wins[w].cols - 1),
+                                 wins[w].r0 + 0.5 * (wins[w].rows - 1));
     corr[w] = correlate(a, b, wins[w], s_pred[w], M);
     if (!corr[w].in_bounds) {
       out[w].status = WindowStatus::kOutOfBounds;
@@ -235,8 +242,10 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
     ratio = second_v > -1 ? (1.0 - second_v) / std::max(1e-9, 1.0 - best_v) : 0.0;
     bool beaten_outside = false;
     for (const Peak& q : outside) beaten_outside = beaten_outside || q.v > best.v;
-    if (beaten_outside || (second_v > -1 && ratio < opt.ambiguity_ratio)) status = WindowStatus::kAmbiguous;
-    else if (best_v < opt.min_peak_ncc) status = WindowStatus::kLowQuality;
+    if (beaten_outside || (second_v > -1 && ratio < opt.ambiguity_ratio))
+      status = WindowStatus::kAmbiguous;
+    else if (best_v < opt.min_peak_ncc)
+      status = WindowStatus::kLowQuality;
   }
   for (std::size_t w = 0; w < wins.size(); ++w) {
     WindowMatch& o = out[w];
@@ -252,20 +261,25 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
     for (int dm = -1; dm <= 1; ++dm)
       for (int dn = -1; dn <= 1; ++dn) {
         const int m = best.m + dm, n = best.n + dn;
-        if (m >= 1 && n >= 1 && m < nc.rows - 1 && n < nc.cols - 1 && nc.at<float>(m, n) > nc.at<float>(bm, bn)) {
+        if (m >= 1 && n >= 1 && m < nc.rows - 1 && n < nc.cols - 1 &&
+            nc.at<float>(m, n) > nc.at<float>(bm, bn)) {
           bm = m;
           bn = n;
         }
       }
     const Eigen::Vector2d s_int(corr[w].k0.x() + bn - M.x(), corr[w].k0.y() + bm - M.y());
-    Eigen::Vector2d s = s_int + Eigen::Vector2d(parabola(nc.at<float>(bm, bn - 1), nc.at<float>(bm, bn), nc.at<float>(bm, bn + 1)),
-                                                parabola(nc.at<float>(bm - 1, bn), nc.at<float>(bm, bn), nc.at<float>(bm + 1, bn)));
+    Eigen::Vector2d s =
+        s_int +
+        Eigen::Vector2d(
+            parabola(nc.at<float>(bm, bn - 1), nc.at<float>(bm, bn), nc.at<float>(bm, bn + 1)),
+            parabola(nc.at<float>(bm - 1, bn), nc.at<float>(bm, bn), nc.at<float>(bm + 1, bn)));
     if (!refine_shift(a, b, wins[w], s, s_int, 1.5, opt, o.information, o.lk_iterations)) {
       o.status = WindowStatus::kRefineFailed;
       continue;
     }
     const Eigen::Vector2d d = s - s_pred[w];
-    if (std::abs(d.x()) > opt.search_radius_px.x() + 1.0 || std::abs(d.y()) > opt.search_radius_px.y() + 1.0) {
+    if (std::abs(d.x()) > opt.search_radius_px.x() + 1.0 ||
+        std::abs(d.y()) > opt.search_radius_px.y() + 1.0) {
       o.status = WindowStatus::kNoPeak;  // the refined optimum left the allowed window
       continue;
     }

@@ -31,8 +31,8 @@ struct PixelRect {
 
 struct RegistrationOptions {
   Eigen::Vector2d search_radius_px{2.0, 2.0};  // R per axis (x, y)
-  double ambiguity_ratio = 1.5;               // see step 2; > 1
-  double min_peak_ncc = 0.3;                  // below: low quality
+  double ambiguity_ratio = 1.5;                // see step 2; > 1
+  double min_peak_ncc = 0.3;                   // below: low quality
   // Floor on the shift's standard deviation: the LK covariance only knows about noise, not
   // about model error (interpolation, intensity model, sharp features), so without a floor a
   // few windows on sharp edges would claim 10x the weight of the rest and bend the solve.
@@ -49,8 +49,8 @@ struct WindowMatch {
   Eigen::Vector2d u_b{0, 0};  // measured corresponding point in tile b pixels
   Eigen::Matrix2d information = Eigen::Matrix2d::Zero();  // of u_b, px⁻²
   double peak_ncc = -1;
-  double second_ncc = -1;        // −1: no second peak inside the window
-  double peak_ratio = 0;         // (1 − second)/(1 − best); large = unique; 0 if no second
+  double second_ncc = -1;  // −1: no second peak inside the window
+  double peak_ratio = 0;   // (1 − second)/(1 − best); large = unique; 0 if no second
   int lk_iterations = 0;
   WindowStatus status = WindowStatus::kNoPeak;
 };
@@ -70,9 +70,9 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
                                           const RegistrationOptions& opt);
 
 // Registers window `win` of image a against image b, whose pixel u + s_pred is the predicted
-// match of a's pixel u (register_windows with one window). The searched part of b (window moved by s_pred ± margin ± 2) must lie
-// inside b, else status kOutOfBounds. Throws std::invalid_argument for a radius ≤ 0 or a window
-// smaller than 4x4 or outside a.
+// match of a's pixel u (register_windows with one window). The searched part of b (window moved by
+// s_pred ± margin ± 2) must lie inside b, else status kOutOfBounds. Throws std::invalid_argument
+// for a radius ≤ 0 or a window smaller than 4x4 or outside a.
 WindowMatch register_window(const Image& a, const Image& b, const PixelRect& win,
                             const Eigen::Vector2d& s_pred, const RegistrationOptions& opt);
 

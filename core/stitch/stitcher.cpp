@@ -4,12 +4,11 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <stdexcept>
 #include <thread>
 #include <unordered_map>
-
-#include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "core/stitch/lattice_period.hpp"
 #include "core/stitch/overlap.hpp"
@@ -18,11 +17,16 @@ namespace stmarray::stitch {
 
 const char* to_string(PairFlag f) noexcept {
   switch (f) {
-    case PairFlag::kOk: return "ok";
-    case PairFlag::kAmbiguous: return "ambiguous";
-    case PairFlag::kNoMatch: return "no_match";
-    case PairFlag::kLowOverlap: return "low_overlap";
-    case PairFlag::kOutlier: return "outlier";
+    case PairFlag::kOk:
+      return "ok";
+    case PairFlag::kAmbiguous:
+      return "ambiguous";
+    case PairFlag::kNoMatch:
+      return "no_match";
+    case PairFlag::kLowOverlap:
+      return "low_overlap";
+    case PairFlag::kOutlier:
+      return "outlier";
   }
   return "?";
 }
@@ -60,7 +64,8 @@ std::vector<std::pair<int, int>> candidate_pairs(const std::vector<Tile>& tiles)
   std::unordered_map<long long, std::vector<int>> grid;
   for (int k = 0; k < static_cast<int>(tiles.size()); ++k) {
     const Eigen::Vector2d o = tiles[k].nominal_origin_nm / cell;
-    grid[key(static_cast<long>(std::floor(o.x())), static_cast<long>(std::floor(o.y())))].push_back(k);
+    grid[key(static_cast<long>(std::floor(o.x())), static_cast<long>(std::floor(o.y())))].push_back(
+        k);
   }
   std::vector<std::pair<int, int>> out;
   for (int k = 0; k < static_cast<int>(tiles.size()); ++k) {
@@ -78,8 +83,10 @@ std::vector<std::pair<int, int>> candidate_pairs(const std::vector<Tile>& tiles)
           const double ay1 = a.nominal_origin_nm.y() + (a.height_nm.rows() - 1) * a.pixel_nm;
           const double bx1 = b.nominal_origin_nm.x() + (b.height_nm.cols() - 1) * b.pixel_nm;
           const double by1 = b.nominal_origin_nm.y() + (b.height_nm.rows() - 1) * b.pixel_nm;
-          const double ox = std::min(ax1, bx1) - std::max(a.nominal_origin_nm.x(), b.nominal_origin_nm.x());
-          const double oy = std::min(ay1, by1) - std::max(a.nominal_origin_nm.y(), b.nominal_origin_nm.y());
+          const double ox =
+              std::min(ax1, bx1) - std::max(a.nominal_origin_nm.x(), b.nominal_origin_nm.x());
+          const double oy =
+              std::min(ay1, by1) - std::max(a.nominal_origin_nm.y(), b.nominal_origin_nm.y());
           if (ox > 0 && oy > 0) out.emplace_back(k, j);
         }
       }
@@ -150,10 +157,12 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
   const auto t_start = Clock::now();
   validate_tiles(tiles);
   if (opt.windows_per_pair < 1 || opt.min_window_px < 4 || opt.min_overlap_px < 4)
-    throw std::invalid_argument("stitch: windows_per_pair ≥ 1, min_window_px ≥ 4, min_overlap_px ≥ 4");
+    throw std::invalid_argument(
+        "stitch: windows_per_pair ≥ 1, min_window_px ≥ 4, min_overlap_px ≥ 4");
   if (!(opt.radius_fraction_of_period > 0 && opt.radius_fraction_of_period < 0.5))
-    throw std::invalid_argument("stitch: radius_fraction_of_period must be in (0, 0.5): a wider "
-                                "window would contain the next lattice-equivalent match");
+    throw std::invalid_argument(
+        "stitch: radius_fraction_of_period must be in (0, 0.5): a wider "
+        "window would contain the next lattice-equivalent match");
   StitchResult res;
   const int n = static_cast<int>(tiles.size());
   if (n == 0) return res;
@@ -164,7 +173,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     if (std::abs(t.pixel_nm / px_mean - 1) > 0.005)
       throw std::invalid_argument("stitch: tile " + std::to_string(t.id) + " has pixel_nm " +
                                   std::to_string(t.pixel_nm) + ", mean is " +
-                                  std::to_string(px_mean) + "; resample tiles to one pixel size "
+                                  std::to_string(px_mean) +
+                                  "; resample tiles to one pixel size "
                                   "(within 0.5 %) first");
   const int threads = thread_count(opt.threads);
 
@@ -181,7 +191,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
   if (!(radius_nm.x() > 0 && radius_nm.y() > 0)) {
     std::vector<double> px_, py_;
     for (int k = 0; k < std::min(n, 3); ++k) {
-      const Eigen::Vector2d p = estimate_lattice_period_px(tiles[k * (n - 1) / std::max(1, std::min(n, 3) - 1)].height_nm);
+      const Eigen::Vector2d p = estimate_lattice_period_px(
+          tiles[k * (n - 1) / std::max(1, std::min(n, 3) - 1)].height_nm);
       if (p.x() > 0) px_.push_back(p.x() * px_mean);
       if (p.y() > 0) py_.push_back(p.y() * px_mean);
     }
@@ -194,8 +205,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     for (int ax = 0; ax < 2; ++ax) {
       if (radius_nm(ax) > 0) continue;
       const double period = res.summary.lattice_period_nm(ax);
-      radius_nm(ax) = period > 0 ? opt.radius_fraction_of_period * period
-                                 : opt.fallback_radius_px * px_mean;
+      radius_nm(ax) =
+          period > 0 ? opt.radius_fraction_of_period * period : opt.fallback_radius_px * px_mean;
     }
   }
   res.summary.search_radius_nm = radius_nm;
@@ -248,7 +259,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
   // 4. global solve
   std::vector<SolveTile> stiles(tiles.size());
   for (int k = 0; k < n; ++k)
-    stiles[k] = SolveTile{tiles[k].nominal_origin_nm, tiles[k].pixel_nm, tip_index.at(tiles[k].tip)};
+    stiles[k] =
+        SolveTile{tiles[k].nominal_origin_nm, tiles[k].pixel_nm, tip_index.at(tiles[k].tip)};
   SolveOptions sopt;
   sopt.prior_sigma_nm = opt.prior_sigma_nm > 0 ? opt.prior_sigma_nm : radius_nm.maxCoeff();
   sopt.scale_prior_sigma = opt.scale_prior_sigma;
@@ -264,7 +276,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
       sp[q].active = p.flag == PairFlag::kOk;
       if (!sp[q].active) continue;
       for (const WindowMatch& w : p.windows)
-        if (w.status == WindowStatus::kOk) sp[q].windows.push_back(SolveWindow{w.u_a, w.u_b, w.information});
+        if (w.status == WindowStatus::kOk)
+          sp[q].windows.push_back(SolveWindow{w.u_a, w.u_b, w.information});
     }
     return sp;
   };
@@ -307,7 +320,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
   }
   for (std::size_t q = 0; q < res.pairs.size(); ++q) {
     res.pairs[q].residual_px = sol.pair_residual_px[q];
-    if (res.pairs[q].flag == PairFlag::kOk && sol.pair_outlier[q]) res.pairs[q].flag = PairFlag::kOutlier;
+    if (res.pairs[q].flag == PairFlag::kOk && sol.pair_outlier[q])
+      res.pairs[q].flag = PairFlag::kOutlier;
   }
 
   // 6. levelling
@@ -347,10 +361,18 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
         ++s.ok;
         s.residual_max_px = std::max(s.residual_max_px, p.residual_px);
         break;
-      case PairFlag::kAmbiguous: ++s.ambiguous; break;
-      case PairFlag::kNoMatch: ++s.no_match; break;
-      case PairFlag::kLowOverlap: ++s.low_overlap; break;
-      case PairFlag::kOutlier: ++s.outlier; break;
+      case PairFlag::kAmbiguous:
+        ++s.ambiguous;
+        break;
+      case PairFlag::kNoMatch:
+        ++s.no_match;
+        break;
+      case PairFlag::kLowOverlap:
+        ++s.low_overlap;
+        break;
+      case PairFlag::kOutlier:
+        ++s.outlier;
+        break;
     }
   }
   s.residual_rms_px = sol.residual_rms_px;

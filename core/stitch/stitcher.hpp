@@ -32,18 +32,18 @@ namespace stmarray::stitch {
 struct StitchOptions {
   Eigen::Vector2d search_radius_nm{0, 0};  // per axis; 0 = automatic from the lattice period
   double radius_fraction_of_period = 0.45;
-  double fallback_radius_px = 6.0;         // automatic radius where no period is found
+  double fallback_radius_px = 6.0;  // automatic radius where no period is found
   double ambiguity_ratio = 1.5;
   double min_peak_ncc = 0.3;
-  double registration_blur_px = 1.0;       // Gaussian σ applied before registration; 0 = none
+  double registration_blur_px = 1.0;  // Gaussian σ applied before registration; 0 = none
   int windows_per_pair = 3;
-  int min_window_px = 16;                  // window length along the overlap
-  int min_overlap_px = 8;                  // window width across the overlap
+  int min_window_px = 16;  // window length along the overlap
+  int min_overlap_px = 8;  // window width across the overlap
   // Pairs whose usable overlap has fewer pixels are flagged low_overlap: on a small patch the
   // NCC of lattice-equivalent shifts differs by less than its own noise, so the ambiguity test
   // would not be reliable (tile corners touching diagonally are the usual case).
   int min_overlap_area_px = 1024;
-  double prior_sigma_nm = 0;               // 0 = the search radius (max over axes)
+  double prior_sigma_nm = 0;  // 0 = the search radius (max over axes)
   double scale_prior_sigma = 0.01;
   bool estimate_similarity = true;
   double outlier_k = 5.0;
@@ -60,23 +60,23 @@ enum class PairFlag { kOk, kAmbiguous, kNoMatch, kLowOverlap, kOutlier };
 const char* to_string(PairFlag f) noexcept;
 
 struct PairResult {
-  int i = 0, j = 0;                 // indices into the tiles vector
-  int id_i = 0, id_j = 0;           // the tiles' ids
+  int i = 0, j = 0;        // indices into the tiles vector
+  int id_i = 0, id_j = 0;  // the tiles' ids
   PairFlag flag = PairFlag::kNoMatch;
   Eigen::Vector2d measured_offset_nm{0, 0};  // mean measured correction to the prior offset
-  double residual_px = 0;           // RMS misfit of its windows after the global solve
-  double peak_ncc = -1;             // peak of the pair's combined NCC map
-  double peak_ratio = 0;            // (1−second)/(1−best) of that map; 0 = no second peak
-  int registrations = 1;            // 2 if it was re-registered around the solved geometry
+  double residual_px = 0;                    // RMS misfit of its windows after the global solve
+  double peak_ncc = -1;                      // peak of the pair's combined NCC map
+  double peak_ratio = 0;  // (1−second)/(1−best) of that map; 0 = no second peak
+  int registrations = 1;  // 2 if it was re-registered around the solved geometry
   std::vector<WindowMatch> windows;
 };
 
 struct StitchSummary {
   int pairs = 0, ok = 0, ambiguous = 0, no_match = 0, low_overlap = 0, outlier = 0;
-  int reregistered_ok = 0;          // pairs rescued by step 5
+  int reregistered_ok = 0;  // pairs rescued by step 5
   int disconnected_tiles = 0;
-  double residual_rms_px = 0;       // accepted windows
-  double residual_max_px = 0;       // accepted pairs
+  double residual_rms_px = 0;        // accepted windows
+  double residual_max_px = 0;        // accepted pairs
   double overlap_height_rms_nm = 0;  // after levelling
   Eigen::Vector2d search_radius_nm{0, 0};
   Eigen::Vector2d lattice_period_nm{0, 0};  // 0 where none was found or it was not estimated
@@ -86,7 +86,7 @@ struct StitchSummary {
 
 struct StitchResult {
   Image mosaic_height_nm;
-  Image weight;                           // coverage: 0 where no tile contributes
+  Image weight;  // coverage: 0 where no tile contributes
   std::map<std::string, Image> mosaic_channels;
   double pixel_nm = 0;
   Eigen::Vector2d origin_nm{0, 0};        // mosaic position of mosaic pixel (0, 0) centre

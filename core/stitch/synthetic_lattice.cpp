@@ -108,7 +108,8 @@ SyntheticTiles make_synthetic_tiles(const SyntheticLatticeParams& p) {
           "tip and tile counts must be positive");
   require(p.tile_cols >= 16 && p.tile_rows >= 16, "tiles need at least 16x16 pixels");
   require(p.pixel_nm > 0, "pixel_nm must be positive");
-  require(p.overlap_fraction > 0 && p.overlap_fraction <= 0.5, "overlap_fraction must be in (0, 0.5]");
+  require(p.overlap_fraction > 0 && p.overlap_fraction <= 0.5,
+          "overlap_fraction must be in (0, 0.5]");
   require(p.noise_nm >= 0 && p.drift_px >= 0, "noise and drift must be ≥ 0");
   const SyntheticSurface surface(p);
 
@@ -138,7 +139,8 @@ SyntheticTiles make_synthetic_tiles(const SyntheticLatticeParams& p) {
       t.id = tr.id = k;
       t.tip = tr.tip = tip;
       t.pixel_nm = p.pixel_nm;
-      const Eigen::Vector2d centre(gx * step_x + uc.x() * p.pixel_nm, gy * step_y + uc.y() * p.pixel_nm);
+      const Eigen::Vector2d centre(gx * step_x + uc.x() * p.pixel_nm,
+                                   gy * step_y + uc.y() * p.pixel_nm);
       t.nominal_origin_nm = centre - uc * p.pixel_nm;
       Eigen::Vector2d err(p.prior_error_nm.x() * u11(rng), p.prior_error_nm.y() * u11(rng));
       Eigen::Vector2d drift;
@@ -172,8 +174,8 @@ SyntheticTiles make_synthetic_tiles(const SyntheticLatticeParams& p) {
         const Eigen::Vector2d q = tr.to_mosaic(Eigen::Vector2d(c, r), p.pixel_nm);
         const double xt = (c - uc.x()) * p.pixel_nm, yt = (r - uc.y()) * p.pixel_nm;
         const double lat = surface.lattice_nm(q.x(), q.y());
-        const double z = lat + surface.steps_nm(q.x()) + tr.z_offset_nm +
-                         tr.slope_x * xt + tr.slope_y * yt + p.noise_nm * noise(noise_rng);
+        const double z = lat + surface.steps_nm(q.x()) + tr.z_offset_nm + tr.slope_x * xt +
+                         tr.slope_y * yt + p.noise_nm * noise(noise_rng);
         t.height_nm(r, c) = static_cast<float>(z);
         if (p.didz_channel)
           didz(r, c) = static_cast<float>(1.0 + 10.0 * lat + 0.01 * noise(noise_rng));

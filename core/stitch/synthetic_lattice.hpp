@@ -65,14 +65,13 @@ class SyntheticSurface {
   explicit SyntheticSurface(const SyntheticLatticeParams& p);
   double height_nm(double x_nm, double y_nm) const noexcept;
   double lattice_nm(double x_nm, double y_nm) const noexcept;  // without the steps
-  double steps_nm(double x_nm) const noexcept;                  // the steps alone
+  double steps_nm(double x_nm) const noexcept;                 // the steps alone
   int terrace(double x_nm) const noexcept;
 
  private:
   double lattice_on(int terrace, double x_nm, double y_nm) const noexcept;
 
  public:
-
  private:
   SyntheticLatticeParams p_;
 };

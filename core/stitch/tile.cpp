@@ -9,8 +9,8 @@ namespace stmarray::stitch {
 
 Eigen::Vector2d TileTransform::to_mosaic(const Eigen::Vector2d& u_px, double pixel_nm) const {
   const double a = scale * std::cos(rotation_rad), b = scale * std::sin(rotation_rad);
-  return translation_nm + pixel_nm * Eigen::Vector2d(a * u_px.x() - b * u_px.y(),
-                                                     b * u_px.x() + a * u_px.y());
+  return translation_nm +
+         pixel_nm * Eigen::Vector2d(a * u_px.x() - b * u_px.y(), b * u_px.x() + a * u_px.y());
 }
 
 Eigen::Vector2d TileTransform::to_tile(const Eigen::Vector2d& p_nm, double pixel_nm) const {

@@ -40,8 +40,8 @@ Stats stats(std::vector<double> v, bool higher_is_better) {
 }
 
 // 10^4-tile solve problem: exact correspondences plus 0.02 px noise (as the tests do).
-void make_solve_problem(int nx, int ny, std::vector<SolveTile>& tiles, std::vector<SolvePair>& pairs,
-                        int& n_tips) {
+void make_solve_problem(int nx, int ny, std::vector<SolveTile>& tiles,
+                        std::vector<SolvePair>& pairs, int& n_tips) {
   std::mt19937_64 rng(4);
   std::uniform_real_distribution<double> u(-1, 1);
   std::normal_distribution<double> n(0, 0.02);
@@ -67,7 +67,8 @@ void make_solve_problem(int nx, int ny, std::vector<SolveTile>& tiles, std::vect
   auto add = [&](int i, int j, bool horizontal) {
     SolvePair p{i, j, {}, true};
     for (int w = 0; w < 3; ++w) {
-      const Eigen::Vector2d ui = horizontal ? Eigen::Vector2d(180, 33 + 66 * w) : Eigen::Vector2d(33 + 66 * w, 180);
+      const Eigen::Vector2d ui =
+          horizontal ? Eigen::Vector2d(180, 33 + 66 * w) : Eigen::Vector2d(33 + 66 * w, 180);
       Eigen::Vector2d uj = truth[j].to_tile(truth[i].to_mosaic(ui, px), px);
       uj += Eigen::Vector2d(n(rng), n(rng));
       p.windows.push_back(SolveWindow{ui, uj, Eigen::Matrix2d::Identity() * 2500.0});
@@ -87,8 +88,10 @@ int main(int argc, char** argv) {
   bool smoke = false;
   std::string json_path;
   for (int k = 1; k < argc; ++k) {
-    if (!std::strcmp(argv[k], "--smoke")) smoke = true;
-    else if (!std::strcmp(argv[k], "--json") && k + 1 < argc) json_path = argv[++k];
+    if (!std::strcmp(argv[k], "--smoke"))
+      smoke = true;
+    else if (!std::strcmp(argv[k], "--json") && k + 1 < argc)
+      json_path = argv[++k];
     else {
       std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
       return 2;
@@ -103,9 +106,13 @@ int main(int argc, char** argv) {
   bool ok = true;
 
   // --- registration and end-to-end at several mosaic sizes ----------------------------------
-  struct Size { int tips, tiles_per_tip, px; double overlap; };
-  const std::vector<Size> sizes = smoke ? std::vector<Size>{{2, 1, 160, 0.2}}
-                                        : std::vector<Size>{{2, 2, 256, 0.15}, {4, 2, 256, 0.15}, {4, 2, 384, 0.15}};
+  struct Size {
+    int tips, tiles_per_tip, px;
+    double overlap;
+  };
+  const std::vector<Size> sizes =
+      smoke ? std::vector<Size>{{2, 1, 160, 0.2}}
+            : std::vector<Size>{{2, 2, 256, 0.15}, {4, 2, 256, 0.15}, {4, 2, 384, 0.15}};
   io::Json& runs = out["stitch_runs"] = io::Json::array();
   double reg_worst_all = 1e300, e2e_worst_all = 1e300;
   for (const Size& sz : sizes) {
@@ -132,17 +139,20 @@ int main(int argc, char** argv) {
       e2e_rate.push_back(last.summary.mosaic_pixels / last.summary.total_s / 1e6);
       total_s.push_back(last.summary.total_s);
     }
-    const Stats reg = stats(reg_rate, true), e2e = stats(e2e_rate, true), tot = stats(total_s, false);
+    const Stats reg = stats(reg_rate, true), e2e = stats(e2e_rate, true),
+                tot = stats(total_s, false);
     reg_worst_all = std::min(reg_worst_all, reg.worst);
     e2e_worst_all = std::min(e2e_worst_all, e2e.worst);
     const int n_tiles = static_cast<int>(syn.tiles.size());
-    std::printf("tiles %3d x %dpx, overlap %.2f: tile data %.2f Mpx, mosaic %.2f Mpx, pairs ok %d/%d | registration "
-                "%.1f Mpx/s (worst %.1f) | end-to-end %.1f Mpx/s (worst %.1f), %.3f s (worst %.3f) | "
-                "stages reg %.3f solve %.4f level %.3f blend %.3f s\n",
-                n_tiles, sz.px, sz.overlap, last.summary.tile_pixels / 1e6, last.summary.mosaic_pixels / 1e6,
-                last.summary.ok, last.summary.pairs, reg.median, reg.worst, e2e.median, e2e.worst,
-                tot.median, tot.worst, last.summary.registration_s, last.summary.solve_s,
-                last.summary.level_s, last.summary.blend_s);
+    std::printf(
+        "tiles %3d x %dpx, overlap %.2f: tile data %.2f Mpx, mosaic %.2f Mpx, pairs ok %d/%d | "
+        "registration "
+        "%.1f Mpx/s (worst %.1f) | end-to-end %.1f Mpx/s (worst %.1f), %.3f s (worst %.3f) | "
+        "stages reg %.3f solve %.4f level %.3f blend %.3f s\n",
+        n_tiles, sz.px, sz.overlap, last.summary.tile_pixels / 1e6,
+        last.summary.mosaic_pixels / 1e6, last.summary.ok, last.summary.pairs, reg.median,
+        reg.worst, e2e.median, e2e.worst, tot.median, tot.worst, last.summary.registration_s,
+        last.summary.solve_s, last.summary.level_s, last.summary.blend_s);
     io::Json run = io::Json::object();
     run["tiles"] = n_tiles;
     run["tile_px"] = sz.px;

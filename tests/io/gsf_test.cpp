@@ -16,8 +16,8 @@ namespace stmarray::io {
 namespace {
 
 std::string temp_path(const std::string& leaf) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("stmarray_io_test_" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("stmarray_io_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   return (dir / leaf).string();
 }
@@ -42,9 +42,9 @@ TEST(Gsf, HeaderPaddingAndLittleEndianLayout) {
   const std::size_t nul = b.find('\0');
   ASSERT_NE(nul, std::string::npos);
   const std::size_t start = b.size() - 4 * 6;
-  EXPECT_EQ(start % 4, 0u);                // data aligned to 4
-  EXPECT_GE(start - nul, 1u);              // at least one NUL
-  EXPECT_LE(start - nul, 4u);              // at most four
+  EXPECT_EQ(start % 4, 0u);    // data aligned to 4
+  EXPECT_GE(start - nul, 1u);  // at least one NUL
+  EXPECT_LE(start - nul, 4u);  // at most four
   for (std::size_t k = nul; k < start; ++k) EXPECT_EQ(b[k], '\0');
   const std::string header = b.substr(0, nul);
   EXPECT_NE(header.find("\nXRes = 3\n"), std::string::npos);

@@ -28,15 +28,18 @@ TEST(Json, SixtyFourBitIntegersAreExact) {
   const std::uint64_t seed = 18446744073709551615ull;
   EXPECT_EQ(Json(seed).dump(), "18446744073709551615");
   EXPECT_EQ(Json::parse("18446744073709551615").as_uint64(), seed);
-  EXPECT_EQ(Json::parse("-9223372036854775808").as_int64(), std::numeric_limits<std::int64_t>::min());
+  EXPECT_EQ(Json::parse("-9223372036854775808").as_int64(),
+            std::numeric_limits<std::int64_t>::min());
   EXPECT_EQ(Json::parse("9007199254740993").as_int64(), 9007199254740993LL);  // not a double
   EXPECT_THROW(Json::parse("-1").as_uint64(), std::invalid_argument);
 }
 
 TEST(Json, StringEscapingAndUtf8) {
-  const std::string s = "quote\" back\\ nl\n tab\t bell\x07 \xC3\x85ngstr\xC3\xB6m \xF0\x9F\x98\x80";
+  const std::string s =
+      "quote\" back\\ nl\n tab\t bell\x07 \xC3\x85ngstr\xC3\xB6m \xF0\x9F\x98\x80";
   const std::string d = Json(s).dump();
-  EXPECT_EQ(d, "\"quote\\\" back\\\\ nl\\n tab\\t bell\\u0007 \xC3\x85ngstr\xC3\xB6m \xF0\x9F\x98\x80\"");
+  EXPECT_EQ(
+      d, "\"quote\\\" back\\\\ nl\\n tab\\t bell\\u0007 \xC3\x85ngstr\xC3\xB6m \xF0\x9F\x98\x80\"");
   EXPECT_EQ(Json::parse(d).as_string(), s);
   // \u escapes incl. a surrogate pair decode to UTF-8
   EXPECT_EQ(Json::parse("\"\\u00c5\\ud83d\\ude00\\/\"").as_string(), "\xC3\x85\xF0\x9F\x98\x80/");
@@ -59,7 +62,9 @@ TEST(Json, NestedDocumentRoundTripKeepsOrder) {
     EXPECT_EQ(back, doc);
     EXPECT_EQ(back.as_object().front().first, "zeta");  // insertion order kept
   }
-  EXPECT_EQ(doc.dump(), "{\"zeta\":1,\"alpha\":[1.5,null,true],\"nested\":{\"pixel_nm\":0.078125,\"name\":\"tile\"}}");
+  EXPECT_EQ(doc.dump(),
+            "{\"zeta\":1,\"alpha\":[1.5,null,true],\"nested\":{\"pixel_nm\":0.078125,\"name\":"
+            "\"tile\"}}");
   EXPECT_EQ(doc.at("nested").at("pixel_nm").as_double(), 0.078125);
   EXPECT_THROW(doc.at("missing"), std::out_of_range);
   EXPECT_THROW(doc.at("zeta").as_string(), std::invalid_argument);

@@ -4,11 +4,11 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <Eigen/Dense>
-#include <algorithm>
 #include <random>
 
 #include "core/stitch/tile.hpp"
@@ -52,7 +52,8 @@ Problem make_problem(int nx, int ny, double scale_err, double rot_err, double no
   auto add = [&](int i, int j, bool horizontal) {
     SolvePair p{i, j, {}, true};
     for (int w = 0; w < 3; ++w) {
-      const Eigen::Vector2d ui = horizontal ? Eigen::Vector2d(180, 33 + 66 * w) : Eigen::Vector2d(33 + 66 * w, 180);
+      const Eigen::Vector2d ui =
+          horizontal ? Eigen::Vector2d(180, 33 + 66 * w) : Eigen::Vector2d(33 + 66 * w, 180);
       Eigen::Vector2d uj = P.truth[j].to_tile(P.truth[i].to_mosaic(ui, px), px);
       uj += noise_px * Eigen::Vector2d(n(rng), n(rng));
       p.windows.push_back(SolveWindow{ui, uj, Eigen::Matrix2d::Identity() * 400.0});
@@ -76,7 +77,8 @@ double rms_after_similarity(const Problem& P, const SolveResult& r) {
     e.translation_nm = r.translation_nm[k];
     e.scale = r.scale[P.tiles[k].tip_index];
     e.rotation_rad = r.rotation_rad[P.tiles[k].tip_index];
-    for (const Eigen::Vector2d& u : {Eigen::Vector2d(0, 0), Eigen::Vector2d(199, 199), Eigen::Vector2d(100, 100)}) {
+    for (const Eigen::Vector2d& u :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(199, 199), Eigen::Vector2d(100, 100)}) {
       pe.push_back(e.to_mosaic(u, 0.1));
       pt.push_back(P.truth[k].to_mosaic(u, 0.1));
     }
@@ -101,9 +103,13 @@ TEST(GlobalSolve, ExactCorrespondencesRecoverRelativeGeometry) {
   EXPECT_LT(r.residual_rms_px, 1e-3);
   EXPECT_LT(rms_after_similarity(P, r), 1e-3);
   for (int t = 1; t < P.n_tips; ++t) {
-    const int k0 = 0, kt = [&] { for (int k = 0;; ++k) if (P.tiles[k].tip_index == t) return k; }();
+    const int k0 = 0, kt = [&] {
+      for (int k = 0;; ++k)
+        if (P.tiles[k].tip_index == t) return k;
+    }();
     EXPECT_NEAR(r.scale[t] / r.scale[0], P.truth[kt].scale / P.truth[k0].scale, 1e-5);
-    EXPECT_NEAR(r.rotation_rad[t] - r.rotation_rad[0], P.truth[kt].rotation_rad - P.truth[k0].rotation_rad, 1e-5);
+    EXPECT_NEAR(r.rotation_rad[t] - r.rotation_rad[0],
+                P.truth[kt].rotation_rad - P.truth[k0].rotation_rad, 1e-5);
   }
   // the gauge stays close to the nominal frame: mean scale ≈ 1 within the truth's mean error
   double mean_scale = 0;
@@ -116,8 +122,9 @@ TEST(GlobalSolve, NoisyCorrespondencesAverageDown) {
   const Problem P = make_problem(6, 6, 0.003, 0.0035, 0.05, 2);
   const SolveResult r = solve_global(P.tiles, P.n_tips, P.pairs, SolveOptions{});
   const double rms = rms_after_similarity(P, r);
-  std::printf("[global solve] 36 tiles, 0.05 px window noise: position RMS %.4f px, residual %.4f px\n",
-              rms, r.residual_rms_px);
+  std::printf(
+      "[global solve] 36 tiles, 0.05 px window noise: position RMS %.4f px, residual %.4f px\n",
+      rms, r.residual_rms_px);
   EXPECT_LT(rms, 0.1);
   EXPECT_NEAR(r.residual_rms_px, 0.05 * std::sqrt(2.0), 0.03);
 }

@@ -22,7 +22,8 @@ TEST(Interpolation, CubicWeightsPartitionUnityAndReproduceQuadratics) {
 TEST(Interpolation, SamplesQuadraticSurfaceExactly) {
   io::Image im(12, 14);
   for (int r = 0; r < 12; ++r)
-    for (int c = 0; c < 14; ++c) im(r, c) = static_cast<float>(0.5 * c * c - 0.25 * r * c + 2 * r + 1);
+    for (int c = 0; c < 14; ++c)
+      im(r, c) = static_cast<float>(0.5 * c * c - 0.25 * r * c + 2 * r + 1);
   for (double x : {1.0, 3.3, 7.77, 10.5})
     for (double y : {1.0, 2.25, 8.9}) {
       ASSERT_TRUE(inside_cubic(im, x, y));

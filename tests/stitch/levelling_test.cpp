@@ -30,9 +30,10 @@ double worst_offset_error_nm(const SyntheticTiles& syn, const std::vector<TileTr
   Eigen::MatrixXd A(n, 3);
   Eigen::VectorXd b(n);
   for (std::size_t k = 0; k < n; ++k) {
-    const Eigen::Vector2d c = syn.truth[k].to_mosaic(
-        Eigen::Vector2d(0.5 * (syn.tiles[k].height_nm.cols() - 1), 0.5 * (syn.tiles[k].height_nm.rows() - 1)),
-        syn.tiles[k].pixel_nm);
+    const Eigen::Vector2d c =
+        syn.truth[k].to_mosaic(Eigen::Vector2d(0.5 * (syn.tiles[k].height_nm.cols() - 1),
+                                               0.5 * (syn.tiles[k].height_nm.rows() - 1)),
+                               syn.tiles[k].pixel_nm);
     A.row(k) << 1, c.x(), c.y();
     b(k) = est[k].z_offset_nm - syn.truth[k].z_offset_nm;
   }
@@ -55,11 +56,13 @@ TEST(Levelling, RecoversOffsetsAndPlanesUpToTheGauge) {
   const LevelResult r = level_tiles(syn.tiles, tr, grid_pairs(4, 4), LevelOptions{});
   double worst_slope = 0;
   const double worst = worst_offset_error_nm(syn, tr, &worst_slope);
-  std::printf("[levelling] worst offset error %.2e nm, slope error %.2e; overlap RMS %.5f nm "
-              "(sqrt(2)*noise %.5f)\n", worst, worst_slope, r.overlap_rms_nm, std::sqrt(2.0) * p.noise_nm);
+  std::printf(
+      "[levelling] worst offset error %.2e nm, slope error %.2e; overlap RMS %.5f nm "
+      "(sqrt(2)*noise %.5f)\n",
+      worst, worst_slope, r.overlap_rms_nm, std::sqrt(2.0) * p.noise_nm);
   // noise-limited: 0.005 nm per pixel over ~2500 samples per overlap strip
-  EXPECT_LT(worst, 3e-3);          // of offsets spread over ±1 nm
-  EXPECT_LT(worst_slope, 5e-4);    // of slopes spread over ±3e-3
+  EXPECT_LT(worst, 3e-3);        // of offsets spread over ±1 nm
+  EXPECT_LT(worst_slope, 5e-4);  // of slopes spread over ±3e-3
   EXPECT_LT(r.overlap_rms_nm, 1.2 * std::sqrt(2.0) * p.noise_nm);
   EXPECT_EQ(tr[0].z_offset_nm, tr[0].z_offset_nm);
   EXPECT_NEAR(tr[0].z_offset_nm, 0.0, 1e-6);  // first tile's offset is the reference
@@ -81,7 +84,8 @@ TEST(Levelling, RobustToAContaminatedOverlap) {
   level_tiles(syn.tiles, tr, grid_pairs(4, 4), LevelOptions{});
   double worst_slope = 0;
   const double worst = worst_offset_error_nm(syn, tr, &worst_slope);
-  std::printf("[levelling] with a 0.5 nm blob: worst offset error %.2e nm, slope %.2e\n", worst, worst_slope);
+  std::printf("[levelling] with a 0.5 nm blob: worst offset error %.2e nm, slope %.2e\n", worst,
+              worst_slope);
   EXPECT_LT(worst, 5e-3);  // 1 % of the blob
 }
 

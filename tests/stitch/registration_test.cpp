@@ -58,7 +58,8 @@ Case make_case(std::uint64_t seed, const Eigen::Vector2d& radius_px, double blur
     const Eigen::Vector2d ua(win.c0 + 0.5 * (win.cols - 1), win.r0 + 0.5 * (win.rows - 1));
     c.wins.push_back(win);
     c.pred.push_back(tb.to_tile(ta.to_mosaic(ua, p.pixel_nm), p.pixel_nm) - ua);
-    c.truth_b.push_back(c.syn.truth[1].to_tile(c.syn.truth[0].to_mosaic(ua, p.pixel_nm), p.pixel_nm));
+    c.truth_b.push_back(
+        c.syn.truth[1].to_tile(c.syn.truth[0].to_mosaic(ua, p.pixel_nm), p.pixel_nm));
   }
   return c;
 }
@@ -87,8 +88,10 @@ TEST(Registration, SubPixelAccuracyOnNoisyLattice) {
     }
   }
   const double rms = std::sqrt(e2 / n), rms_raw = std::sqrt(e2_raw / n_raw);
-  std::printf("[registration] per-window RMS error %.4f px with 1 px smoothing (%d windows), "
-              "%.4f px without (%d)\n", rms, n, rms_raw, n_raw);
+  std::printf(
+      "[registration] per-window RMS error %.4f px with 1 px smoothing (%d windows), "
+      "%.4f px without (%d)\n",
+      rms, n, rms_raw, n_raw);
   EXPECT_GE(n, 20);
   EXPECT_LT(rms, 0.07);
   EXPECT_GT(rms_raw, 1.5 * rms);  // the noise-interpolation bias the smoothing removes
@@ -119,8 +122,9 @@ TEST(Registration, NoiseFreeShiftIsExact) {
 }
 
 TEST(Registration, WindowWiderThanAPeriodIsFlaggedWhenDefectsAreTooFew) {
-  // With no defects at all (no vacancies, no dangling bonds), lattice-equivalent matches are indistinguishable: a window that
-  // contains more than one period must be flagged ambiguous, never resolved.
+  // With no defects at all (no vacancies, no dangling bonds), lattice-equivalent matches are
+  // indistinguishable: a window that contains more than one period must be flagged ambiguous, never
+  // resolved.
   RegistrationOptions o;
   o.search_radius_px = Eigen::Vector2d(8.0, 14.0);  // > one period on both axes
   int ambiguous = 0, total = 0;
@@ -155,7 +159,10 @@ TEST(Registration, RestrictedWindowIgnoresLatticeEquivalentPeaks) {
       EXPECT_LT((m[w].u_b - c.truth_b[w]).norm(), 0.2);
     }
   }
-  std::printf("[registration] defect-free lattice, window 0.45 period: %d of 12 windows accepted, all true\n", ok);
+  std::printf(
+      "[registration] defect-free lattice, window 0.45 period: %d of 12 windows accepted, all "
+      "true\n",
+      ok);
   EXPECT_GE(ok, 1);
 }
 
@@ -167,7 +174,8 @@ TEST(Registration, RejectsBadArguments) {
   o.search_radius_px = Eigen::Vector2d(2, 2);
   EXPECT_THROW(register_window(a, a, PixelRect{30, 0, 8, 8}, {0, 0}, o), std::invalid_argument);
   // searched region leaves b
-  EXPECT_EQ(register_window(a, a, PixelRect{0, 0, 8, 8}, {0, 0}, o).status, WindowStatus::kOutOfBounds);
+  EXPECT_EQ(register_window(a, a, PixelRect{0, 0, 8, 8}, {0, 0}, o).status,
+            WindowStatus::kOutOfBounds);
 }
 
 }  // namespace

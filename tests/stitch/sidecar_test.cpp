@@ -28,7 +28,8 @@ class StitchFiles : public ::testing::Test {
     p.seed = 42;
     syn_ = make_synthetic_tiles(p);
     result_ = stitch(syn_.tiles);
-    dir_ = std::filesystem::temp_directory_path() / ("stmarray_stitch_files_" + std::to_string(::getpid()));
+    dir_ = std::filesystem::temp_directory_path() /
+           ("stmarray_stitch_files_" + std::to_string(::getpid()));
     std::filesystem::create_directories(dir_);
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }

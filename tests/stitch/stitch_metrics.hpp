@@ -14,14 +14,14 @@
 
 namespace stmarray::stitch::metrics {
 
-inline double position_rms_px(const std::vector<Tile>& tiles,
-                              const std::vector<TileTransform>& est,
+inline double position_rms_px(const std::vector<Tile>& tiles, const std::vector<TileTransform>& est,
                               const std::vector<TileTransform>& truth) {
   std::vector<Eigen::Vector2d> pe, pt;
   for (std::size_t k = 0; k < tiles.size(); ++k) {
     const double w = tiles[k].height_nm.cols() - 1.0, h = tiles[k].height_nm.rows() - 1.0;
-    for (const Eigen::Vector2d& u : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0), Eigen::Vector2d(0, h),
-                                    Eigen::Vector2d(w, h), Eigen::Vector2d(w / 2, h / 2)}) {
+    for (const Eigen::Vector2d& u :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(w, 0), Eigen::Vector2d(0, h),
+          Eigen::Vector2d(w, h), Eigen::Vector2d(w / 2, h / 2)}) {
       pe.push_back(est[k].to_mosaic(u, tiles[k].pixel_nm));
       pt.push_back(truth[k].to_mosaic(u, tiles[k].pixel_nm));
     }

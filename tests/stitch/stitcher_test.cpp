@@ -19,7 +19,7 @@ constexpr double kDeg = M_PI / 180.0;
 struct Scored {
   double rms_px = 0;
   int accepted_windows = 0;
-  int wrong_accepted = 0;    // accepted windows more than 1 px from the truth
+  int wrong_accepted = 0;  // accepted windows more than 1 px from the truth
   double worst_window_px = 0;
 };
 
@@ -41,12 +41,13 @@ Scored score(const SyntheticTiles& syn, const StitchResult& r) {
 }
 
 void report(const char* name, const StitchResult& r, const Scored& s) {
-  std::printf("[%s] pairs %d ok %d ambiguous %d no_match %d low_overlap %d outlier %d | "
-              "RMS position error %.4f px, worst accepted window %.3f px, wrong accepted %d of %d, "
-              "residual RMS %.4f px\n",
-              name, r.summary.pairs, r.summary.ok, r.summary.ambiguous, r.summary.no_match,
-              r.summary.low_overlap, r.summary.outlier, s.rms_px, s.worst_window_px,
-              s.wrong_accepted, s.accepted_windows, r.summary.residual_rms_px);
+  std::printf(
+      "[%s] pairs %d ok %d ambiguous %d no_match %d low_overlap %d outlier %d | "
+      "RMS position error %.4f px, worst accepted window %.3f px, wrong accepted %d of %d, "
+      "residual RMS %.4f px\n",
+      name, r.summary.pairs, r.summary.ok, r.summary.ambiguous, r.summary.no_match,
+      r.summary.low_overlap, r.summary.outlier, s.rms_px, s.worst_window_px, s.wrong_accepted,
+      s.accepted_windows, r.summary.residual_rms_px);
 }
 
 TEST(Stitcher, QuarterPeriodPriorErrorNoScaleError) {
@@ -101,7 +102,8 @@ TEST(Stitcher, ScaleRotationAndDrift) {
       worst_rot = std::max(worst_rot, std::abs((r.transforms[k].rotation_rad - mean_rs / n) -
                                                (syn.truth[k].rotation_rad - mean_rt / n)));
     }
-    std::printf("  relative scale error %.2e, rotation error %.4f deg\n", worst_scale, worst_rot / kDeg);
+    std::printf("  relative scale error %.2e, rotation error %.4f deg\n", worst_scale,
+                worst_rot / kDeg);
     EXPECT_LT(worst_scale, 3e-4);       // a tenth of the 0.3 % error
     EXPECT_LT(worst_rot, 0.02 * kDeg);  // a tenth of the 0.2° error
   }
@@ -128,8 +130,9 @@ TEST(Stitcher, WrongPeriodMatchesAreFlaggedNeverAccepted) {
     accepted += s.accepted_windows;
     ambiguous += r.summary.ambiguous;
   }
-  std::printf("  wide window: %d accepted windows, %d wrong-period accepted, %d pairs flagged ambiguous\n",
-              accepted, wrong, ambiguous);
+  std::printf(
+      "  wide window: %d accepted windows, %d wrong-period accepted, %d pairs flagged ambiguous\n",
+      accepted, wrong, ambiguous);
   EXPECT_EQ(wrong, 0);
   EXPECT_GT(ambiguous, 0);  // the test does exercise ambiguity
 }
@@ -175,9 +178,10 @@ TEST(Stitcher, LevellingKeepsOverlapsAtNoiseLevelAndPreservesSteps) {
   for (TileTransform& t : unlevelled) t.z_offset_nm = t.slope_x = t.slope_y = 0;
   const double raw_rms = overlap_height_rms_nm(syn.tiles, unlevelled, used);
   const double ratio = r.summary.overlap_height_rms_nm / truth_rms;
-  std::printf("[levelling] overlap RMS before %.4f nm, after %.5f nm, truth-levelled %.5f nm "
-              "(sqrt(2)*noise = %.5f nm): ratio %.3f\n",
-              raw_rms, r.summary.overlap_height_rms_nm, truth_rms, std::sqrt(2.0) * p.noise_nm, ratio);
+  std::printf(
+      "[levelling] overlap RMS before %.4f nm, after %.5f nm, truth-levelled %.5f nm "
+      "(sqrt(2)*noise = %.5f nm): ratio %.3f\n",
+      raw_rms, r.summary.overlap_height_rms_nm, truth_rms, std::sqrt(2.0) * p.noise_nm, ratio);
   EXPECT_LE(ratio, 1.2);
   EXPECT_GT(raw_rms, 20 * r.summary.overlap_height_rms_nm);  // levelling did something
 
@@ -187,14 +191,16 @@ TEST(Stitcher, LevellingKeepsOverlapsAtNoiseLevelAndPreservesSteps) {
   // the mosaic frame is the solved one; map it to the truth frame with the best similarity
   for (Eigen::Index y = 0; y < truth_z.rows(); ++y)
     for (Eigen::Index x = 0; x < truth_z.cols(); ++x)
-      truth_z(y, x) = static_cast<float>(surface.height_nm(r.origin_nm.x() + x * r.pixel_nm,
-                                                           r.origin_nm.y() + y * r.pixel_nm));
+      truth_z(y, x) = static_cast<float>(
+          surface.height_nm(r.origin_nm.x() + x * r.pixel_nm, r.origin_nm.y() + y * r.pixel_nm));
   for (double xs : p.step_x_nm) {
-    const double h_mosaic = fitted_step_nm(r.mosaic_height_nm, r.weight, r.pixel_nm, r.origin_nm, xs, 3.0, 0.6);
+    const double h_mosaic =
+        fitted_step_nm(r.mosaic_height_nm, r.weight, r.pixel_nm, r.origin_nm, xs, 3.0, 0.6);
     const double h_truth = fitted_step_nm(truth_z, r.weight, r.pixel_nm, r.origin_nm, xs, 3.0, 0.6);
-    std::printf("[levelling] step at x=%.1f nm: mosaic %.5f nm, true surface %.5f nm, nominal %.3f nm, "
-                "difference %.2f %%\n",
-                xs, h_mosaic, h_truth, p.step_height_nm, 100 * (h_mosaic - h_truth) / p.step_height_nm);
+    std::printf(
+        "[levelling] step at x=%.1f nm: mosaic %.5f nm, true surface %.5f nm, nominal %.3f nm, "
+        "difference %.2f %%\n",
+        xs, h_mosaic, h_truth, p.step_height_nm, 100 * (h_mosaic - h_truth) / p.step_height_nm);
     EXPECT_NEAR(h_mosaic, h_truth, 0.01 * p.step_height_nm);
   }
 }
@@ -206,7 +212,9 @@ TEST(Stitcher, PlainArraysWithNominalPositionsFromAnyInstrument) {
   std::normal_distribution<double> n01(0, 1);
   const int W = 160, Hh = 120;
   const double px = 0.5;  // nm
-  struct Blob { double x, y, a, s; };
+  struct Blob {
+    double x, y, a, s;
+  };
   std::vector<Blob> blobs;
   std::uniform_real_distribution<double> ux(-10, 3 * W * px), us(1.5, 4.0);
   for (int k = 0; k < 1500; ++k) blobs.push_back({ux(rng), ux(rng), n01(rng), us(rng)});
@@ -226,9 +234,10 @@ TEST(Stitcher, PlainArraysWithNominalPositionsFromAnyInstrument) {
     std::vector<float> buffer(static_cast<std::size_t>(W * Hh));  // what NumPy would hand over
     for (int r = 0; r < Hh; ++r)
       for (int c = 0; c < W; ++c)
-        buffer[static_cast<std::size_t>(r * W + c)] = static_cast<float>(
-            surface(nominal.x() + (c + shift_px[k].x()) * px, nominal.y() + (r + shift_px[k].y()) * px) +
-            0.01 * n01(rng));
+        buffer[static_cast<std::size_t>(r * W + c)] =
+            static_cast<float>(surface(nominal.x() + (c + shift_px[k].x()) * px,
+                                       nominal.y() + (r + shift_px[k].y()) * px) +
+                               0.01 * n01(rng));
     Tile t;
     t.height_nm = Eigen::Map<const Image>(buffer.data(), Hh, W);
     t.pixel_nm = px;

@@ -27,8 +27,10 @@ TEST(SyntheticLattice, SeededAndConsistentWithTruth) {
   const Eigen::Vector2d q = t.to_mosaic(Eigen::Vector2d(10, 20), p.pixel_nm);
   const double xt = (10 - 31.5) * p.pixel_nm, yt = (20 - 31.5) * p.pixel_nm;
   p.seed = 1;
-  EXPECT_NEAR(a.tiles[6].height_nm(20, 10),
-              SyntheticSurface(p).height_nm(q.x(), q.y()) + t.z_offset_nm + t.slope_x * xt + t.slope_y * yt, 1e-6);
+  EXPECT_NEAR(
+      a.tiles[6].height_nm(20, 10),
+      SyntheticSurface(p).height_nm(q.x(), q.y()) + t.z_offset_nm + t.slope_x * xt + t.slope_y * yt,
+      1e-6);
   // tips own 2x2 blocks and share their similarity
   EXPECT_EQ(a.tiles[0].tip, a.tiles[5].tip);
   EXPECT_EQ(a.truth[0].scale, a.truth[5].scale);

@@ -18,9 +18,10 @@ TEST(Tile, ToMosaicAndBackAreInverse) {
   const Eigen::Vector2d p = t.to_mosaic(u, px);
   // p = T + s·R(θ)·u·px by hand
   const Eigen::Vector2d expect =
-      t.translation_nm + px * t.scale *
-                             Eigen::Vector2d(std::cos(t.rotation_rad) * u.x() - std::sin(t.rotation_rad) * u.y(),
-                                             std::sin(t.rotation_rad) * u.x() + std::cos(t.rotation_rad) * u.y());
+      t.translation_nm +
+      px * t.scale *
+          Eigen::Vector2d(std::cos(t.rotation_rad) * u.x() - std::sin(t.rotation_rad) * u.y(),
+                          std::sin(t.rotation_rad) * u.x() + std::cos(t.rotation_rad) * u.y());
   EXPECT_NEAR((p - expect).norm(), 0.0, 1e-12);
   EXPECT_NEAR((t.to_tile(p, px) - u).norm(), 0.0, 1e-10);
 }
