@@ -1,0 +1,669 @@
+#include "multiplexer/frequency_planner.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <iomanip>
+#include <limits>
+#include <numbers>
+#include <sstream>
+#include <tuple>
+#include <utility>
+
+#include "multiplexer/interference_model.hpp"
+#include "multiplexer/tone_slot_search.hpp"
+
+namespace stmarray::mux {
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+const char* kind_name(LowpassKind k) {
+  return k == LowpassKind::butterworth ? "Butterworth" : "RC cascade";
+}
+
+[[noreturn]] void bad(const std::string& field, double value, const std::string& valid) {
+  std::ostringstream m;
+  m << "FrequencyPlanRequest: " << field << " = " << value << " is invalid; " << valid;
+  throw std::invalid_argument(m.str());
+}
+
+struct Interval {
+  double lo, hi;
+};
+
+// [band_lo, band_hi] without the open neighbourhoods of the actuator resonance around f and 2 f.
+std::vector<Interval> allowed_intervals(const FrequencyPlanRequest& r) {
+  std::vector<Interval> out{{r.band_lo_hz, r.band_hi_hz}};
+  if (r.actuator_resonance_hz <= 0.0 || r.resonance_guard_hz <= 0.0) return out;
+  const double fr = r.actuator_resonance_hz, g = r.resonance_guard_hz;
+  for (const Interval cut : {Interval{fr - g, fr + g}, Interval{0.5 * (fr - g), 0.5 * (fr + g)}}) {
+    std::vector<Interval> next;
+    for (const Interval& iv : out) {
+      if (cut.hi <= iv.lo || cut.lo >= iv.hi) {
+        next.push_back(iv);
+        continue;
+      }
+      if (cut.lo >= iv.lo) next.push_back({iv.lo, cut.lo});
+      if (cut.hi <= iv.hi) next.push_back({cut.hi, iv.hi});
+    }
+    out = std::move(next);
+  }
+  return out;
+}
+
+// Everything one planning run needs, derived once from the request.
+struct Context {
+  const FrequencyPlanRequest& req;
+  InterferenceModel model;
+  std::vector<Interval> allowed;
+  double allowed_length = 0.0;
+  double d_req = 0.0;     // offset that gives min_rejection_db
+  double d_search = 0.0;  // the same with a hair of margin against rounding
+  double grid_step = 1.0;  // scale of the polishing moves
+
+  explicit Context(const FrequencyPlanRequest& r)
+      : req(r),
+        model(r.sample_rate_hz, r.harmonics, r.intermod_order, r.lpf_kind, r.lpf_order,
+              r.lpf_cutoff_hz),
+        allowed(allowed_intervals(r)) {
+    for (const Interval& iv : allowed) allowed_length += iv.hi - iv.lo;
+    d_req = model.offset_for_rejection_hz(r.min_rejection_db);
+    d_search = d_req * (1.0 + 1e-9);
+    grid_step = d_req > 0.0 ? d_req / 8.0 : (r.band_hi_hz - r.band_lo_hz) / 256.0;
+  }
+
+  // N tones at least d apart need room: the most that any spacing allows.
+  long spacing_cap() const {
+    if (d_req <= 0.0) return std::numeric_limits<long>::max();
+    long cap = 0;
+    for (const Interval& iv : allowed) {
+      cap += static_cast<long>(std::floor((iv.hi - iv.lo) / d_req)) + 1;
+    }
+    return cap;
+  }
+
+  const Interval* interval_of(double x) const {
+    for (const Interval& iv : allowed) {
+      if (x >= iv.lo && x <= iv.hi) return &iv;
+    }
+    return nullptr;
+  }
+
+  bool feasible(double d) const { return model.rejection_db(d) >= req.min_rejection_db; }
+};
+
+// (global min, the moved tone's own worst): maximised lexicographically.
+struct Score {
+  double global, own;
+};
+
+bool better(const Score& a, const Score& b) {
+  constexpr double eps = 1e-7;
+  if (a.global > b.global + eps) return true;
+  if (a.global < b.global - eps) return false;
+  return a.own > b.own + eps;
+}
+
+struct Found {
+  std::vector<double> tones;
+  double d = -kInf;
+};
+
+// Candidate checks allowed for the decision that settles feasibility, and for each probe of
+// the maximisation (larger thresholds; failing there only costs optimality).
+constexpr long kDecisionBudget = 1'000'000;
+constexpr long kImproveBudget = 150'000;
+
+// Grid slots s (tone s * fs / m) that lie in the allowed set and are multiples of stride.
+std::vector<long> slots_in(const Context& c, long m, long stride) {
+  const double q = c.req.sample_rate_hz / static_cast<double>(m);
+  std::vector<long> out;
+  const auto first = static_cast<long>(std::ceil(c.req.band_lo_hz / q / stride - 1e-9));
+  const auto last = static_cast<long>(std::floor(c.req.band_hi_hz / q / stride + 1e-9));
+  for (long k = std::max(1L, first); k <= last; ++k) {
+    const long s = k * stride;
+    const double x = static_cast<double>(s) * q;
+    if (2 * s < m && c.interval_of(x) != nullptr) out.push_back(s);
+  }
+  return out;
+}
+
+std::vector<double> to_hz(const std::vector<long>& slots, double q) {
+  std::vector<double> f;
+  for (long s : slots) f.push_back(static_cast<double>(s) * q);
+  return f;
+}
+
+// Moves one tone at a time to the best point of a fine grid (then refined) while the smallest
+// offset improves; polishes a discrete solution off the grid.
+Found polish(const Context& c, std::vector<double> f, int passes) {
+  const std::size_t n = f.size();
+  double d = c.model.min_offset_hz(f);
+  for (int pass = 0; pass < passes; ++pass) {
+    bool moved = false;
+    for (std::size_t t = 0; t < n; ++t) {
+      std::vector<double> others;
+      for (std::size_t j = 0; j < n; ++j) {
+        if (j != t) others.push_back(f[j]);
+      }
+      const InterferenceModel::Probe p(c.model, std::move(others));
+      const double fixed = p.fixed_min_offset_hz();
+      auto score = [&](double x) {
+        const double own = p.offset_involving_hz(x);
+        return Score{std::min(fixed, own), own};
+      };
+      const Score current = score(f[t]);
+      double bx = f[t];
+      Score bs = current;
+      // Local window of +-2 grid steps around the tone, then refinements.
+      double step = c.grid_step;
+      for (int level = 0; level < 3; ++level) {
+        const Interval* iv = c.interval_of(bx);
+        if (iv == nullptr) break;
+        const double centre = bx;
+        for (int i = -32; i <= 32; ++i) {
+          const double x = std::clamp(centre + i * step / 16.0, iv->lo, iv->hi);
+          const Score s = score(x);
+          if (better(s, bs)) {
+            bs = s;
+            bx = x;
+          }
+        }
+        step /= 16.0;
+      }
+      if (better(bs, current)) {
+        f[t] = bx;
+        moved = true;
+      }
+    }
+    const double nd = c.model.min_offset_hz(f);
+    if (!moved || nd <= d) {
+      d = std::max(d, nd);
+      break;
+    }
+    d = nd;
+  }
+  const double final_d = c.model.min_offset_hz(f);
+  return {std::move(f), final_d};
+}
+
+// fs / base as a ratio of integers: base = stride * fs / m. Throws if no small ratio exists.
+std::pair<long, long> comb_grid(double fs, double base) {
+  constexpr long kMaxM = 4'000'000;
+  for (long m = 1; m <= kMaxM; ++m) {
+    const double p = base * static_cast<double>(m) / fs;
+    const double r = std::nearbyint(p);
+    // Exact up to double rounding: a base that is only approximately commensurate would put
+    // aliases off the comb.
+    if (r >= 1.0 && std::abs(p - r) <= 1e-12 * r) return {m, static_cast<long>(r)};
+  }
+  std::ostringstream msg;
+  msg << "FrequencyPlanRequest: comb_base_hz = " << base << " with sample_rate_hz = " << fs
+      << " is invalid for a periodic comb: comb_base_hz / sample_rate_hz must be a ratio of "
+         "integers p / m with m <= "
+      << kMaxM << " (e.g. a divisor of the sample rate)";
+  throw std::invalid_argument(msg.str());
+}
+
+struct Outcome {
+  Found found;
+  double comb_base = 0.0;
+  bool feasible = false;
+};
+
+long need_steps(const Context& c, double q) {
+  return std::max(1L, static_cast<long>(std::ceil(c.d_search / q - 1e-12)));
+}
+
+// n multiples of base = stride * fs / m with every interferer on a tone's slot kept out.
+// t_steps = 0: the threshold the request needs on that grid.
+bool comb_attempt(const Context& c, int n, long m, long stride, long budget, std::vector<long>& sol,
+                  long t_steps = 0) {
+  ToneSlotSearch s(m, slots_in(c, m, stride), c.req.harmonics, c.req.intermod_order);
+  const double q = c.req.sample_rate_hz / static_cast<double>(m);
+  const long t = t_steps > 0 ? t_steps : need_steps(c, q);
+  return s.find(n, t, budget, sol);
+}
+
+// For the refusal message: the largest comb base (any size) on which n tones fit with no
+// product on a tone, i.e. the best spacing this planner can offer n tones.
+Found best_effort(const Context& c, int n) {
+  Found out;
+  const double fs = c.req.sample_rate_hz;
+  const double band = c.req.band_hi_hz - c.req.band_lo_hz;
+  const double b_max = n >= 2 ? band / (n - 1) : c.req.band_hi_hz;
+  const long m_lo = std::max(3L, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
+  const long m_hi = std::min(4'000'000L, static_cast<long>(std::ceil(fs / (band / (16.0 * n)))));
+  std::vector<long> sol;
+  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kImproveBudget, sol, 1)) return out;
+  long good = m_hi, bad_m = m_lo - 1;
+  while (good - bad_m > 1) {
+    const long mid = bad_m + (good - bad_m) / 2;
+    std::vector<long> trial;
+    if (comb_attempt(c, n, mid, 1, kImproveBudget / 4, trial, 1)) {
+      good = mid;
+      sol = std::move(trial);
+    } else {
+      bad_m = mid;
+    }
+  }
+  out.tones = to_hz(sol, fs / static_cast<double>(good));
+  out.d = c.model.min_offset_hz(out.tones);
+  return out;
+}
+
+// Largest base fs / m (m integer, base >= the required offset, so an interferer off a tone is far
+// enough) that fits n tones. Feasibility is decided at the smallest such base; with `improve`,
+// bisection on m finds the boundary (more slots fit more easily), and a short scan of larger
+// bases picks up exceptions. Returns m (0 if none) and the slots.
+long comb_auto(const Context& c, int n, bool improve, std::vector<long>& sol) {
+  const double fs = c.req.sample_rate_hz;
+  const double band = c.req.band_hi_hz - c.req.band_lo_hz;
+  const double b_max = n >= 2 ? band / (n - 1) : c.req.band_hi_hz;
+  const long m_lo = std::max(3L, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
+  long m_hi = c.d_search > 0.0 ? static_cast<long>(std::floor(fs / c.d_search)) : m_lo + 64L * n;
+  m_hi = std::min(m_hi, 4'000'000L);
+  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kDecisionBudget, sol)) return 0;
+  if (!improve) return m_hi;
+  long good = m_hi, bad_m = m_lo - 1;
+  while (good - bad_m > 1) {
+    const long mid = bad_m + (good - bad_m) / 2;
+    std::vector<long> trial;
+    if (comb_attempt(c, n, mid, 1, kImproveBudget, trial)) {
+      good = mid;
+      sol = std::move(trial);
+    } else {
+      bad_m = mid;
+    }
+  }
+  for (long mm = std::max(m_lo, good - 16); mm < good; ++mm) {
+    std::vector<long> trial;
+    if (comb_attempt(c, n, mm, 1, kImproveBudget / 4, trial)) {
+      sol = std::move(trial);
+      return mm;
+    }
+  }
+  return good;
+}
+
+// Fine grid (about an eighth of the required offset): depth first at the required threshold,
+// then the threshold raised while it still fits. Returns false if the threshold does not fit;
+// `best_effort` then holds the best lower threshold found (for the refusal message).
+bool fine_search(const Context& c, int n, bool improve, long decision_budget, Found& found,
+                 Found* best_effort) {
+  const double fs = c.req.sample_rate_hz;
+  const double band = c.req.band_hi_hz - c.req.band_lo_hz;
+  const double q_target = c.d_req > 0.0 ? std::min(c.d_req / 8.0, band / 8.0) : band / (32.0 * n);
+  const long m = std::clamp(static_cast<long>(std::ceil(fs / q_target)), 16L, 4'000'000L);
+  const double q = fs / static_cast<double>(m);
+  ToneSlotSearch s(m, slots_in(c, m, 1), c.req.harmonics, c.req.intermod_order);
+  std::vector<long> sol;
+  long t_ok = need_steps(c, q);
+  if (!s.find(n, t_ok, decision_budget, sol)) {
+    if (best_effort) {
+      long lo = 0, hi = t_ok;
+      std::vector<long> best;
+      while (hi - lo > 1) {
+        const long t_try = lo + (hi - lo) / 2;
+        std::vector<long> trial;
+        if (s.find(n, t_try, kImproveBudget, trial)) {
+          lo = t_try;
+          best = std::move(trial);
+        } else {
+          hi = t_try;
+        }
+      }
+      if (!best.empty()) {
+        best_effort->tones = to_hz(best, q);
+        best_effort->d = c.model.min_offset_hz(best_effort->tones);
+      }
+    }
+    return false;
+  }
+  if (improve) {
+    long t_bad = -1;
+    while (t_bad < 0) {
+      const long t_try = t_ok + std::max(1L, t_ok / 2);
+      std::vector<long> trial;
+      if (2 * t_try > m || !s.find(n, t_try, kImproveBudget, trial)) {
+        t_bad = t_try;
+      } else {
+        t_ok = t_try;
+        sol = std::move(trial);
+      }
+    }
+    while (t_bad - t_ok > std::max(1L, t_ok / 64)) {
+      const long t_try = t_ok + (t_bad - t_ok) / 2;
+      std::vector<long> trial;
+      if (s.find(n, t_try, kImproveBudget, trial)) {
+        t_ok = t_try;
+        sol = std::move(trial);
+      } else {
+        t_bad = t_try;
+      }
+    }
+  }
+  found.tones = to_hz(sol, q);
+  found.d = c.model.min_offset_hz(found.tones);
+  return true;
+}
+
+// One planning run for n tones. Feasibility is decided by budgeted depth-first searches at the
+// required threshold, so the answer is a deterministic function of the request; `improve`
+// then maximises the closest-interferer offset.
+Outcome run_search(const Context& c, int n, bool improve) {
+  Outcome out;
+  if (c.allowed.empty() || static_cast<long>(n) > c.spacing_cap()) return out;
+  const double fs = c.req.sample_rate_hz;
+
+  if (c.req.periodic_comb) {
+    std::vector<long> sol;
+    long m = 0, stride = 1;
+    if (c.req.comb_base_hz > 0.0) {
+      std::tie(m, stride) = comb_grid(fs, c.req.comb_base_hz);
+      if (!comb_attempt(c, n, m, stride, kDecisionBudget, sol)) return out;
+    } else {
+      m = comb_auto(c, n, improve, sol);
+      if (m == 0) return out;
+    }
+    const double q = fs / static_cast<double>(m);
+    out.found.tones = to_hz(sol, q);
+    out.found.d = c.model.min_offset_hz(out.found.tones);
+    out.comb_base = q * static_cast<double>(stride);
+    out.feasible = c.feasible(out.found.d);
+    return out;
+  }
+
+  // Free placement. Comb-structured sets are tried first because they are dense: on a comb
+  // whose base divides fs, products pile onto the same few comb points instead of each ruling
+  // out a window of its own. The fine grid covers what a comb cannot; the better one is
+  // polished off the grid.
+  Found best;
+  std::vector<long> comb_sol;
+  if (const long m = comb_auto(c, n, improve, comb_sol); m > 0) {
+    best.tones = to_hz(comb_sol, fs / static_cast<double>(m));
+    best.d = c.model.min_offset_hz(best.tones);
+    if (!improve && c.feasible(best.d)) {
+      out.found = std::move(best);
+      out.feasible = true;
+      return out;
+    }
+  }
+  // When the comb found nothing the fine grid rarely does: it gets a smaller budget then, which
+  // keeps refusals (and the largest-count bisection) fast.
+  Found fine;
+  const bool have_comb = !best.tones.empty();
+  if (fine_search(c, n, improve, kImproveBudget * (have_comb ? 1 : 2), fine, nullptr) &&
+      fine.d > best.d) {
+    best = std::move(fine);
+  }
+  if (best.tones.empty()) {
+    if (improve) out.found = best_effort(c, n);  // infeasible; for the message
+    return out;
+  }
+  if (improve) {
+    Found p = polish(c, best.tones, 3);
+    if (p.d > best.d) best = std::move(p);
+  }
+  out.found = std::move(best);
+  out.feasible = c.feasible(out.found.d);
+  return out;
+}
+
+std::string fmt(double v, int precision = 4) {
+  std::ostringstream s;
+  s << std::setprecision(precision) << v;
+  return s.str();
+}
+
+}  // namespace
+
+void FrequencyPlanRequest::validate() const {
+  if (tips_per_channel < 1 || tips_per_channel > 256) {
+    bad("tips_per_channel", tips_per_channel, "it must lie in 1..256");
+  }
+  if (!(std::isfinite(sample_rate_hz) && sample_rate_hz > 0.0)) {
+    bad("sample_rate_hz", sample_rate_hz, "it must be finite and > 0");
+  }
+  const double nyq = 0.5 * sample_rate_hz;
+  if (!(std::isfinite(band_lo_hz) && band_lo_hz > 0.0 && band_lo_hz < nyq)) {
+    bad("band_lo_hz", band_lo_hz, "it must lie in (0, " + fmt(nyq, 10) + ") Hz (below Nyquist)");
+  }
+  if (!(std::isfinite(band_hi_hz) && band_hi_hz > band_lo_hz && band_hi_hz < nyq)) {
+    bad("band_hi_hz", band_hi_hz,
+        "it must lie in (band_lo_hz = " + fmt(band_lo_hz, 10) + ", " + fmt(nyq, 10) + ") Hz");
+  }
+  if (lpf_order < 1 || lpf_order > 8) bad("lpf_order", lpf_order, "valid orders are 1..8");
+  if (!(std::isfinite(lpf_cutoff_hz) && lpf_cutoff_hz > 0.0 && lpf_cutoff_hz < nyq)) {
+    bad("lpf_cutoff_hz", lpf_cutoff_hz, "it must lie in (0, " + fmt(nyq, 10) + ") Hz");
+  }
+  if (lpf_kind != LowpassKind::butterworth && lpf_kind != LowpassKind::rc_cascade) {
+    bad("lpf_kind", static_cast<int>(lpf_kind), "use butterworth or rc_cascade");
+  }
+  if (harmonics < 1 || harmonics > 100) bad("harmonics", harmonics, "it must lie in 1..100");
+  if (intermod_order < 0 || intermod_order > 10) {
+    bad("intermod_order", intermod_order, "it must lie in 0..10 (below 2: no products)");
+  }
+  if (!(std::isfinite(actuator_resonance_hz) && actuator_resonance_hz >= 0.0)) {
+    bad("actuator_resonance_hz", actuator_resonance_hz, "it must be >= 0 (0 = none)");
+  }
+  if (!(std::isfinite(resonance_guard_hz) && resonance_guard_hz >= 0.0)) {
+    bad("resonance_guard_hz", resonance_guard_hz, "it must be finite and >= 0");
+  }
+  if (!(std::isfinite(min_rejection_db) && min_rejection_db >= 0.0)) {
+    bad("min_rejection_db", min_rejection_db, "it must be finite and >= 0");
+  }
+  if (!(std::isfinite(comb_base_hz) && comb_base_hz >= 0.0)) {
+    bad("comb_base_hz", comb_base_hz, "it must be >= 0 (0 = choose)");
+  }
+  if (!periodic_comb && comb_base_hz != 0.0) {
+    bad("comb_base_hz", comb_base_hz, "it is only used with periodic_comb = true; leave it 0");
+  }
+}
+
+InfeasiblePlan::InfeasiblePlan(const std::string& message, int requested_count,
+                               int largest_feasible_count, double best_rejection_db)
+    : std::invalid_argument(message),
+      requested_(requested_count),
+      largest_(largest_feasible_count),
+      best_db_(best_rejection_db) {}
+
+double FrequencyPlan::max_scan_speed_nm_per_s(double feature_period_nm) const {
+  if (!(std::isfinite(feature_period_nm) && feature_period_nm > 0.0)) {
+    std::ostringstream m;
+    m << "FrequencyPlan::max_scan_speed_nm_per_s: feature_period_nm = " << feature_period_nm
+      << " is invalid; it must be finite and > 0";
+    throw std::invalid_argument(m.str());
+  }
+  return loop_bandwidth_limit_hz * feature_period_nm;
+}
+
+std::string FrequencyPlan::describe() const {
+  std::ostringstream s;
+  s << std::setprecision(6);
+  s << "Frequency plan: " << frequencies_hz.size() << " tone(s) per channel at fs "
+    << sample_rate_hz << " Hz";
+  if (comb_base_hz > 0.0) s << ", periodic comb on multiples of " << comb_base_hz << " Hz";
+  s << "\n ";
+  for (std::size_t j = 0; j < frequencies_hz.size(); ++j) {
+    s << " f" << j << " = " << frequencies_hz[j] << " Hz";
+  }
+  s << std::setprecision(4);
+  s << "\n  guaranteed rejection " << guaranteed_rejection_db << " dB (required "
+    << required_rejection_db << " dB); closest interferer " << min_offset_hz
+    << " Hz from a passband: " << worst_interferer << "\n";
+  s << "  LPF " << kind_name(lpf_kind) << " order " << lpf_order << " at " << lpf_cutoff_hz
+    << " Hz: di/dz loop bandwidth <= " << loop_bandwidth_limit_hz
+    << " Hz (45 deg LPF lag), scan speed <= " << max_scan_speed_nm_per_s(1.0)
+    << " nm/s per nm of feature period\n";
+  s << "  trade-off: this spacing allows an LPF cutoff up to " << max_lpf_cutoff_hz
+    << " Hz (loop bandwidth " << max_loop_bandwidth_hz << " Hz) at " << required_rejection_db
+    << " dB; more tones per channel pack them closer and lower both";
+  return s.str();
+}
+
+double lpf_phase_lag_frequency_hz(LowpassKind kind, int order, double cutoff_hz,
+                                  double sample_rate_hz, double lag_rad) {
+  const auto sections = design_lowpass(kind, order, cutoff_hz, sample_rate_hz);
+  if (!(lag_rad > 0.0 && lag_rad < 0.5 * kPi * order)) {
+    std::ostringstream m;
+    m << "lpf_phase_lag_frequency_hz: lag_rad = " << lag_rad << " is invalid; it must lie in (0, "
+      << 0.5 * kPi * order << ") for order " << order;
+    throw std::invalid_argument(m.str());
+  }
+  // Sum of section phases: each stays inside (-pi, 0] below Nyquist, so no unwrapping needed.
+  auto lag = [&](double f) {
+    double a = 0.0;
+    for (const Biquad& q : sections) a -= std::arg(q.response(f, sample_rate_hz));
+    return a;
+  };
+  double lo = 0.0, hi = cutoff_hz;
+  while (lag(hi) < lag_rad) {
+    lo = hi;
+    hi = std::min(2.0 * hi, 0.5 * sample_rate_hz * (1.0 - 1e-12));
+    if (hi >= 0.5 * sample_rate_hz * (1.0 - 1e-12) && lag(hi) < lag_rad) return hi;
+  }
+  for (int i = 0; i < 100; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (lag(mid) < lag_rad ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+double guaranteed_rejection_db(const std::vector<double>& frequencies_hz,
+                               const FrequencyPlanRequest& request) {
+  request.validate();
+  const InterferenceModel model(request.sample_rate_hz, request.harmonics, request.intermod_order,
+                                request.lpf_kind, request.lpf_order, request.lpf_cutoff_hz);
+  return model.rejection_db(frequencies_hz);
+}
+
+std::string plan_violations(const std::vector<double>& frequencies_hz,
+                            const FrequencyPlanRequest& r) {
+  r.validate();
+  std::ostringstream s;
+  s << std::setprecision(8);
+  for (std::size_t k = 0; k < frequencies_hz.size(); ++k) {
+    const double f = frequencies_hz[k];
+    if (!(f >= r.band_lo_hz && f <= r.band_hi_hz)) {
+      s << "f" << k << " = " << f << " Hz is outside [" << r.band_lo_hz << ", " << r.band_hi_hz
+        << "] Hz\n";
+    }
+    if (r.actuator_resonance_hz > 0.0) {
+      if (std::abs(f - r.actuator_resonance_hz) < r.resonance_guard_hz) {
+        s << "f" << k << " = " << f << " Hz is within " << r.resonance_guard_hz
+          << " Hz of the actuator resonance " << r.actuator_resonance_hz << " Hz\n";
+      }
+      if (std::abs(2.0 * f - r.actuator_resonance_hz) < r.resonance_guard_hz) {
+        s << "2*f" << k << " = " << 2.0 * f << " Hz (electrostatic drive) is within "
+          << r.resonance_guard_hz << " Hz of the actuator resonance " << r.actuator_resonance_hz
+          << " Hz\n";
+      }
+    }
+  }
+  return s.str();
+}
+
+FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
+  request.validate();
+  const Context c(request);
+  const int n = request.tips_per_channel;
+  Outcome o = run_search(c, n, true);
+  Found& f = o.found;
+  const double comb_base = o.comb_base;
+
+  if (o.feasible) {
+    std::sort(f.tones.begin(), f.tones.end());
+    InterferenceModel::Worst worst;
+    FrequencyPlan plan;
+    plan.min_offset_hz = c.model.min_offset_hz(f.tones, &worst);
+    plan.frequencies_hz = std::move(f.tones);
+    plan.guaranteed_rejection_db = c.model.rejection_db(plan.min_offset_hz);
+    plan.required_rejection_db = request.min_rejection_db;
+    {
+      std::ostringstream w;
+      w << std::setprecision(6) << worst.interferer << " (" << worst.interferer_hz << " Hz) vs f"
+        << worst.victim;
+      plan.worst_interferer = w.str();
+    }
+    plan.lpf_kind = request.lpf_kind;
+    plan.lpf_order = request.lpf_order;
+    plan.lpf_cutoff_hz = request.lpf_cutoff_hz;
+    plan.sample_rate_hz = request.sample_rate_hz;
+    plan.comb_base_hz = request.periodic_comb ? comb_base : 0.0;
+    plan.loop_bandwidth_limit_hz =
+        lpf_phase_lag_frequency_hz(request.lpf_kind, request.lpf_order, request.lpf_cutoff_hz,
+                                   request.sample_rate_hz);
+    // offset_for_rejection scales as tan(pi d / fs) = ratio * tan(pi fc / fs) for any fc.
+    const double fs = request.sample_rate_hz;
+    const double ratio = std::tan(kPi * c.d_req / fs) / std::tan(kPi * request.lpf_cutoff_hz / fs);
+    const double fc_cap = 0.499 * fs;
+    const double t_d = std::tan(kPi * plan.min_offset_hz / fs);
+    plan.max_lpf_cutoff_hz =
+        ratio > 0.0 ? std::min(fc_cap, fs / kPi * std::atan(t_d / ratio)) : fc_cap;
+    plan.max_loop_bandwidth_hz =
+        plan.max_lpf_cutoff_hz > 0.0
+            ? lpf_phase_lag_frequency_hz(request.lpf_kind, request.lpf_order,
+                                         plan.max_lpf_cutoff_hz, fs)
+            : 0.0;
+    return plan;
+  }
+
+  // Infeasible: the largest count that fits, by bisection between a count that fits (lo) and
+  // one that does not (hi). Every probe is the same deterministic search, so the answer is
+  // self-consistent: plan_frequencies succeeds for it and fails for one more.
+  int lo = 0;
+  int hi = static_cast<int>(std::min<long>(n, c.spacing_cap() + 1));
+  while (hi - lo > 1) {
+    const int mid = lo + (hi - lo) / 2;
+    (run_search(c, mid, false).feasible ? lo : hi) = mid;
+  }
+  const int largest = lo;
+  const double best_db = f.tones.empty() ? -kInf : c.model.rejection_db(f.d);
+  const double fs = request.sample_rate_hz;
+  std::ostringstream m;
+  m << std::setprecision(4);
+  m << "plan_frequencies: cannot place " << n << " tones per channel in [" << request.band_lo_hz
+    << ", " << request.band_hi_hz << "] Hz";
+  if (request.actuator_resonance_hz > 0.0) {
+    m << " clear of the actuator resonance " << request.actuator_resonance_hz << " Hz (+-"
+      << request.resonance_guard_hz << " Hz, for f and 2f)";
+  }
+  m << " with >= " << request.min_rejection_db << " dB rejection (" << kind_name(request.lpf_kind)
+    << " LPF order " << request.lpf_order << " at " << request.lpf_cutoff_hz << " Hz, harmonics "
+    << request.harmonics << ", intermodulation order " << request.intermod_order
+    << (request.periodic_comb ? ", periodic comb" : "") << "): every interferer must stay >= "
+    << c.d_req << " Hz from every passband. ";
+  if (c.allowed.empty()) {
+    m << "The guard around the actuator resonance leaves no room in the band. ";
+  } else if (static_cast<long>(n) > c.spacing_cap()) {
+    m << "Spacing alone rules it out: " << n << " tones " << c.d_req << " Hz apart need "
+      << (n - 1) * c.d_req << " Hz of band, the allowed band offers " << c.allowed_length
+      << " Hz. ";
+  } else if (f.tones.empty()) {
+    m << "No arrangement was found, even at a smaller spacing. ";
+  } else {
+    m << "The best arrangement found reaches " << best_db << " dB (closest interferer " << f.d
+      << " Hz). ";
+  }
+  m << "Largest count that fits with these settings: " << largest << ". To fit " << n << ": ";
+  // What cutoff would the requested count need? Best spacing found, or the spacing bound.
+  const double d_avail = !f.tones.empty() ? f.d
+                         : n > 1          ? c.allowed_length / (n - 1)
+                                          : 0.0;
+  const double ratio = std::tan(kPi * c.d_req / fs) / std::tan(kPi * request.lpf_cutoff_hz / fs);
+  if (d_avail > 0.0 && ratio > 0.0) {
+    const double fc_need = fs / kPi * std::atan(std::tan(kPi * d_avail / fs) / ratio);
+    m << "lower lpf_cutoff_hz to <= " << fc_need << " Hz" << (f.tones.empty() ? " (at best)" : "")
+      << ", ";
+  } else {
+    m << "lower lpf_cutoff_hz, ";
+  }
+  m << "widen the band (" << n << " tones at " << c.d_req << " Hz spacing need at least "
+    << (n - 1) * c.d_req << " Hz, more once products are avoided), raise lpf_order, put fewer "
+       "tips on each channel, or lower harmonics / intermod_order / min_rejection_db.";
+  throw InfeasiblePlan(m.str(), n, largest, best_db);
+}
+
+}  // namespace stmarray::mux

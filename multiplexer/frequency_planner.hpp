@@ -1,0 +1,127 @@
+#pragma once
+// Frequency plan for the tips that share one current channel (frequency-division multiplexing).
+// The same set of tones is used on every channel: tip slot j of each channel gets
+// frequencies_hz[j].
+//
+// Constraints on the tones f_1..f_N (N = tips_per_channel):
+//   band_lo_hz <= f <= band_hi_hz;
+//   |f - f_res| >= resonance_guard_hz and |2 f - f_res| >= resonance_guard_hz when an actuator
+//       resonance f_res is given (an electrostatic actuator pushes at 2 f, the V^2 law);
+//   D(F) >= offset_for_rejection(min_rejection_db), D the closest interferer to any tip's
+//       lock-in passband as InterferenceModel defines it (harmonics up to `harmonics`, two-tone
+//       products up to `intermod_order`, the mixer image, all folded by aliasing at fs).
+// Objective: maximise D, i.e. the rejection guaranteed for unit-amplitude interferers,
+//   guaranteed_rejection_db = -20 log10 |H_lpf(D)|.
+//
+// Search (deterministic, no random draws). Tones are placed on integer grids q = fs / m, so
+// every harmonic, product and alias is an integer number of steps and "an interferer within T
+// steps of a tone" is an exact test; sieves over the folded axis make each candidate check cost
+// O(products it creates), and a budgeted depth-first search (ascending first fit, with
+// backtracking) finds N tones meeting a threshold T.
+//   * Comb-structured sets first: tones on multiples of a base b = fs / m >= the required
+//     offset, T = 1 step (no product exactly on a tone). Products of a comb pile onto the same
+//     comb points, so this packs far more tones than an irregular set; bisection on m then
+//     looks for the largest base that still fits (D >= b).
+//   * A fine grid (q ~ 1/8 of the required offset) covers what a comb cannot (e.g. around an
+//     actuator-resonance gap); T is raised by bisection while N tones still fit.
+//   * The better set is polished off the grid by coordinate ascent (each tone moved within a few
+//     grid steps to maximise the closest interferer).
+// Feasibility is decided by the searches at the required threshold with fixed budgets, so the
+// outcome is a deterministic function of the request; "largest feasible count" is exact with
+// respect to this planner (it succeeds for that count and fails for one more), not a proof.
+// periodic_comb keeps the comb result (or uses comb_base_hz if given; comb_base / fs must be a
+// ratio of integers) and reports the base.
+//
+// Trade-off it exposes: more tips on one channel need closer tones, so D shrinks; holding the
+// rejection then needs a lower LPF cutoff, whose phase lag limits the di/dz loop bandwidth and
+// with it the scan speed. The plan reports both the loop bandwidth of the requested LPF and the
+// highest LPF cutoff (and loop bandwidth) this spacing would still allow.
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "multiplexer/biquad.hpp"
+
+namespace stmarray::mux {
+
+struct FrequencyPlanRequest {
+  int tips_per_channel = 4;
+  double band_lo_hz = 2000.0;
+  double band_hi_hz = 9000.0;
+  int lpf_order = 8;
+  double lpf_cutoff_hz = 300.0;
+  LowpassKind lpf_kind = LowpassKind::butterworth;
+  int harmonics = 5;               // [paper] notches up to 5 f
+  double sample_rate_hz = 1e5;
+  double actuator_resonance_hz = 0.0;  // 0 = none
+  double resonance_guard_hz = 500.0;
+  int intermod_order = 3;          // products m f_i +- n f_j with 2 <= m + n <= intermod_order
+  double min_rejection_db = 60.0;
+  bool periodic_comb = false;
+  double comb_base_hz = 0.0;       // periodic_comb only; 0 = choose
+  // Throws std::invalid_argument naming the bad field and the valid range.
+  void validate() const;
+};
+
+struct FrequencyPlan {
+  std::vector<double> frequencies_hz;  // ascending; slot j of every channel
+  double guaranteed_rejection_db = 0.0;
+  double required_rejection_db = 0.0;
+  double min_offset_hz = 0.0;          // closest interferer to any passband (D)
+  std::string worst_interferer;        // e.g. "|2*f1 - f3| vs f2 at 412.5 Hz"
+  // The LPF the request asked for, and the di/dz loop bandwidth it permits: the frequency where
+  // its phase lag reaches 45 degrees (beyond that a PI loop runs out of phase margin).
+  LowpassKind lpf_kind = LowpassKind::butterworth;
+  int lpf_order = 8;
+  double lpf_cutoff_hz = 0.0;
+  double loop_bandwidth_limit_hz = 0.0;
+  // The highest cutoff of the same LPF kind and order for which these tones still give
+  // required_rejection_db, and the loop bandwidth that cutoff would permit (the trade-off).
+  double max_lpf_cutoff_hz = 0.0;
+  double max_loop_bandwidth_hz = 0.0;
+  double comb_base_hz = 0.0;           // 0 unless periodic_comb
+  double sample_rate_hz = 0.0;
+
+  // A surface feature of period p passes the tip at v / p Hz; the loop follows it while that
+  // stays below loop_bandwidth_limit_hz: v_max = loop_bandwidth_limit_hz * p.
+  // Throws if feature_period_nm is not > 0.
+  double max_scan_speed_nm_per_s(double feature_period_nm) const;
+  std::string describe() const;
+};
+
+// Thrown when no set of tones fits. The message says how many were requested, the largest count
+// the planner can fit with the same settings (plan_frequencies succeeds for that count and fails
+// for one more), and what to change.
+class InfeasiblePlan : public std::invalid_argument {
+ public:
+  InfeasiblePlan(const std::string& message, int requested_count, int largest_feasible_count,
+                 double best_rejection_db);
+  int requested_count() const noexcept { return requested_; }
+  int largest_feasible_count() const noexcept { return largest_; }
+  // Best rejection found for the requested count (-inf when spacing alone rules it out).
+  double best_rejection_db() const noexcept { return best_db_; }
+
+ private:
+  int requested_, largest_;
+  double best_db_;
+};
+
+// Throws std::invalid_argument for an invalid request and InfeasiblePlan when it cannot be met.
+FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request);
+
+// Rejection (dB) that a given set of tones guarantees under the request's model (band and
+// resonance are not checked here; see plan_violations).
+double guaranteed_rejection_db(const std::vector<double>& frequencies_hz,
+                               const FrequencyPlanRequest& request);
+
+// Empty if every tone lies in the band and clears the actuator resonance (f and 2 f), otherwise
+// one line per violation.
+std::string plan_violations(const std::vector<double>& frequencies_hz,
+                            const FrequencyPlanRequest& request);
+
+// Frequency where an LPF's phase lag reaches lag_rad (default 45 degrees).
+double lpf_phase_lag_frequency_hz(LowpassKind kind, int order, double cutoff_hz,
+                                  double sample_rate_hz, double lag_rad = 0.7853981633974483);
+
+}  // namespace stmarray::mux

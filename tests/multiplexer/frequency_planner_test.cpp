@@ -1,0 +1,376 @@
+// Frequency planner: accepted plans meet the rejection they report (checked by an independent
+// brute force), combs sit on integer multiples, impossible requests report a self-consistent
+// largest count, the actuator resonance is avoided, and the tone-count trade-off shows.
+#include "multiplexer/frequency_planner.hpp"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <ctime>
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <string>
+
+#include "multiplexer/interference_model.hpp"
+
+namespace stmarray::mux {
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Process CPU time: what the planner costs, independent of how busy the shared machine is.
+double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+
+void print_plan(const char* name, const FrequencyPlan& p, double seconds) {
+  std::printf("[measured] %s (%.3f s):", name, seconds);
+  for (double f : p.frequencies_hz) std::printf(" %.1f", f);
+  std::printf(" Hz\n[measured]   rejection %.2f dB, closest interferer %.2f Hz (%s), "
+              "loop bw %.2f Hz, max cutoff %.1f Hz -> %.2f Hz\n",
+              p.guaranteed_rejection_db, p.min_offset_hz, p.worst_interferer.c_str(),
+              p.loop_bandwidth_limit_hz, p.max_lpf_cutoff_hz, p.max_loop_bandwidth_hz);
+}
+
+void expect_in_band(const FrequencyPlan& p, const FrequencyPlanRequest& r) {
+  ASSERT_EQ(p.frequencies_hz.size(), static_cast<std::size_t>(r.tips_per_channel));
+  for (std::size_t k = 0; k < p.frequencies_hz.size(); ++k) {
+    EXPECT_GE(p.frequencies_hz[k], r.band_lo_hz);
+    EXPECT_LE(p.frequencies_hz[k], r.band_hi_hz);
+    if (k > 0) {
+      EXPECT_GT(p.frequencies_hz[k], p.frequencies_hz[k - 1]);
+    }
+  }
+  EXPECT_EQ(plan_violations(p.frequencies_hz, r), "");
+}
+
+// Written independently of InterferenceModel: every component enumerated explicitly, aliases
+// found by trying every |g - m fs|, and the attenuation taken from the designed filter itself.
+double brute_force_rejection_db(const std::vector<double>& f, const FrequencyPlanRequest& r) {
+  const double fs = r.sample_rate_hz;
+  const auto lpf = design_lowpass(r.lpf_kind, r.lpf_order, r.lpf_cutoff_hz, fs);
+  const int n = static_cast<int>(f.size());
+  double worst_gain = 0.0;
+  auto hit = [&](int k, double g) {
+    for (int m = -20; m <= 20; ++m) {
+      const double a = std::abs(g - m * fs);
+      if (a > 0.5 * fs) continue;  // not the alias in [0, fs/2]
+      // The mixer output at |a - f_k| and a + f_k (the latter aliased again if above fs/2).
+      const double lo = std::abs(a - f[k]);
+      const double hi = a + f[k] <= 0.5 * fs ? a + f[k] : fs - (a + f[k]);
+      for (double d : {lo, hi}) {
+        worst_gain = std::max(worst_gain, std::abs(cascade_response(lpf, d, fs)));
+      }
+    }
+  };
+  for (int k = 0; k < n; ++k) {
+    hit(k, 0.0);                                         // DC
+    worst_gain = std::max(worst_gain, std::abs(cascade_response(lpf, 2 * f[k], fs)));  // image
+    for (int j = 0; j < n; ++j) {
+      for (int h = 1; h <= r.harmonics; ++h) {
+        if (j == k && h == 1) continue;
+        hit(k, h * f[j]);
+      }
+      for (int i = 0; i < n; ++i) {
+        if (i == j) continue;
+        for (int a = 1; a <= r.intermod_order; ++a) {
+          for (int b = 1; a + b <= r.intermod_order; ++b) {
+            hit(k, a * f[i] + b * f[j]);
+            hit(k, std::abs(a * f[i] - b * f[j]));
+          }
+        }
+      }
+    }
+  }
+  return -20.0 * std::log10(worst_gain);
+}
+
+TEST(FrequencyPlanner, FourTonesWithThePapersLockInAreAccepted) {
+  FrequencyPlanRequest r;  // 4 per channel, 2-9 kHz, Butterworth 8 at 300 Hz, 60 dB
+  const auto t0 = std::chrono::steady_clock::now();
+  const FrequencyPlan p = plan_frequencies(r);
+  const double s = seconds_since(t0);
+  print_plan("4 tones 2-9 kHz 300 Hz", p, s);
+  expect_in_band(p, r);
+  EXPECT_GE(p.guaranteed_rejection_db, r.min_rejection_db);
+  EXPECT_DOUBLE_EQ(guaranteed_rejection_db(p.frequencies_hz, r), p.guaranteed_rejection_db);
+  EXPECT_EQ(p.comb_base_hz, 0.0);
+  EXPECT_NE(p.describe().find("guaranteed rejection"), std::string::npos);
+  std::printf("%s\n", p.describe().c_str());
+}
+
+TEST(FrequencyPlanner, SixteenTonesAreAcceptedWellUnderASecond) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 16;
+  r.lpf_cutoff_hz = 30.0;  // 16 tones in 2-9 kHz need a narrow lock-in
+  auto t0 = std::chrono::steady_clock::now();
+  double c0 = cpu_seconds();
+  const FrequencyPlan p = plan_frequencies(r);
+  const double s = seconds_since(t0), cpu = cpu_seconds() - c0;
+  print_plan("16 tones 2-9 kHz 30 Hz", p, s);
+  std::printf("[measured]   CPU %.3f s\n", cpu);
+  expect_in_band(p, r);
+  EXPECT_GE(p.guaranteed_rejection_db, r.min_rejection_db);
+  EXPECT_GE(guaranteed_rejection_db(p.frequencies_hz, r), r.min_rejection_db);
+  EXPECT_LT(cpu, 1.0);
+
+  FrequencyPlanRequest o;  // an octave band keeps 2f and f_i + f_j out of it
+  o.tips_per_channel = 16;
+  o.band_lo_hz = 10e3;
+  o.band_hi_hz = 19e3;
+  o.lpf_cutoff_hz = 50.0;
+  t0 = std::chrono::steady_clock::now();
+  c0 = cpu_seconds();
+  const FrequencyPlan q = plan_frequencies(o);
+  const double so = seconds_since(t0), cpu_o = cpu_seconds() - c0;
+  print_plan("16 tones 10-19 kHz 50 Hz", q, so);
+  std::printf("[measured]   CPU %.3f s\n", cpu_o);
+  expect_in_band(q, o);
+  EXPECT_GE(q.guaranteed_rejection_db, o.min_rejection_db);
+  EXPECT_LT(cpu_o, 1.0);
+}
+
+TEST(FrequencyPlanner, BruteForceConfirmsTheReportedRejection) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 6;
+  r.band_lo_hz = 3000.0;
+  r.band_hi_hz = 21000.0;  // 5th harmonics up to 105 kHz: aliasing matters
+  r.lpf_cutoff_hz = 100.0;
+  r.lpf_order = 4;
+  const FrequencyPlan p = plan_frequencies(r);
+  const double brute = brute_force_rejection_db(p.frequencies_hz, r);
+  print_plan("6 tones 3-21 kHz BW4 100 Hz", p, 0.0);
+  std::printf("[measured] brute force %.4f dB vs reported %.4f dB\n", brute,
+              p.guaranteed_rejection_db);
+  EXPECT_NEAR(brute, p.guaranteed_rejection_db, 0.01);
+  EXPECT_GE(brute, r.min_rejection_db);
+  // And on sets that are bad on purpose, including an alias landing in a passband.
+  for (const std::vector<double>& f :
+       {std::vector<double>{2000, 2500, 3000}, std::vector<double>{5100, 19000},
+        std::vector<double>{4000, 6100, 7900, 13000}}) {
+    EXPECT_NEAR(brute_force_rejection_db(f, r), guaranteed_rejection_db(f, r), 0.01);
+  }
+}
+
+TEST(FrequencyPlanner, PeriodicCombSitsOnIntegerMultiplesAndAvoidsEquallySpacedProducts) {
+  FrequencyPlanRequest r;
+  r.periodic_comb = true;
+  r.tips_per_channel = 8;
+  r.lpf_cutoff_hz = 100.0;
+  const FrequencyPlan p = plan_frequencies(r);
+  print_plan("comb 8 tones 2-9 kHz 100 Hz", p, 0.0);
+  std::printf("[measured]   comb base %.4f Hz (fs / base = %.6f)\n", p.comb_base_hz,
+              r.sample_rate_hz / p.comb_base_hz);
+  expect_in_band(p, r);
+  ASSERT_GT(p.comb_base_hz, 0.0);
+  for (double f : p.frequencies_hz) {
+    EXPECT_NEAR(f / p.comb_base_hz, std::round(f / p.comb_base_hz), 1e-9);
+  }
+  EXPECT_NEAR(r.sample_rate_hz / p.comb_base_hz, std::round(r.sample_rate_hz / p.comb_base_hz),
+              1e-9);
+  EXPECT_GE(p.guaranteed_rejection_db, r.min_rejection_db);
+  EXPECT_GE(p.min_offset_hz, p.comb_base_hz * (1 - 1e-9));
+  // Eight consecutive multiples of the same base: 2 f_i - f_j falls exactly on a tone.
+  std::vector<double> even;
+  const double first = std::ceil(r.band_lo_hz / p.comb_base_hz);
+  for (int i = 0; i < 8; ++i) even.push_back((first + i) * p.comb_base_hz);
+  const double even_db = guaranteed_rejection_db(even, r);
+  std::printf("[measured]   equally spaced comb on the same base: %.3g dB\n", even_db);
+  EXPECT_LT(even_db, 1e-6);
+
+  // A given base.
+  FrequencyPlanRequest g = r;
+  g.comb_base_hz = 125.0;
+  const FrequencyPlan pg = plan_frequencies(g);
+  EXPECT_EQ(pg.comb_base_hz, 125.0);
+  for (double f : pg.frequencies_hz) EXPECT_NEAR(f / 125.0, std::round(f / 125.0), 1e-9);
+  EXPECT_GE(pg.guaranteed_rejection_db, g.min_rejection_db);
+  print_plan("comb 8 tones on 125 Hz", pg, 0.0);
+}
+
+TEST(FrequencyPlanner, ImpossibleRequestReportsASelfConsistentLargestCount) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 64;
+  r.band_lo_hz = 2000.0;
+  r.band_hi_hz = 3000.0;
+  int largest = -1;
+  try {
+    plan_frequencies(r);
+    ADD_FAILURE() << "64 tones in 2-3 kHz at 300 Hz cannot fit";
+  } catch (const InfeasiblePlan& e) {
+    largest = e.largest_feasible_count();
+    const std::string m = e.what();
+    std::printf("[measured] %s\n", m.c_str());
+    EXPECT_EQ(e.requested_count(), 64);
+    EXPECT_NE(m.find("64 tones"), std::string::npos);
+    EXPECT_NE(m.find("Largest count that fits with these settings: " + std::to_string(largest)),
+              std::string::npos);
+    for (const char* advice : {"widen the band", "lpf_cutoff_hz", "lpf_order", "fewer tips",
+                               "harmonics", "intermod_order"}) {
+      EXPECT_NE(m.find(advice), std::string::npos) << advice;
+    }
+  }
+  ASSERT_GE(largest, 1);
+  r.tips_per_channel = largest;
+  EXPECT_NO_THROW(plan_frequencies(r));
+  r.tips_per_channel = largest + 1;
+  EXPECT_THROW(plan_frequencies(r), InfeasiblePlan);
+
+  // A case the spacing bound does not settle: 8 tones in 2-9 kHz at 300 Hz.
+  FrequencyPlanRequest h;
+  h.tips_per_channel = 8;
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    plan_frequencies(h);
+    ADD_FAILURE() << "8 tones in 2-9 kHz at 300 Hz, 60 dB, were expected not to fit";
+  } catch (const InfeasiblePlan& e) {
+    const double s = seconds_since(t0);
+    std::printf("[measured] (%.3f s) %s\n", s, e.what());
+    const int l = e.largest_feasible_count();
+    EXPECT_GE(l, 4);
+    EXPECT_LT(l, 8);
+    EXPECT_GT(e.best_rejection_db(), 0.0);
+    EXPECT_LT(e.best_rejection_db(), h.min_rejection_db);
+    h.tips_per_channel = l;
+    EXPECT_GE(plan_frequencies(h).guaranteed_rejection_db, h.min_rejection_db);
+    h.tips_per_channel = l + 1;
+    EXPECT_THROW(plan_frequencies(h), InfeasiblePlan);
+  }
+}
+
+TEST(FrequencyPlanner, ActuatorResonanceGuardIsRespectedForFAndTwoF) {
+  FrequencyPlanRequest free_r;
+  const FrequencyPlan free_p = plan_frequencies(free_r);
+  // Put the resonance right on a tone the free plan chose, and on twice another one.
+  FrequencyPlanRequest r = free_r;
+  r.actuator_resonance_hz = free_p.frequencies_hz[1];
+  r.resonance_guard_hz = 500.0;
+  EXPECT_NE(plan_violations(free_p.frequencies_hz, r), "");
+  const FrequencyPlan p = plan_frequencies(r);
+  print_plan("4 tones, resonance on a free-plan tone", p, 0.0);
+  expect_in_band(p, r);
+  for (double f : p.frequencies_hz) {
+    EXPECT_GE(std::abs(f - r.actuator_resonance_hz), r.resonance_guard_hz) << f;
+    EXPECT_GE(std::abs(2 * f - r.actuator_resonance_hz), r.resonance_guard_hz) << f;
+  }
+  EXPECT_GE(p.guaranteed_rejection_db, r.min_rejection_db);
+
+  FrequencyPlanRequest r2 = free_r;
+  r2.actuator_resonance_hz = 2.0 * free_p.frequencies_hz[0];  // 2f of the lowest tone
+  r2.resonance_guard_hz = 400.0;
+  EXPECT_NE(plan_violations(free_p.frequencies_hz, r2).find("2*f0"), std::string::npos);
+  const FrequencyPlan p2 = plan_frequencies(r2);
+  print_plan("4 tones, resonance at 2 f0 of the free plan", p2, 0.0);
+  EXPECT_EQ(plan_violations(p2.frequencies_hz, r2), "");
+
+  // A guard that swallows the whole band.
+  FrequencyPlanRequest r3 = free_r;
+  r3.actuator_resonance_hz = 5500.0;
+  r3.resonance_guard_hz = 4000.0;
+  try {
+    plan_frequencies(r3);
+    ADD_FAILURE() << "no room expected";
+  } catch (const InfeasiblePlan& e) {
+    EXPECT_EQ(e.largest_feasible_count(), 0);
+    EXPECT_NE(std::string(e.what()).find("resonance"), std::string::npos);
+  }
+}
+
+TEST(FrequencyPlanner, MoreTonesPerChannelMeanCloserTonesAndASlowerLoop) {
+  // The trade-off: more tips on a channel pack the tones closer (min offset falls), so the
+  // highest LPF cutoff that still gives the rejection falls and with it the loop bandwidth and
+  // the scan speed. The requested LPF's own loop bandwidth does not depend on the count.
+  FrequencyPlanRequest r;
+  r.lpf_cutoff_hz = 30.0;
+  double prev_offset = 1e300, prev_bw = 1e300, first_bw = 0.0, last_bw = 0.0;
+  for (int n : {2, 4, 8, 16}) {
+    r.tips_per_channel = n;
+    const FrequencyPlan p = plan_frequencies(r);
+    std::printf("[measured] n = %2d: min offset %8.2f Hz, max cutoff %8.2f Hz, max loop bw %7.2f Hz"
+                ", requested-LPF loop bw %.2f Hz, %.1f nm/s for 0.4 nm features at max\n",
+                n, p.min_offset_hz, p.max_lpf_cutoff_hz, p.max_loop_bandwidth_hz,
+                p.loop_bandwidth_limit_hz, p.max_loop_bandwidth_hz * 0.4);
+    EXPECT_LE(p.min_offset_hz, prev_offset + 1e-9) << n;
+    EXPECT_LE(p.max_loop_bandwidth_hz, prev_bw + 1e-9) << n;
+    EXPECT_NEAR(p.loop_bandwidth_limit_hz,
+                lpf_phase_lag_frequency_hz(r.lpf_kind, r.lpf_order, r.lpf_cutoff_hz,
+                                           r.sample_rate_hz),
+                1e-9);
+    EXPECT_NEAR(p.max_scan_speed_nm_per_s(0.384), p.loop_bandwidth_limit_hz * 0.384, 1e-9);
+    // The reported max cutoff really is where the rejection meets the requirement.
+    FrequencyPlanRequest at = r;
+    at.lpf_cutoff_hz = p.max_lpf_cutoff_hz;
+    EXPECT_NEAR(guaranteed_rejection_db(p.frequencies_hz, at), r.min_rejection_db, 1e-6);
+    prev_offset = p.min_offset_hz;
+    prev_bw = p.max_loop_bandwidth_hz;
+    if (n == 2) first_bw = p.max_loop_bandwidth_hz;
+    last_bw = p.max_loop_bandwidth_hz;
+  }
+  EXPECT_LT(last_bw, 0.2 * first_bw);
+}
+
+TEST(FrequencyPlanner, LoopBandwidthIsWhereTheLpfLagsFortyFiveDegrees) {
+  // First order: exactly at the cutoff (bilinear pre-warp).
+  EXPECT_NEAR(lpf_phase_lag_frequency_hz(LowpassKind::butterworth, 1, 300.0, 1e5), 300.0, 1e-6);
+  for (int order : {2, 4, 8}) {
+    const double f = lpf_phase_lag_frequency_hz(LowpassKind::butterworth, order, 300.0, 1e5);
+    double lag = 0.0;
+    for (const Biquad& q : design_lowpass(LowpassKind::butterworth, order, 300.0, 1e5)) {
+      lag -= std::arg(q.response(f, 1e5));
+    }
+    EXPECT_NEAR(lag, std::numbers::pi / 4, 1e-9);
+    // Proportional to the cutoff, as the paper's 300 / 500 / 700 Hz choice implies.
+    const double f700 = lpf_phase_lag_frequency_hz(LowpassKind::butterworth, order, 700.0, 1e5);
+    EXPECT_NEAR(f700 / f, 700.0 / 300.0, 0.01);
+    std::printf("[measured] Butterworth %d: 45 deg lag at %.2f Hz (300 Hz), %.2f Hz (700 Hz)\n",
+                order, f, f700);
+  }
+}
+
+TEST(FrequencyPlanner, IsDeterministic) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 12;
+  r.lpf_cutoff_hz = 40.0;
+  const auto a = plan_frequencies(r), b = plan_frequencies(r);
+  EXPECT_EQ(a.frequencies_hz, b.frequencies_hz);
+  EXPECT_EQ(a.guaranteed_rejection_db, b.guaranteed_rejection_db);
+}
+
+TEST(FrequencyPlanner, RejectsInvalidRequests) {
+  auto bad = [](auto mutate, const char* needle) {
+    FrequencyPlanRequest r;
+    mutate(r);
+    try {
+      plan_frequencies(r);
+      ADD_FAILURE() << "accepted: " << needle;
+    } catch (const InfeasiblePlan&) {
+      ADD_FAILURE() << "InfeasiblePlan instead of a validation error: " << needle;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  bad([](auto& r) { r.tips_per_channel = 0; }, "tips_per_channel");
+  bad([](auto& r) { r.band_hi_hz = r.band_lo_hz; }, "band_hi_hz");
+  bad([](auto& r) { r.band_hi_hz = 50e3; }, "band_hi_hz");
+  bad([](auto& r) { r.band_lo_hz = 0.0; }, "band_lo_hz");
+  bad([](auto& r) { r.lpf_order = 0; }, "lpf_order");
+  bad([](auto& r) { r.lpf_order = 9; }, "lpf_order");
+  bad([](auto& r) { r.lpf_cutoff_hz = 50e3; }, "lpf_cutoff_hz");
+  bad([](auto& r) { r.harmonics = 0; }, "harmonics");
+  bad([](auto& r) { r.intermod_order = -1; }, "intermod_order");
+  bad([](auto& r) { r.sample_rate_hz = 0.0; }, "sample_rate_hz");
+  bad([](auto& r) { r.actuator_resonance_hz = -5.0; }, "actuator_resonance_hz");
+  bad([](auto& r) { r.resonance_guard_hz = -1.0; }, "resonance_guard_hz");
+  bad([](auto& r) { r.min_rejection_db = std::nan(""); }, "min_rejection_db");
+  bad([](auto& r) { r.comb_base_hz = 100.0; }, "periodic_comb");
+  bad([](auto& r) {
+    r.periodic_comb = true;
+    r.comb_base_hz = std::sqrt(2.0) * 100.0;  // no small integer ratio to fs
+  }, "comb_base_hz");
+  FrequencyPlan p;
+  EXPECT_THROW(p.max_scan_speed_nm_per_s(0.0), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace stmarray::mux
