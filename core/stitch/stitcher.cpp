@@ -4,6 +4,8 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <exception>
+#include <mutex>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
@@ -45,14 +47,25 @@ int thread_count(int requested) {
 
 template <typename F>
 void parallel_for(std::size_t n, int threads, F&& body) {
+  // An exception in a worker is carried to the caller (a thrown-through std::thread would
+  // terminate the process); the remaining work is abandoned.
   std::atomic<std::size_t> next{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
   auto worker = [&] {
-    for (std::size_t k = next++; k < n; k = next++) body(k);
+    try {
+      for (std::size_t k = next++; k < n; k = next++) body(k);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!error) error = std::current_exception();
+      next = n;
+    }
   };
   std::vector<std::thread> pool;
   for (int t = 1; t < threads && static_cast<std::size_t>(t) < n; ++t) pool.emplace_back(worker);
   worker();
   for (auto& th : pool) th.join();
+  if (error) std::rethrow_exception(error);
 }
 
 // Pairs of tiles whose nominal rectangles overlap, via a hash grid of cell = largest tile side.
@@ -95,7 +108,7 @@ std::vector<std::pair<int, int>> candidate_pairs(const std::vector<Tile>& tiles)
   return out;
 }
 
-void register_pair(const std::vector<Tile>& tiles, const std::vector<Image>& images,
+void register_pair(const std::vector<Tile>& tiles, const std::vector<const Image*>& images,
                    const std::vector<TileTransform>& tr, const RegistrationOptions& ropt,
                    const StitchOptions& opt, PairResult& pr) {
   const Tile& a = tiles[pr.i];
@@ -134,7 +147,7 @@ void register_pair(const std::vector<Tile>& tiles, const std::vector<Image>& ima
     preds.push_back(ub - ua);
     ub_pred.push_back(ub);
   }
-  pr.windows = register_windows(images[pr.i], images[pr.j], wins, preds, ropt);
+  pr.windows = register_windows(*images[pr.i], *images[pr.j], wins, preds, ropt);
   int n_ok = 0;
   bool any_ambiguous = false;
   for (std::size_t w = 0; w < pr.windows.size(); ++w) {
@@ -163,6 +176,15 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     throw std::invalid_argument(
         "stitch: radius_fraction_of_period must be in (0, 0.5): a wider "
         "window would contain the next lattice-equivalent match");
+  if (!(opt.ambiguity_ratio >= 1.0))
+    throw std::invalid_argument("stitch: ambiguity_ratio must be ≥ 1 (1 = flag only exact ties)");
+  if (!(opt.search_radius_nm.allFinite() && opt.search_radius_nm.minCoeff() >= 0))
+    throw std::invalid_argument("stitch: search_radius_nm must be ≥ 0 per axis (0 = automatic)");
+  if (!(opt.fallback_radius_px > 0) || !(opt.registration_blur_px >= 0) ||
+      !(opt.prior_sigma_nm >= 0) || !(opt.scale_prior_sigma > 0) || !(opt.outlier_k > 0))
+    throw std::invalid_argument(
+        "stitch: fallback_radius_px, scale_prior_sigma and outlier_k must be "
+        "> 0; registration_blur_px and prior_sigma_nm ≥ 0");
   StitchResult res;
   const int n = static_cast<int>(tiles.size());
   if (n == 0) return res;
@@ -238,12 +260,9 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
                        cv::BORDER_REFLECT);
     });
   }
-  std::vector<Image> heights_view;
-  if (smoothed.empty()) {
-    heights_view.reserve(tiles.size());
-    for (const Tile& t : tiles) heights_view.push_back(t.height_nm);
-  }
-  const std::vector<Image>& images = smoothed.empty() ? heights_view : smoothed;
+  std::vector<const Image*> images(tiles.size());
+  for (std::size_t k = 0; k < tiles.size(); ++k)
+    images[k] = smoothed.empty() ? &tiles[k].height_nm : &smoothed[k];
   const auto cand = candidate_pairs(tiles);
   res.pairs.resize(cand.size());
   for (std::size_t q = 0; q < cand.size(); ++q) {

@@ -281,6 +281,12 @@ TEST(Stitcher, RejectsInvalidInput) {
   StitchOptions o;
   o.radius_fraction_of_period = 0.6;
   EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument);
+  o = StitchOptions{};
+  o.ambiguity_ratio = 0.5;
+  EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument);
+  o = StitchOptions{};
+  o.search_radius_nm = Eigen::Vector2d(-1, 0.2);
+  EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument);
   EXPECT_EQ(stitch({}).transforms.size(), 0u);
 }
 
