@@ -1,3 +1,4 @@
+#include <algorithm>
 #include "multiplexer/biquad_cascade_bank.hpp"
 
 #include <sstream>
@@ -52,15 +53,19 @@ void BiquadCascadeBank::set_lane(Eigen::Index lane, const std::vector<Biquad>& s
     s1_[s](lane) = 0.0;
     s2_[s](lane) = 0.0;
   }
-  active_sections_ = 0;
-  for (int s = max_sections_ - 1; s >= 0 && active_sections_ == 0; --s) {
-    for (Eigen::Index l = 0; l < lanes_; ++l) {
-      if (!is_identity(b0_[s](l), b1_[s](l), b2_[s](l), a1_[s](l), a2_[s](l))) {
-        active_sections_ = s + 1;
-        break;
-      }
+  // Highest non-identity section of this lane; the bank runs the maximum over lanes. O(lanes)
+  // integer work per call (configuring every lane stays cheap at thousands of lanes).
+  int used = 0;
+  for (int s = max_sections_ - 1; s >= 0; --s) {
+    if (!is_identity(b0_[s](lane), b1_[s](lane), b2_[s](lane), a1_[s](lane), a2_[s](lane))) {
+      used = s + 1;
+      break;
     }
   }
+  if (lane_used_.size() != static_cast<std::size_t>(lanes_)) lane_used_.assign(lanes_, 0);
+  lane_used_[static_cast<std::size_t>(lane)] = used;
+  active_sections_ = 0;
+  for (int u : lane_used_) active_sections_ = std::max(active_sections_, u);
 }
 
 std::vector<Biquad> BiquadCascadeBank::lane_sections(Eigen::Index lane) const {
@@ -94,8 +99,10 @@ void BiquadCascadeBank::settle_lane(Eigen::Index lane, double constant_input) no
   }
 }
 
-void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept {
-  const Eigen::Index n = lanes_;
+void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept { step(inout, 0, lanes_); }
+
+void BiquadCascadeBank::step(Eigen::ArrayXd& inout, Eigen::Index begin, Eigen::Index end) noexcept {
+  const Eigen::Index n = end;
   double* __restrict io = inout.data();
   for (int s = 0; s < active_sections_; ++s) {
     const double* __restrict b0 = b0_[s].data();
@@ -105,7 +112,7 @@ void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept {
     const double* __restrict a2 = a2_[s].data();
     double* __restrict s1 = s1_[s].data();
     double* __restrict s2 = s2_[s].data();
-    for (Eigen::Index l = 0; l < n; ++l) {
+    for (Eigen::Index l = begin; l < n; ++l) {
       const double x = io[l];
       const double y = b0[l] * x + s1[l];
       s1[l] = b1[l] * x - a1[l] * y + s2[l];

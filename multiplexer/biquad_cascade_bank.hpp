@@ -39,12 +39,14 @@ class BiquadCascadeBank {
   // An out-of-range lane is ignored.
   void settle_lane(Eigen::Index lane, double constant_input) noexcept;
   // In place, all lanes; inout.size() must equal lanes(). Never allocates.
-  void step(Eigen::ArrayXd& inout) noexcept;
+  void step(Eigen::ArrayXd& inout) noexcept;  // in place, all lanes
+  void step(Eigen::ArrayXd& inout, Eigen::Index begin, Eigen::Index end) noexcept;  // lanes [begin, end)
 
  private:
   Eigen::Index lanes_ = 0;
   int max_sections_ = 0;
   int active_sections_ = 0;  // highest section index in use + 1 (skip trailing identities)
+  std::vector<int> lane_used_;  // per lane: highest non-identity section + 1
   std::vector<Eigen::ArrayXd> b0_, b1_, b2_, a1_, a2_, s1_, s2_;
 };
 

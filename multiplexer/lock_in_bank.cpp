@@ -113,15 +113,21 @@ void LockInBank::reset() noexcept {
 
 void LockInBank::step(const Eigen::ArrayXd& input, const Eigen::ArrayXd& ref_sin,
                       const Eigen::ArrayXd& ref_cos) noexcept {
-  ac_ = input;
-  hpf_.step(ac_);
-  mx_ = ac_ * ref_sin;
-  my_ = ac_ * ref_cos;
-  lpf_x_.step(mx_);
-  lpf_y_.step(my_);
+  step(input, ref_sin, ref_cos, 0, n_);
+}
+
+void LockInBank::step(const Eigen::ArrayXd& input, const Eigen::ArrayXd& ref_sin,
+                      const Eigen::ArrayXd& ref_cos, Eigen::Index b, Eigen::Index e) noexcept {
+  const Eigen::Index m = e - b;
+  ac_.segment(b, m) = input.segment(b, m);
+  hpf_.step(ac_, b, e);
+  mx_.segment(b, m) = ac_.segment(b, m) * ref_sin.segment(b, m);
+  my_.segment(b, m) = ac_.segment(b, m) * ref_cos.segment(b, m);
+  lpf_x_.step(mx_, b, e);
+  lpf_y_.step(my_, b, e);
   // (X + jY) / H_hp(f_ref): undo the AC coupling's gain and phase at the reference.
-  x_ = mx_ * corr_re_ - my_ * corr_im_;
-  y_ = my_ * corr_re_ + mx_ * corr_im_;
+  x_.segment(b, m) = mx_.segment(b, m) * corr_re_.segment(b, m) - my_.segment(b, m) * corr_im_.segment(b, m);
+  y_.segment(b, m) = my_.segment(b, m) * corr_re_.segment(b, m) + mx_.segment(b, m) * corr_im_.segment(b, m);
 }
 
 void LockInBank::amplitude(Eigen::ArrayXd& out) const noexcept {
@@ -130,6 +136,16 @@ void LockInBank::amplitude(Eigen::ArrayXd& out) const noexcept {
 
 void LockInBank::log_amplitude(Eigen::ArrayXd& out) const noexcept {
   out = (2.0 * (x_.square() + y_.square()).sqrt()).max(1e-300).log();
+}
+
+void LockInBank::log_amplitude(Eigen::ArrayXd& out, Eigen::Index b, Eigen::Index e) const noexcept {
+  // ln A = ln 2 + ln(X^2 + Y^2) / 2: one log and no square root; the same floor as above.
+  constexpr double kLn2 = 0.69314718055994530942;
+  constexpr double kFloor = 0.25 * 1e-300 * 1e-300;  // A >= 1e-300
+  for (Eigen::Index k = b; k < e; ++k) {
+    const double p = std::max(x_[k] * x_[k] + y_[k] * y_[k], kFloor);
+    out[k] = kLn2 + 0.5 * std::log(p);
+  }
 }
 
 void LockInBank::phase_rad(Eigen::ArrayXd& out) const noexcept {

@@ -57,11 +57,15 @@ class LockInBank {
   // All arrays have size() entries. Never allocates.
   void step(const Eigen::ArrayXd& input, const Eigen::ArrayXd& ref_sin,
             const Eigen::ArrayXd& ref_cos) noexcept;
+  // Tips [begin, end) only (threads own disjoint ranges).
+  void step(const Eigen::ArrayXd& input, const Eigen::ArrayXd& ref_sin, const Eigen::ArrayXd& ref_cos,
+            Eigen::Index begin, Eigen::Index end) noexcept;
   const Eigen::ArrayXd& x() const noexcept { return x_; }
   const Eigen::ArrayXd& y() const noexcept { return y_; }
   // out is resized to size() (no allocation when it already has that size).
   void amplitude(Eigen::ArrayXd& out) const noexcept;       // 2 sqrt(X^2 + Y^2)
   void log_amplitude(Eigen::ArrayXd& out) const noexcept;   // ln A, floor at ln(1e-300)
+  void log_amplitude(Eigen::ArrayXd& out, Eigen::Index begin, Eigen::Index end) const noexcept;
   void phase_rad(Eigen::ArrayXd& out) const noexcept;
   // Time for the LPF step response to stay within rel_tol of its final value.
   double settle_time_s(Eigen::Index tip, double rel_tol = 1e-3) const;

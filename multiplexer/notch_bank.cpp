@@ -124,6 +124,10 @@ void NotchBank::settle(Eigen::Index channel, double constant_input) noexcept {
 
 void NotchBank::step(Eigen::ArrayXd& inout) noexcept { bank_.step(inout); }
 
+void NotchBank::step(Eigen::ArrayXd& inout, Eigen::Index begin, Eigen::Index end) noexcept {
+  bank_.step(inout, begin, end);
+}
+
 std::complex<double> NotchBank::response(Eigen::Index channel, double frequency_hz) const {
   check_channel(channel, "response");
   return cascade_response(sections_[static_cast<std::size_t>(channel)], frequency_hz, fs_);

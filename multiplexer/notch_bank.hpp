@@ -47,6 +47,7 @@ class NotchBank {
   void reset() noexcept;
   void settle(Eigen::Index channel, double constant_input) noexcept;
   void step(Eigen::ArrayXd& inout) noexcept;
+  void step(Eigen::ArrayXd& inout, Eigen::Index begin, Eigen::Index end) noexcept;  // channels [begin, end)
   std::complex<double> response(Eigen::Index channel, double frequency_hz) const;
 
  private:

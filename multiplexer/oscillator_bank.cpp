@@ -117,18 +117,26 @@ void OscillatorBank::reset() noexcept {
 }
 
 void OscillatorBank::step() noexcept {
+  step(0, n_);
+  end_sample();
+}
+
+void OscillatorBank::step(Eigen::Index begin, Eigen::Index end) noexcept {
   double* __restrict c = c_.data();
   double* __restrict s = s_.data();
   const double* __restrict rc = rc_.data();
   const double* __restrict rs = rs_.data();
-  for (Eigen::Index k = 0; k < n_; ++k) {
+  for (Eigen::Index k = begin; k < end; ++k) {
     const double cn = c[k] * rc[k] - s[k] * rs[k];
     const double sn = s[k] * rc[k] + c[k] * rs[k];
     const double g = 0.5 * (3.0 - cn * cn - sn * sn);
     c[k] = cn * g;
     s[k] = sn * g;
   }
-  for (auto& n : count_) ++n;
+  for (Eigen::Index k = begin; k < end; ++k) ++count_[static_cast<std::size_t>(k)];
+}
+
+void OscillatorBank::end_sample() noexcept {
   if (++since_resync_ >= resync_interval_) {
     since_resync_ = 0;
     for (Eigen::Index k = 0; k < n_; ++k) resync(k);

@@ -37,6 +37,10 @@ class OscillatorBank {
   double phase0_rad(Eigen::Index k) const;
   void reset() noexcept;  // every oscillator back to n = 0
   void step() noexcept;
+  // Threaded form: every thread advances its oscillators [begin, end), then one thread calls
+  // end_sample() once per sample (it owns the shared resync schedule).
+  void step(Eigen::Index begin, Eigen::Index end) noexcept;
+  void end_sample() noexcept;
   const Eigen::ArrayXd& sin() const noexcept { return s_; }
   const Eigen::ArrayXd& cos() const noexcept { return c_; }
   // The exact phase that sin()/cos() should represent now (from the counter), wrapped to

@@ -58,13 +58,14 @@ void HvAmplifierBank::reset(const Eigen::ArrayXd& u_V) {
     v_[k] = params_[static_cast<std::size_t>(k)].gain * u_V[k];
 }
 
-void HvAmplifierBank::step(const Eigen::ArrayXd& u_V) noexcept {
-  const Eigen::Index n = v_.size();
+void HvAmplifierBank::step(const Eigen::ArrayXd& u_V) noexcept { step(u_V, 0, v_.size()); }
+
+void HvAmplifierBank::step(const Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept {
   const double* a = a_.data();
   const double* b = b_.data();
   const double* u = u_V.data();
   double* v = v_.data();
-  for (Eigen::Index k = 0; k < n; ++k) v[k] = a[k] * v[k] + b[k] * u[k];
+  for (Eigen::Index k = begin; k < end; ++k) v[k] = a[k] * v[k] + b[k] * u[k];
 }
 
 std::complex<double> HvAmplifierBank::response(Eigen::Index tip, double frequency_hz) const {

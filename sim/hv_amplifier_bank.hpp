@@ -29,6 +29,7 @@ class HvAmplifierBank {
   const HvAmplifierParams& params(Eigen::Index tip) const;
   void reset(const Eigen::ArrayXd& u_V);  // to the steady state of a constant input
   void step(const Eigen::ArrayXd& u_V) noexcept;
+  void step(const Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept;  // tips [begin, end)
   const Eigen::ArrayXd& output_V() const noexcept { return v_; }
   std::complex<double> response(Eigen::Index tip, double frequency_hz) const;  // V/V, ZOH-exact
 

@@ -125,9 +125,10 @@ void PreampBank::reset(const Eigen::ArrayXd& current_A) {
   out_V_ = s0_;
 }
 
-void PreampBank::step(const Eigen::ArrayXd& current_A) noexcept {
-  const Eigen::Index n = out_V_.size();
-  assert(current_A.size() == n);
+void PreampBank::step(const Eigen::ArrayXd& current_A) noexcept { step(current_A, 0, out_V_.size()); }
+
+void PreampBank::step(const Eigen::ArrayXd& current_A, Eigen::Index begin, Eigen::Index end) noexcept {
+  assert(current_A.size() == out_V_.size());
   const double* in = current_A.data();
   double* s0 = s0_.data();
   double* s1 = s1_.data();
@@ -135,7 +136,7 @@ void PreampBank::step(const Eigen::ArrayXd& current_A) noexcept {
   const double *p00 = p00_.data(), *p01 = p01_.data(), *p10 = p10_.data(), *p11 = p11_.data();
   const double *g0 = g0_.data(), *g1 = g1_.data(), *sig = noise_sigma_A_.data();
   if (noise_enabled_) {
-    for (Eigen::Index c = 0; c < n; ++c) {
+    for (Eigen::Index c = begin; c < end; ++c) {
       double i = in[c] == in[c] ? in[c] : 0.0;
       if (sig[c] > 0.0) i += sig[c] * rng_[static_cast<std::size_t>(c)].normal();
       const double a = s0[c], b = s1[c];
@@ -144,7 +145,7 @@ void PreampBank::step(const Eigen::ArrayXd& current_A) noexcept {
       out[c] = s0[c];
     }
   } else {
-    for (Eigen::Index c = 0; c < n; ++c) {
+    for (Eigen::Index c = begin; c < end; ++c) {
       const double i = in[c] == in[c] ? in[c] : 0.0;
       const double a = s0[c], b = s1[c];
       s0[c] = p00[c] * a + p01[c] * b + g0[c] * i;

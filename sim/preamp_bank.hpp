@@ -44,6 +44,7 @@ class PreampBank {
   void set_noise(bool enabled) noexcept;
   void reset(const Eigen::ArrayXd& current_A);  // steady state of a constant input
   void step(const Eigen::ArrayXd& current_A) noexcept;
+  void step(const Eigen::ArrayXd& current_A, Eigen::Index begin, Eigen::Index end) noexcept;  // channels [begin, end)
   const Eigen::ArrayXd& output_V() const noexcept { return out_V_; }
   std::complex<double> response_V_per_A(Eigen::Index channel, double frequency_hz) const;
 

@@ -19,6 +19,18 @@ void Surface::sample_many(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm
   }
 }
 
+void Surface::sample_range(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                           Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
+                           Eigen::ArrayXd& conductance_S, Eigen::Index begin,
+                           Eigen::Index end) const noexcept {
+  for (Eigen::Index k = begin; k < end; ++k) {
+    const SurfaceSample s = sample(x_nm[k], y_nm[k]);
+    height_nm[k] = s.height_nm;
+    barrier_eV[k] = s.barrier_eV;
+    conductance_S[k] = s.conductance_S;
+  }
+}
+
 CorrugatedSurface::CorrugatedSurface(const Params& params) { set_params(params); }
 
 void CorrugatedSurface::set_params(const Params& p) {

@@ -27,6 +27,12 @@ class Surface {
   virtual void sample_many(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
                            Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
                            Eigen::ArrayXd& conductance_S) const noexcept;
+  // Entries [begin, end) only; safe to call concurrently for disjoint ranges. The default
+  // loops over sample().
+  virtual void sample_range(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                            Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
+                            Eigen::ArrayXd& conductance_S, Eigen::Index begin,
+                            Eigen::Index end) const noexcept;
 };
 
 // A flat surface with sinusoidal corrugation along x and y and an optional straight step

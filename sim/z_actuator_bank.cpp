@@ -358,6 +358,11 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V) noexcept {
 
 void ZActuatorBank::step(const Eigen::ArrayXd& drive_V,
                          const Eigen::ArrayXd& extra_force_N) noexcept {
+  step(drive_V, extra_force_N, 0, z_m_.size());
+}
+
+void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& extra_force_N,
+                         Eigen::Index begin, Eigen::Index end) noexcept {
   const Eigen::Index n = z_m_.size();
   assert(drive_V.size() == n);
   const bool has_force = extra_force_N.size() == n;
@@ -376,14 +381,14 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V,
     const double *p00 = p00_.data(), *p01 = p01_.data(), *p10 = p10_.data(), *p11 = p11_.data();
     const double *g0 = g0_.data(), *g1 = g1_.data(), *kf = force_gain_N_per_V_.data();
     if (has_force) {
-      for (Eigen::Index k = 0; k < n; ++k) {
+      for (Eigen::Index k = begin; k < end; ++k) {
         const double F = kf[k] * sanitize(u_in[k], kMaxDrive_V) + sanitize(f_in[k], kMaxForce_N);
         const double zk = z[k], vk = v[k];
         z[k] = p00[k] * zk + p01[k] * vk + g0[k] * F;
         v[k] = p10[k] * zk + p11[k] * vk + g1[k] * F;
       }
     } else {
-      for (Eigen::Index k = 0; k < n; ++k) {
+      for (Eigen::Index k = begin; k < end; ++k) {
         const double F = kf[k] * sanitize(u_in[k], kMaxDrive_V);
         const double zk = z[k], vk = v[k];
         z[k] = p00[k] * zk + p01[k] * vk + g0[k] * F;
@@ -392,7 +397,7 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V,
     }
     if (thermal) {
       const double *l00 = l00_.data(), *l10 = l10_.data(), *l11 = l11_.data();
-      for (Eigen::Index k = 0; k < n; ++k) {
+      for (Eigen::Index k = begin; k < end; ++k) {
         if (mems[k] || !noisy[k]) continue;  // constant per tip: predicted
         Rng& r = rng_[static_cast<std::size_t>(k)];
         const double n0 = r.normal(), n1 = r.normal();
@@ -405,7 +410,7 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V,
   // Pass 2, MEMS: electrostatic force at z[n], its stiffness integrated exactly through the
   // interpolated table (see header).
   if (n_mems_ > 0) {
-    for (Eigen::Index k = 0; k < n; ++k) {
+    for (Eigen::Index k = begin; k < end; ++k) {
       if (!mems[k]) continue;
       const double u = sanitize(u_in[k], kMaxDrive_V);
       const double fe = f_in ? sanitize(f_in[k], kMaxForce_N) : 0.0;
@@ -442,7 +447,7 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V,
   std::uint8_t* pulled = pulled_in_.data();
   double* z_nm = z_nm_.data();
   double* v_nm = v_nm_per_s_.data();
-  for (Eigen::Index k = 0; k < n; ++k) {
+  for (Eigen::Index k = begin; k < end; ++k) {
     const bool hit = z[k] > stop[k];
     pulled[k] = static_cast<std::uint8_t>(pulled[k] | (hit ? 1 : 0));
     z[k] = hit ? stop[k] : z[k];

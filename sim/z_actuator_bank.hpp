@@ -92,6 +92,9 @@ class ZActuatorBank {
   // One sample. extra_force_N: crosstalk or any external force per tip (may be zero, or an
   // empty array for none). Both arrays hold one value per tip.
   void step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& extra_force_N) noexcept;
+  // The same for tips [begin, end) only (threads own disjoint ranges).
+  void step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& extra_force_N, Eigen::Index begin,
+            Eigen::Index end) noexcept;
   void step(const Eigen::ArrayXd& drive_V) noexcept;  // no external force
 
   const Eigen::ArrayXd& displacement_nm() const noexcept { return z_nm_; }

@@ -132,7 +132,7 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   build_calibration();
 
   // Start fully retracted at initial_gap_nm.
-  dac_V_.setConstant(config_.quantization ? config_.dac.quantize(z_command_min_V()) : z_command_min_V());
+  dac_V_.setConstant(config_.quantization ? config_.dac.quantize(-config_.dac.range_V) : -config_.dac.range_V);
   hv_.reset(dac_V_);
   actuators_.reset(hv_.output_V());
   drive_prev_V_ = hv_.output_V();
@@ -142,6 +142,13 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
     base_nm_[k] += s.height_nm;
   }
   preamps_.reset(channel_current_A_);
+  drive_snap_V_ = hv_.output_V();
+  drive_prev_V_ = drive_snap_V_;
+  z_snap_nm_ = actuators_.displacement_nm();
+  dac_lsb_ = config_.dac.lsb_V();
+  dac_half_codes_ = std::ldexp(1.0, config_.dac.bits - 1);
+  adc_lsb_ = config_.adc.lsb_V();
+  adc_half_codes_ = std::ldexp(1.0, config_.adc.bits - 1);
 }
 
 void SimulatedTipBank::build_calibration() {
@@ -241,34 +248,51 @@ void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) 
 
 void SimulatedTipBank::step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
                             const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept {
+  step_shard(0, n_, 0, topology_.n_channels(), z_command_V, x_nm, y_nm, channel_V);
+  commit_sample();
+}
+
+namespace {
+// Same arithmetic as sim::Quantizer::quantize with the constants hoisted out of the loop.
+inline double quantize(double v, double lsb, double half_codes) noexcept {
+  if (v != v) return 0.0;
+  double code = std::floor(v / lsb + 0.5);
+  code = code < -half_codes ? -half_codes : code;
+  code = code > half_codes - 1.0 ? half_codes - 1.0 : code;
+  return code * lsb;
+}
+}  // namespace
+
+void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index cb, Eigen::Index ce,
+                                  const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
+                                  const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept {
   const double fs = config_.sample_rate_hz;
   const double t = static_cast<double>(sample_count_) / fs;
+  const Eigen::Index m = te - tb;
 
   // DAC and HV amplifier; the actuator sees the HV output held over this sample.
   if (config_.quantization) {
-    for (Eigen::Index k = 0; k < n_; ++k) dac_V_[k] = config_.dac.quantize(z_command_V[k]);
+    for (Eigen::Index k = tb; k < te; ++k) dac_V_[k] = quantize(z_command_V[k], dac_lsb_, dac_half_codes_);
   } else {
-    dac_V_ = z_command_V.max(z_command_min_V()).min(z_command_max_V());
+    dac_V_.segment(tb, m) = z_command_V.segment(tb, m).max(z_command_min_V()).min(config_.dac.range_V);
   }
   const Eigen::ArrayXd& drive = hv_.output_V();
 
-  // Mechanical crosstalk: neighbours' extensions push on each tip through the chip.
-  const bool mech = config_.crosstalk.mechanical_coupling > 0.0;
-  if (mech) {
+  // Mechanical crosstalk: neighbours' extensions (committed last sample) push on each tip.
+  if (config_.crosstalk.mechanical_coupling > 0.0) {
     const double c = config_.crosstalk.mechanical_coupling * config_.actuator.stiffness_N_per_m * 1e-9;
-    const Eigen::ArrayXd& z = actuators_.displacement_nm();
-    for (Eigen::Index k = 0; k < n_; ++k) {
+    for (Eigen::Index k = tb; k < te; ++k) {
       double s = 0.0;
-      for (int m = neighbour_start_[k]; m < neighbour_start_[k + 1]; ++m) s += z[neighbour_index_[m]];
+      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) s += z_snap_nm_[neighbour_index_[q]];
       extra_force_N_[k] = c * s;
     }
   }
-  actuators_.step(drive, extra_force_N_);
-  hv_.step(dac_V_);
+  actuators_.step(drive, extra_force_N_, tb, te);
+  hv_.step(dac_V_, tb, te);
 
   // Lateral position in the surface frame.
   if (any_lateral_error_) {
-    for (Eigen::Index k = 0; k < n_; ++k) {
+    for (Eigen::Index k = tb; k < te; ++k) {
       const LateralError& e = config_.lateral_error[k];
       const double cx = scale_[k] * (cos_rot_[k] * x_nm[k] - sin_rot_[k] * y_nm[k]);
       const double cy = scale_[k] * (sin_rot_[k] * x_nm[k] + cos_rot_[k] * y_nm[k]);
@@ -276,56 +300,71 @@ void SimulatedTipBank::step(const Eigen::ArrayXd& z_command_V, const Eigen::Arra
       true_y_nm_[k] = origin_[k].y() + cy + e.offset_y_nm + e.drift_y_nm_per_s * t;
     }
   } else {
-    for (Eigen::Index k = 0; k < n_; ++k) {
+    for (Eigen::Index k = tb; k < te; ++k) {
       true_x_nm_[k] = origin_[k].x() + x_nm[k];
       true_y_nm_[k] = origin_[k].y() + y_nm[k];
     }
   }
-  surface_->sample_many(true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_);
+  surface_->sample_range(true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, tb, te);
 
   // Junction.
-  gap_nm_ = base_nm_ - actuators_.displacement_nm() - h_nm_;
-  sim::Junction::current_A(gap_nm_, phi_eV_, sigma_S_, bias_V_, current_A_);
-  for (Eigen::Index k = 0; k < n_; ++k) {
-    if (gap_nm_[k] < min_gap_nm_[k]) min_gap_nm_[k] = gap_nm_[k];
-    if (gap_nm_[k] <= 0.0) ++contact_samples_[k];
+  const Eigen::ArrayXd& z = actuators_.displacement_nm();
+  for (Eigen::Index k = tb; k < te; ++k) {
+    const double g = base_nm_[k] - z[k] - h_nm_[k];
+    gap_nm_[k] = g;
+    current_A_[k] = sim::Junction::current_A(g, phi_eV_[k], sigma_S_[k], bias_V_[k]);
+    if (g < min_gap_nm_[k]) min_gap_nm_[k] = g;
+    if (g <= 0.0) ++contact_samples_[k];
   }
   if (config_.shot_noise) {
-    for (Eigen::Index k = 0; k < n_; ++k)
-      node_current_A_[k] =
-          current_A_[k] + sim::shot_noise_sigma_A(current_A_[k], fs) * shot_rng_[k].normal();
+    const double e_fs = kElementaryCharge_C * fs;
+    for (Eigen::Index k = tb; k < te; ++k)
+      node_current_A_[k] = current_A_[k] + std::sqrt(e_fs * std::abs(current_A_[k])) * shot_rng_[k].normal();
   } else {
-    node_current_A_ = current_A_;
+    node_current_A_.segment(tb, m) = current_A_.segment(tb, m);
   }
   const CrosstalkParams& xt = config_.crosstalk;
   if (xt.self_capacitance_F > 0.0 || xt.neighbour_capacitance_F > 0.0) {
-    // i = C dV/dt of the actuator drives (backward difference over the sample).
-    for (Eigen::Index k = 0; k < n_; ++k) {
-      double dv = xt.self_capacitance_F * (drive[k] - drive_prev_V_[k]);
-      for (int m = neighbour_start_[k]; m < neighbour_start_[k + 1]; ++m) {
-        const int j = neighbour_index_[m];
-        dv += xt.neighbour_capacitance_F * (drive[j] - drive_prev_V_[j]);
+    // i = C dV/dt of the actuator drives (backward difference over the last sample; committed
+    // values, so a neighbour in another shard is seen the same way).
+    for (Eigen::Index k = tb; k < te; ++k) {
+      double dv = xt.self_capacitance_F * (drive_snap_V_[k] - drive_prev_V_[k]);
+      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) {
+        const int j = neighbour_index_[q];
+        dv += xt.neighbour_capacitance_F * (drive_snap_V_[j] - drive_prev_V_[j]);
       }
       node_current_A_[k] += dv * fs;
     }
   }
-  drive_prev_V_ = drive;
 
-  // Channel sums, preamps, ADC.
-  channel_current_A_.setZero();
-  for (Eigen::Index k = 0; k < n_; ++k) channel_current_A_[channel_of_[k]] += node_current_A_[k];
-  preamps_.step(channel_current_A_);
+  // Channel sums, preamps, ADC (this shard's channels hold exactly this shard's tips).
+  channel_current_A_.segment(cb, ce - cb).setZero();
+  for (Eigen::Index k = tb; k < te; ++k) channel_current_A_[channel_of_[k]] += node_current_A_[k];
+  preamps_.step(channel_current_A_, cb, ce);
   const Eigen::ArrayXd& out = preamps_.output_V();
   if (config_.quantization) {
-    for (Eigen::Index c = 0; c < out.size(); ++c) channel_V[c] = config_.adc.quantize(out[c]);
+    for (Eigen::Index c = cb; c < ce; ++c) channel_V[c] = quantize(out[c], adc_lsb_, adc_half_codes_);
   } else {
-    channel_V = out.max(-config_.adc.range_V).min(config_.adc.range_V);
+    channel_V.segment(cb, ce - cb) =
+        out.segment(cb, ce - cb).max(-config_.adc.range_V).min(config_.adc.range_V);
   }
+}
+
+void SimulatedTipBank::commit_sample() noexcept {
+  // drive_prev_ <- the drive this sample started from; snapshots <- the state it ends in.
+  drive_prev_V_ = drive_snap_V_;
+  drive_snap_V_ = hv_.output_V();
+  z_snap_nm_ = actuators_.displacement_nm();
   ++sample_count_;
 }
 
 void SimulatedTipBank::faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept {
-  for (Eigen::Index k = 0; k < n_; ++k)
+  faults(out, 0, n_);
+}
+
+void SimulatedTipBank::faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out, Eigen::Index begin,
+                              Eigen::Index end) const noexcept {
+  for (Eigen::Index k = begin; k < end; ++k)
     out[k] = actuators_.pulled_in(k) ? static_cast<std::uint8_t>(BankFault::pull_in)
                                      : static_cast<std::uint8_t>(BankFault::none);
 }

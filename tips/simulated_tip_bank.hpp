@@ -92,7 +92,14 @@ class SimulatedTipBank final : public TipBank {
 
   void step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
             const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept override;
+  bool supports_shards() const noexcept override { return true; }
+  void step_shard(Eigen::Index tip_begin, Eigen::Index tip_end, Eigen::Index channel_begin,
+                  Eigen::Index channel_end, const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
+                  const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept override;
+  void commit_sample() noexcept override;
   void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept override;
+  void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out, Eigen::Index begin,
+              Eigen::Index end) const noexcept override;
   void clear_fault(Eigen::Index tip) override;
 
   std::complex<double> z_response_nm_per_V(Eigen::Index tip, double frequency_hz) const override;
@@ -140,6 +147,9 @@ class SimulatedTipBank final : public TipBank {
   std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
   std::vector<int> channel_of_;
   Eigen::ArrayXd bias_V_, base_nm_, dac_V_, drive_prev_V_, extra_force_N_;
+  // Committed at the end of each sample: what other shards may read (crosstalk sources).
+  Eigen::ArrayXd z_snap_nm_, drive_snap_V_;
+  double dac_lsb_ = 0, dac_half_codes_ = 0, adc_lsb_ = 0, adc_half_codes_ = 0;
   Eigen::ArrayXd true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, gap_nm_, current_A_;
   Eigen::ArrayXd node_current_A_, channel_current_A_, min_gap_nm_;
   Eigen::ArrayXd cos_rot_, sin_rot_, scale_;

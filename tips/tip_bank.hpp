@@ -48,8 +48,24 @@ class TipBank {
   // One sample for every tip. channel_V must have n_channels() entries. Never throws.
   virtual void step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
                     const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept = 0;
+  // Threaded stepping. The engine cuts the bank into shards of whole channels: contiguous tips
+  // [tip_begin, tip_end) whose channels are exactly [channel_begin, channel_end). One thread steps
+  // each shard for the same sample, then commit_sample() runs once on one thread. Anything a
+  // shard reads from other shards (crosstalk) must come from state committed at the previous
+  // sample, so results do not depend on how the bank is cut. A bank that cannot do this keeps
+  // supports_shards() false and is stepped through step() on one thread.
+  virtual bool supports_shards() const noexcept { return false; }
+  virtual void step_shard(Eigen::Index tip_begin, Eigen::Index tip_end, Eigen::Index channel_begin,
+                          Eigen::Index channel_end, const Eigen::ArrayXd& z_command_V,
+                          const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                          Eigen::ArrayXd& channel_V) noexcept {}
+  virtual void commit_sample() noexcept {}
+
   // Per-tip faults observed by the bank after the last step (BankFault values).
   virtual void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept = 0;
+  // Entries [begin, end) only (for a shard's thread).
+  virtual void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out, Eigen::Index begin,
+                      Eigen::Index end) const noexcept = 0;
   // Clear sticky faults of a tip once it is withdrawn (e.g. a released MEMS after pull-in).
   virtual void clear_fault(Eigen::Index tip) = 0;
 

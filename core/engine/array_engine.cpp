@@ -1,6 +1,8 @@
 #include "core/engine/array_engine.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <thread>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -321,55 +323,145 @@ double ArrayEngine::barrier_eV(Eigen::Index tip, double raw_A, double current_A)
   return r * r;
 }
 
-void ArrayEngine::step_sample() noexcept {
+std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
+  // Cut the channel list into `threads` runs of roughly equal tip counts. A cut is valid only
+  // where the channels on each side hold contiguous, disjoint tip ranges; otherwise one shard.
+  const mux::ChannelTopology& topo = bank_->topology();
+  std::vector<Shard> out;
+  if (threads > 1 && bank_->supports_shards()) {
+    const Eigen::Index per = (n_ + threads - 1) / threads;
+    Eigen::Index c = 0, t_next = 0;
+    bool ok = true;
+    while (c < n_channels_ && ok) {
+      Shard sh{t_next, t_next, c, c};
+      Eigen::Index lo = n_, hi = -1, count = 0;
+      while (c < n_channels_ && (count < per || static_cast<int>(out.size()) == threads - 1)) {
+        for (int k : topo.tips_on(c)) {
+          lo = std::min<Eigen::Index>(lo, k);
+          hi = std::max<Eigen::Index>(hi, k);
+          ++count;
+        }
+        ++c;
+      }
+      if (lo != t_next || hi - lo + 1 != count) ok = false;
+      sh.t1 = hi + 1;
+      sh.c1 = c;
+      t_next = sh.t1;
+      out.push_back(sh);
+    }
+    if (ok && t_next == n_) return out;
+    out.clear();
+  }
+  out.push_back(Shard{0, n_, 0, n_channels_});
+  return out;
+}
+
+int ArrayEngine::effective_threads() const {
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / 32));
+  const int want = std::min(threads_, by_size);
+  return static_cast<int>(make_shards(want).size());
+}
+
+void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noexcept {
+  const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
+  if (trajectory) trajectory->positions(sample_, t0, t1, x_nm_, y_nm_);
   const Eigen::ArrayXd& s = osc_.sin();
-  for (Eigen::Index k = 0; k < n_; ++k)
+  for (Eigen::Index k = t0; k < t1; ++k)
     u_cmd_[k] = u_[k] + (modulation_on_[k] ? modulation_V_[k] * s[k] : 0.0);
 
-  bank_->step(u_cmd_, x_nm_, y_nm_, channel_V_);
+  bank_->step_shard(t0, t1, c0, c1, u_cmd_, x_nm_, y_nm_, channel_V_);
 
   const double rail = 0.999 * bank_->adc_full_scale_V();
-  for (Eigen::Index c = 0; c < n_channels_; ++c) chan_sat_[c] = std::abs(channel_V_[c]) >= rail;
-  for (Eigen::Index k = 0; k < n_; ++k) {
+  for (Eigen::Index c = c0; c < c1; ++c) {
+    chan_sat_[c] = std::abs(channel_V_[c]) >= rail;
+    notch_V_[c] = channel_V_[c];
+  }
+  for (Eigen::Index k = t0; k < t1; ++k) {
     lock_in_in_[k] = channel_V_[channel_of_[k]];
     channel_saturated_[k] = chan_sat_[channel_of_[k]];
   }
-  notch_V_ = channel_V_;
-  notch_.step(notch_V_);
-  lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos());
-  osc_.step();
+  notch_.step(notch_V_, c0, c1);
+  lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
+  osc_.step(t0, t1);
 
-  lock_in_.log_amplitude(amp_tmp_);
-  for (Eigen::Index k = 0; k < n_; ++k) {
+  lock_in_.log_amplitude(amp_tmp_, t0, t1);
+  for (Eigen::Index k = t0; k < t1; ++k) {
     const int c = channel_of_[k];
     const double i_abs = std::abs(notch_V_[c]) * inv_gain_V_per_A_[c];
     ln_current_A_[k] = i_abs > 1e-300 ? std::log(i_abs) : kLnFloor;
     ln_didz_A_[k] = amp_tmp_[k] - ln_gain_[c];
   }
-  bank_->faults(bank_fault_);
+  bank_->faults(bank_fault_, t0, t1);
   loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
-              coarse_nm_);
-  for (Eigen::Index k = 0; k < n_; ++k) {
+              coarse_nm_, t0, t1);
+  for (Eigen::Index k = t0; k < t1; ++k) {
     if (coarse_nm_[k] != 0.0) bank_->coarse_step_nm(k, coarse_nm_[k]);
   }
 
   // Block accumulators (the recorded quantities).
-  acc_u_ += u_;
-  acc_e_ += loops_.error();
-  for (Eigen::Index k = 0; k < n_; ++k) {
+  const Eigen::Index m = t1 - t0;
+  acc_u_.segment(t0, m) += u_.segment(t0, m);
+  acc_e_.segment(t0, m) += loops_.error().segment(t0, m);
+  for (Eigen::Index k = t0; k < t1; ++k) {
     const int c = channel_of_[k];
     acc_i_[k] += notch_V_[c] * inv_gain_V_per_A_[c];
     acc_a_[k] += std::exp(ln_didz_A_[k]);
   }
   if (matched_dc_) {
-    for (Eigen::Index k = 0; k < n_; ++k) dc_tmp_[k] = std::abs(notch_V_[k]) * inv_gain_V_per_A_[k];
-    dc_lpf_.step(dc_tmp_);
-    acc_dc_ += dc_tmp_;
+    for (Eigen::Index k = t0; k < t1; ++k) dc_tmp_[k] = std::abs(notch_V_[k]) * inv_gain_V_per_A_[k];
+    dc_lpf_.step(dc_tmp_, t0, t1);
+    acc_dc_.segment(t0, m) += dc_tmp_.segment(t0, m);
   } else {
-    for (Eigen::Index k = 0; k < n_; ++k) acc_dc_[k] += std::abs(notch_V_[channel_of_[k]]) * inv_gain_V_per_A_[channel_of_[k]];
+    for (Eigen::Index k = t0; k < t1; ++k)
+      acc_dc_[k] += std::abs(notch_V_[channel_of_[k]]) * inv_gain_V_per_A_[channel_of_[k]];
   }
+}
+
+void ArrayEngine::commit_sample() noexcept {
+  bank_->commit_sample();
+  osc_.end_sample();
+  loops_.end_sample();
   ++sample_;
 }
+
+namespace {
+// Master/worker barrier: workers arrive and spin; the master waits for all of them, runs the
+// per-sample commit (and any block work) alone, then releases the next sample. Spinning with a
+// pause, then yielding, so an oversubscribed machine degrades instead of stalling.
+class SampleBarrier {
+ public:
+  explicit SampleBarrier(int workers) : workers_(workers) {}
+  void worker_arrive_and_wait() noexcept {
+    const std::uint64_t gen = generation_.load(std::memory_order_acquire);
+    arrived_.fetch_add(1, std::memory_order_acq_rel);
+    spin_until([&] { return generation_.load(std::memory_order_acquire) != gen; });
+  }
+  void master_wait_all() noexcept {
+    spin_until([&] { return arrived_.load(std::memory_order_acquire) == workers_; });
+  }
+  void master_release() noexcept {
+    arrived_.store(0, std::memory_order_relaxed);
+    generation_.fetch_add(1, std::memory_order_acq_rel);
+  }
+
+ private:
+  template <typename F>
+  static void spin_until(F done) noexcept {
+    for (int i = 0; !done(); ++i) {
+      if (i < 4000) {
+#if defined(__x86_64__) || defined(__i386__)
+        __builtin_ia32_pause();
+#endif
+      } else {
+        std::this_thread::yield();
+      }
+    }
+  }
+  const int workers_;
+  alignas(64) std::atomic<int> arrived_{0};
+  alignas(64) std::atomic<std::uint64_t> generation_{0};
+};
+}  // namespace
 
 RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   if (samples < 0) throw std::invalid_argument("run: samples must be >= 0");
@@ -378,9 +470,17 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
   std::int64_t in_block = 0;
   acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
-  for (std::int64_t i = 0; i < samples; ++i) {
-    if (control.trajectory) control.trajectory->positions(sample_, 0, n_, x_nm_, y_nm_);
-    step_sample();
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / 32));
+  const std::vector<Shard> shards = make_shards(std::min(threads_, by_size));
+  const int n_workers = static_cast<int>(shards.size()) - 1;
+
+  // Everything that is not per-tip work happens here, on the calling thread, between samples.
+  // Returns true when the run should stop after this sample.
+  std::int64_t done = 0;
+  auto between_samples = [&]() -> bool {
+    commit_sample();
+    ++done;
+    bool stop = false;
     if (++in_block == control.decimation) {
       const double inv = 1.0 / static_cast<double>(in_block);
       blk_u_ = acc_u_ * inv; blk_i_ = acc_i_ * inv; blk_a_ = acc_a_ * inv; blk_e_ = acc_e_ * inv;
@@ -390,23 +490,53 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
       if (control.observer) control.observer->on_block(*this, sample_);
       if (control.cancel && control.cancel->load(std::memory_order_relaxed)) {
         result.cancelled = true;
-        result.samples = i + 1;
-        return result;
+        stop = true;
       }
-      if (control.until_idle) {
+      if (control.until_idle && !stop) {
         bool busy = false;
         for (Eigen::Index k = 0; k < n_ && !busy; ++k) busy = loops_.busy(k);
         if (!busy) {
           result.idle = true;
-          result.samples = i + 1;
-          return result;
+          stop = true;
         }
       }
     }
-    if (control.progress && (i + 1) % progress_every == 0)
-      control.progress(static_cast<double>(i + 1) / static_cast<double>(samples));
+    if (control.progress && done % progress_every == 0)
+      control.progress(static_cast<double>(done) / static_cast<double>(samples));
+    return stop || done >= samples;
+  };
+
+  if (samples == 0) return result;
+  if (n_workers == 0) {
+    for (;;) {
+      step_shard(shards[0], control.trajectory);
+      if (between_samples()) break;
+    }
+  } else {
+    SampleBarrier barrier(n_workers);
+    std::atomic<bool> stop{false};
+    std::vector<std::thread> workers;
+    workers.reserve(static_cast<std::size_t>(n_workers));
+    for (int w = 1; w <= n_workers; ++w) {
+      workers.emplace_back([&, w] {
+        for (;;) {
+          step_shard(shards[static_cast<std::size_t>(w)], control.trajectory);
+          barrier.worker_arrive_and_wait();
+          if (stop.load(std::memory_order_acquire)) break;
+        }
+      });
+    }
+    for (;;) {
+      step_shard(shards[0], control.trajectory);
+      barrier.master_wait_all();
+      const bool last = between_samples();
+      if (last) stop.store(true, std::memory_order_release);
+      barrier.master_release();
+      if (last) break;
+    }
+    for (auto& t : workers) t.join();
   }
-  result.samples = samples;
+  result.samples = done;
   return result;
 }
 

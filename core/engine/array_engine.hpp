@@ -104,6 +104,9 @@ class ArrayEngine {
   loop::LoopGains designed_gains(Eigen::Index tip) const;
   void set_threads(int threads);
   int threads() const noexcept { return threads_; }
+  // Threads a run actually uses: at most threads(), one per shard of whole channels, and only
+  // when each thread gets enough tips (>= 32) for the per-sample hand-off to pay.
+  int effective_threads() const;
 
   // --- procedures (start them; run() advances them) ---
   // Per tip. On a shared channel detection is by the tip's own tone and the tip engages di/dz
@@ -152,9 +155,15 @@ class ArrayEngine {
   double z_gain_nm_per_V(Eigen::Index tip) const noexcept { return z_gain_nm_per_V_[tip]; }
 
  private:
+  // A thread's share of the work: whole channels [c0, c1) holding exactly tips [t0, t1).
+  struct Shard {
+    Eigen::Index t0, t1, c0, c1;
+  };
   void update_calibration(Eigen::Index tip);
   void refresh_notches(int channel);
-  void step_sample() noexcept;
+  std::vector<Shard> make_shards(int threads) const;
+  void step_shard(const Shard& s, LateralTrajectory* trajectory) noexcept;
+  void commit_sample() noexcept;
   void check(Eigen::Index tip) const;
 
   std::shared_ptr<tips::TipBank> bank_;

@@ -52,8 +52,12 @@ void PiBank::preset(Eigen::Index k, double u_V, double e0) noexcept {
 
 void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
                   Eigen::ArrayXd& u_V) noexcept {
-  const Eigen::Index n = size();
-  for (Eigen::Index k = 0; k < n; ++k) {
+  step(error, active, u_V, 0, size());
+}
+
+void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
+                  Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept {
+  for (Eigen::Index k = begin; k < end; ++k) {
     if (!active[k]) continue;
     const double e = error[k];
     double integral = integral_[k] + ki_T_half_[k] * (e + prev_error_[k]);

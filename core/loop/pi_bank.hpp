@@ -41,6 +41,8 @@ class PiBank {
   // One sample for the tips whose active[k] != 0; inactive tips keep their state and output.
   void step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
             Eigen::ArrayXd& u_V) noexcept;
+  void step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
+            Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept;  // tips [begin, end)
   bool saturated(Eigen::Index k) const noexcept { return saturated_[k] != 0; }
   double integral(Eigen::Index k) const noexcept { return integral_[k]; }
 

@@ -255,9 +255,17 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
                      const MaskArray& channel_saturated, const MaskArray& bank_fault,
                      Eigen::ArrayXd& u_V, MaskArray& modulation_on,
                      Eigen::ArrayXd& coarse_request_nm) noexcept {
-  const Eigen::Index n = size();
+  step(ln_current_A, ln_didz_A, channel_saturated, bank_fault, u_V, modulation_on, coarse_request_nm, 0,
+       size());
+  end_sample();
+}
+
+void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
+                     const MaskArray& channel_saturated, const MaskArray& bank_fault,
+                     Eigen::ArrayXd& u_V, MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm,
+                     Eigen::Index begin, Eigen::Index end) noexcept {
   const double T = 1.0 / fs_;
-  for (Eigen::Index k = 0; k < n; ++k) {
+  for (Eigen::Index k = begin; k < end; ++k) {
     coarse_request_nm[k] = 0.0;
     active_[k] = 0;
     const ZMode m = static_cast<ZMode>(mode_[k]);
@@ -385,15 +393,15 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
   }
 
   // In the approach branch, detection engages the loop this very sample: fill its error.
-  for (Eigen::Index k = 0; k < n; ++k) {
+  for (Eigen::Index k = begin; k < end; ++k) {
     if (!active_[k]) continue;
     const ZMode m = static_cast<ZMode>(mode_[k]);
     error_[k] = (m == ZMode::constant_didz) ? ln_dz_sp_[k] - ln_didz_A[k]
                                             : ln_cc_sp_[k] - ln_current_A[k];
   }
-  pi_.step(error_, active_, u_);
+  pi_.step(error_, active_, u_, begin, end);
 
-  for (Eigen::Index k = 0; k < n; ++k) {
+  for (Eigen::Index k = begin; k < end; ++k) {
     const ZMode m = static_cast<ZMode>(mode_[k]);
     if (active_[k]) {
       status_[k] = static_cast<std::uint8_t>(pi_.saturated(k) ? TipStatus::saturated : TipStatus::tracking);
@@ -401,9 +409,9 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
     const bool tone_approach = m == ZMode::approaching && approach_[k].detection == Detection::tone;
     modulation_[k] = (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach) ? 1 : 0;
   }
-  u_V = u_;
-  modulation_on = modulation_;
-  ++sample_;
+  const Eigen::Index m = end - begin;
+  u_V.segment(begin, m) = u_.segment(begin, m);
+  modulation_on.segment(begin, m) = modulation_.segment(begin, m);
 }
 
 }  // namespace stmarray::loop

@@ -141,6 +141,13 @@ class ZLoopBank {
   void step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
             const MaskArray& channel_saturated, const MaskArray& bank_fault, Eigen::ArrayXd& u_V,
             MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm) noexcept;
+  // Threaded form: tips [begin, end) only, writing only those entries of the outputs; one
+  // thread then calls end_sample() once per sample.
+  void step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
+            const MaskArray& channel_saturated, const MaskArray& bank_fault, Eigen::ArrayXd& u_V,
+            MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm, Eigen::Index begin,
+            Eigen::Index end) noexcept;
+  void end_sample() noexcept { ++sample_; }
 
   ZMode mode(Eigen::Index k) const noexcept { return static_cast<ZMode>(mode_[k]); }
   TipStatus status(Eigen::Index k) const noexcept { return static_cast<TipStatus>(status_[k]); }

@@ -260,6 +260,7 @@ void bind_engine(py::module_& m) {
       .def_property_readonly("time_s", &E::time_s)
       .def_property_readonly("sample", &E::sample)
       .def_property_readonly("threads", &E::threads)
+      .def("effective_threads", &E::effective_threads)
       .def("set_threads", &E::set_threads, py::arg("threads"))
       .def("set_modulation", &E::set_modulation, py::arg("tip"), py::arg("frequency_hz"),
            py::arg("amplitude_V") = -1.0)
