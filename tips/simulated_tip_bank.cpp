@@ -80,6 +80,7 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   node_current_A_ = zeros;
   channel_current_A_ = Eigen::ArrayXd::Zero(topology_.n_channels());
   min_gap_nm_ = Eigen::ArrayXd::Constant(n_, 1e300);
+  acc_gap_nm_ = acc_h_nm_ = zeros;
   contact_samples_ = Eigen::Array<std::int64_t, Eigen::Dynamic, 1>::Zero(n_);
 
   // Geometry.
@@ -312,6 +313,8 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   for (Eigen::Index k = tb; k < te; ++k) {
     const double g = base_nm_[k] - z[k] - h_nm_[k];
     gap_nm_[k] = g;
+    acc_gap_nm_[k] += g;
+    acc_h_nm_[k] += h_nm_[k];
     current_A_[k] = sim::Junction::current_A(g, phi_eV_[k], sigma_S_[k], bias_V_[k]);
     if (g < min_gap_nm_[k]) min_gap_nm_[k] = g;
     if (g <= 0.0) ++contact_samples_[k];
@@ -356,6 +359,21 @@ void SimulatedTipBank::commit_sample() noexcept {
   drive_snap_V_ = hv_.output_V();
   z_snap_nm_ = actuators_.displacement_nm();
   ++sample_count_;
+  ++acc_samples_;
+}
+
+void SimulatedTipBank::take_block_means(Eigen::ArrayXd& gap_nm, Eigen::ArrayXd& height_nm) {
+  if (acc_samples_ == 0) {
+    gap_nm = gap_nm_;
+    height_nm = h_nm_;
+    return;
+  }
+  const double inv = 1.0 / static_cast<double>(acc_samples_);
+  gap_nm = acc_gap_nm_ * inv;
+  height_nm = acc_h_nm_ * inv;
+  acc_gap_nm_.setZero();
+  acc_h_nm_.setZero();
+  acc_samples_ = 0;
 }
 
 void SimulatedTipBank::faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept {

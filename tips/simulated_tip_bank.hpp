@@ -106,6 +106,9 @@ class SimulatedTipBank final : public TipBank {
   std::complex<double> current_response_V_per_A(Eigen::Index channel,
                                                   double frequency_hz) const override;
   double adc_full_scale_V() const noexcept override { return config_.adc.range_V; }
+  double electrostatic_resonance_hz() const noexcept override {
+    return config_.actuator.kind == sim::ActuatorKind::mems ? config_.actuator.resonance_hz : 0.0;
+  }
   double static_extension_nm(Eigen::Index tip, double z_command_V) const override;
   double z_sensitivity_nm_per_V(Eigen::Index tip, double z_command_V) const override;
 
@@ -121,6 +124,10 @@ class SimulatedTipBank final : public TipBank {
   const Eigen::ArrayXd& true_x_nm() const noexcept { return true_x_nm_; }
   const Eigen::ArrayXd& true_y_nm() const noexcept { return true_y_nm_; }
   double min_gap_nm(Eigen::Index tip) const { return min_gap_nm_[check(tip)]; }
+  // Means of the gap and of h under each tip over the samples since the last call (then
+  // restarted): truth to set beside block-averaged measurements. A point sample would alias
+  // the modulation (a block of whole modulation periods always ends at the same phase).
+  void take_block_means(Eigen::ArrayXd& gap_nm, Eigen::ArrayXd& height_nm);
   std::int64_t contact_samples(Eigen::Index tip) const { return contact_samples_[check(tip)]; }
   double time_s() const noexcept { return static_cast<double>(sample_count_) / config_.sample_rate_hz; }
   const sim::Surface& surface() const noexcept { return *surface_; }
@@ -149,6 +156,8 @@ class SimulatedTipBank final : public TipBank {
   Eigen::ArrayXd bias_V_, base_nm_, dac_V_, drive_prev_V_, extra_force_N_;
   // Committed at the end of each sample: what other shards may read (crosstalk sources).
   Eigen::ArrayXd z_snap_nm_, drive_snap_V_;
+  Eigen::ArrayXd acc_gap_nm_, acc_h_nm_;
+  std::int64_t acc_samples_ = 0;
   double dac_lsb_ = 0, dac_half_codes_ = 0, adc_lsb_ = 0, adc_half_codes_ = 0;
   Eigen::ArrayXd true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, gap_nm_, current_A_;
   Eigen::ArrayXd node_current_A_, channel_current_A_, min_gap_nm_;

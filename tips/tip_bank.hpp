@@ -80,6 +80,10 @@ class TipBank {
   // ADC volts per ampere of channel current at frequency f (0 for DC).
   virtual std::complex<double> current_response_V_per_A(Eigen::Index channel,
                                                           double frequency_hz) const = 0;
+  // Resonance of an electrostatic z actuator (Hz), 0 if the actuator is linear. An electrostatic
+  // drive V_dc + v sin(wt) also pushes at 2w (the V^2 law), so frequency plans keep every tone
+  // and every 2f away from it.
+  virtual double electrostatic_resonance_hz() const noexcept { return 0.0; }
   // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
 

@@ -51,8 +51,8 @@ void EngineConfig::validate(double fs) const {
                                 std::to_string(modulation_amplitude_V));
   if (!(nominal_barrier_eV > 0.0 && nominal_barrier_eV < 20.0))
     throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
-  if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz > 0.0))
-    throw std::invalid_argument("engine: loop crossovers must be > 0 Hz");
+  if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz >= 0.0))
+    throw std::invalid_argument("engine: cc_crossover_hz must be > 0 Hz and didz_crossover_hz >= 0 (0 = auto)");
   if (threads < 1 || threads > 256)
     throw std::invalid_argument("engine: threads must be in [1, 256], got " + std::to_string(threads));
 }
@@ -111,6 +111,14 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
     }
   }
   for (Eigen::Index c = 0; c < n_channels_; ++c) refresh_notches(static_cast<int>(c));
+  // Every tip gets the modulation amplitude at the tip that modulation_amplitude_V gives at the
+  // configured reference frequency (the paper's 0.8 mV at 2 kHz -> ~0.05 nm), whatever its tone.
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const double a_ref = config_.modulation_amplitude_V *
+                         std::abs(bank_->z_response_nm_per_V(k, config_.lock_in.frequency_hz));
+    const double g = std::abs(bank_->z_response_nm_per_V(k, frequency_hz_[k]));
+    if (g > 0) modulation_V_[k] = std::min(a_ref / g, 0.999);
+  }
   for (Eigen::Index k = 0; k < n_; ++k) {
     update_calibration(k);
     loops_.set_gains(k, designed_gains(k));
@@ -193,6 +201,48 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   configure_matched_lpf(tip);
 }
 
+void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
+  const mux::ChannelTopology& topo = bank_->topology();
+  if (static_cast<Eigen::Index>(plan.frequencies_hz.size()) < topo.max_tips_per_channel())
+    throw std::invalid_argument("frequency plan has " + std::to_string(plan.frequencies_hz.size()) +
+                                " tones but a channel holds " + std::to_string(topo.max_tips_per_channel()) +
+                                " tips; plan for tips_per_channel = " +
+                                std::to_string(topo.max_tips_per_channel()));
+  if (plan.sample_rate_hz > 0 && std::abs(plan.sample_rate_hz - fs_) > 1e-6 * fs_)
+    throw std::invalid_argument("frequency plan was made for " + std::to_string(plan.sample_rate_hz) +
+                                " Hz sampling, the engine runs at " + std::to_string(fs_) + " Hz");
+  for (Eigen::Index c = 0; c < n_channels_; ++c) {
+    const auto& tips_on = topo.tips_on(c);
+    for (std::size_t j = 0; j < tips_on.size(); ++j) {
+      const Eigen::Index k = tips_on[j];
+      mux::LockInParams p = lock_in_.params(k);
+      p.frequency_hz = plan.frequencies_hz[j];
+      p.lpf_kind = plan.lpf_kind;
+      p.lpf_order = plan.lpf_order;
+      if (plan.lpf_cutoff_hz > 0) p.lpf_cutoff_hz = plan.lpf_cutoff_hz;
+      p.validate(fs_);
+      const double a_nm = tip_mod_nm_[k];
+      lock_in_.configure(k, p);
+      osc_.set_frequency(k, p.frequency_hz);
+      frequency_hz_[k] = p.frequency_hz;
+      const double g = std::abs(bank_->z_response_nm_per_V(k, p.frequency_hz));
+      if (a_nm > 0 && g > 0) modulation_V_[k] = std::min(a_nm / g, 0.999);
+      update_calibration(k);
+      configure_matched_lpf(k);
+    }
+    refresh_notches(static_cast<int>(c));
+  }
+  for (Eigen::Index k = 0; k < n_; ++k) loops_.set_gains(k, designed_gains(k));
+}
+
+mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request() const {
+  mux::FrequencyPlanRequest r;
+  r.tips_per_channel = static_cast<int>(bank_->topology().max_tips_per_channel());
+  r.sample_rate_hz = fs_;
+  r.actuator_resonance_hz = bank_->electrostatic_resonance_hz();
+  return r;
+}
+
 void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
   check(tip);
   loops_.set_gains(tip, gains);
@@ -204,7 +254,12 @@ loop::LoopGains ArrayEngine::designed_gains(Eigen::Index tip) const {
   const double g = two_kappa * z_gain_nm_per_V_[tip];
   loop::LoopGains out;
   out.cc_ki_V_per_s = loop::design_ki_for_crossover(config_.cc_crossover_hz, g);
-  out.didz_ki_V_per_s = loop::design_ki_for_crossover(config_.didz_crossover_hz, g);
+  double didz_fx = config_.didz_crossover_hz;
+  if (!(didz_fx > 0.0)) {
+    const mux::LockInParams& p = lock_in_.params(tip);
+    didz_fx = 0.85 * mux::lpf_phase_lag_frequency_hz(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_);
+  }
+  out.didz_ki_V_per_s = loop::design_ki_for_crossover(didz_fx, g);
   return out;
 }
 

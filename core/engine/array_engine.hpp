@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "core/loop/z_loop_bank.hpp"
+#include "multiplexer/frequency_planner.hpp"
 #include "multiplexer/lock_in_bank.hpp"
 #include "multiplexer/notch_bank.hpp"
 #include "multiplexer/oscillator_bank.hpp"
@@ -38,7 +39,9 @@ struct EngineConfig {
   double modulation_amplitude_V = 0.8e-3;  // [paper] on the z command
   double nominal_barrier_eV = 2.0;    // for gain design and set-point prediction [model]
   double cc_crossover_hz = 150.0;     // default constant-current loop crossover [model]
-  double didz_crossover_hz = 40.0;    // default di/dz loop crossover (under the lock-in LPF)
+  // di/dz loop crossover; 0 = from each tip's lock-in LPF: 0.85 x the frequency where the LPF's
+  // phase lag reaches 45 deg (40 Hz for the paper's 8th-order 300 Hz Butterworth).
+  double didz_crossover_hz = 0.0;
   int threads = 1;
   void validate(double sample_rate_hz) const;
 };
@@ -99,6 +102,16 @@ class ArrayEngine {
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
+  // Apply a frequency plan: slot j of every channel gets plan.frequencies_hz[j]; every lock-in
+  // gets the plan's LPF (kind, order, cutoff); loop gains are re-designed for that LPF. Each
+  // tip's modulation voltage is rescaled so its modulation amplitude at the tip (nm) stays what
+  // it was: the actuator's response differs between tones (a piezotube resonates at 4 kHz), and
+  // set-points of tips on different tones should mean the same gap. Throws if a channel holds
+  // more tips than the plan has tones.
+  void apply_frequency_plan(const mux::FrequencyPlan& plan);
+  // The planning request that describes this array (tips per channel, sample rate, the
+  // electrostatic actuator's resonance when it has one); the caller fills band and LPF.
+  mux::FrequencyPlanRequest frequency_plan_request() const;
   void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
   // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
   loop::LoopGains designed_gains(Eigen::Index tip) const;

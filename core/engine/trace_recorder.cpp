@@ -51,12 +51,16 @@ void TraceRecorder::on_block(const ArrayEngine& engine, std::int64_t sample) {
     mode.push_back(static_cast<std::uint8_t>(loops.mode(k)));
     status.push_back(static_cast<std::uint8_t>(loops.status(k)));
   }
-  const auto* sim = want_truth_ ? dynamic_cast<const tips::SimulatedTipBank*>(&engine.bank()) : nullptr;
+  // The recorder is the bank's truth reader during a run: it takes (and restarts) the bank's
+  // block means, so gap and height are averaged over the same samples as the measurements.
+  auto* sim = want_truth_ ? dynamic_cast<tips::SimulatedTipBank*>(&const_cast<ArrayEngine&>(engine).bank())
+                          : nullptr;
   if (sim) {
     has_truth_ = true;
+    sim->take_block_means(gap_tmp_, h_tmp_);
     for (Eigen::Index k = 0; k < n_; ++k) {
-      gap_nm.push_back(sim->gap_nm()[k]);
-      height_nm.push_back(sim->height_nm()[k]);
+      gap_nm.push_back(gap_tmp_[k]);
+      height_nm.push_back(h_tmp_[k]);
     }
   }
 }

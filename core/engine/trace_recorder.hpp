@@ -40,6 +40,7 @@ class TraceRecorder final : public Observer {
   Eigen::Index n_;
   bool want_truth_;
   bool has_truth_ = false;
+  Eigen::ArrayXd gap_tmp_, h_tmp_;
 };
 
 }  // namespace stmarray::engine

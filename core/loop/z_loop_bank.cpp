@@ -104,7 +104,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   approach_.assign(n, ApproachParams{});
   switch_.assign(n, SwitchOverParams{});
   safety_.assign(n, SafetyParams{});
-  mode_ = status_ = event_ = phase_ = active_ = modulation_ = MaskArray::Zero(n);
+  mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = MaskArray::Zero(n);
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
   error_ = ln_sum_ = hold_u_ = Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
@@ -220,6 +220,7 @@ void ZLoopBank::engage_didz(Eigen::Index k, double ln_didz_now) {
 
 void ZLoopBank::hold(Eigen::Index k) noexcept {
   hold_u_[k] = u_[k];
+  hold_mod_[k] = modulation_[k];
   mode_[k] = static_cast<std::uint8_t>(ZMode::hold);
   status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
 }
@@ -407,7 +408,9 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
       status_[k] = static_cast<std::uint8_t>(pi_.saturated(k) ? TipStatus::saturated : TipStatus::tracking);
     }
     const bool tone_approach = m == ZMode::approaching && approach_[k].detection == Detection::tone;
-    modulation_[k] = (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach) ? 1 : 0;
+    const bool held_on = m == ZMode::hold && hold_mod_[k];
+    modulation_[k] =
+        (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach || held_on) ? 1 : 0;
   }
   const Eigen::Index m = end - begin;
   u_V.segment(begin, m) = u_.segment(begin, m);

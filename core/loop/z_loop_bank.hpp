@@ -19,7 +19,8 @@
 //                   the lock-in (and the loop's answer to the Bessel DC rise) to settle, average
 //                   ln A, take it as the di/dz set-point, swap controllers without a bump [paper]
 //   constant_didz
-//   hold            u frozen (a fixed gap, for measurements with the loop open)
+//   hold            u frozen (a fixed gap, for measurements with the loop open); the modulation
+//                   stays as it was, so lock-ins keep reading the held tips
 //
 // Safety, every sample: a measured signal far above its set-point (by crash_ln_margin, for
 // crash_samples in a row) or a saturated current channel is a tip crash; an actuator pull-in
@@ -173,7 +174,7 @@ class ZLoopBank {
   std::vector<ApproachParams> approach_;
   std::vector<SwitchOverParams> switch_;
   std::vector<SafetyParams> safety_;
-  MaskArray mode_, status_, event_, phase_, active_, modulation_;
+  MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_;
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, ki_cc_pi_, ki_dz_pi_;
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;

@@ -269,6 +269,8 @@ void bind_engine(py::module_& m) {
       .def("set_lock_in", &E::set_lock_in, py::arg("tip"), py::arg("params"))
       .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(k); }, py::arg("tip"))
       .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"))
+      .def("apply_frequency_plan", &E::apply_frequency_plan, py::arg("plan"))
+      .def("frequency_plan_request", &E::frequency_plan_request)
       .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(k); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
       .def("begin_approach", &E::begin_approach, py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"),

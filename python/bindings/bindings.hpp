@@ -13,6 +13,7 @@ void bind_errors(pybind11::module_& m);
 void bind_multiplexer(pybind11::module_& m);
 void bind_sim(pybind11::module_& m);
 void bind_engine(pybind11::module_& m);
+void bind_planner(pybind11::module_& m);
 // Rooms that land later (scan, stitch, io, dds) register here; defined in bind_extras.cpp.
 void bind_extras(pybind11::module_& m);
 

@@ -12,6 +12,7 @@ PYBIND11_MODULE(_core, m) {
   stmarray::python::bind_errors(m);
   stmarray::python::bind_multiplexer(m);
   stmarray::python::bind_sim(m);
+  stmarray::python::bind_planner(m);
   stmarray::python::bind_engine(m);
   stmarray::python::bind_extras(m);
 }

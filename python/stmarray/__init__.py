@@ -16,6 +16,8 @@ from ._core import (
     CorrugatedSurface,
     CorrugatedSurfaceParams,
     Detection,
+    FrequencyPlan,
+    InfeasiblePlanError,
     LoopEvent,
     TipStatus,
     ZMode,
@@ -23,6 +25,8 @@ from ._core import (
 from .array import Array, ApproachReport, Record, SwitchOverReport, TipView
 from .dsp import LockIn, LockInResult, NotchBank
 from .surfaces import Surface
+from . import io
+from .stitching import Mosaic, PairMatch, StitchSummary, Tile, TileTransform, WindowMatch, stitch
 
 __version__ = _core.version()
 
@@ -33,6 +37,8 @@ __all__ = [
     "CorrugatedSurface",
     "CorrugatedSurfaceParams",
     "Detection",
+    "FrequencyPlan",
+    "InfeasiblePlanError",
     "LockIn",
     "LockInResult",
     "LoopEvent",
@@ -43,4 +49,12 @@ __all__ = [
     "TipStatus",
     "TipView",
     "ZMode",
+    "Mosaic",
+    "PairMatch",
+    "StitchSummary",
+    "Tile",
+    "TileTransform",
+    "WindowMatch",
+    "io",
+    "stitch",
 ]

@@ -258,6 +258,7 @@ class Array:
         self.bank = bank
         self.surface = surface
         self.tips = _TipList(self)
+        self.frequency_plan = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -403,6 +404,50 @@ class Array:
         if d < 1:
             raise ValueError(f"decimation must be >= 1, got {d}")
         return d
+
+    # ------------------------------------------------------------------ multiplexer
+    def plan_frequencies(
+        self,
+        *,
+        band_hz: tuple[float, float] = (2e3, 9e3),
+        lpf_cutoff_hz: float = 300.0,
+        lpf_order: int = 8,
+        harmonics: int = 5,
+        intermod_order: int = 3,
+        min_rejection_db: float = 60.0,
+        periodic_comb: bool = False,
+        comb_base_hz: float | None = None,
+        resonance_guard_hz: float = 500.0,
+        apply: bool = True,
+    ):
+        """Assign every tip a modulation frequency (slot j of each channel gets tone j).
+
+        No harmonic (up to ``harmonics``), no intermodulation product up to ``intermod_order``
+        and no alias of any tone on a channel falls inside another tip's lock-in passband by
+        less than ``min_rejection_db``. An electrostatic (MEMS) actuator also keeps every tone and
+        every 2f at least ``resonance_guard_hz`` from its resonance. Raises
+        :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` when the
+        request cannot fit. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
+        the loop bandwidth and scan speed the LPF allows) and, with ``apply``, configures the
+        oscillators, lock-ins, notches and loop gains accordingly.
+        """
+        lo, hi = (float(band_hz[0]), float(band_hz[1]))
+        req = self.engine.frequency_plan_request()
+        req.band_lo_hz, req.band_hi_hz = lo, hi
+        req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
+        req.lpf_order = int(lpf_order)
+        req.harmonics = int(harmonics)
+        req.intermod_order = int(intermod_order)
+        req.min_rejection_db = float(min_rejection_db)
+        req.periodic_comb = bool(periodic_comb)
+        if comb_base_hz is not None:
+            req.comb_base_hz = _positive("comb_base_hz", comb_base_hz)
+        req.resonance_guard_hz = float(resonance_guard_hz)
+        plan = _core.plan_frequencies(req)
+        if apply:
+            self.engine.apply_frequency_plan(plan)
+        self.frequency_plan = plan
+        return plan
 
     # ------------------------------------------------------------------ procedures
     def approach(
