@@ -6,6 +6,10 @@
 
 namespace stmarray::python {
 
-void bind_extras(pybind11::module_& m) { (void)m; }
+void bind_stitch(pybind11::module_& m);  // bind_stitch.cpp: _core.stitch, _core.io
+
+void bind_extras(pybind11::module_& m) {
+  bind_stitch(m);
+}
 
 }  // namespace stmarray::python
