@@ -28,11 +28,8 @@ PixelBinner::PixelBinner(const RasterSchedule& schedule, std::vector<std::uint8_
   if (options_.blocks_per_pixel < 1 || S % options_.blocks_per_pixel != 0)
     throw std::invalid_argument("pixel binner: blocks_per_pixel must divide the " + std::to_string(S) +
                                 " samples per pixel, got " + std::to_string(options_.blocks_per_pixel));
-  if (options_.truth && options_.blocks_per_pixel != S)
-    throw std::invalid_argument("pixel binner: truth needs one block per sample (blocks_per_pixel = " +
-                                std::to_string(S) + ")");
   const Eigen::Index N = static_cast<Eigen::Index>(n);
-  acc_u_ = acc_i_ = acc_a_ = acc_dc_ = acc_gap_ = acc_h_ = Eigen::ArrayXd::Zero(N);
+  acc_u_ = acc_i_ = acc_a_ = acc_dc_ = acc_gap_ = acc_h_ = blk_gap_ = blk_h_ = Eigen::ArrayXd::Zero(N);
   pixel_ok_ = line_ok_ = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>::Ones(N);
   tip_failed_ = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>::Zero(N);
   line_.resize(n);
@@ -51,13 +48,16 @@ std::uint32_t PixelBinner::tips_failed() const noexcept {
 }
 
 void PixelBinner::on_block(const engine::ArrayEngine& engine, std::int64_t sample) {
+  if (options_.truth && !sim_checked_) {
+    // Taking the bank's block means restarts them, hence the const_cast (as TraceRecorder does).
+    sim_bank_ = dynamic_cast<tips::SimulatedTipBank*>(&const_cast<engine::ArrayEngine&>(engine).bank());
+    sim_checked_ = true;
+    if (!sim_bank_) options_.truth = false;  // hardware: no truth to record
+  }
+  if (options_.truth) sim_bank_->take_block_means(blk_gap_, blk_h_);
   const RasterPoint p = schedule_.at(sample - 1);
   if (p.phase != RasterPhase::trace && p.phase != RasterPhase::retrace) return;
   const Eigen::Index n = static_cast<Eigen::Index>(target_.size());
-  if (options_.truth && !sim_bank_) {
-    sim_bank_ = dynamic_cast<const tips::SimulatedTipBank*>(&engine.bank());
-    if (!sim_bank_) options_.truth = false;  // hardware: no truth to record
-  }
   const Eigen::ArrayXd& u = engine.block_u_V();
   const Eigen::ArrayXd& i = engine.block_current_A();
   const Eigen::ArrayXd& a = engine.block_didz_raw_A();
@@ -74,8 +74,8 @@ void PixelBinner::on_block(const engine::ArrayEngine& engine, std::int64_t sampl
     if (!ok) pixel_ok_[k] = 0;
   }
   if (options_.truth) {
-    acc_gap_ += sim_bank_->gap_nm();
-    acc_h_ += sim_bank_->height_nm();
+    acc_gap_ += blk_gap_;
+    acc_h_ += blk_h_;
   }
   if (++in_pixel_ < options_.blocks_per_pixel) return;
   in_pixel_ = 0;

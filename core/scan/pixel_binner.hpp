@@ -13,8 +13,9 @@
 // Validity: a block in which the tip's loop status is not `tracking` (or, with accept_hold, the
 // tip is in `hold` mode) makes its pixel NaN in every channel and its line invalid.
 //
-// Truth (simulated banks only, and only with B = S, i.e. decimation 1): the per-sample mean of
-// the bank's true gap and surface height under the tip, per pixel (for noise and error tests).
+// Truth (simulated banks only): the per-sample mean of the bank's true gap and surface height
+// under the tip over each pixel (SimulatedTipBank::take_block_means, taken at every block, so
+// the binner must be the bank's only truth reader during the run).
 //
 // Runs on the engine's calling thread; allocates only when a line is handed over.
 
@@ -49,7 +50,7 @@ struct PixelBinnerOptions {
   std::string job_id = "scan";
   int blocks_per_pixel = 1;
   bool accept_hold = false;  // a held tip (open loop, fixed gap) gives valid pixels
-  bool truth = false;        // requires blocks_per_pixel == samples per pixel and a simulated bank
+  bool truth = false;        // simulated banks only; ignored otherwise
   std::int32_t first_tip_id = 0;
 };
 
@@ -77,7 +78,9 @@ class PixelBinner final : public engine::Observer {
   std::vector<Eigen::Vector2d> tip_pos_;
   PixelBinnerOptions options_;
   LineSink& sink_;
-  const tips::SimulatedTipBank* sim_bank_ = nullptr;
+  tips::SimulatedTipBank* sim_bank_ = nullptr;
+  bool sim_checked_ = false;
+  Eigen::ArrayXd blk_gap_, blk_h_;
   std::int64_t in_pixel_ = 0;  // blocks accumulated in the current pixel
   // Per tip: accumulators of the current pixel and the current line's pixels (5 channels).
   Eigen::ArrayXd acc_u_, acc_i_, acc_a_, acc_dc_, acc_gap_, acc_h_;

@@ -151,7 +151,7 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   }
   const std::int64_t start = engine_.sample();
   RasterSchedule schedule(spec, engine_.sample_rate_hz(), start, rest_extent);
-  int bpp = options.sampled_truth ? static_cast<int>(schedule.samples_per_pixel()) : options.blocks_per_pixel;
+  const int bpp = options.blocks_per_pixel;
   if (schedule.samples_per_pixel() % bpp != 0) {
     const std::string why = "scan job: blocks_per_pixel " + std::to_string(bpp) + " does not divide the " +
                             std::to_string(schedule.samples_per_pixel()) + " samples per pixel";
@@ -218,6 +218,11 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   bo.accept_hold = options.accept_hold;
   bo.truth = options.sampled_truth && sim_bank != nullptr;
   bo.first_tip_id = first_id;
+  if (bo.truth) {
+    // Restart the bank's truth means so the first block holds only its own samples.
+    Eigen::ArrayXd g(n), h(n);
+    dynamic_cast<tips::SimulatedTipBank&>(engine_.bank()).take_block_means(g, h);
+  }
   Collector collector(result, slot, options);
   PixelBinner binner(schedule, target, tip_pos, bo, collector);
   ChainObserver chain(binner, options.observer);

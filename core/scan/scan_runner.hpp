@@ -35,7 +35,7 @@ struct ScanRunOptions {
   int blocks_per_pixel = 1;        // must divide the samples per pixel
   bool truth = true;               // ground truth when the bank is simulated
   bool truth_heights = true;       // ... including mean heights at the true pixel positions
-  bool sampled_truth = false;      // per-sample bank gap/height averaged per pixel (decimation 1)
+  bool sampled_truth = false;      // the bank's own per-sample gap and height, averaged per pixel
   bool accept_hold = false;        // held tips (open loop, fixed gap) give valid pixels
   std::int32_t first_tip_id = -1;  // global id of engine tip 0; -1 = the simulated bank's, or 0
   engine::Observer* observer = nullptr;  // also called at every block, after the binner

@@ -29,7 +29,7 @@ struct RigOptions {
   bool noise = true;
   bool quantization = true;
   sim::ActuatorKind actuator = sim::ActuatorKind::piezotube;
-  double initial_gap_nm = 3.0;  // start close: approach is not what these tests measure
+  double initial_gap_nm = 20.0;  // start close: approach is not what these tests measure
   engine::EngineConfig engine;
   mux::ChannelTopology topology;  // empty = dedicated
   std::uint64_t seed = 5;
