@@ -26,7 +26,8 @@ struct Rig {
 
 struct RigOptions {
   ChipGeometryParams chip;
-  bool noise = true;
+  bool noise = true;  // all noise sources; each can then be switched off alone
+  bool shot_noise = true, preamp_noise = true, thermal_noise = true;
   bool quantization = true;
   sim::ActuatorKind actuator = sim::ActuatorKind::piezotube;
   double initial_gap_nm = 20.0;  // start close: approach is not what these tests measure
@@ -44,7 +45,9 @@ inline Rig make_rig(std::shared_ptr<const sim::Surface> surface, const RigOption
   cfg.topology = o.topology;
   cfg.seed = o.seed;
   cfg.initial_gap_nm = o.initial_gap_nm;
-  cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = o.noise;
+  cfg.shot_noise = o.noise && o.shot_noise;
+  cfg.preamp_noise = o.noise && o.preamp_noise;
+  cfg.thermal_noise = o.noise && o.thermal_noise;
   cfg.quantization = o.quantization;
   cfg.actuator = o.actuator == sim::ActuatorKind::mems ? sim::ZActuatorParams::mems()
                                                        : sim::ZActuatorParams::piezotube();
