@@ -8,12 +8,11 @@
 // → ValueError with the C++ message; a malformed GSF → ValueError; a file system failure while
 // writing → OSError.
 
+#include <Python.h>
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
-
-#include <Python.h>
 
 #include <cstdint>
 #include <limits>
@@ -45,10 +44,10 @@ using io::Image;
 // Read-only NumPy view of an Image owned by `owner` (which the view keeps alive).
 py::array image_view(const Image& im, py::handle owner) {
   const auto rows = static_cast<py::ssize_t>(im.rows()), cols = static_cast<py::ssize_t>(im.cols());
-  py::array_t<float> a({rows, cols},
-                       {static_cast<py::ssize_t>(sizeof(float)) * cols,
-                        static_cast<py::ssize_t>(sizeof(float))},
-                       im.data(), owner);
+  py::array_t<float> a(
+      {rows, cols},
+      {static_cast<py::ssize_t>(sizeof(float)) * cols, static_cast<py::ssize_t>(sizeof(float))},
+      im.data(), owner);
   py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
   return a;
 }
@@ -59,10 +58,10 @@ py::array image_to_numpy(Image&& im) {
   py::capsule owner(heap, [](void* p) { delete static_cast<Image*>(p); });
   const auto rows = static_cast<py::ssize_t>(heap->rows()),
              cols = static_cast<py::ssize_t>(heap->cols());
-  return py::array_t<float>({rows, cols},
-                            {static_cast<py::ssize_t>(sizeof(float)) * cols,
-                             static_cast<py::ssize_t>(sizeof(float))},
-                            heap->data(), owner);
+  return py::array_t<float>(
+      {rows, cols},
+      {static_cast<py::ssize_t>(sizeof(float)) * cols, static_cast<py::ssize_t>(sizeof(float))},
+      heap->data(), owner);
 }
 
 // Python value → io::Json, for the caller's scan parameters in the sidecar.
@@ -101,7 +100,8 @@ io::Json to_json(py::handle h, int depth = 0) {
   }
   // NumPy scalars and arrays, pathlib paths
   if (py::hasattr(h, "tolist")) return to_json(h.attr("tolist")(), depth + 1);
-  if (py::hasattr(h, "__fspath__")) return io::Json(py::str(h.attr("__fspath__")()).cast<std::string>());
+  if (py::hasattr(h, "__fspath__"))
+    return io::Json(py::str(h.attr("__fspath__")()).cast<std::string>());
   throw std::invalid_argument("metadata value of type " +
                               py::str(h.get_type().attr("__name__")).cast<std::string>() +
                               " cannot be written to JSON; use None, bool, int, float, str, "
@@ -216,7 +216,8 @@ void bind_options(py::module_& s) {
       .def_readwrite("blend", &SO::blend)
       .def_readwrite("threads", &SO::threads, "0 = up to 2")
       .def("__copy__", [](const SO& o) { return o; })
-      .def("__deepcopy__", [](const SO& o, const py::dict&) { return o; }, py::arg("memo"));
+      .def(
+          "__deepcopy__", [](const SO& o, const py::dict&) { return o; }, py::arg("memo"));
 }
 
 void bind_results(py::module_& s) {
@@ -302,10 +303,9 @@ void bind_results(py::module_& s) {
   py::class_<SR>(s, "StitchResult",
                  "Images are read-only NumPy views (rows = y, nm heights) sharing this result's "
                  "memory.")
-      .def_property_readonly("mosaic_height_nm",
-                             [](py::object self) {
-                               return image_view(self.cast<const SR&>().mosaic_height_nm, self);
-                             })
+      .def_property_readonly(
+          "mosaic_height_nm",
+          [](py::object self) { return image_view(self.cast<const SR&>().mosaic_height_nm, self); })
       .def_property_readonly(
           "weight", [](py::object self) { return image_view(self.cast<const SR&>().weight, self); })
       .def_property_readonly("mosaic_channels",
@@ -331,7 +331,8 @@ void bind_tiles(py::module_& s) {
            py::arg("nominal_origin_nm"), py::arg("tip") = 0, py::arg("id") = 0,
            py::arg("channels") = std::map<std::string, Image>{})
       .def_property_readonly(
-          "height_nm", [](py::object self) { return image_view(self.cast<const T&>().height_nm, self); })
+          "height_nm",
+          [](py::object self) { return image_view(self.cast<const T&>().height_nm, self); })
       .def_property_readonly("channels",
                              [](py::object self) {
                                py::dict d;
@@ -343,8 +344,9 @@ void bind_tiles(py::module_& s) {
       .def_readonly("nominal_origin_nm", &T::nominal_origin_nm)
       .def_readwrite("tip", &T::tip)
       .def_readwrite("id", &T::id)
-      .def_property_readonly("shape",
-                             [](const T& t) { return py::make_tuple(t.height_nm.rows(), t.height_nm.cols()); })
+      .def_property_readonly(
+          "shape",
+          [](const T& t) { return py::make_tuple(t.height_nm.rows(), t.height_nm.cols()); })
       .def("__repr__", &describe);
 
   s.def(
@@ -358,7 +360,8 @@ void bind_tiles(py::module_& s) {
       "for invalid tiles or options.");
 
   using SP = stitch::SyntheticLatticeParams;
-  py::class_<SP>(s, "SyntheticLatticeParams", "Seeded Si(100)-like test tiles (synthetic_lattice.hpp)")
+  py::class_<SP>(s, "SyntheticLatticeParams",
+                 "Seeded Si(100)-like test tiles (synthetic_lattice.hpp)")
       .def(py::init<>())
       .def_readwrite("dimer_spacing_nm", &SP::dimer_spacing_nm)
       .def_readwrite("row_spacing_nm", &SP::row_spacing_nm)
@@ -478,7 +481,8 @@ void bind_io(py::module_& i) {
         }
         return py::make_tuple(image_to_numpy(std::move(f.data)), std::move(f.meta));
       },
-      py::arg("path"), "Returns (float32 array, GsfMeta). ValueError for unreadable or malformed files.");
+      py::arg("path"),
+      "Returns (float32 array, GsfMeta). ValueError for unreadable or malformed files.");
 }
 
 }  // namespace

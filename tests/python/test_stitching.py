@@ -218,6 +218,39 @@ def test_save_writes_every_channel_and_a_sidecar(stitched, tmp_path):
     assert doc["summary"]["ok"] == mosaic.summary.ok
     assert mosaic.to_json(metadata={"a": 1})["scan_params"] == {"a": 1}
 
+    # the C++ exporter (tiles and mosaic, export_gsf.hpp names) through the thin binding
+    (tmp_path / "cpp").mkdir()
+    cpp = sa._core.stitch.write_stitch_gsf(str(tmp_path / "cpp"), "run", [t._core for t in mosaic.tiles],
+                                           mosaic._result, {"didz_A_per_m": "A/m"})
+    assert len(cpp) == 3 + 2 * 9 and all(os.path.isfile(p) for p in cpp)
+    h2, _ = sa.io.read_gsf(tmp_path / "cpp" / "run_mosaic_height.gsf")
+    assert np.array_equal(h2.view(np.uint32), expected.view(np.uint32))
+    with pytest.raises(OSError, match="cannot"):
+        sa._core.stitch.write_stitch_sidecar(str(tmp_path / "no" / "such" / "dir" / "x.json"), mosaic._result)
+
+
+def test_cpp_synthetic_tiles_pass_through_the_tile_protocol():
+    # make_synthetic_tiles (C++) with per-tip scale/rotation errors; its tiles are tile-like.
+    p = sa._core.stitch.SyntheticLatticeParams()
+    p.seed, p.tip_scale_error, p.tip_rotation_error_rad, p.drift_px = 3, 0.003, np.deg2rad(0.2), 1.0
+    tiles, truth = sa._core.stitch.make_synthetic_tiles(p)
+    mosaic = sa.stitch(tiles)
+    est, tru = [], []
+    for tile, tr, t_true in zip(mosaic.tiles, mosaic.transforms, truth):
+        rows, cols = tile.shape
+        for u in ((0, 0), (cols - 1, 0), (0, rows - 1), (cols - 1, rows - 1), ((cols - 1) / 2, (rows - 1) / 2)):
+            est.append(tr.to_mosaic_nm(u, tile.pixel_nm))
+            tru.append(t_true.to_mosaic(np.array(u, dtype=float), tile.pixel_nm))
+    pe, pt = np.array(est), np.array(tru)
+    a = np.zeros((2 * len(pe), 4))
+    a[0::2] = np.column_stack([pe[:, 0], -pe[:, 1], np.ones(len(pe)), np.zeros(len(pe))])
+    a[1::2] = np.column_stack([pe[:, 1], pe[:, 0], np.zeros(len(pe)), np.ones(len(pe))])
+    g, *_ = np.linalg.lstsq(a, pt.reshape(-1), rcond=None)
+    rms = float(np.sqrt(np.mean(np.sum(((a @ g - pt.reshape(-1)).reshape(-1, 2)) ** 2, axis=1))) / p.pixel_nm)
+    print(f"C++ synthetic tiles via Python: RMS position error {rms:.4f} px, {mosaic}")
+    assert rms < 0.1
+    assert len(tiles) == 16 and mosaic.summary.ok >= 22
+
 
 def test_plot_writes_a_png_with_flag_markers(tmp_path):
     tiles, _ = lattice_tiles(5, defects=False)
