@@ -1,0 +1,748 @@
+#include "core/dds/orchestrator.hpp"
+
+#include <dds/dds.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <stdexcept>
+
+#include "core/dds/dds_error.hpp"
+#include "core/dds/node_job.hpp"
+
+namespace stmarray::dds {
+namespace {
+
+std::int64_t wall_ns() {
+  using namespace std::chrono;
+  return duration_cast<nanoseconds>(system_clock::now().time_since_epoch()).count();
+}
+
+std::string num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+std::string command_key(const std::string& job, const std::string& node) {
+  return job + '\n' + node;
+}
+
+int phase_rank(JobPhase p) {
+  switch (p) {
+    case JobPhase::sent:
+      return 0;
+    case JobPhase::accepted:
+      return 1;
+    case JobPhase::running:
+      return 2;
+    default:
+      return 3;
+  }
+}
+
+JobPhase phase_of(JobState s) {
+  switch (s) {
+    case JobState::accepted:
+      return JobPhase::accepted;
+    case JobState::rejected:
+      return JobPhase::rejected;
+    case JobState::running:
+    case JobState::progress:
+      return JobPhase::running;
+    case JobState::done:
+      return JobPhase::done;
+    case JobState::failed:
+      return JobPhase::failed;
+  }
+  return JobPhase::failed;
+}
+
+}  // namespace
+
+const char* to_string(NodeState s) noexcept {
+  switch (s) {
+    case NodeState::alive:
+      return "alive";
+    case NodeState::lost:
+      return "lost";
+    case NodeState::left:
+      return "left";
+  }
+  return "unknown";
+}
+
+const char* to_string(JobPhase p) noexcept {
+  switch (p) {
+    case JobPhase::sent:
+      return "sent";
+    case JobPhase::accepted:
+      return "accepted";
+    case JobPhase::running:
+      return "running";
+    case JobPhase::done:
+      return "done";
+    case JobPhase::failed:
+      return "failed";
+    case JobPhase::rejected:
+      return "rejected";
+  }
+  return "unknown";
+}
+
+void OrchestratorOptions::validate() const {
+  loopback.validate();
+  qos.validate();
+  if (!(resend_s > 0.0 && resend_s <= 60.0))
+    throw std::invalid_argument("OrchestratorOptions.resend_s = " + num(resend_s) +
+                                " must be in (0, 60] s");
+}
+
+bool JobRecord::finished() const noexcept {
+  for (const auto& n : nodes)
+    if (!n.finished()) return false;
+  return true;
+}
+
+JobPhase JobRecord::phase() const noexcept {
+  if (nodes.empty()) return JobPhase::failed;
+  if (!finished()) {
+    JobPhase least = JobPhase::running;
+    for (const auto& n : nodes)
+      if (!n.finished() && phase_rank(n.phase) < phase_rank(least)) least = n.phase;
+    return least;
+  }
+  bool all_done = true, rejected = false;
+  for (const auto& n : nodes) {
+    all_done &= n.phase == JobPhase::done;
+    rejected |= n.phase == JobPhase::rejected;
+  }
+  if (all_done) return JobPhase::done;
+  return rejected ? JobPhase::rejected : JobPhase::failed;
+}
+
+double JobRecord::progress() const noexcept {
+  if (nodes.empty()) return 0.0;
+  double s = 0.0;
+  for (const auto& n : nodes) s += n.phase == JobPhase::done ? 1.0 : n.status.progress;
+  return s / static_cast<double>(nodes.size());
+}
+
+std::string JobRecord::reason() const {
+  std::string out;
+  for (const auto& n : nodes) {
+    if (n.reason.empty()) continue;
+    out += (out.empty() ? "" : "; ") + n.node_id + ": " + n.reason;
+  }
+  return out;
+}
+
+// --- endpoints ---------------------------------------------------------------------------------
+
+struct Orchestrator::Endpoints {
+  Endpoints(const Domain& d, const QosOptions& q)
+      : node_topic(d, q),
+        command_topic(d, q),
+        status_topic(d, q),
+        line_topic(d, q),
+        telemetry_topic(d, q),
+        node_reader(node_topic),
+        command_writer(command_topic),
+        status_reader(status_topic),
+        line_reader(line_topic),
+        telemetry_reader(telemetry_topic) {}
+  Topic<NodeInfoMsg> node_topic;
+  Topic<JobCommandMsg> command_topic;
+  Topic<JobStatusMsg> status_topic;
+  Topic<ScanLineMsg> line_topic;
+  Topic<TelemetryMsg> telemetry_topic;
+  Reader<NodeInfoMsg> node_reader;
+  Writer<JobCommandMsg> command_writer;
+  Reader<JobStatusMsg> status_reader;
+  Reader<ScanLineMsg> line_reader;
+  Reader<TelemetryMsg> telemetry_reader;
+  // scratch
+  std::vector<Sample<NodeInfoMsg>> node_samples;
+  std::vector<JobStatusMsg> statuses;
+  std::vector<ScanLineMsg> lines;
+  std::vector<Sample<TelemetryMsg>> telemetry;
+};
+
+double Orchestrator::now_s() noexcept {
+  using namespace std::chrono;
+  return duration<double>(steady_clock::now().time_since_epoch()).count();
+}
+
+Orchestrator::Orchestrator(const OrchestratorOptions& options) : options_(options) {
+  options_.validate();
+  domain_ = options_.config_xml.empty()
+                ? std::make_unique<Domain>(options_.loopback)
+                : std::make_unique<Domain>(options_.loopback.domain_id, options_.config_xml);
+  endpoints_ = std::make_unique<Endpoints>(*domain_, options_.qos);
+  thread_ = std::thread([this] { loop(); });
+}
+
+Orchestrator::~Orchestrator() {
+  stop_.store(true);
+  if (thread_.joinable()) thread_.join();
+  endpoints_.reset();
+  domain_.reset();
+}
+
+// --- background thread -------------------------------------------------------------------------
+
+void Orchestrator::loop() {
+  const dds_entity_t ws = dds_create_waitset(domain_->participant());
+  std::vector<dds_entity_t> conditions;
+  for (EntityHandle r : {endpoints_->node_reader.handle(), endpoints_->status_reader.handle(),
+                         endpoints_->line_reader.handle(), endpoints_->telemetry_reader.handle()}) {
+    const dds_entity_t c = dds_create_readcondition(r, DDS_ANY_STATE);
+    if (ws > 0 && c > 0) dds_waitset_attach(ws, c, c);
+    conditions.push_back(c);
+  }
+  while (!stop_.load()) {
+    if (ws > 0) {
+      dds_waitset_wait(ws, nullptr, 0, DDS_MSECS(20));
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    try {
+      take_node_info();
+      take_status();
+      take_lines();
+      take_telemetry();
+      resend_unanswered();
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "orchestrator: %s\n", e.what());
+    }
+  }
+  for (dds_entity_t c : conditions)
+    if (c > 0) dds_delete(c);
+  if (ws > 0) dds_delete(ws);
+}
+
+void Orchestrator::fail_jobs_of(const std::string& node_id, const std::string& reason) {
+  for (auto& [id, job] : jobs_)
+    for (auto& n : job.nodes)
+      if (n.node_id == node_id && !n.finished()) {
+        n.phase = JobPhase::failed;
+        n.reason = reason;
+      }
+}
+
+void Orchestrator::take_node_info() {
+  auto& samples = endpoints_->node_samples;
+  samples.clear();
+  if (endpoints_->node_reader.take_samples(samples) == 0) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  const double t = now_s();
+  for (const auto& s : samples) {
+    const std::string& id = s.data.node_id;
+    auto it = nodes_.find(id);
+    if (s.valid_data) {
+      if (it == nodes_.end()) {
+        NodeRecord r;
+        r.info = s.data;
+        r.changed_at_s = t;
+        nodes_.emplace(id, std::move(r));
+        continue;
+      }
+      NodeRecord& r = it->second;
+      const bool new_incarnation = r.info.software_version != s.data.software_version;
+      if (new_incarnation) {
+        if (r.state == NodeState::alive)
+          fail_jobs_of(id, "node " + id + " restarted (a new incarnation replaced it)");
+        ++r.incarnations;
+        r.engine_sample = 0;
+      }
+      if (new_incarnation || r.state != NodeState::alive) {
+        r.state = NodeState::alive;
+        r.reason.clear();
+        r.changed_at_s = t;
+      }
+      r.info = s.data;
+      continue;
+    }
+    if (it == nodes_.end() || it->second.state != NodeState::alive) continue;
+    NodeRecord& r = it->second;
+    if (s.instance_state == InstanceState::disposed) {
+      r.state = NodeState::left;
+      r.reason = "node " + id + " left (NodeInfo disposed: clean shutdown)";
+    } else if (s.instance_state == InstanceState::no_writers) {
+      r.state = NodeState::lost;
+      r.reason = "node " + id + " lost: no sign of life within its liveliness lease (" +
+                 num(options_.qos.liveliness_lease_s) + " s)";
+    } else {
+      continue;
+    }
+    r.changed_at_s = t;
+    fail_jobs_of(id, r.reason);
+  }
+  ++version_;
+  changed_.notify_all();
+}
+
+void Orchestrator::take_status() {
+  auto& v = endpoints_->statuses;
+  v.clear();
+  if (endpoints_->status_reader.take_all(v) == 0) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& s : v) {
+    statuses_[{s.job_id, s.node_id}] = s;
+    auto nit = nodes_.find(s.node_id);
+    if (nit != nodes_.end() && nit->second.info.sample_rate_hz > 0.0)
+      nit->second.engine_sample = std::llround(s.engine_time_s * nit->second.info.sample_rate_hz);
+    auto jit = jobs_.find(s.job_id);
+    if (jit == jobs_.end()) continue;
+    for (auto& n : jit->second.nodes) {
+      if (n.node_id != s.node_id || n.finished()) continue;
+      const JobPhase p = phase_of(s.state);
+      if (phase_rank(p) < phase_rank(n.phase)) continue;  // never step back
+      n.phase = p;
+      n.status = s;
+      n.reason = s.reason;
+    }
+  }
+  ++version_;
+  changed_.notify_all();
+}
+
+void Orchestrator::take_lines() {
+  auto& v = endpoints_->lines;
+  v.clear();
+  if (endpoints_->line_reader.take_all(v) == 0) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& line : v) {
+    auto sj = scan_of_job_.find(line.job_id);
+    if (sj == scan_of_job_.end()) {
+      ++unexpected_lines_;
+      continue;
+    }
+    auto st = scans_.find(sj->second);
+    if (st == scans_.end() || !st->second.assembler) {
+      ++unexpected_lines_;
+      continue;
+    }
+    st->second.assembler->add(line);
+  }
+  ++version_;
+  changed_.notify_all();
+}
+
+void Orchestrator::take_telemetry() {
+  auto& v = endpoints_->telemetry;
+  v.clear();
+  if (endpoints_->telemetry_reader.take_samples(v) == 0) return;
+  const std::int64_t now = wall_ns();
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& s : v) {
+    if (!s.valid_data) continue;
+    TelemetryStats& st = telemetry_stats_[s.data.node_id];
+    auto prev = telemetry_.find(s.data.node_id);
+    if (prev != telemetry_.end() && s.data.sequence_number > prev->second.sequence_number + 1)
+      st.sequence_gaps += s.data.sequence_number - prev->second.sequence_number - 1;
+    ++st.received;
+    const double lat = 1e-9 * static_cast<double>(now - s.source_time_ns);
+    st.latency_sum_s += lat;
+    st.latency_max_s = std::max(st.latency_max_s, lat);
+    telemetry_[s.data.node_id] = std::move(s.data);
+  }
+}
+
+void Orchestrator::resend_unanswered() {
+  std::vector<JobCommandMsg> again;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const double t = now_s();
+    for (auto& [id, job] : jobs_) {
+      for (auto& n : job.nodes) {
+        if (n.phase != JobPhase::sent) continue;
+        const std::string key = command_key(id, n.node_id);
+        if (t - last_send_s_[key] < options_.resend_s) continue;
+        auto c = commands_.find(key);
+        if (c == commands_.end()) continue;
+        again.push_back(c->second);
+        last_send_s_[key] = t;
+        ++n.sends;
+      }
+    }
+  }
+  for (const auto& c : again) send(c);
+}
+
+void Orchestrator::send(const JobCommandMsg& command) {
+  std::lock_guard<std::mutex> lock(send_mutex_);
+  (void)endpoints_->command_writer.write(command);  // a timeout is covered by re-sending
+}
+
+// --- nodes -------------------------------------------------------------------------------------
+
+bool Orchestrator::wait_for_nodes(std::size_t n, double timeout_s) const {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return changed_.wait_for(lock, std::chrono::duration<double>(timeout_s), [&] {
+    std::size_t alive = 0;
+    for (const auto& [id, r] : nodes_) alive += r.state == NodeState::alive ? 1 : 0;
+    return alive >= n;
+  });
+}
+
+bool Orchestrator::wait_for_node(const std::string& node_id, NodeState state,
+                                 double timeout_s) const {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return changed_.wait_for(lock, std::chrono::duration<double>(timeout_s), [&] {
+    auto it = nodes_.find(node_id);
+    return it != nodes_.end() && it->second.state == state;
+  });
+}
+
+std::vector<NodeRecord> Orchestrator::nodes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<NodeRecord> out;
+  for (const auto& [id, r] : nodes_) out.push_back(r);
+  return out;
+}
+
+std::optional<NodeRecord> Orchestrator::node(const std::string& node_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = nodes_.find(node_id);
+  if (it == nodes_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<std::string> Orchestrator::node_of_tip(std::int32_t tip_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& [id, r] : nodes_) {
+    if (r.state != NodeState::alive) continue;
+    for (auto g : r.info.tip_ids)
+      if (g == tip_id) return id;
+  }
+  return std::nullopt;
+}
+
+// --- jobs --------------------------------------------------------------------------------------
+
+std::string Orchestrator::submit(const JobRequest& request) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return submit_locked(request, lock, {});
+}
+
+std::string Orchestrator::submit_locked(const JobRequest& request,
+                                        std::unique_lock<std::mutex>& lock,
+                                        const std::string& scan_job) {
+  std::string job_id = request.job_id;
+  if (job_id.empty())
+    job_id = "job-" + std::to_string(++job_counter_) + "-" + to_string(request.kind);
+  if (jobs_.count(job_id))
+    throw std::invalid_argument("submit: job_id '" + job_id + "' was already used");
+
+  // Route: node -> tips.
+  std::map<std::string, std::vector<std::int32_t>> route;
+  if (!request.nodes.empty()) {
+    for (const auto& id : request.nodes) {
+      auto it = nodes_.find(id);
+      if (it == nodes_.end() || it->second.state != NodeState::alive)
+        throw std::invalid_argument(
+            "submit: node '" + id + "' is not alive" +
+            (it == nodes_.end() ? " (never seen)" : ": " + it->second.reason));
+      route[id] = request.tips;
+    }
+  } else if (request.tips.empty()) {
+    for (const auto& [id, r] : nodes_)
+      if (r.state == NodeState::alive) route[id] = {};
+  } else {
+    for (std::int32_t g : request.tips) {
+      std::string host;
+      for (const auto& [id, r] : nodes_)
+        if (r.state == NodeState::alive &&
+            std::find(r.info.tip_ids.begin(), r.info.tip_ids.end(), g) != r.info.tip_ids.end())
+          host = id;
+      if (host.empty())
+        throw std::invalid_argument("submit: tip " + std::to_string(g) +
+                                    " is not hosted by any alive node");
+      route[host].push_back(g);
+    }
+  }
+  if (route.empty()) throw std::invalid_argument("submit: no alive node to send the job to");
+
+  JobRecord rec;
+  rec.job_id = job_id;
+  rec.kind = request.kind;
+  std::vector<JobCommandMsg> commands;
+  for (const auto& [node_id, tips] : route) {
+    JobCommandMsg c;
+    c.job_id = job_id;
+    c.kind = request.kind;
+    c.target_node_id = node_id;
+    c.target_tips = tips;
+    c.scan = request.scan;
+    c.values = request.values;
+    c.issued_time_ns = wall_ns();
+    NodeJobRecord n;
+    n.node_id = node_id;
+    n.tips = tips;
+    n.sends = 1;
+    rec.nodes.push_back(n);
+    commands.push_back(c);
+  }
+
+  if (request.kind == JobKind::scan) {
+    if (scan_job.empty()) {
+      // A new scan: its tiles are every target tip's tiles.
+      ScanLayout layout;
+      layout.job_id = job_id;
+      for (const auto& [node_id, tips] : route) {
+        if (!tips.empty()) {
+          layout.tip_ids.insert(layout.tip_ids.end(), tips.begin(), tips.end());
+        } else {
+          const auto& ids = nodes_.at(node_id).info.tip_ids;
+          layout.tip_ids.insert(layout.tip_ids.end(), ids.begin(), ids.end());
+        }
+      }
+      std::sort(layout.tip_ids.begin(), layout.tip_ids.end());
+      layout.tip_ids.erase(std::unique(layout.tip_ids.begin(), layout.tip_ids.end()),
+                           layout.tip_ids.end());
+      layout.n_tiles = static_cast<int>(std::max<std::uint32_t>(1, request.scan.tiles_per_tip));
+      layout.pixels = static_cast<int>(request.scan.pixels);
+      layout.lines =
+          static_cast<int>(request.scan.lines ? request.scan.lines : request.scan.pixels);
+      layout.pixel_nm = request.scan.pixels ? request.scan.tile_nm / request.scan.pixels : 0.0;
+      ScanState st;
+      try {
+        st.assembler = std::make_unique<TileAssembler>(layout);
+      } catch (const std::invalid_argument&) {
+        // A malformed scan: the nodes will reject it; no tiles to assemble.
+      }
+      st.scan = request.scan;
+      st.values = request.values;
+      scans_[job_id] = std::move(st);
+      rec.scan_job = job_id;
+    } else {
+      rec.scan_job = scan_job;
+    }
+    scan_of_job_[job_id] = rec.scan_job;
+  }
+  jobs_[job_id] = rec;
+  const double t = now_s();
+  for (const auto& c : commands) {
+    commands_[command_key(job_id, c.target_node_id)] = c;
+    last_send_s_[command_key(job_id, c.target_node_id)] = t;
+  }
+  ++version_;
+  lock.unlock();
+  for (const auto& c : commands) send(c);
+  lock.lock();
+  return job_id;
+}
+
+JobRecord Orchestrator::wait(const std::string& job_id, double timeout_s,
+                             const std::function<void(const JobRecord&)>& on_update) const {
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(timeout_s));
+  std::unique_lock<std::mutex> lock(mutex_);
+  std::uint64_t seen = 0;
+  for (;;) {
+    auto it = jobs_.find(job_id);
+    if (it == jobs_.end()) throw std::out_of_range("wait: unknown job '" + job_id + "'");
+    JobRecord rec = it->second;
+    if (on_update && version_ != seen) {
+      seen = version_;
+      lock.unlock();
+      on_update(rec);
+      lock.lock();
+    }
+    if (rec.finished()) return rec;
+    if (changed_.wait_until(lock, deadline) == std::cv_status::timeout) {
+      return jobs_.at(job_id);
+    }
+  }
+}
+
+JobRecord Orchestrator::job(const std::string& job_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = jobs_.find(job_id);
+  if (it == jobs_.end()) throw std::out_of_range("job: unknown job '" + job_id + "'");
+  return it->second;
+}
+
+JobRecord Orchestrator::run(const JobRequest& request, double timeout_s) {
+  return wait(submit(request), timeout_s);
+}
+
+std::int64_t Orchestrator::synchronise(double timeout_s) {
+  const double t0 = now_s();
+  JobRequest probe;
+  probe.kind = JobKind::run;
+  probe.values = {{"duration_s", 0.0}};
+  const JobRecord p = run(probe, timeout_s);
+  if (p.phase() != JobPhase::done)
+    throw std::runtime_error("synchronise: nodes did not report their engine time: " + p.reason());
+  std::int64_t latest = 0;
+  std::vector<std::string> behind;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& n : p.nodes) latest = std::max(latest, nodes_.at(n.node_id).engine_sample);
+    for (const auto& n : p.nodes)
+      if (nodes_.at(n.node_id).engine_sample < latest) behind.push_back(n.node_id);
+  }
+  if (behind.empty()) return latest;
+  JobRequest run_to;
+  run_to.kind = JobKind::run;
+  run_to.values = {{"until_sample", static_cast<double>(latest)}};
+  run_to.nodes = behind;
+  const JobRecord r = run(run_to, std::max(0.1, timeout_s - (now_s() - t0)));
+  if (r.phase() != JobPhase::done)
+    throw std::runtime_error("synchronise: nodes did not reach sample " + std::to_string(latest) +
+                             ": " + (r.finished() ? r.reason() : std::string("timeout")));
+  return latest;
+}
+
+std::optional<JobStatusMsg> Orchestrator::status(const std::string& job_id,
+                                                 const std::string& node_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = statuses_.find({job_id, node_id});
+  if (it == statuses_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<JobStatusMsg> Orchestrator::wait_status(const std::string& job_id,
+                                                      const std::string& node_id,
+                                                      double timeout_s) const {
+  std::unique_lock<std::mutex> lock(mutex_);
+  std::optional<JobStatusMsg> out;
+  changed_.wait_for(lock, std::chrono::duration<double>(timeout_s), [&] {
+    auto it = statuses_.find({job_id, node_id});
+    if (it == statuses_.end()) return false;
+    const JobState s = it->second.state;
+    if (s == JobState::done || s == JobState::failed || s == JobState::rejected) {
+      out = it->second;
+      return true;
+    }
+    return false;
+  });
+  return out;
+}
+
+void Orchestrator::publish_raw(const JobCommandMsg& command) { send(command); }
+
+// --- scans -------------------------------------------------------------------------------------
+
+AssemblyCounts Orchestrator::scan_counts(const std::string& scan_job) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = scans_.find(scan_job);
+  if (it == scans_.end() || !it->second.assembler)
+    throw std::out_of_range("scan_counts: no tiles for job '" + scan_job + "'");
+  return it->second.assembler->counts();
+}
+
+std::vector<TileKey> Orchestrator::missing_tiles(const std::string& scan_job) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = scans_.find(scan_job);
+  if (it == scans_.end() || !it->second.assembler)
+    throw std::out_of_range("missing_tiles: no tiles for job '" + scan_job + "'");
+  return it->second.assembler->missing();
+}
+
+std::string Orchestrator::rescan_missing(const std::string& scan_job) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  auto it = scans_.find(scan_job);
+  if (it == scans_.end() || !it->second.assembler)
+    throw std::out_of_range("rescan_missing: no tiles for job '" + scan_job + "'");
+  ScanState& st = it->second;
+  const std::vector<TileKey> missing = st.assembler->missing();
+  if (missing.empty()) return {};
+  // Group by the alive node hosting each tip.
+  std::map<std::string, std::pair<std::set<std::int32_t>, std::set<int>>> per_node;
+  for (const TileKey& k : missing) {
+    std::string host;
+    for (const auto& [id, r] : nodes_)
+      if (r.state == NodeState::alive &&
+          std::find(r.info.tip_ids.begin(), r.info.tip_ids.end(), k.tip_id) != r.info.tip_ids.end())
+        host = id;
+    if (host.empty())
+      throw std::runtime_error("rescan_missing: tip " + std::to_string(k.tip_id) + " (tile " +
+                               std::to_string(k.tile) +
+                               " missing) is not hosted by any alive node; restart its node first");
+    per_node[host].first.insert(k.tip_id);
+    per_node[host].second.insert(k.tile);
+  }
+  const std::string job_id = scan_job + "-rerun-" + std::to_string(++st.reruns);
+  std::vector<KeyValue> base;
+  for (const auto& kv : st.values)
+    if (kv.key != "tile") base.push_back(kv);
+  JobRecord rec;
+  rec.job_id = job_id;
+  rec.kind = JobKind::scan;
+  rec.scan_job = scan_job;
+  std::vector<JobCommandMsg> commands;
+  for (const auto& [node_id, sets] : per_node) {
+    JobCommandMsg c;
+    c.job_id = job_id;
+    c.kind = JobKind::scan;
+    c.target_node_id = node_id;
+    c.target_tips.assign(sets.first.begin(), sets.first.end());
+    c.scan = st.scan;
+    c.values = base;
+    for (int m : sets.second) c.values.push_back({"tile", static_cast<double>(m)});
+    c.issued_time_ns = wall_ns();
+    NodeJobRecord n;
+    n.node_id = node_id;
+    n.tips = c.target_tips;
+    n.sends = 1;
+    rec.nodes.push_back(n);
+    commands.push_back(c);
+  }
+  st.assembler->reopen(missing, job_id);
+  scan_of_job_[job_id] = scan_job;
+  jobs_[job_id] = rec;
+  const double t = now_s();
+  for (const auto& c : commands) {
+    commands_[command_key(job_id, c.target_node_id)] = c;
+    last_send_s_[command_key(job_id, c.target_node_id)] = t;
+  }
+  ++version_;
+  lock.unlock();
+  for (const auto& c : commands) send(c);
+  return job_id;
+}
+
+std::vector<stitch::Tile> Orchestrator::stitch_tiles(const std::string& scan_job) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = scans_.find(scan_job);
+  if (it == scans_.end() || !it->second.assembler)
+    throw std::out_of_range("stitch_tiles: no tiles for job '" + scan_job + "'");
+  return it->second.assembler->stitch_tiles();
+}
+
+std::optional<AssembledTile> Orchestrator::tile(const std::string& scan_job, std::int32_t tip_id,
+                                                int m) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = scans_.find(scan_job);
+  if (it == scans_.end() || !it->second.assembler) return std::nullopt;
+  const AssembledTile* t = it->second.assembler->find(tip_id, m);
+  if (t == nullptr) return std::nullopt;
+  return *t;
+}
+
+std::uint64_t Orchestrator::unexpected_lines() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return unexpected_lines_;
+}
+
+// --- telemetry ---------------------------------------------------------------------------------
+
+std::optional<TelemetryMsg> Orchestrator::telemetry(const std::string& node_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = telemetry_.find(node_id);
+  if (it == telemetry_.end()) return std::nullopt;
+  return it->second;
+}
+
+TelemetryStats Orchestrator::telemetry_stats(const std::string& node_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = telemetry_stats_.find(node_id);
+  return it == telemetry_stats_.end() ? TelemetryStats{} : it->second;
+}
+
+}  // namespace stmarray::dds
