@@ -132,8 +132,8 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
 
   build_calibration();
 
-  // Start fully retracted at initial_gap_nm.
-  dac_V_.setConstant(config_.quantization ? config_.dac.quantize(-config_.dac.range_V) : -config_.dac.range_V);
+  // Start fully retracted (the lowest usable command) at initial_gap_nm.
+  dac_V_.setConstant(config_.quantization ? config_.dac.quantize(z_command_min_V()) : z_command_min_V());
   hv_.reset(dac_V_);
   actuators_.reset(hv_.output_V());
   drive_prev_V_ = hv_.output_V();
@@ -158,7 +158,7 @@ void SimulatedTipBank::build_calibration() {
   cal_u0_ = lo;
   cal_du_ = (hi - lo) / (points - 1);
   cal_ext_nm_.assign(points, 0.0);
-  z_max_V_ = hi;
+  z_max_V_ = hi - kDacHeadroom_V;
   const double limit_nm = 0.8 * config_.actuator.gap_nm / 3.0;
   const double gain = config_.hv_amplifier.gain;
   bool capped = false;
@@ -275,7 +275,7 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   if (config_.quantization) {
     for (Eigen::Index k = tb; k < te; ++k) dac_V_[k] = quantize(z_command_V[k], dac_lsb_, dac_half_codes_);
   } else {
-    dac_V_.segment(tb, m) = z_command_V.segment(tb, m).max(z_command_min_V()).min(config_.dac.range_V);
+    dac_V_.segment(tb, m) = z_command_V.segment(tb, m).max(-config_.dac.range_V).min(config_.dac.range_V);
   }
   const Eigen::ArrayXd& drive = hv_.output_V();
 

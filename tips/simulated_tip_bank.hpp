@@ -81,9 +81,10 @@ class SimulatedTipBank final : public TipBank {
   const mux::ChannelTopology& topology() const noexcept override { return topology_; }
   double sample_rate_hz() const noexcept override { return config_.sample_rate_hz; }
   std::string describe() const override;
-  double z_command_min_V() const noexcept override { return -config_.dac.range_V; }
+  static constexpr double kDacHeadroom_V = 0.1;  // room for the modulation at the rails
+  double z_command_min_V() const noexcept override { return -config_.dac.range_V + kDacHeadroom_V; }
   // A MEMS actuator's usable range ends before pull-in: the command whose static extension is
-  // 80 % of g0/3 (the DAC rail for a piezotube).
+  // 80 % of g0/3 (0.1 V inside the DAC rail for a piezotube).
   double z_command_max_V() const noexcept override { return z_max_V_; }
 
   void set_bias_V(Eigen::Index tip, double bias_V) override;

@@ -34,9 +34,10 @@ class TipBank {
   virtual double sample_rate_hz() const noexcept = 0;
   virtual std::string describe() const = 0;
 
-  // The DAC's usable z-command range (V).
-  virtual double z_command_min_V() const noexcept { return -10.0; }
-  virtual double z_command_max_V() const noexcept { return 10.0; }
+  // The usable z-command range (V) for the controller output u. It must leave at least 0.1 V
+  // to the DAC rails: the modulation (up to 0.1 V) rides on top of u and must never clip.
+  virtual double z_command_min_V() const noexcept { return -9.9; }
+  virtual double z_command_max_V() const noexcept { return 9.9; }
 
   virtual void set_bias_V(Eigen::Index tip, double bias_V) = 0;
   virtual double bias_V(Eigen::Index tip) const = 0;

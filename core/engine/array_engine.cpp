@@ -14,6 +14,7 @@ namespace stmarray::engine {
 
 namespace {
 constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
+constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
 
 std::string tip_msg(Eigen::Index tip, const std::string& what) {
   return "tip " + std::to_string(tip) + ": " + what;
@@ -46,8 +47,8 @@ double invert_bessel_ratio(double y) {
 void EngineConfig::validate(double fs) const {
   lock_in.validate(fs);
   notch.validate();
-  if (!(modulation_amplitude_V >= 0.0 && modulation_amplitude_V < 1.0))
-    throw std::invalid_argument("engine: modulation_amplitude_V must be in [0, 1) V, got " +
+  if (!(modulation_amplitude_V >= 0.0 && modulation_amplitude_V <= kModulationHeadroom_V))
+    throw std::invalid_argument("engine: modulation_amplitude_V must be in [0, 0.1] V, got " +
                                 std::to_string(modulation_amplitude_V));
   if (!(nominal_barrier_eV > 0.0 && nominal_barrier_eV < 20.0))
     throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
@@ -71,6 +72,8 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   osc_ = mux::OscillatorBank(n_, fs_);
   lock_in_ = mux::LockInBank(n_, fs_);
   notch_ = mux::NotchBank(n_channels_, fs_, static_cast<int>(topo.max_tips_per_channel()), config_.notch);
+  // The bank's command range leaves kModulationHeadroom_V to the DAC rails, so the modulation
+  // added on top of u is never clipped (a clipped sine shifts the DC current and loses the tone).
   loops_ = loop::ZLoopBank(n_, fs_, bank_->z_command_min_V(), bank_->z_command_max_V());
 
   const auto zeros = Eigen::ArrayXd::Zero(n_);
@@ -117,7 +120,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
     const double a_ref = config_.modulation_amplitude_V *
                          std::abs(bank_->z_response_nm_per_V(k, config_.lock_in.frequency_hz));
     const double g = std::abs(bank_->z_response_nm_per_V(k, frequency_hz_[k]));
-    if (g > 0) modulation_V_[k] = std::min(a_ref / g, 0.999);
+    if (g > 0) modulation_V_[k] = std::min(a_ref / g, kModulationHeadroom_V);
   }
   for (Eigen::Index k = 0; k < n_; ++k) {
     update_calibration(k);
@@ -167,8 +170,11 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                                                  std::to_string(0.5 * fs_) + ") Hz, got " +
                                                  std::to_string(frequency_hz)));
   if (amplitude_V >= 0.0) {
-    if (!(amplitude_V < 1.0))
-      throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be below 1 V"));
+    if (!(amplitude_V <= kModulationHeadroom_V))
+      throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be at most " +
+                                                   std::to_string(kModulationHeadroom_V) +
+                                                   " V (the DAC headroom the loops keep), got " +
+                                                   std::to_string(amplitude_V)));
     modulation_V_[tip] = amplitude_V;
   }
   mux::LockInParams p = lock_in_.params(tip);
@@ -226,13 +232,14 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       osc_.set_frequency(k, p.frequency_hz);
       frequency_hz_[k] = p.frequency_hz;
       const double g = std::abs(bank_->z_response_nm_per_V(k, p.frequency_hz));
-      if (a_nm > 0 && g > 0) modulation_V_[k] = std::min(a_nm / g, 0.999);
+      if (a_nm > 0 && g > 0) modulation_V_[k] = std::min(a_nm / g, kModulationHeadroom_V);
       update_calibration(k);
       configure_matched_lpf(k);
     }
     refresh_notches(static_cast<int>(c));
   }
   for (Eigen::Index k = 0; k < n_; ++k) loops_.set_gains(k, designed_gains(k));
+  min_tone_offset_hz_ = plan.min_offset_hz;
 }
 
 mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request() const {
@@ -348,12 +355,46 @@ void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
 
 void ArrayEngine::withdraw(Eigen::Index tip) {
   check(tip);
-  loops_.withdraw(tip);
+  if (channel_is_shared(tip)) {
+    // Retract the first 1.5 nm (the current falls by ~e^-22) along a raised cosine, slowly
+    // against the closest tone spacing: a tone whose amplitude changes in time T spreads over
+    // ~1/T, and must stay out of its neighbours' passbands. 40 / spacing, at least 30 ms.
+    const double t = std::max(0.03, min_tone_offset_hz_ > 0 ? 40.0 / min_tone_offset_hz_ : 0.03);
+    loops_.withdraw(tip, 1.5 / z_gain_nm_per_V_[tip], t);
+  } else {
+    loops_.withdraw(tip);
+  }
 }
 
 void ArrayEngine::hold(Eigen::Index tip) {
   check(tip);
   loops_.hold(tip);
+}
+
+void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
+  check(tip);
+  loops_.hold(tip, modulation_on);
+}
+
+void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
+  check(tip);
+  const double lo = bank_->z_command_min_V();
+  const double hi = bank_->z_command_max_V();
+  if (!(u_V >= lo && u_V <= hi))
+    throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + std::to_string(lo) + ", " +
+                                                 std::to_string(hi) + "] V, got " + std::to_string(u_V)));
+  loops_.hold_at(tip, u_V, modulation_on);
+}
+
+void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
+  check(tip);
+  if (!(tip_mod_nm_[tip] > 0))
+    throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a modulation amplitude > 0"));
+  if (!(ln_didz_A_[tip] > kLnFloor + 1.0))
+    throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
+                                        "with modulation on until the lock-in settles first"));
+  loops_.set_didz_setpoint_A(tip, setpoint_A);
+  loops_.engage_didz(tip, ln_didz_A_[tip]);
 }
 
 void ArrayEngine::set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm) {
@@ -562,6 +603,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   };
 
   if (samples == 0) return result;
+  if (control.observer) control.observer->on_run_start(*this);
   if (n_workers == 0) {
     for (;;) {
       step_shard(shards[0], control.trajectory);

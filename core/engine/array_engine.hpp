@@ -50,6 +50,8 @@ struct EngineConfig {
 class Observer {
  public:
   virtual ~Observer() = default;
+  // Called once before the first sample of a run (block accumulators start from zero here).
+  virtual void on_run_start(class ArrayEngine& engine) { (void)engine; }
   virtual void on_block(const class ArrayEngine& engine, std::int64_t sample) = 0;
 };
 
@@ -129,8 +131,16 @@ class ArrayEngine {
                       const loop::ApproachParams& params = {});
   void begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params = {});
   void engage_constant_current(Eigen::Index tip, double setpoint_A);
+  // Operator withdraw. On a shared channel the first 1.5 nm are retracted smoothly (30 ms) so the
+  // other tips on the preamp see no current step; on a dedicated channel at once.
   void withdraw(Eigen::Index tip);
   void hold(Eigen::Index tip);
+  void hold(Eigen::Index tip, bool modulation_on);
+  // Hold at controller output u_V (a gap chosen by hand, e.g. for spectroscopy); validated.
+  void hold_at(Eigen::Index tip, double u_V, bool modulation_on);
+  // Engage constant di/dz at set-point setpoint_A (raw lock-in amplitude), bumplessly from the
+  // present u and the present lock-in reading (which must be valid: modulation on and settled).
+  void engage_didz(Eigen::Index tip, double setpoint_A);
   // Predicted raw lock-in amplitude (A) for a DC current setpoint_A on this tip's junction at the
   // nominal barrier: 2 I1(x)/I0(x) * I * |G_pre(f)| / R with x = 2 kappa a.
   double predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const;
@@ -186,6 +196,7 @@ class ArrayEngine {
   double fs_;
   int threads_ = 1;
   std::int64_t sample_ = 0;
+  double min_tone_offset_hz_ = 0.0;  // from the applied frequency plan (0: none applied)
 
   mux::OscillatorBank osc_;
   mux::LockInBank lock_in_;

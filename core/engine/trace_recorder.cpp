@@ -32,6 +32,13 @@ void TraceRecorder::clear() {
   status.clear();
 }
 
+void TraceRecorder::on_run_start(ArrayEngine& engine) {
+  // Restart the bank's truth averages so the first block covers the same samples as the
+  // engine's block means.
+  if (auto* sim = want_truth_ ? dynamic_cast<tips::SimulatedTipBank*>(&engine.bank()) : nullptr)
+    sim->take_block_means(gap_tmp_, h_tmp_);
+}
+
 void TraceRecorder::on_block(const ArrayEngine& engine, std::int64_t sample) {
   if (engine.n_tips() != n_) throw std::logic_error("TraceRecorder: tip count mismatch");
   time_s.push_back(static_cast<double>(sample) / engine.sample_rate_hz());

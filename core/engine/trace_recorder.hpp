@@ -24,6 +24,7 @@ namespace stmarray::engine {
 class TraceRecorder final : public Observer {
  public:
   explicit TraceRecorder(Eigen::Index n_tips, std::int64_t expected_blocks = 0, bool truth = true);
+  void on_run_start(ArrayEngine& engine) override;
   void on_block(const ArrayEngine& engine, std::int64_t sample) override;
   void clear();
 

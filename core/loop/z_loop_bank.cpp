@@ -16,6 +16,7 @@ constexpr int kBlindSaturationSamples = 50;
 void require(bool ok, const std::string& message) {
   if (!ok) throw std::invalid_argument(message);
 }
+constexpr double kPiD = 3.14159265358979323846;
 std::int64_t samples_for(double seconds, double fs) {
   return static_cast<std::int64_t>(std::llround(seconds * fs));
 }
@@ -106,7 +107,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   safety_.assign(n, SafetyParams{});
   mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = MaskArray::Zero(n);
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
-  error_ = ln_sum_ = hold_u_ = Eigen::ArrayXd::Zero(n);
+  error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
   ln_dz_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.165e-9));
   timer_ = event_sample_ = count_ = Eigen::Array<std::int64_t, Eigen::Dynamic, 1>::Zero(n);
@@ -225,12 +226,37 @@ void ZLoopBank::hold(Eigen::Index k) noexcept {
   status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
 }
 
-void ZLoopBank::withdraw(Eigen::Index k) noexcept {
+void ZLoopBank::hold(Eigen::Index k, bool modulation_on) noexcept {
+  hold(k);
+  hold_mod_[k] = modulation_on ? 1 : 0;
+}
+
+void ZLoopBank::hold_at(Eigen::Index k, double u_V, bool modulation_on) noexcept {
+  u_[k] = std::min(std::max(u_V, u_min_), u_max_);
+  hold(k, modulation_on);
+}
+
+void ZLoopBank::withdraw(Eigen::Index k) noexcept { withdraw(k, 0.0, 0.0); }
+
+void ZLoopBank::withdraw(Eigen::Index k, double soft_travel_V, double soft_time_s) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
   const auto s = static_cast<TipStatus>(status_[k]);
   if (s != TipStatus::tip_crash && s != TipStatus::pull_in && s != TipStatus::fault)
     status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
-  u_[k] = u_min_;
+  const std::int64_t n = samples_for(soft_time_s, fs_);
+  if (soft_travel_V > 0.0 && n > 0 && u_[k] > u_min_) {
+    soft_u0_[k] = u_[k];
+    soft_travel_[k] = soft_travel_V;
+    // The tone stays on while the tip retracts: its amplitude then fades with the current
+    // (smoothly) instead of stopping at once, which would splatter into neighbouring passbands.
+    hold_mod_[k] = modulation_[k];
+    timer_[k] = n;
+    count_[k] = n;  // total length of the soft phase
+    phase_[k] = 1;
+  } else {
+    phase_[k] = 0;
+    u_[k] = u_min_;
+  }
   event_[k] = static_cast<std::uint8_t>(LoopEvent::withdrawn);
   event_sample_[k] = sample_;
 }
@@ -246,6 +272,7 @@ bool ZLoopBank::busy(Eigen::Index k) const noexcept {
 
 void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
+  phase_[k] = 0;  // a trip retracts at once
   status_[k] = static_cast<std::uint8_t>(status);
   event_[k] = static_cast<std::uint8_t>(event);
   event_sample_[k] = sample_;
@@ -300,7 +327,16 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
 
     switch (m) {
       case ZMode::withdrawn:
-        u_[k] = u_min_;
+        if (phase_[k] == 1 && timer_[k] > 0) {
+          // Soft retraction: raised-cosine in u over the first soft_travel (continuous slope at
+          // both ends), then the jump to full retraction once the tip no longer tunnels.
+          --timer_[k];
+          const double s = 1.0 - static_cast<double>(timer_[k]) / static_cast<double>(count_[k]);
+          u_[k] = std::max(u_min_, soft_u0_[k] - soft_travel_[k] * 0.5 * (1.0 - std::cos(kPiD * s)));
+        } else {
+          phase_[k] = 0;
+          u_[k] = u_min_;
+        }
         break;
       case ZMode::hold:
         u_[k] = hold_u_[k];
@@ -408,7 +444,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
       status_[k] = static_cast<std::uint8_t>(pi_.saturated(k) ? TipStatus::saturated : TipStatus::tracking);
     }
     const bool tone_approach = m == ZMode::approaching && approach_[k].detection == Detection::tone;
-    const bool held_on = m == ZMode::hold && hold_mod_[k];
+    const bool held_on = (m == ZMode::hold || (m == ZMode::withdrawn && phase_[k] == 1)) && hold_mod_[k];
     modulation_[k] =
         (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach || held_on) ? 1 : 0;
   }

@@ -132,7 +132,15 @@ class ZLoopBank {
   void engage_constant_current(Eigen::Index k, double ln_current_now);
   void engage_didz(Eigen::Index k, double ln_didz_now);
   void hold(Eigen::Index k) noexcept;
-  void withdraw(Eigen::Index k) noexcept;  // operator withdraw: status idle
+  // Hold with the modulation forced on or off (e.g. to let lock-ins read tips at a fixed gap).
+  void hold(Eigen::Index k, bool modulation_on) noexcept;
+  // Hold at a given controller output (clamped to the limits): a fixed gap chosen by u.
+  void hold_at(Eigen::Index k, double u_V, bool modulation_on) noexcept;
+  void withdraw(Eigen::Index k) noexcept;  // operator withdraw: status idle, at once
+  // Soft withdraw: u follows a raised cosine down by soft_travel_V over soft_time_s, then jumps
+  // to full retraction. On a shared preamp an abrupt loss of one tip's current is a broadband
+  // step every other lock-in sees; a smooth one stays inside the low-pass's stop band.
+  void withdraw(Eigen::Index k, double soft_travel_V, double soft_time_s) noexcept;
   void clear_fault(Eigen::Index k) noexcept;  // after a crash/pull-in, back to idle
 
   // --- per sample ---
@@ -175,7 +183,8 @@ class ZLoopBank {
   std::vector<SwitchOverParams> switch_;
   std::vector<SafetyParams> safety_;
   MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_;
-  Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, ki_cc_pi_, ki_dz_pi_;
+  Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, ki_cc_pi_, ki_dz_pi_, soft_u0_,
+      soft_travel_;
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
   std::int64_t sample_ = 0;

@@ -73,7 +73,8 @@ ChipGeometry::ChipGeometry(const ChipGeometryParams& params) : params_(params) {
   }
 }
 
-ChipGeometry::ChipGeometry(const ChipGeometryParams& params, std::vector<TipCalibration> calibration)
+ChipGeometry::ChipGeometry(const ChipGeometryParams& params,
+                           std::vector<TipCalibration> calibration)
     : params_(params), calibration_(std::move(calibration)) {
   params_.validate();
   const Eigen::Index n = static_cast<Eigen::Index>(params_.rows) * params_.cols;
@@ -98,12 +99,15 @@ Eigen::Index ChipGeometry::check(Eigen::Index tip) const {
   return tip;
 }
 
-int ChipGeometry::row_of(Eigen::Index tip) const { return static_cast<int>(check(tip) / params_.cols); }
-int ChipGeometry::col_of(Eigen::Index tip) const { return static_cast<int>(check(tip) % params_.cols); }
+int ChipGeometry::row_of(Eigen::Index tip) const {
+  return static_cast<int>(check(tip) / params_.cols);
+}
+int ChipGeometry::col_of(Eigen::Index tip) const {
+  return static_cast<int>(check(tip) % params_.cols);
+}
 
 Eigen::Vector2d ChipGeometry::tip_position_nm(Eigen::Index tip) const {
-  return params_.chip_origin_nm +
-         params_.pitch_nm * Eigen::Vector2d(col_of(tip), row_of(tip));
+  return params_.chip_origin_nm + params_.pitch_nm * Eigen::Vector2d(col_of(tip), row_of(tip));
 }
 
 const TipCalibration& ChipGeometry::calibration(Eigen::Index tip) const {

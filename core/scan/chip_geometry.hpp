@@ -41,21 +41,21 @@ struct TipCalibration {
 };
 
 struct CalibrationErrorSpread {
-  double scale_max = 0.003;                      // [PHYSICS.md] +-0.3 %
+  double scale_max = 0.003;                                        // [PHYSICS.md] +-0.3 %
   double rotation_max_rad = 0.2 * 3.14159265358979323846 / 180.0;  // +-0.2 deg
-  double offset_max_nm = 3.0;                    // "a few nm"
-  double drift_max_nm_per_s = 0.05;              // slow thermal drift [model]
-  double creep_fraction_max = 0.01;              // [model]
-  double creep_tau_s = 1.0;                      // [model]
-  static CalibrationErrorSpread none();          // all zero: perfect scanners
+  double offset_max_nm = 3.0;                                      // "a few nm"
+  double drift_max_nm_per_s = 0.05;                                // slow thermal drift [model]
+  double creep_fraction_max = 0.01;                                // [model]
+  double creep_tau_s = 1.0;                                        // [model]
+  static CalibrationErrorSpread none();                            // all zero: perfect scanners
   void validate() const;
 };
 
 struct ChipGeometryParams {
   int rows = 1;
   int cols = 1;
-  double pitch_nm = 0.0;          // 0 = every tip over the same spot
-  double field_nm = 100.0;        // side of the square field each scanner reaches
+  double pitch_nm = 0.0;                     // 0 = every tip over the same spot
+  double field_nm = 100.0;                   // side of the square field each scanner reaches
   Eigen::Vector2d chip_origin_nm{0.0, 0.0};  // position of tip 0
   std::uint64_t seed = 1;
   CalibrationErrorSpread errors = CalibrationErrorSpread::none();

@@ -26,10 +26,12 @@ PixelBinner::PixelBinner(const RasterSchedule& schedule, std::vector<std::uint8_
     throw std::invalid_argument("pixel binner: target and tip_position_nm need one entry per tip");
   const std::int64_t S = schedule_.samples_per_pixel();
   if (options_.blocks_per_pixel < 1 || S % options_.blocks_per_pixel != 0)
-    throw std::invalid_argument("pixel binner: blocks_per_pixel must divide the " + std::to_string(S) +
-                                " samples per pixel, got " + std::to_string(options_.blocks_per_pixel));
+    throw std::invalid_argument("pixel binner: blocks_per_pixel must divide the " +
+                                std::to_string(S) + " samples per pixel, got " +
+                                std::to_string(options_.blocks_per_pixel));
   const Eigen::Index N = static_cast<Eigen::Index>(n);
-  acc_u_ = acc_i_ = acc_a_ = acc_dc_ = acc_gap_ = acc_h_ = blk_gap_ = blk_h_ = Eigen::ArrayXd::Zero(N);
+  acc_u_ = acc_i_ = acc_a_ = acc_dc_ = acc_gap_ = acc_h_ = blk_gap_ = blk_h_ =
+      Eigen::ArrayXd::Zero(N);
   pixel_ok_ = line_ok_ = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>::Ones(N);
   tip_failed_ = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>::Zero(N);
   line_.resize(n);
@@ -50,7 +52,8 @@ std::uint32_t PixelBinner::tips_failed() const noexcept {
 void PixelBinner::on_block(const engine::ArrayEngine& engine, std::int64_t sample) {
   if (options_.truth && !sim_checked_) {
     // Taking the bank's block means restarts them, hence the const_cast (as TraceRecorder does).
-    sim_bank_ = dynamic_cast<tips::SimulatedTipBank*>(&const_cast<engine::ArrayEngine&>(engine).bank());
+    sim_bank_ =
+        dynamic_cast<tips::SimulatedTipBank*>(&const_cast<engine::ArrayEngine&>(engine).bank());
     sim_checked_ = true;
     if (!sim_bank_) options_.truth = false;  // hardware: no truth to record
   }
@@ -89,7 +92,8 @@ void PixelBinner::on_block(const engine::ArrayEngine& engine, std::int64_t sampl
   acc_gap_.setZero();
   acc_h_.setZero();
   pixel_ok_.setOnes();
-  const bool line_done = p.phase == RasterPhase::trace ? p.pixel == schedule_.pixels() - 1 : p.pixel == 0;
+  const bool line_done =
+      p.phase == RasterPhase::trace ? p.pixel == schedule_.pixels() - 1 : p.pixel == 0;
   if (!line_done) return;
   const Direction dir = p.phase == RasterPhase::trace ? Direction::forward : Direction::backward;
   for (Eigen::Index k = 0; k < n; ++k) {

@@ -62,7 +62,9 @@ class PixelBinner final : public engine::Observer {
               std::vector<Eigen::Vector2d> tip_position_nm, const PixelBinnerOptions& options,
               LineSink& sink);
 
-  std::int64_t decimation() const noexcept { return schedule_.samples_per_pixel() / options_.blocks_per_pixel; }
+  std::int64_t decimation() const noexcept {
+    return schedule_.samples_per_pixel() / options_.blocks_per_pixel;
+  }
   void on_block(const engine::ArrayEngine& engine, std::int64_t sample) override;
 
   std::uint32_t lines_delivered() const noexcept { return delivered_; }

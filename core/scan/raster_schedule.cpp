@@ -133,7 +133,8 @@ Eigen::Vector2d RasterSchedule::command_nm(std::int64_t sample,
     case RasterPhase::trace:
     case RasterPhase::retrace: {
       const Eigen::Vector2d o = spec_.tile_origin_nm(p.tile);
-      const double along = (static_cast<double>(p.in_segment) + 0.5) * D / static_cast<double>(spp_);
+      const double along =
+          (static_cast<double>(p.in_segment) + 0.5) * D / static_cast<double>(spp_);
       const double x = p.phase == RasterPhase::trace ? along : spec_.pixels * D - along;
       return {o.x() + x, o.y() + (p.line + 0.5) * D};
     }

@@ -52,7 +52,7 @@ class RasterSchedule {
   std::int64_t tile_move_samples() const noexcept { return move_total_; }
   std::int64_t move_ramp_samples() const noexcept { return move_ramp_; }
   std::int64_t line_settle_samples() const noexcept { return settle_; }
-  std::int64_t line_samples() const noexcept { return line_; }   // G + 2 P S
+  std::int64_t line_samples() const noexcept { return line_; }  // G + 2 P S
   std::int64_t tile_samples() const noexcept { return tile_; }
   std::int64_t total_samples() const noexcept { return tile_ * spec_.n_tiles(); }
   std::int64_t end_sample() const noexcept { return start_ + total_samples(); }

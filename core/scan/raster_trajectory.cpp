@@ -6,19 +6,26 @@
 
 namespace stmarray::scan {
 
-RasterTrajectory::RasterTrajectory(const RasterSchedule& schedule, std::vector<Eigen::Vector2d> rest_nm,
+RasterTrajectory::RasterTrajectory(const RasterSchedule& schedule,
+                                   std::vector<Eigen::Vector2d> rest_nm,
                                    std::vector<std::uint8_t> target, std::vector<CreepError> creep)
-    : schedule_(schedule), rest_(std::move(rest_nm)), target_(std::move(target)), creep_(std::move(creep)) {
+    : schedule_(schedule),
+      rest_(std::move(rest_nm)),
+      target_(std::move(target)),
+      creep_(std::move(creep)) {
   const std::size_t n = rest_.size();
   if (n == 0) throw std::invalid_argument("raster trajectory: no tips");
   if (target_.size() != n || creep_.size() != n)
-    throw std::invalid_argument("raster trajectory: rest_nm, target and creep need one entry per tip (" +
-                                std::to_string(n) + ")");
+    throw std::invalid_argument(
+        "raster trajectory: rest_nm, target and creep need one entry per tip (" +
+        std::to_string(n) + ")");
   for (std::size_t k = 0; k < n; ++k) {
-    if (!rest_[k].allFinite()) throw std::invalid_argument("raster trajectory: rest_nm must be finite");
+    if (!rest_[k].allFinite())
+      throw std::invalid_argument("raster trajectory: rest_nm must be finite");
     if (!(creep_[k].fraction >= 0.0) || !(creep_[k].tau_s > 0.0))
-      throw std::invalid_argument("raster trajectory: creep needs fraction >= 0 and tau_s > 0 (tip " +
-                                  std::to_string(k) + ")");
+      throw std::invalid_argument(
+          "raster trajectory: creep needs fraction >= 0 and tau_s > 0 (tip " + std::to_string(k) +
+          ")");
   }
   const int T = schedule_.n_tiles();
   const double fs = schedule_.sample_rate_hz();
@@ -43,11 +50,13 @@ RasterTrajectory::RasterTrajectory(const RasterSchedule& schedule, std::vector<E
 
 Eigen::Vector2d RasterTrajectory::creep_nm(Eigen::Index k, std::int64_t sample) const noexcept {
   const CreepError& c = creep_[k];
-  if (!target_[k] || c.fraction == 0.0 || sample < schedule_.start_sample()) return Eigen::Vector2d::Zero();
+  if (!target_[k] || c.fraction == 0.0 || sample < schedule_.start_sample())
+    return Eigen::Vector2d::Zero();
   const int T = schedule_.n_tiles();
   const std::int64_t j = sample - schedule_.start_sample();
   const int m = static_cast<int>(std::min<std::int64_t>(j / schedule_.tile_samples(), T - 1));
-  const double dt_s = static_cast<double>(j - m * schedule_.tile_samples()) / schedule_.sample_rate_hz();
+  const double dt_s =
+      static_cast<double>(j - m * schedule_.tile_samples()) / schedule_.sample_rate_hz();
   const double e = std::exp(-dt_s / c.tau_s);
   const std::size_t i = static_cast<std::size_t>(k) * T + m;
   return c.fraction * (creep_sum_[i] - e * creep_residual_[i]);

@@ -62,10 +62,9 @@ void ScanJobSpec::validate(double field_nm, double sample_rate_hz) const {
               " nm but each tip reaches a field of " + num(field_nm) +
               " nm: use fewer or smaller tiles, more overlap, or a larger field");
   const double spp = sample_rate_hz * pixel_nm() / speed_nm_per_s;
-  require(spp >= 0.5,
-          "a pixel of " + num(pixel_nm()) + " nm at " + num(speed_nm_per_s) + " nm/s lasts " +
-              num(spp) + " samples at " + num(sample_rate_hz) +
-              " Hz; it must last at least one: scan slower or use larger pixels");
+  require(spp >= 0.5, "a pixel of " + num(pixel_nm()) + " nm at " + num(speed_nm_per_s) +
+                          " nm/s lasts " + num(spp) + " samples at " + num(sample_rate_hz) +
+                          " Hz; it must last at least one: scan slower or use larger pixels");
 }
 
 }  // namespace stmarray::scan

@@ -28,18 +28,18 @@ namespace stmarray::scan {
 struct ScanJobSpec {
   std::string job_id = "scan";
   double tile_nm = 24.0;
-  int pixels = 256;                 // per line
-  int lines = 0;                    // per tile; 0 = pixels
-  double speed_nm_per_s = 100.0;    // trace and retrace [paper: 100 nm/s]
-  double overlap = 0.1;             // fraction of a tile shared with its neighbours, [0, 1)
-  int tiles_x = 1;                  // tiles per tip along x and y
+  int pixels = 256;               // per line
+  int lines = 0;                  // per tile; 0 = pixels
+  double speed_nm_per_s = 100.0;  // trace and retrace [paper: 100 nm/s]
+  double overlap = 0.1;           // fraction of a tile shared with its neighbours, [0, 1)
+  int tiles_x = 1;                // tiles per tip along x and y
   int tiles_y = 1;
   // Settling [model]: a dwell before every line (the step to the next line happens in it) and
   // a move (cosine profile at <= tile_move_speed) plus a dwell before every tile.
   double line_settle_s = 0.005;
   double tile_move_speed_nm_per_s = 200.0;
   double tile_settle_s = 0.05;
-  std::vector<int> tips;            // target tips (engine indices); empty = all
+  std::vector<int> tips;  // target tips (engine indices); empty = all
 
   int lines_per_tile() const noexcept { return lines > 0 ? lines : pixels; }
   double pixel_nm() const noexcept { return tile_nm / pixels; }

@@ -28,16 +28,16 @@ namespace stmarray::scan {
 
 struct ScanLineRecord {
   std::string job_id;
-  std::int32_t tip_id = 0;     // global tip id (engine index + the node's first tip id)
-  std::int32_t tip = 0;        // engine index
-  std::uint32_t tile = 0;      // index within this tip's tiles
-  std::uint32_t line = 0;      // index within the tile
+  std::int32_t tip_id = 0;  // global tip id (engine index + the node's first tip id)
+  std::int32_t tip = 0;     // engine index
+  std::uint32_t tile = 0;   // index within this tip's tiles
+  std::uint32_t line = 0;   // index within the tile
   Direction direction = Direction::forward;
   std::uint32_t pixels = 0;
-  double x_start_nm = 0.0;     // nominal sample-frame centre of pixel 0
+  double x_start_nm = 0.0;  // nominal sample-frame centre of pixel 0
   double y_start_nm = 0.0;
-  double start_time_s = 0.0;   // engine time of the line's first pixel (time order)
-  bool valid = true;           // false: at least one pixel NaN (tip not tracking)
+  double start_time_s = 0.0;  // engine time of the line's first pixel (time order)
+  bool valid = true;          // false: at least one pixel NaN (tip not tracking)
   std::vector<float> topography_nm, current_A, didz_raw_A, didz_A_per_m, barrier_eV;
 };
 
@@ -47,8 +47,8 @@ const char* to_string(JobState state) noexcept;
 struct ScanStatus {
   std::string job_id;
   JobState state = JobState::accepted;
-  double progress = 0.0;        // [0, 1]
-  std::string reason;           // why rejected / failed, or a note
+  double progress = 0.0;  // [0, 1]
+  std::string reason;     // why rejected / failed, or a note
   double engine_time_s = 0.0;
   std::uint32_t items_done = 0;  // tip-lines (one per tip, line and direction) delivered
   std::uint32_t items_total = 0;

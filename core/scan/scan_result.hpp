@@ -35,15 +35,15 @@ struct ScanChannels {
 };
 
 struct ScanTruth {
-  PositionImage x_nm, y_nm;          // mean true pixel positions
-  io::Image height_nm;               // mean surface height over each pixel's true positions
+  PositionImage x_nm, y_nm;  // mean true pixel positions
+  io::Image height_nm;       // mean surface height over each pixel's true positions
   io::Image sampled_gap_nm, sampled_height_nm;  // empty unless sampled truth was recorded
 };
 
 struct ScanTile {
-  int tip = 0;            // engine index
+  int tip = 0;  // engine index
   std::int32_t tip_id = 0;
-  int tile = 0;           // index within the tip's tiles (iy * tiles_x + ix)
+  int tile = 0;  // index within the tip's tiles (iy * tiles_x + ix)
   int tile_x = 0, tile_y = 0;
   int pixels = 0, lines = 0;
   double pixel_nm = 0.0;
@@ -62,8 +62,8 @@ struct ScanResult {
   std::int64_t samples_per_pixel = 0;
   double effective_speed_nm_per_s = 0.0;
   double start_time_s = 0.0, end_time_s = 0.0;
-  std::vector<int> tips;        // target tips, in the order of `tiles` (tip-major)
-  std::vector<ScanTile> tiles;  // tiles[i * n_tiles + m] for tips[i]
+  std::vector<int> tips;                    // target tips, in the order of `tiles` (tip-major)
+  std::vector<ScanTile> tiles;              // tiles[i * n_tiles + m] for tips[i]
   std::vector<TipCalibration> calibration;  // ground truth per target tip (simulated banks)
   ScanStatus status;
   bool cancelled = false;

@@ -16,12 +16,18 @@ namespace stmarray::scan {
 
 const char* to_string(JobState s) noexcept {
   switch (s) {
-    case JobState::accepted: return "accepted";
-    case JobState::rejected: return "rejected";
-    case JobState::running: return "running";
-    case JobState::progress: return "progress";
-    case JobState::done: return "done";
-    case JobState::failed: return "failed";
+    case JobState::accepted:
+      return "accepted";
+    case JobState::rejected:
+      return "rejected";
+    case JobState::running:
+      return "running";
+    case JobState::progress:
+      return "progress";
+    case JobState::done:
+      return "done";
+    case JobState::failed:
+      return "failed";
   }
   return "unknown";
 }
@@ -121,22 +127,25 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   const Eigen::Index n = engine_.n_tips();
   const auto* sim_bank = dynamic_cast<const tips::SimulatedTipBank*>(&engine_.bank());
   const std::int32_t first_id =
-      options.first_tip_id >= 0 ? options.first_tip_id
-                                : (sim_bank ? static_cast<std::int32_t>(sim_bank->config().first_tip_id) : 0);
+      options.first_tip_id >= 0
+          ? options.first_tip_id
+          : (sim_bank ? static_cast<std::int32_t>(sim_bank->config().first_tip_id) : 0);
   ScanJobSpec spec = spec_in;
   try {
     spec.validate(geometry_.field_nm(), engine_.sample_rate_hz());
     if (first_id + n > geometry_.n_tips())
-      throw std::invalid_argument("scan job: the engine's tips [" + std::to_string(first_id) + ", " +
-                                  std::to_string(first_id + n) + ") are not all on the " +
+      throw std::invalid_argument("scan job: the engine's tips [" + std::to_string(first_id) +
+                                  ", " + std::to_string(first_id + n) + ") are not all on the " +
                                   std::to_string(geometry_.n_tips()) + "-tip chip geometry");
     if (spec.tips.empty())
       for (Eigen::Index k = 0; k < n; ++k) spec.tips.push_back(static_cast<int>(k));
     for (int k : spec.tips)
       if (k >= n)
-        throw std::invalid_argument("scan job: tip " + std::to_string(k) + " does not exist (the engine has " +
-                                    std::to_string(n) + " tips)");
-    if (options.blocks_per_pixel < 1) throw std::invalid_argument("scan job: blocks_per_pixel must be >= 1");
+        throw std::invalid_argument("scan job: tip " + std::to_string(k) +
+                                    " does not exist (the engine has " + std::to_string(n) +
+                                    " tips)");
+    if (options.blocks_per_pixel < 1)
+      throw std::invalid_argument("scan job: blocks_per_pixel must be >= 1");
   } catch (const std::invalid_argument& e) {
     emit(JobState::rejected, e.what());
     throw;
@@ -153,8 +162,9 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   RasterSchedule schedule(spec, engine_.sample_rate_hz(), start, rest_extent);
   const int bpp = options.blocks_per_pixel;
   if (schedule.samples_per_pixel() % bpp != 0) {
-    const std::string why = "scan job: blocks_per_pixel " + std::to_string(bpp) + " does not divide the " +
-                            std::to_string(schedule.samples_per_pixel()) + " samples per pixel";
+    const std::string why = "scan job: blocks_per_pixel " + std::to_string(bpp) +
+                            " does not divide the " + std::to_string(schedule.samples_per_pixel()) +
+                            " samples per pixel";
     emit(JobState::rejected, why);
     throw std::invalid_argument(why);
   }
@@ -200,7 +210,8 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
       t.pixels = P;
       t.lines = L;
       t.pixel_nm = spec.pixel_nm();
-      t.nominal_origin_nm = tip_pos[k] + spec.tile_origin_nm(m) + Eigen::Vector2d::Constant(0.5 * spec.pixel_nm());
+      t.nominal_origin_nm =
+          tip_pos[k] + spec.tile_origin_nm(m) + Eigen::Vector2d::Constant(0.5 * spec.pixel_nm());
       t.start_time_s = static_cast<double>(schedule.line_first_sample(m, 0, Direction::forward)) /
                        engine_.sample_rate_hz();
       init_channels(t.forward, L, P);
@@ -247,7 +258,7 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   result.cancelled = rr.cancelled;
 
   if (options.truth && sim_bank) {
-    const ScanTruthModel model(*sim_bank, start);
+    const ScanTruthModel model(*sim_bank, engine_.sample());
     for (std::size_t i = 0; i < spec.tips.size(); ++i)
       for (int m = 0; m < T; ++m)
         model.fill(trajectory, spec.tips[i], m, options.truth_heights, result.tiles[i * T + m]);
@@ -255,15 +266,18 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
 
   status.items_done = binner.lines_delivered();
   status.tips_failed = binner.tips_failed();
-  status.progress = rr.cancelled ? static_cast<double>(rr.samples) / std::max<std::int64_t>(1, schedule.total_samples())
+  status.progress = rr.cancelled ? static_cast<double>(rr.samples) /
+                                       std::max<std::int64_t>(1, schedule.total_samples())
                                  : 1.0;
   if (rr.cancelled) {
     emit(JobState::failed, "cancelled");
   } else if (status.tips_failed >= spec.tips.size()) {
-    emit(JobState::failed, "no target tip delivered a fully valid scan (" + std::to_string(status.tips_failed) +
-                               " of " + std::to_string(spec.tips.size()) + " tips not tracking)");
+    emit(JobState::failed, "no target tip delivered a fully valid scan (" +
+                               std::to_string(status.tips_failed) + " of " +
+                               std::to_string(spec.tips.size()) + " tips not tracking)");
   } else {
-    emit(JobState::done, status.tips_failed ? std::to_string(status.tips_failed) + " tips not tracking" : "");
+    emit(JobState::done,
+         status.tips_failed ? std::to_string(status.tips_failed) + " tips not tracking" : "");
   }
   result.status = status;
   return result;

@@ -170,10 +170,11 @@ TEST(NaiveEngine, OpenLoopAgreesWithTheOptimisedEngineOnDedicatedChannels) {
   p.naive->run(2000);
   const Window w = measure(p, 0.05);
   expect_agreement(w, "open loop, dedicated, 4 tips", nullptr, nullptr);
-  // Open loop means the gap stayed put: u at full retraction in both.
+  // Open loop means the gap stayed put: u at full retraction (the bank leaves 0.1 V of DAC
+  // headroom for the modulation) in both.
   for (Eigen::Index k = 0; k < 4; ++k) {
-    EXPECT_NEAR(w.naive.u_V[k], -10.0, 1e-6);
-    EXPECT_NEAR(w.optimised.u_V[k], -10.0, 1e-6);
+    EXPECT_NEAR(w.naive.u_V[k], -9.9, 1e-6);
+    EXPECT_NEAR(w.optimised.u_V[k], -9.9, 1e-6);
   }
   EXPECT_EQ(optimised_tracking(p), 4);
   EXPECT_EQ(naive_tracking(p), 4);

@@ -52,7 +52,8 @@ TEST(ChipGeometry, SeededErrorsFillTheirSpreadsAndRepeat) {
     sum_scale += c.lateral.scale;
     max_rot = std::max(max_rot, std::abs(c.lateral.rotation_rad));
     max_off = std::max({max_off, std::abs(c.lateral.offset_x_nm), std::abs(c.lateral.offset_y_nm)});
-    max_drift = std::max(max_drift, std::hypot(c.lateral.drift_x_nm_per_s, c.lateral.drift_y_nm_per_s));
+    max_drift =
+        std::max(max_drift, std::hypot(c.lateral.drift_x_nm_per_s, c.lateral.drift_y_nm_per_s));
     max_creep = std::max(max_creep, c.creep.fraction);
     tau_lo = std::min(tau_lo, c.creep.tau_s);
     tau_hi = std::max(tau_hi, c.creep.tau_s);
@@ -102,8 +103,8 @@ TEST(ChipGeometry, GroundTruthEqualsTheSimulatedBankBitForBit) {
   cfg.n_tips = 4;
   cfg.first_tip_id = 2;
   g.apply_to(cfg);
-  auto bank = std::make_shared<tips::SimulatedTipBank>(cfg, std::make_shared<sim::CorrugatedSurface>(
-                                                                    sim::CorrugatedSurface::Params{}));
+  auto bank = std::make_shared<tips::SimulatedTipBank>(
+      cfg, std::make_shared<sim::CorrugatedSurface>(sim::CorrugatedSurface::Params{}));
   Eigen::ArrayXd u = Eigen::ArrayXd::Constant(4, -10.0), x(4), y(4), ch(4);
   for (int n = 0; n < 2000; ++n) {
     for (int k = 0; k < 4; ++k) {

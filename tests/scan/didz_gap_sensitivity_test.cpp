@@ -40,7 +40,8 @@ struct Case {
 };
 
 struct Outcome {
-  double measured, predicted, predicted_bessel, kappa_per_nm, delta_cc_nm, delta_dz_nm, rms_cc_nm, rms_dz_nm;
+  double measured, predicted, predicted_bessel, kappa_per_nm, delta_cc_nm, delta_dz_nm, rms_cc_nm,
+      rms_dz_nm;
 };
 
 double rms_about_mean(const std::vector<double>& v) {
@@ -101,7 +102,8 @@ Outcome run_case(const Case& c) {
   out.kappa_per_nm = kappa;
   auto mean_gap = [&](int tip) {
     const ScanTile& t = res.tile(tip, 0);
-    return 0.5 * (testing::mean_of(t.truth_forward.sampled_gap_nm) + testing::mean_of(t.truth_backward.sampled_gap_nm));
+    return 0.5 * (testing::mean_of(t.truth_forward.sampled_gap_nm) +
+                  testing::mean_of(t.truth_backward.sampled_gap_nm));
   };
   out.delta_cc_nm = mean_gap(0);
   out.delta_dz_nm = mean_gap(1);
@@ -110,8 +112,8 @@ Outcome run_case(const Case& c) {
   std::vector<double> err_cc, err_dz, pred_cc, pred_dz, pred_dz_bessel;
   for (int d = 0; d < 2; ++d) {
     const ScanTile &tc = res.tile(0, 0), &tz = res.tile(1, 0);
-    const io::Image &ic = d ? tc.backward.topography_nm : tc.forward.topography_nm;
-    const io::Image &iz = d ? tz.backward.topography_nm : tz.forward.topography_nm;
+    const io::Image& ic = d ? tc.backward.topography_nm : tc.forward.topography_nm;
+    const io::Image& iz = d ? tz.backward.topography_nm : tz.forward.topography_nm;
     const ScanTruth& tr = d ? tz.truth_backward : tz.truth_forward;
     for (Eigen::Index j = 0; j < ic.cols(); ++j) {
       err_cc.push_back(ic(0, j) - tc.truth_forward.height_nm(0, j));
@@ -120,7 +122,8 @@ Outcome run_case(const Case& c) {
       const double e_phi = s.barrier_eV / phi0 - 1.0, e_sigma = s.conductance_S / sigma0 - 1.0;
       pred_cc.push_back((e_sigma - kappa * out.delta_cc_nm * e_phi) / two_kappa);
       pred_dz.push_back((e_sigma - (kappa * out.delta_dz_nm - 0.5) * e_phi) / two_kappa);
-      pred_dz_bessel.push_back((e_sigma - (kappa * out.delta_dz_nm - 0.5 * beta) * e_phi) / two_kappa);
+      pred_dz_bessel.push_back((e_sigma - (kappa * out.delta_dz_nm - 0.5 * beta) * e_phi) /
+                               two_kappa);
     }
   }
   out.rms_cc_nm = rms_about_mean(err_cc);
@@ -129,17 +132,20 @@ Outcome run_case(const Case& c) {
   out.predicted = rms_about_mean(pred_dz) / rms_about_mean(pred_cc);
   out.predicted_bessel = rms_about_mean(pred_dz_bessel) / rms_about_mean(pred_cc);
   std::printf(
-      "%-16s delta0 cc %.4f nm, di/dz %.4f nm (2 kappa0 delta0 = %.2f); rms error cc %.3f pm, di/dz %.3f pm;"
+      "%-16s delta0 cc %.4f nm, di/dz %.4f nm (2 kappa0 delta0 = %.2f); rms error cc %.3f pm, "
+      "di/dz %.3f pm;"
       " ratio %.4f, predicted %.4f (Bessel-exact %.4f, beta %.3f), predicted rms cc %.3f pm\n",
       c.name, out.delta_cc_nm, out.delta_dz_nm, two_kappa * out.delta_dz_nm, out.rms_cc_nm * 1e3,
-      out.rms_dz_nm * 1e3, out.measured, out.predicted, out.predicted_bessel, beta, rms_about_mean(pred_cc) * 1e3);
+      out.rms_dz_nm * 1e3, out.measured, out.predicted, out.predicted_bessel, beta,
+      rms_about_mean(pred_cc) * 1e3);
   return out;
 }
 
 void record(const char* name, const Outcome& o) {
   ::testing::Test::RecordProperty(std::string(name) + "_ratio", std::to_string(o.measured));
   ::testing::Test::RecordProperty(std::string(name) + "_predicted", std::to_string(o.predicted));
-  ::testing::Test::RecordProperty(std::string(name) + "_predicted_bessel", std::to_string(o.predicted_bessel));
+  ::testing::Test::RecordProperty(std::string(name) + "_predicted_bessel",
+                                  std::to_string(o.predicted_bessel));
 }
 
 TEST(DidzGapSensitivity, BarrierVaryingAloneScalesByOneMinusOneOverTwoKappaDelta) {
@@ -148,7 +154,8 @@ TEST(DidzGapSensitivity, BarrierVaryingAloneScalesByOneMinusOneOverTwoKappaDelta
   // The closed form for phi alone, from the measured operating gaps.
   const double kappa = o.kappa_per_nm;
   const double closed = (kappa * o.delta_dz_nm - 0.5) / (kappa * o.delta_cc_nm);
-  std::printf("phi alone: 1 - 1/(2 kappa0 delta0) = %.4f\n", 1.0 - 1.0 / (2 * kappa * o.delta_dz_nm));
+  std::printf("phi alone: 1 - 1/(2 kappa0 delta0) = %.4f\n",
+              1.0 - 1.0 / (2 * kappa * o.delta_dz_nm));
   EXPECT_NEAR(o.predicted, closed, 1e-3 * closed);
   EXPECT_NEAR(o.measured, o.predicted, 0.05 * o.predicted);
   EXPECT_NEAR(o.measured, o.predicted_bessel, 0.01 * o.predicted_bessel);
@@ -227,10 +234,11 @@ TEST(DidzGapSensitivity, PapersParametersFinding) {
       }
       const std::string key = std::string(k ? "didz" : "cc") + (d ? "_bwd" : "_fwd");
       const double e = rms_about_mean(err);
-      std::printf("paper parameters (%.1f nm/s, %.4f nm pixels) %-9s: rms(topography - h) %.2f pm, dimer "
-                  "contrast %.2f pm (true %.2f pm, ratio %.3f)\n",
-                  res.effective_speed_nm_per_s, t.pixel_nm, key.c_str(), e * 1e3, contrast * 1e3,
-                  contrast_truth * 1e3, contrast / contrast_truth);
+      std::printf(
+          "paper parameters (%.1f nm/s, %.4f nm pixels) %-9s: rms(topography - h) %.2f pm, dimer "
+          "contrast %.2f pm (true %.2f pm, ratio %.3f)\n",
+          res.effective_speed_nm_per_s, t.pixel_nm, key.c_str(), e * 1e3, contrast * 1e3,
+          contrast_truth * 1e3, contrast / contrast_truth);
       RecordProperty(key + "_rms_error_pm", std::to_string(e * 1e3));
       RecordProperty(key + "_dimer_contrast_ratio", std::to_string(contrast / contrast_truth));
       EXPECT_TRUE(std::isfinite(e));

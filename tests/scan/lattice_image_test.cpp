@@ -7,8 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <vector>
 
 #include "core/scan/scan_runner.hpp"
@@ -37,7 +37,8 @@ double power_at(const std::vector<double>& v, double dx, double f) {
 }
 
 // Frequency of the largest summed power over series in [f_lo, f_hi], refined parabolically.
-double peak_frequency(const std::vector<std::vector<double>>& series, double dx, double f_lo, double f_hi) {
+double peak_frequency(const std::vector<std::vector<double>>& series, double dx, double f_lo,
+                      double f_hi) {
   const int steps = 1200;
   std::vector<double> p(steps + 1, 0.0);
   for (int i = 0; i <= steps; ++i) {
@@ -87,10 +88,12 @@ TEST(LatticeImage, DidzTopographyShowsDimerAndRowPeriods) {
     const double f_across = peak_frequency(cols, dx, 0.8, 2.0);
     const double want_along = 1.0 / sp.dimer_spacing_nm, want_across = 1.0 / sp.row_spacing_nm;
     std::printf("%s: along rows %.4f /nm (1/0.384 = %.4f), across %.4f /nm (1/0.768 = %.4f)\n",
-                img == &t.forward.topography_nm ? "forward" : "backward", f_along, want_along, f_across,
-                want_across);
-    RecordProperty(img == &t.forward.topography_nm ? "f_along_fwd" : "f_along_bwd", std::to_string(f_along));
-    RecordProperty(img == &t.forward.topography_nm ? "f_across_fwd" : "f_across_bwd", std::to_string(f_across));
+                img == &t.forward.topography_nm ? "forward" : "backward", f_along, want_along,
+                f_across, want_across);
+    RecordProperty(img == &t.forward.topography_nm ? "f_along_fwd" : "f_along_bwd",
+                   std::to_string(f_along));
+    RecordProperty(img == &t.forward.topography_nm ? "f_across_fwd" : "f_across_bwd",
+                   std::to_string(f_across));
     EXPECT_NEAR(f_along, want_along, 0.01 * want_along);
     EXPECT_NEAR(f_across, want_across, 0.02 * want_across);
   }
@@ -129,8 +132,8 @@ TEST(LatticeImage, SingleStepMeasuresOneAtomicLayer) {
       return s / v.size();
     };
     const double step = mean(hi) - mean(lo);
-    std::printf("%s step %.4f nm (single layer %.4f nm, %zu + %zu pixels)\n", d ? "backward" : "forward", step,
-                sp.step_height_nm, lo.size(), hi.size());
+    std::printf("%s step %.4f nm (single layer %.4f nm, %zu + %zu pixels)\n",
+                d ? "backward" : "forward", step, sp.step_height_nm, lo.size(), hi.size());
     RecordProperty(d ? "step_bwd_nm" : "step_fwd_nm", std::to_string(step));
     EXPECT_NEAR(step, sp.step_height_nm, 0.03 * sp.step_height_nm);
   }
@@ -144,7 +147,8 @@ int count_peaks(const std::vector<double>& v, int begin, int end, double promine
     // Prominence: the profile must fall by `prominence` on both sides before rising above v[i].
     double left = v[i], right = v[i];
     for (int j = i - 1; j >= 0 && v[j] <= v[i]; --j) left = std::min(left, v[j]);
-    for (int j = i + 1; j < static_cast<int>(v.size()) && v[j] <= v[i]; ++j) right = std::min(right, v[j]);
+    for (int j = i + 1; j < static_cast<int>(v.size()) && v[j] <= v[i]; ++j)
+      right = std::min(right, v[j]);
     if (v[i] - left >= prominence && v[i] - right >= prominence) ++n;
   }
   return n;
@@ -177,14 +181,15 @@ TEST(LatticeImage, ElevenDimersAlongA4224nmProfileOnADimerRow) {
   std::sort(sorted.begin(), sorted.end());
   const double range = sorted[3 * sorted.size() / 4] - sorted[sorted.size() / 4];
   const int window = static_cast<int>(std::lround(4.224 / t.pixel_nm));
-  std::printf("profile on line %ld (y = %.3f nm), IQR %.1f pm, window %d px:", static_cast<long>(best),
-              t.truth_forward.y_nm(best, 0), range * 1e3, window);
+  std::printf("profile on line %ld (y = %.3f nm), IQR %.1f pm, window %d px:",
+              static_cast<long>(best), t.truth_forward.y_nm(best, 0), range * 1e3, window);
   // Windows on clean row only (as one picks a profile): no dangling bond or defect under it.
   const double lattice_max_nm = sp.row_corrugation_nm + sp.dimer_corrugation_nm;
   int min_peaks = 1000, max_peaks = 0, windows = 0;
   for (int start = 0; start + window <= static_cast<int>(prof.size()); start += 2) {
     const auto truth = t.truth_forward.height_nm.row(best).segment(start, window);
-    if (truth.maxCoeff() > lattice_max_nm + 0.005 || truth.minCoeff() < -lattice_max_nm - 0.005) continue;
+    if (truth.maxCoeff() > lattice_max_nm + 0.005 || truth.minCoeff() < -lattice_max_nm - 0.005)
+      continue;
     ++windows;
     const int n = count_peaks(prof, start, start + window, 0.35 * range);
     min_peaks = std::min(min_peaks, n);
@@ -192,7 +197,9 @@ TEST(LatticeImage, ElevenDimersAlongA4224nmProfileOnADimerRow) {
   }
   std::printf(" %d..%d peaks over %d clean 4.224 nm windows\n", min_peaks, max_peaks, windows);
   ASSERT_GE(windows, 5);
-  if (getenv("DUMP")) for (std::size_t i = 0; i < prof.size(); ++i) std::printf("%zu %.4f %.4f\n", i, prof[i], t.truth_forward.height_nm(best, i));
+  if (getenv("DUMP"))
+    for (std::size_t i = 0; i < prof.size(); ++i)
+      std::printf("%zu %.4f %.4f\n", i, prof[i], t.truth_forward.height_nm(best, i));
   RecordProperty("peaks_min", min_peaks);
   RecordProperty("peaks_max", max_peaks);
   EXPECT_EQ(min_peaks, 11);

@@ -54,7 +54,8 @@ TEST(RasterSchedule, EveryPixelMapsBackToItsFirstSampleAndAveragesToItsCentre) {
         for (int px : {0, 1, 17, 31}) {
           const std::int64_t n0 = r.pixel_first_sample(m, line, d, px);
           const RasterPoint first = r.at(n0), last = r.at(n0 + S - 1), before = r.at(n0 - 1);
-          ASSERT_EQ(first.phase, d == Direction::forward ? RasterPhase::trace : RasterPhase::retrace);
+          ASSERT_EQ(first.phase,
+                    d == Direction::forward ? RasterPhase::trace : RasterPhase::retrace);
           EXPECT_EQ(first.tile, m);
           EXPECT_EQ(first.line, line);
           EXPECT_EQ(first.pixel, px);
@@ -86,7 +87,8 @@ TEST(RasterSchedule, CommandsMoveAtScanSpeedAndMovesStayUnderTheirLimit) {
     if ((p.phase == RasterPhase::trace || p.phase == RasterPhase::retrace) && p.in_segment > 0)
       max_scan_step = std::max(max_scan_step, step);
     if (p.phase == RasterPhase::tile_move) max_move_step = std::max(max_move_step, step);
-    if (p.phase == RasterPhase::line_settle) max_y_step = std::max(max_y_step, std::abs(c.y() - prev.y()));
+    if (p.phase == RasterPhase::line_settle)
+      max_y_step = std::max(max_y_step, std::abs(c.y() - prev.y()));
     prev = c;
   }
   EXPECT_NEAR(max_scan_step * fs, r.effective_speed_nm_per_s(), 1e-6);

@@ -45,8 +45,8 @@ TEST(RasterTrajectory, CreepSettlesExponentiallyAfterEachTileMove) {
   const std::int64_t n2 = sch.tile_first_sample(2) + 12345;
   const double t1 = (n2 - n1) / 1e5, t2 = (n2 - sch.tile_first_sample(2)) / 1e5;
   const Eigen::Vector2d d2 = sch.tile_start_nm(2) - sch.tile_end_nm(1);
-  const Eigen::Vector2d want =
-      creep.fraction * (delta * (1 - std::exp(-t1 / creep.tau_s)) + d2 * (1 - std::exp(-t2 / creep.tau_s)));
+  const Eigen::Vector2d want = creep.fraction * (delta * (1 - std::exp(-t1 / creep.tau_s)) +
+                                                 d2 * (1 - std::exp(-t2 / creep.tau_s)));
   EXPECT_LT((t.creep_nm(0, n2) - want).norm(), 1e-9);
   // Tip 1 has no creep: its command is the schedule's.
   EXPECT_EQ(t.command_nm(1, n2), sch.command_nm(n2, {0, 0}));
@@ -66,7 +66,8 @@ TEST(RasterTrajectory, NonTargetTipsHoldAndRangesMatchTheWholeBank) {
     EXPECT_EQ(xa[1], 3.0);
     EXPECT_EQ(ya[1], 4.0);
   }
-  EXPECT_THROW(RasterTrajectory(sch, rest, {1, 1}, std::vector<CreepError>(4)), std::invalid_argument);
+  EXPECT_THROW(RasterTrajectory(sch, rest, {1, 1}, std::vector<CreepError>(4)),
+               std::invalid_argument);
 }
 
 }  // namespace

@@ -32,7 +32,8 @@ TEST(ScanJob, TilesAreCentredOnTheTipWithTheRequestedOverlap) {
   EXPECT_DOUBLE_EQ(s.tile_origin_nm(5).y() + s.tile_height_nm(), 8.75);
   // Neighbouring tips at the seamless pitch continue the grid with the same overlap.
   EXPECT_DOUBLE_EQ(s.seamless_pitch_nm(), 45.0);
-  EXPECT_DOUBLE_EQ(s.seamless_pitch_nm() + s.tile_origin_nm(0).x() - s.tile_origin_nm(2).x(), s.step_x_nm());
+  EXPECT_DOUBLE_EQ(s.seamless_pitch_nm() + s.tile_origin_nm(0).x() - s.tile_origin_nm(2).x(),
+                   s.step_x_nm());
   s.lines = 0;
   EXPECT_EQ(s.lines_per_tile(), 100);
 }

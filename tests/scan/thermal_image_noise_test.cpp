@@ -27,7 +27,6 @@
 #include <complex>
 #include <cstdio>
 #include <string>
-
 #include <unsupported/Eigen/FFT>
 
 #include "core/scan/scan_runner.hpp"
@@ -137,10 +136,11 @@ void run(long samples_per_pixel) {
     const double drive = cfg.hv_amplifier.gain * e.loops().u_V()[t.tip];
     const double k_eff = act.effective_stiffness_N_per_m(0, drive);
     const double wn = std::sqrt(k_eff / mass), zeta = c / (2.0 * std::sqrt(k_eff * mass));
-    const Resonator res_model{act.thermal_variance_nm2(0, drive), zeta * wn * T, wn * std::sqrt(1 - zeta * zeta) * T};
+    const Resonator res_model{act.thermal_variance_nm2(0, drive), zeta * wn * T,
+                              wn * std::sqrt(1 - zeta * zeta) * T};
     const double var_time = pixel_variance_time(res_model, samples_per_pixel);
-    const double var_freq = filtered_variance([&](long m) { return res_model.R(m); }, samples_per_pixel,
-                                              [](double) { return 1.0; });
+    const double var_freq = filtered_variance([&](long m) { return res_model.R(m); },
+                                              samples_per_pixel, [](double) { return 1.0; });
     EXPECT_NEAR(var_freq, var_time, 1e-6 * var_time);  // the two forms of the prediction agree
 
     // Current image, relative to its mean: i / <i> = exp(X) / <exp(X)> with X = 2 kappa z Gaussian,
@@ -153,28 +153,36 @@ void run(long samples_per_pixel) {
     const double two_kappa = sim::Junction::two_kappa_per_nm(flat.barrier_eV);
     auto chain = [&](double w) {
       const double f = w * fs / kTwoPi;
-      return std::norm(r.bank->current_response_V_per_A(ch, f) / g0) * std::norm(notch.response(0, f));
+      return std::norm(r.bank->current_response_V_per_A(ch, f) / g0) *
+             std::norm(notch.response(0, f));
     };
     const double k2 = two_kappa * two_kappa;
     const double var_cur_pred =
-        filtered_variance([&](long m) { return std::expm1(k2 * res_model.R(m)); }, samples_per_pixel, chain) / k2;
+        filtered_variance([&](long m) { return std::expm1(k2 * res_model.R(m)); },
+                          samples_per_pixel, chain) /
+        k2;
     const double var_cur_linear =
-        filtered_variance([&](long m) { return k2 * res_model.R(m); }, samples_per_pixel, chain) / k2;
+        filtered_variance([&](long m) { return k2 * res_model.R(m); }, samples_per_pixel, chain) /
+        k2;
 
     std::vector<double> gap, cur;
     for (const ScanTruth* tr : {&t.truth_forward, &t.truth_backward})
-      for (Eigen::Index i = 0; i < tr->sampled_gap_nm.size(); ++i) gap.push_back(tr->sampled_gap_nm.data()[i]);
+      for (Eigen::Index i = 0; i < tr->sampled_gap_nm.size(); ++i)
+        gap.push_back(tr->sampled_gap_nm.data()[i]);
     double mean_cur = 0;
     for (const ScanChannels* chn : {&t.forward, &t.backward})
-      for (Eigen::Index i = 0; i < chn->current_A.size(); ++i) cur.push_back(std::abs(chn->current_A.data()[i]));
+      for (Eigen::Index i = 0; i < chn->current_A.size(); ++i)
+        cur.push_back(std::abs(chn->current_A.data()[i]));
     for (double x : cur) mean_cur += x / cur.size();
     for (double& x : cur) x = x / mean_cur / two_kappa;  // relative current as gap-equivalent nm
     const double var_gap = variance(gap), var_cur = variance(cur);
-    std::printf("S=%ld tip %d: total thermal rms %.3f pm; pixel-mean gap rms %.4f pm (predicted %.4f), current "
-                "image gap-equivalent rms %.4f pm (predicted %.4f; linear junction alone %.4f)\n",
-                samples_per_pixel, t.tip, std::sqrt(res_model.s2_nm2) * 1e3, std::sqrt(var_gap) * 1e3,
-                std::sqrt(var_time) * 1e3, std::sqrt(var_cur) * 1e3, std::sqrt(var_cur_pred) * 1e3,
-                std::sqrt(var_cur_linear) * 1e3);
+    std::printf(
+        "S=%ld tip %d: total thermal rms %.3f pm; pixel-mean gap rms %.4f pm (predicted %.4f), "
+        "current "
+        "image gap-equivalent rms %.4f pm (predicted %.4f; linear junction alone %.4f)\n",
+        samples_per_pixel, t.tip, std::sqrt(res_model.s2_nm2) * 1e3, std::sqrt(var_gap) * 1e3,
+        std::sqrt(var_time) * 1e3, std::sqrt(var_cur) * 1e3, std::sqrt(var_cur_pred) * 1e3,
+        std::sqrt(var_cur_linear) * 1e3);
     // The rectified envelope, not the linear term, dominates what the current image keeps.
     EXPECT_GT(var_cur, 3.0 * var_cur_linear);
     sum_ratio_gap += var_gap / var_time;
@@ -184,8 +192,8 @@ void run(long samples_per_pixel) {
   const std::string key = "S" + std::to_string(samples_per_pixel);
   ::testing::Test::RecordProperty(key + "_gap_var_ratio", std::to_string(sum_ratio_gap / n));
   ::testing::Test::RecordProperty(key + "_current_var_ratio", std::to_string(sum_ratio_cur / n));
-  std::printf("S=%ld: measured / predicted variance, gap image %.4f, current image %.4f\n", samples_per_pixel,
-              sum_ratio_gap / n, sum_ratio_cur / n);
+  std::printf("S=%ld: measured / predicted variance, gap image %.4f, current image %.4f\n",
+              samples_per_pixel, sum_ratio_gap / n, sum_ratio_cur / n);
   EXPECT_NEAR(sum_ratio_gap / n, 1.0, 0.1);
   EXPECT_NEAR(sum_ratio_cur / n, 1.0, 0.1);
 }

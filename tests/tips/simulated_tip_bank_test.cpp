@@ -33,7 +33,8 @@ TEST(SimulatedTipBank, StartsRetractedAtTheInitialGap) {
   c.initial_gap_nm = 700.0;
   SimulatedTipBank bank(c, flat());
   Eigen::ArrayXd ch(2);
-  hold(bank, Eigen::ArrayXd::Constant(2, -10.0), 10, ch);
+  hold(bank, Eigen::ArrayXd::Constant(2, bank.z_command_min_V()), 10, ch);
+  EXPECT_NEAR(bank.z_command_min_V(), -9.9, 1e-12);  // 0.1 V left for the modulation
   EXPECT_NEAR(bank.gap_nm()[0], 700.0, 1e-6);
   EXPECT_NEAR(bank.gap_nm()[1], 700.0, 1e-6);
   EXPECT_NEAR(bank.static_extension_nm(0, 10.0) - bank.static_extension_nm(0, -10.0), 2 * 10 * 13.5 * 3.5, 1e-6);

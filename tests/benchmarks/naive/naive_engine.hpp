@@ -138,8 +138,9 @@ class NaiveArrayEngine {
     const mux::ChannelTopology topo =
         bank_.topology.n_tips() ? bank_.topology : mux::ChannelTopology::dedicated(n_);
     dedicated_ = topo.is_dedicated();
-    u_min_ = -bank_.dac.range_V;
-    u_max_ = bank_.dac.range_V;
+    // The simulated bank keeps 0.1 V of the DAC range free for the modulation.
+    u_min_ = -bank_.dac.range_V + 0.1;
+    u_max_ = bank_.dac.range_V - 0.1;
 
     const int cols = bank_.grid_cols > 0
                          ? bank_.grid_cols

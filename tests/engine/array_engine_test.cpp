@@ -1,0 +1,305 @@
+// The array: independence of tips, thread-count invariance, frequency-division multiplexing on
+// a shared preamp (rejection measured against the planner's guarantee), per-tip detection.
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <vector>
+
+#include "core/engine/array_engine.hpp"
+#include "core/engine/trace_recorder.hpp"
+#include "multiplexer/frequency_planner.hpp"
+#include "sim/surface.hpp"
+#include "sim/units.hpp"
+#include "tips/simulated_tip_bank.hpp"
+
+namespace stmarray {
+namespace {
+
+struct ArrayRig {
+  std::shared_ptr<tips::SimulatedTipBank> bank;
+  std::unique_ptr<engine::ArrayEngine> eng;
+};
+
+ArrayRig make(tips::SimulatedTipBankConfig cfg, int threads = 1) {
+  ArrayRig r;
+  auto surface = std::make_shared<sim::CorrugatedSurface>(sim::CorrugatedSurface::Params{});
+  r.bank = std::make_shared<tips::SimulatedTipBank>(cfg, surface);
+  engine::EngineConfig ec;
+  ec.threads = threads;
+  r.eng = std::make_unique<engine::ArrayEngine>(r.bank, ec);
+  return r;
+}
+
+engine::TraceRecorder run_recorded(engine::ArrayEngine& e, double seconds, std::int64_t decimation = 100) {
+  engine::TraceRecorder rec(e.n_tips(), 0);
+  engine::RunControl ctl;
+  ctl.observer = &rec;
+  ctl.decimation = decimation;
+  e.run_seconds(seconds, ctl);
+  return rec;
+}
+
+// Approach every tip, run a fixed time, switch over, run a fixed time (fixed durations keep
+// different-sized arrays on the same time grid).
+void approach_and_switch(engine::ArrayEngine& e) {
+  for (Eigen::Index k = 0; k < e.n_tips(); ++k) e.begin_approach(k, 0.5e-9, -2.5);
+  e.run_seconds(0.8);
+  for (Eigen::Index k = 0; k < e.n_tips(); ++k) {
+    ASSERT_EQ(e.loops().mode(k), loop::ZMode::constant_current) << "tip " << k;
+    e.begin_switch_over(k);
+  }
+  e.run_seconds(0.7);
+  for (Eigen::Index k = 0; k < e.n_tips(); ++k) ASSERT_EQ(e.loops().mode(k), loop::ZMode::constant_didz);
+}
+
+TEST(ArrayEngine, DedicatedTipsBehaveExactlyLikeSingleTipRuns) {
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 4;
+  cfg.seed = 5;
+  cfg.initial_gap_nm = 20.0;
+  ArrayRig big = make(cfg);
+  approach_and_switch(*big.eng);
+  const engine::TraceRecorder all = run_recorded(*big.eng, 0.1);
+  double worst = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    tips::SimulatedTipBankConfig one = cfg;
+    one.n_tips = 1;
+    one.first_tip_id = k;
+    ArrayRig single = make(one);
+    approach_and_switch(*single.eng);
+    const engine::TraceRecorder r = run_recorded(*single.eng, 0.1);
+    ASSERT_EQ(r.n_blocks(), all.n_blocks());
+    for (std::int64_t b = 0; b < r.n_blocks(); ++b) {
+      worst = std::max(worst, std::abs(r.topography_nm[b] - all.topography_nm[b * 4 + k]));
+      worst = std::max(worst, std::abs(r.didz_raw_A[b] - all.didz_raw_A[b * 4 + k]) * 1e9);
+      worst = std::max(worst, std::abs(r.current_A[b] - all.current_A[b * 4 + k]) * 1e9);
+    }
+  }
+  std::printf("dedicated N=4 vs 4 single-tip runs: worst difference %.3g (nm / nA)\n", worst);
+  EXPECT_LE(worst, 1e-12);
+}
+
+TEST(ArrayEngine, OneAndTwoThreadsGiveIdenticalResultsWithCrosstalkOn) {
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 64;
+  cfg.seed = 9;
+  cfg.topology = mux::ChannelTopology::shared(64, 4);
+  cfg.initial_gap_nm = 1.6;
+  cfg.crosstalk.mechanical_coupling = 1e-3;
+  cfg.crosstalk.self_capacitance_F = 2e-15;
+  cfg.crosstalk.neighbour_capacitance_F = 1e-15;
+  std::vector<engine::TraceRecorder> recs;
+  for (int threads : {1, 2}) {
+    ArrayRig r = make(cfg, threads);
+    mux::FrequencyPlanRequest req = r.eng->frequency_plan_request();
+    r.eng->apply_frequency_plan(mux::plan_frequencies(req));
+    EXPECT_EQ(r.eng->effective_threads(), threads);
+    for (Eigen::Index k = 0; k < 64; ++k) r.eng->begin_approach(k, 0.5e-9, -2.5);
+    recs.push_back(run_recorded(*r.eng, 0.45));
+  }
+  ASSERT_EQ(recs[0].n_blocks(), recs[1].n_blocks());
+  std::size_t differing = 0;
+  for (std::size_t i = 0; i < recs[0].topography_nm.size(); ++i) {
+    differing += recs[0].topography_nm[i] != recs[1].topography_nm[i];
+    differing += recs[0].didz_raw_A[i] != recs[1].didz_raw_A[i];
+    differing += recs[0].gap_nm[i] != recs[1].gap_nm[i];
+  }
+  EXPECT_EQ(differing, 0u);
+  // And the run did something: tips found the surface by their own tones.
+  int engaged = 0;
+  for (std::size_t k = 0; k < 64; ++k) engaged += recs[0].mode[recs[0].mode.size() - 64 + k] == 4;
+  if (engaged != 64) {
+    for (std::size_t k = 0; k < 64; ++k)
+      std::printf("tip %zu mode %d status %d\n", k, recs[0].mode[recs[0].mode.size() - 64 + k],
+                  recs[0].status[recs[0].status.size() - 64 + k]);
+  }
+  EXPECT_EQ(engaged, 64);
+}
+
+// 16 tips on ONE preamp, noise off, loops held at tunnelling gaps. Removing tip j's tone must
+// change every other tip's lock-in amplitude by less than the plan's guaranteed rejection.
+struct SharedSixteen {
+  ArrayRig rig;
+  mux::FrequencyPlan plan;
+  std::vector<double> setpoint_A;
+};
+
+SharedSixteen shared_sixteen(double mechanical_coupling = 0.0) {
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 16;
+  cfg.seed = 21;
+  cfg.topology = mux::ChannelTopology::shared(16, 16);
+  cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = cfg.quantization = false;
+  cfg.crosstalk.mechanical_coupling = mechanical_coupling;
+  // 16 x 0.5 nA on one preamp would sit at 8 V of a 10 V ADC at 1 V/nA: a shared channel needs a
+  // gain scaled to its tip count.
+  cfg.preamp.gain_V_per_A = 2.5e8;
+  SharedSixteen s;
+  s.rig = make(cfg);
+  mux::FrequencyPlanRequest req = s.rig.eng->frequency_plan_request();
+  req.band_lo_hz = 10e3;
+  req.band_hi_hz = 19e3;
+  req.lpf_cutoff_hz = 50.0;
+  s.plan = mux::plan_frequencies(req);
+  s.rig.eng->apply_frequency_plan(s.plan);
+  // Put every tip at a tunnelling gap with the actuator retracted and engage di/dz feedback at
+  // its own set-point (slightly different per tip), then let it settle.
+  for (Eigen::Index k = 0; k < 16; ++k) {
+    // Mid-range (u = 0), ~0.1 nm beyond the set-point gap, so a withdrawal has room to be smooth.
+    const double ext = s.rig.bank->static_extension_nm(k, 0.0);
+    s.rig.bank->set_base_nm(k, 1.05 + 0.01 * k + ext);
+    s.setpoint_A.push_back(s.rig.eng->predicted_didz_raw_A(k, 0.5e-9) * (1.0 + 0.01 * k));
+    s.rig.eng->hold_at(k, 0.0, true);  // modulation on at a fixed gap: let the lock-ins settle
+  }
+  s.rig.eng->run_seconds(0.05);
+  // Mechanical crosstalk moves every tip with its neighbours: re-aim the coarse positions at the
+  // intended gaps from where the tips actually are, then let the lock-ins settle.
+  for (Eigen::Index k = 0; k < 16; ++k)
+    s.rig.bank->set_base_nm(k, s.rig.bank->base_nm()[k] + (1.05 + 0.01 * k) - s.rig.bank->gap_nm()[k]);
+  s.rig.eng->run_seconds(0.3);
+  for (Eigen::Index k = 0; k < 16; ++k) s.rig.eng->engage_didz(k, s.setpoint_A[k]);
+  engine::TraceRecorder rec = run_recorded(*s.rig.eng, 0.6, 1000);
+  if (std::getenv("STMARRAY_DEBUG")) {
+    for (std::int64_t b = 0; b < rec.n_blocks(); b += 20)
+      std::printf("t=%.3f tip0 mode %d status %d A=%.4g sp=%.4g gap=%.3f u=%.3f\n", rec.time_s[b], rec.mode[b * 16],
+                  rec.status[b * 16], rec.didz_raw_A[b * 16], s.setpoint_A[0], rec.gap_nm[b * 16], rec.u_V[b * 16]);
+  }
+  return s;
+}
+
+TEST(SharedChannel, SixteenTonesOnOnePreampRejectEachOtherAsPlanned) {
+  SharedSixteen base = shared_sixteen();
+  // Each tip holds its own di/dz set-point.
+  const engine::TraceRecorder settled = run_recorded(*base.rig.eng, 0.2);
+  for (int k = 0; k < 16; ++k) {
+    double a = 0;
+    for (std::int64_t b = 0; b < settled.n_blocks(); ++b) a += settled.didz_raw_A[b * 16 + k];
+    a /= settled.n_blocks();
+    EXPECT_NEAR(a, base.setpoint_A[k], 2e-3 * base.setpoint_A[k]) << "tip " << k;
+    EXPECT_EQ(base.rig.eng->loops().status(k), loop::TipStatus::tracking);
+  }
+  std::printf("plan: %s\n", base.plan.describe().c_str());
+
+  double worst_db = 1e9, worst_z_pm = 0.0, bound_z_pm = 1e9;
+  for (int j : {0, 7, 15}) {
+    SharedSixteen a = shared_sixteen(), b = shared_sixteen();
+    // Open loop: hold every tip (modulation stays on), then remove tip j's tone in b only.
+    for (Eigen::Index k = 0; k < 16; ++k) { a.rig.eng->hold(k); b.rig.eng->hold(k); }
+    b.rig.eng->set_modulation(j, b.rig.eng->modulation_frequency_hz(j), 0.0);
+    a.rig.eng->run_seconds(0.3);
+    b.rig.eng->run_seconds(0.3);
+    const engine::TraceRecorder ra = run_recorded(*a.rig.eng, 0.2, 10), rb = run_recorded(*b.rig.eng, 0.2, 10);
+    // The planner rates an interferer against its own amplitude: tip j's tone as the ADC sees it.
+    double a_j = 0;
+    for (std::int64_t t = 0; t < ra.n_blocks(); ++t) a_j += ra.didz_raw_A[t * 16 + j];
+    a_j /= ra.n_blocks();
+    for (int k = 0; k < 16; ++k) {
+      if (k == j) continue;
+      double diff = 0;
+      for (std::int64_t t = 0; t < ra.n_blocks(); ++t)
+        diff = std::max(diff, std::abs(ra.didz_raw_A[t * 16 + k] - rb.didz_raw_A[t * 16 + k]));
+      const double db = diff > 0 ? -20.0 * std::log10(diff / a_j) : 400.0;
+      worst_db = std::min(worst_db, db);
+    }
+    // Closed loop: withdraw tip j in one of two identical di/dz arrays; the others' z may move
+    // by at most the rejection-limited error of ln A over 2 kappa, with every interferer on the
+    // channel (the DC step of tip j's current included) counted at its real amplitude.
+    SharedSixteen c = shared_sixteen(), d = shared_sixteen();
+    d.rig.eng->withdraw(j);
+    const engine::TraceRecorder rc = run_recorded(*c.rig.eng, 0.6), rd = run_recorded(*d.rig.eng, 0.6);
+    const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(2.0);
+    if (std::getenv("STMARRAY_DEBUG") && j == 0) {
+      for (std::int64_t t = 0; t < rc.n_blocks(); t += 20)
+        std::printf("t=%.3f dA1=%.3g dA5=%.3g dA15=%.3g dz1=%.3g di=%.3g A1=%.4g gapj=%.3f/%.3f\n", rc.time_s[t],
+                    rc.didz_raw_A[t * 16 + 1] - rd.didz_raw_A[t * 16 + 1],
+                    (rc.didz_raw_A[t * 16 + 5] - rd.didz_raw_A[t * 16 + 5]) / rc.didz_raw_A[t * 16 + 5],
+                    (rc.didz_raw_A[t * 16 + 15] - rd.didz_raw_A[t * 16 + 15]) / rc.didz_raw_A[t * 16 + 15],
+                    rc.topography_nm[t * 16 + 1] - rd.topography_nm[t * 16 + 1],
+                    rc.current_A[t * 16 + 1] - rd.current_A[t * 16 + 1], rc.didz_raw_A[t * 16 + 1],
+                    rc.gap_nm[t * 16], rd.gap_nm[t * 16]);
+    }
+    for (int k = 0; k < 16; ++k) {
+      if (k == j) continue;
+      double dz = 0;
+      for (std::int64_t t = 0; t < rc.n_blocks(); ++t)
+        dz = std::max(dz, std::abs(rc.topography_nm[t * 16 + k] - rd.topography_nm[t * 16 + k]));
+      // Interferer amplitude relative to tip k's own first harmonic at the ADC: tip j's DC
+      // current (0.5 nA) plus its tone, over tip k's raw amplitude.
+      const double rel = (0.5e-9 + c.setpoint_A[j]) / c.setpoint_A[k];
+      const double bound_nm = std::pow(10.0, -base.plan.guaranteed_rejection_db / 20.0) * rel / two_kappa;
+      worst_z_pm = std::max(worst_z_pm, dz * 1e3);
+      bound_z_pm = std::min(bound_z_pm, bound_nm * 1e3);
+      EXPECT_LE(dz, bound_nm) << "tip " << k << " when tip " << j << " withdraws";
+      EXPECT_EQ(c.rig.eng->loops().status(k), loop::TipStatus::tracking);
+    }
+  }
+  std::printf("shared 16 on one preamp: guaranteed %.1f dB, measured worst %.1f dB; withdrawing a tip "
+              "moved the others by at most %.3g pm (bound %.3g pm)\n",
+              base.plan.guaranteed_rejection_db, worst_db, worst_z_pm, bound_z_pm);
+  RecordProperty("guaranteed_rejection_db", std::to_string(base.plan.guaranteed_rejection_db));
+  RecordProperty("measured_rejection_db", std::to_string(worst_db));
+  EXPECT_GE(worst_db, base.plan.guaranteed_rejection_db);
+}
+
+TEST(SharedChannel, MechanicalCrosstalkEffectReportedSeparately) {
+  // With c/k = 5e-3 between grid neighbours, raising tip 5's di/dz set-point by 2x moves it
+  // ln(2)/2kappa closer to the surface; its neighbours (1, 4, 6, 9 on the 4x4 grid) are pulled
+  // along through the chip and their loops answer by c times that move in topography. A far
+  // tip (15) does not move.
+  SharedSixteen c = shared_sixteen(5e-3), d = shared_sixteen(5e-3);
+  d.rig.eng->loops().set_didz_setpoint_A(5, 2.0 * d.setpoint_A[5]);
+  const engine::TraceRecorder rc = run_recorded(*c.rig.eng, 0.6), rd = run_recorded(*d.rig.eng, 0.6);
+  const std::int64_t last = rc.n_blocks() - 1;
+  const double dz5 = rd.topography_nm[last * 16 + 5] - rc.topography_nm[last * 16 + 5];
+  const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(2.0);
+  EXPECT_NEAR(dz5, -std::log(2.0) / two_kappa, 0.05 * std::log(2.0) / two_kappa);  // topography = -extension
+  double neighbour = 0;
+  for (int k : {1, 4, 6, 9}) {
+    const double dz = std::abs(rd.topography_nm[last * 16 + k] - rc.topography_nm[last * 16 + k]);
+    neighbour = std::max(neighbour, dz);
+    EXPECT_NEAR(dz, 5e-3 * std::abs(dz5), 0.5 * 5e-3 * std::abs(dz5)) << "tip " << k;
+    EXPECT_EQ(d.rig.eng->loops().status(k), loop::TipStatus::tracking);
+  }
+  const double far = std::abs(rd.topography_nm[last * 16 + 15] - rc.topography_nm[last * 16 + 15]);
+  std::printf("mechanical crosstalk 5e-3: tip 5 moves %.2f pm; its neighbours' images shift %.3f pm, "
+              "a far tip %.2g pm\n", dz5 * 1e3, neighbour * 1e3, far * 1e3);
+  EXPECT_LT(far, 0.1 * neighbour);
+}
+
+TEST(SharedChannel, EachTipDetectsTunnellingFromItsOwnTone) {
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 4;
+  cfg.seed = 4;
+  cfg.topology = mux::ChannelTopology::shared(4, 4);
+  cfg.initial_gap_nm = 1.5;
+  ArrayRig r = make(cfg);
+  r.eng->apply_frequency_plan(mux::plan_frequencies(r.eng->frequency_plan_request()));
+  // Tip k starts 1.5 nm of gap plus 0, 3, 6, 9 nm (in a shuffled order) from the surface.
+  const int extra[4] = {6, 0, 9, 3};
+  for (int k = 0; k < 4; ++k) r.bank->set_base_nm(k, r.bank->base_nm()[k] + extra[k]);
+  for (int k = 0; k < 4; ++k) r.eng->begin_approach(k, 0.5e-9, -2.5);
+  engine::RunControl ctl;
+  ctl.until_idle = true;
+  r.eng->run_seconds(20.0, ctl);
+  std::vector<std::pair<int, std::int64_t>> order;
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_EQ(r.eng->loops().mode(k), loop::ZMode::constant_didz) << "tip " << k;
+    EXPECT_EQ(r.eng->loops().last_event(k), loop::LoopEvent::tunnelling_detected);
+    EXPECT_GT(r.bank->min_gap_nm(k), 0.4);
+    order.push_back({extra[k], r.eng->loops().event_sample(k)});
+  }
+  std::sort(order.begin(), order.end());
+  for (int i = 1; i < 4; ++i) EXPECT_LT(order[i - 1].second, order[i].second);
+  const engine::TraceRecorder rec = run_recorded(*r.eng, 0.2);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(rec.status.back() == 1 || rec.status[rec.status.size() - 4 + k] == 1, true);
+  // Constant current cannot separate tips on one preamp: refused with a reason.
+  EXPECT_THROW(r.eng->engage_constant_current(0, 0.5e-9), std::logic_error);
+}
+
+}  // namespace
+}  // namespace stmarray
