@@ -22,6 +22,9 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unused-parameter)
+# No fused multiply-add contraction: a tip computes bit-identically whether it lands in a
+# vectorised loop body or a scalar remainder, so results do not depend on array size or threads.
+add_compile_options(-ffp-contract=off)
 if(CMAKE_BUILD_TYPE STREQUAL "Release")
   # -O3 with vectorisation; no -ffast-math: the reference engine must stay IEEE-exact so that
   # thread counts and tip groupings give identical results.
@@ -29,6 +32,8 @@ if(CMAKE_BUILD_TYPE STREQUAL "Release")
 endif()
 if(STMARRAY_NATIVE)
   add_compile_options(-march=native)
+  # GCC 12 reports false maybe-uninitialized warnings inside its AVX-512 intrinsics headers.
+  add_compile_options(-Wno-maybe-uninitialized)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -13,6 +13,9 @@ BUILD_DIR ?= build
 BUILD_TYPE ?= Release
 VENV ?= .venv
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+# The build runs where it is used (here and in CI), so tune for this CPU; NATIVE=OFF for
+# portable binaries. Results do not depend on it: no -ffast-math, no FP contraction (ISO C++).
+NATIVE ?= ON
 # Debian's own interpreter: python3-dev provides its headers. Fall back to what is on PATH.
 SYSTEM_PYTHON ?= $(shell test -x /usr/bin/python3 && echo /usr/bin/python3 || command -v python3)
 
@@ -59,7 +62,7 @@ venv: $(VENV_STAMP)
 
 # --- CMake configure and build --------------------------------------------------------------
 $(CONFIGURE_STAMP): CMakeLists.txt $(VENV_STAMP)
-	cmake -S . -B $(BUILD_DIR) -G Ninja -DCMAKE_BUILD_TYPE=$(BUILD_TYPE) \
+	cmake -S . -B $(BUILD_DIR) -G Ninja -DCMAKE_BUILD_TYPE=$(BUILD_TYPE) -DSTMARRAY_NATIVE=$(NATIVE) \
 	  -DPython_EXECUTABLE="$(abspath $(PY))" \
 	  -Dpybind11_DIR="$$($(PY) -m pybind11 --cmakedir)"
 

@@ -15,6 +15,8 @@ namespace stmarray::engine {
 namespace {
 constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
 constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
+// Below this many tips per thread the per-sample hand-off costs more than the work it splits.
+constexpr Eigen::Index kMinTipsPerThread = 128;
 
 std::string tip_msg(Eigen::Index tip, const std::string& what) {
   return "tip " + std::to_string(tip) + ": " + what;
@@ -81,7 +83,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
   u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = ln_current_A_ = ln_didz_A_ = coarse_nm_ = amp_tmp_ = zeros;
   z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = frequency_hz_ = zeros;
-  channel_V_ = notch_V_ = Eigen::ArrayXd::Zero(n_channels_);
+  channel_V_ = notch_V_ = ln_channel_A_ = Eigen::ArrayXd::Zero(n_channels_);
   inv_gain_V_per_A_ = ln_gain_ = Eigen::ArrayXd::Zero(n_channels_);
   for (Eigen::Index c = 0; c < n_channels_; ++c) {
     const double r = std::abs(bank_->current_response_V_per_A(c, 0.0));
@@ -453,7 +455,7 @@ std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
 }
 
 int ArrayEngine::effective_threads() const {
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / 32));
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / kMinTipsPerThread));
   const int want = std::min(threads_, by_size);
   return static_cast<int>(make_shards(want).size());
 }
@@ -471,6 +473,7 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
   for (Eigen::Index c = c0; c < c1; ++c) {
     chan_sat_[c] = std::abs(channel_V_[c]) >= rail;
     notch_V_[c] = channel_V_[c];
+    // ln|i| of the notch-filtered current, per channel (every tip on it shares the value).
   }
   for (Eigen::Index k = t0; k < t1; ++k) {
     lock_in_in_[k] = channel_V_[channel_of_[k]];
@@ -480,11 +483,14 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
   lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
   osc_.step(t0, t1);
 
+  for (Eigen::Index c = c0; c < c1; ++c) {
+    const double i_abs = std::abs(notch_V_[c]) * inv_gain_V_per_A_[c];
+    ln_channel_A_[c] = i_abs > 1e-300 ? std::log(i_abs) : kLnFloor;
+  }
   lock_in_.log_amplitude(amp_tmp_, t0, t1);
   for (Eigen::Index k = t0; k < t1; ++k) {
     const int c = channel_of_[k];
-    const double i_abs = std::abs(notch_V_[c]) * inv_gain_V_per_A_[c];
-    ln_current_A_[k] = i_abs > 1e-300 ? std::log(i_abs) : kLnFloor;
+    ln_current_A_[k] = ln_channel_A_[c];
     ln_didz_A_[k] = amp_tmp_[k] - ln_gain_[c];
   }
   bank_->faults(bank_fault_, t0, t1);
@@ -501,7 +507,8 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
   for (Eigen::Index k = t0; k < t1; ++k) {
     const int c = channel_of_[k];
     acc_i_[k] += notch_V_[c] * inv_gain_V_per_A_[c];
-    acc_a_[k] += std::exp(ln_didz_A_[k]);
+    acc_a_[k] += 2.0 * std::sqrt(lock_in_.x()[k] * lock_in_.x()[k] + lock_in_.y()[k] * lock_in_.y()[k]) *
+                 inv_gain_V_per_A_[c];
   }
   if (matched_dc_) {
     for (Eigen::Index k = t0; k < t1; ++k) dc_tmp_[k] = std::abs(notch_V_[k]) * inv_gain_V_per_A_[k];
@@ -566,7 +573,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
   std::int64_t in_block = 0;
   acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / 32));
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / kMinTipsPerThread));
   const std::vector<Shard> shards = make_shards(std::min(threads_, by_size));
   const int n_workers = static_cast<int>(shards.size()) - 1;
 
