@@ -7,9 +7,11 @@
 namespace stmarray::python {
 
 void bind_stitch(pybind11::module_& m);  // bind_stitch.cpp: _core.stitch, _core.io
+void bind_scan(pybind11::module_& m);    // bind_scan.cpp: _core.Si100Surface, _core.scan
 
 void bind_extras(pybind11::module_& m) {
   bind_stitch(m);
+  bind_scan(m);
 }
 
 }  // namespace stmarray::python
