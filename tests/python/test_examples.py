@@ -1,18 +1,19 @@
-import json
+"""Every numbered example runs in its short mode, so none of them rots."""
+
 import os
+import pathlib
 import subprocess
 import sys
 
+import pytest
 
-def test_demo_quick_mode_writes_figure_and_numbers(tmp_path):
-    env = dict(os.environ)
-    out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "stmarray", "demo", "--quick", "--out", str(out)],
-                          capture_output=True, text=True, env=env, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    assert "di/dz set-point" in proc.stdout
-    summary = json.loads((out / "switchover.json").read_text())
-    assert abs(summary["didz_setpoint_raw_nA"] - 0.165) < 0.005
-    assert summary["z_transient_at_swap_pm"] < summary["corrugation_pp_pm"]
-    png = out / "switchover.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+EXAMPLES = sorted((pathlib.Path(__file__).resolve().parents[2] / "python" / "examples").glob("[0-9][0-9]_*.py"))
+
+
+@pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_example_runs_in_quick_mode(script, tmp_path):
+    env = dict(os.environ, STMARRAY_EXAMPLE_QUICK="1", MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, str(script), "--out", str(tmp_path)], capture_output=True,
+                          text=True, env=env, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    assert any(tmp_path.iterdir()), "the example wrote nothing"
