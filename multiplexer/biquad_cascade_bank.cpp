@@ -28,6 +28,8 @@ BiquadCascadeBank::BiquadCascadeBank(Eigen::Index lanes, int max_sections)
   const auto n = static_cast<std::size_t>(max_sections);
   b0_.assign(n, Eigen::ArrayXd::Ones(lanes));
   for (auto* v : {&b1_, &b2_, &a1_, &a2_, &s1_, &s2_}) v->assign(n, Eigen::ArrayXd::Zero(lanes));
+  uniform_.assign(n, 1);  // all identity: uniform
+  lane_used_.assign(static_cast<std::size_t>(lanes), 0);
 }
 
 void BiquadCascadeBank::set_lane(Eigen::Index lane, const std::vector<Biquad>& sections) {
@@ -62,6 +64,7 @@ void BiquadCascadeBank::set_lane(Eigen::Index lane, const std::vector<Biquad>& s
       break;
     }
   }
+  update_uniform(lane);
   if (lane_used_.size() != static_cast<std::size_t>(lanes_)) lane_used_.assign(lanes_, 0);
   lane_used_[static_cast<std::size_t>(lane)] = used;
   active_sections_ = 0;
@@ -101,10 +104,42 @@ void BiquadCascadeBank::settle_lane(Eigen::Index lane, double constant_input) no
 
 void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept { step(inout, 0, lanes_); }
 
+void BiquadCascadeBank::update_uniform(Eigen::Index lane) {
+  if (uniform_.size() != static_cast<std::size_t>(max_sections_)) uniform_.assign(max_sections_, 1);
+  auto same = [&](int s, Eigen::Index l) {
+    return b0_[s](l) == b0_[s](0) && b1_[s](l) == b1_[s](0) && b2_[s](l) == b2_[s](0) &&
+           a1_[s](l) == a1_[s](0) && a2_[s](l) == a2_[s](0);
+  };
+  for (int s = 0; s < max_sections_; ++s) {
+    if (lane != 0 && uniform_[s] && !same(s, lane)) {
+      uniform_[s] = 0;
+    } else if (lane == 0 || !uniform_[s]) {
+      bool all = true;
+      for (Eigen::Index l = 1; l < lanes_ && all; ++l) all = same(s, l);
+      uniform_[s] = all ? 1 : 0;
+    }
+  }
+}
+
 void BiquadCascadeBank::step(Eigen::ArrayXd& inout, Eigen::Index begin, Eigen::Index end) noexcept {
   const Eigen::Index n = end;
   double* __restrict io = inout.data();
   for (int s = 0; s < active_sections_; ++s) {
+    if (uniform_[s]) {
+      // Every lane has the same coefficients (one LPF design for all tips, one tone set on
+      // every channel): broadcast them and stream only the states.
+      const double b0 = b0_[s](0), b1 = b1_[s](0), b2 = b2_[s](0), a1 = a1_[s](0), a2 = a2_[s](0);
+      double* __restrict s1 = s1_[s].data();
+      double* __restrict s2 = s2_[s].data();
+      for (Eigen::Index l = begin; l < n; ++l) {
+        const double x = io[l];
+        const double y = b0 * x + s1[l];
+        s1[l] = b1 * x - a1 * y + s2[l];
+        s2[l] = b2 * x - a2 * y;
+        io[l] = y;
+      }
+      continue;
+    }
     const double* __restrict b0 = b0_[s].data();
     const double* __restrict b1 = b1_[s].data();
     const double* __restrict b2 = b2_[s].data();

@@ -15,6 +15,7 @@
 // through bit for bit, so a lane's output does not depend on what the other lanes hold.
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <vector>
 
 #include "multiplexer/biquad.hpp"
@@ -47,6 +48,8 @@ class BiquadCascadeBank {
   int max_sections_ = 0;
   int active_sections_ = 0;  // highest section index in use + 1 (skip trailing identities)
   std::vector<int> lane_used_;  // per lane: highest non-identity section + 1
+  std::vector<std::uint8_t> uniform_;  // per section: all lanes share its coefficients
+  void update_uniform(Eigen::Index lane);
   std::vector<Eigen::ArrayXd> b0_, b1_, b2_, a1_, a2_, s1_, s2_;
 };
 

@@ -15,8 +15,6 @@ namespace stmarray::engine {
 namespace {
 constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
 constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
-// Below this many tips per thread the per-sample hand-off costs more than the work it splits.
-constexpr Eigen::Index kMinTipsPerThread = 128;
 
 std::string tip_msg(Eigen::Index tip, const std::string& what) {
   return "tip " + std::to_string(tip) + ": " + what;
@@ -58,6 +56,8 @@ void EngineConfig::validate(double fs) const {
     throw std::invalid_argument("engine: cc_crossover_hz must be > 0 Hz and didz_crossover_hz >= 0 (0 = auto)");
   if (threads < 1 || threads > 256)
     throw std::invalid_argument("engine: threads must be in [1, 256], got " + std::to_string(threads));
+  if (min_tips_per_thread < 1)
+    throw std::invalid_argument("engine: min_tips_per_thread must be >= 1");
 }
 
 ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig& config)
@@ -455,7 +455,7 @@ std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
 }
 
 int ArrayEngine::effective_threads() const {
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / kMinTipsPerThread));
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / config_.min_tips_per_thread));
   const int want = std::min(threads_, by_size);
   return static_cast<int>(make_shards(want).size());
 }
@@ -573,7 +573,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
   std::int64_t in_block = 0;
   acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / kMinTipsPerThread));
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / config_.min_tips_per_thread));
   const std::vector<Shard> shards = make_shards(std::min(threads_, by_size));
   const int n_workers = static_cast<int>(shards.size()) - 1;
 

@@ -43,6 +43,8 @@ struct EngineConfig {
   // phase lag reaches 45 deg (40 Hz for the paper's 8th-order 300 Hz Butterworth).
   double didz_crossover_hz = 0.0;
   int threads = 1;
+  // A thread is only worth its per-sample hand-off with enough tips to step.
+  int min_tips_per_thread = 128;
   void validate(double sample_rate_hz) const;
 };
 
@@ -120,7 +122,7 @@ class ArrayEngine {
   void set_threads(int threads);
   int threads() const noexcept { return threads_; }
   // Threads a run actually uses: at most threads(), one per shard of whole channels, and only
-  // when each thread gets enough tips (>= 32) for the per-sample hand-off to pay.
+  // when each thread gets at least config().min_tips_per_thread tips.
   int effective_threads() const;
 
   // --- procedures (start them; run() advances them) ---

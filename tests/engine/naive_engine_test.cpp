@@ -223,6 +223,7 @@ TEST(NaiveEngine, ClosedDidzLoopsAgreeWithTheOptimisedEngine) {
 // optimised engine on two threads (two shards of whole channels).
 TEST(NaiveEngine, TwoThreadOptimisedRunAgreesWithTheNaiveEngine) {
   PairedSetup s = setup(64, 4);
+  s.engine.min_tips_per_thread = 16;  // two shards even at this small size
   PairedEngines p = make_paired(s, varied_surface());
   p.optimised->set_threads(2);
   ASSERT_EQ(p.optimised->effective_threads(), 2);
