@@ -95,6 +95,18 @@ class Node::TelemetryPublisher final : public engine::Observer {
     if (sample - last_sample_ < interval_samples_) return;
     const auto now = std::chrono::steady_clock::now();
     if (now - last_wall_ < min_wall_) return;
+    publish(e, sample, now);
+  }
+
+  // After a job: the state it left (the block means of its last block), whatever the rate.
+  void flush(const engine::ArrayEngine& e) {
+    if (e.sample() == last_sample_) return;
+    publish(e, e.sample(), std::chrono::steady_clock::now());
+  }
+
+ private:
+  void publish(const engine::ArrayEngine& e, std::int64_t sample,
+               std::chrono::steady_clock::time_point now) {
     last_sample_ = sample;
     last_wall_ = now;
     const Eigen::Index n = e.n_tips();
@@ -120,7 +132,6 @@ class Node::TelemetryPublisher final : public engine::Observer {
     ++node_.counters_.telemetry_published;
   }
 
- private:
   Node& node_;
   std::int64_t interval_samples_;
   std::chrono::steady_clock::duration min_wall_;
@@ -216,6 +227,11 @@ std::string Node::cancel_reason() const {
 // --- status and lines --------------------------------------------------------------------------
 
 void Node::publish_status(JobStatusMsg& s, JobState state, const std::string& reason) {
+  // A job's end on the engine thread: first the telemetry of the state it leaves, so whoever
+  // acts on the status sees that state (telemetry is otherwise rate-limited).
+  if ((state == JobState::done || state == JobState::failed) &&
+      std::this_thread::get_id() == engine_thread_id_.load() && chip_->engine().sample() > 0)
+    telemetry_->flush(chip_->engine());
   s.state = state;
   s.reason = reason;
   s.update_time_ns = wall_ns();
@@ -352,6 +368,7 @@ void Node::handle_command(const JobCommandMsg& command) {
 // --- engine thread -----------------------------------------------------------------------------
 
 void Node::engine_loop() {
+  engine_thread_id_.store(std::this_thread::get_id());
   const auto poll = std::chrono::duration<double>(config_.poll_s);
   for (;;) {
     Queued q;
@@ -739,11 +756,13 @@ void Node::finish_shutdown() {
     engine::RunControl ctl;
     ctl.decimation =
         std::max<std::int64_t>(1, std::llround(eng.sample_rate_hz() * kProcedureBlockSeconds));
+    ctl.observer = telemetry_.get();
     eng.run_seconds(0.005, ctl);
     engine_sample_.store(eng.sample());
+    telemetry_->flush(eng);  // the last telemetry shows every tip withdrawn
   }
   JobStatusMsg bye;
-  bye.job_id = "shutdown";
+  bye.job_id = kShutdownJobId;
   bye.node_id = config_.node_id;
   bye.accepted_time_ns = wall_ns();
   bye.progress = 1.0;

@@ -52,6 +52,9 @@
 namespace stmarray::dds {
 
 inline constexpr double kProcedureBlockSeconds = 1e-3;
+// The job_id of the goodbye status a node publishes (done, every tip withdrawn) before it
+// disposes its NodeInfo on a clean stop.
+inline constexpr const char* kShutdownJobId = "shutdown";
 
 struct NodeConfig {
   std::string node_id = "node-0";
@@ -149,6 +152,7 @@ class Node {
   NodeCounters counters_;
 
   std::thread command_thread_, engine_thread_;
+  std::atomic<std::thread::id> engine_thread_id_{};
 };
 
 }  // namespace stmarray::dds

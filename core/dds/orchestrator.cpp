@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "core/dds/dds_error.hpp"
+#include "core/dds/node.hpp"
 #include "core/dds/node_job.hpp"
 
 namespace stmarray::dds {
@@ -208,11 +209,18 @@ void Orchestrator::loop() {
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     try {
-      take_node_info();
+      // NodeInfo last: whatever a node sent before it left (its goodbye status, its last lines
+      // and telemetry) is recorded before anyone is told it left.
       take_status();
       take_lines();
       take_telemetry();
+      take_node_info();
       resend_unanswered();
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        release_held_finals(true);
+        changed_.notify_all();
+      }
     } catch (const std::exception& e) {
       std::fprintf(stderr, "orchestrator: %s\n", e.what());
     }
@@ -255,6 +263,7 @@ void Orchestrator::take_node_info() {
           fail_jobs_of(id, "node " + id + " restarted (a new incarnation replaced it)");
         ++r.incarnations;
         r.engine_sample = 0;
+        r.said_goodbye = false;
       }
       if (new_incarnation || r.state != NodeState::alive) {
         r.state = NodeState::alive;
@@ -266,15 +275,16 @@ void Orchestrator::take_node_info() {
     }
     if (it == nodes_.end() || it->second.state != NodeState::alive) continue;
     NodeRecord& r = it->second;
-    if (s.instance_state == InstanceState::disposed) {
+    if (s.instance_state == InstanceState::alive) continue;
+    // Cyclone reports a writer lost through its lease as disposed too (auto-dispose on
+    // unregister), so a clean stop is told apart by the node's goodbye status.
+    if (r.said_goodbye) {
       r.state = NodeState::left;
-      r.reason = "node " + id + " left (NodeInfo disposed: clean shutdown)";
-    } else if (s.instance_state == InstanceState::no_writers) {
+      r.reason = "node " + id + " left (clean shutdown, tips withdrawn)";
+    } else {
       r.state = NodeState::lost;
       r.reason = "node " + id + " lost: no sign of life within its liveliness lease (" +
                  num(options_.qos.liveliness_lease_s) + " s)";
-    } else {
-      continue;
     }
     r.changed_at_s = t;
     fail_jobs_of(id, r.reason);
@@ -291,21 +301,49 @@ void Orchestrator::take_status() {
   for (const auto& s : v) {
     statuses_[{s.job_id, s.node_id}] = s;
     auto nit = nodes_.find(s.node_id);
+    if (nit != nodes_.end() && s.job_id == kShutdownJobId && s.state == JobState::done)
+      nit->second.said_goodbye = true;
     if (nit != nodes_.end() && nit->second.info.sample_rate_hz > 0.0)
       nit->second.engine_sample = std::llround(s.engine_time_s * nit->second.info.sample_rate_hz);
     auto jit = jobs_.find(s.job_id);
     if (jit == jobs_.end()) continue;
     for (auto& n : jit->second.nodes) {
       if (n.node_id != s.node_id || n.finished()) continue;
-      const JobPhase p = phase_of(s.state);
-      if (phase_rank(p) < phase_rank(n.phase)) continue;  // never step back
-      n.phase = p;
-      n.status = s;
-      n.reason = s.reason;
+      const bool final = s.state == JobState::done || s.state == JobState::failed;
+      if (jit->second.kind == JobKind::scan && final && n.lines_received < s.items_done) {
+        n.holding_final = true;
+        n.held_final = s;
+        n.held_since_s = now_s();
+        continue;
+      }
+      apply_status(n, s);
     }
   }
   ++version_;
   changed_.notify_all();
+}
+
+void Orchestrator::apply_status(NodeJobRecord& n, const JobStatusMsg& s) {
+  const JobPhase p = phase_of(s.state);
+  if (phase_rank(p) < phase_rank(n.phase)) return;  // never step back
+  n.phase = p;
+  n.status = s;
+  n.reason = s.reason;
+}
+
+void Orchestrator::release_held_finals(bool force_old) {
+  const double t = now_s();
+  for (auto& [id, job] : jobs_)
+    for (auto& n : job.nodes) {
+      if (!n.holding_final || n.finished()) continue;
+      // Lines are reliable, so the count always catches up; the age limit only guards against
+      // a node that miscounted.
+      if (n.lines_received >= n.held_final.items_done || (force_old && t - n.held_since_s > 5.0)) {
+        n.holding_final = false;
+        apply_status(n, n.held_final);
+        ++version_;
+      }
+    }
 }
 
 void Orchestrator::take_lines() {
@@ -319,6 +357,13 @@ void Orchestrator::take_lines() {
       ++unexpected_lines_;
       continue;
     }
+    auto jit = jobs_.find(line.job_id);
+    if (jit != jobs_.end()) {
+      for (auto& n : jit->second.nodes) {
+        const auto& tips = n.tips.empty() ? nodes_[n.node_id].info.tip_ids : n.tips;
+        if (std::find(tips.begin(), tips.end(), line.tip_id) != tips.end()) ++n.lines_received;
+      }
+    }
     auto st = scans_.find(sj->second);
     if (st == scans_.end() || !st->second.assembler) {
       ++unexpected_lines_;
@@ -326,6 +371,7 @@ void Orchestrator::take_lines() {
     }
     st->second.assembler->add(line);
   }
+  release_held_finals(false);
   ++version_;
   changed_.notify_all();
 }

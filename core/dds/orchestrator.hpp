@@ -11,12 +11,13 @@
 //   ScanLine  ──► TileAssembler per scan job (dedupe by job, tip, tile, line, direction)
 //   Telemetry ──► latest sample per node, counts and sequence gaps
 //
-// A node whose NodeInfo instance loses its writers (the node's liveliness lease, QosOptions::
+// A node whose NodeInfo instance stops being alive (the node's liveliness lease, QosOptions::
 // liveliness_lease_s, default 1 s, ran out: killed, hung or cut off) is `lost`: its unfinished
 // jobs fail with the reason at once, its scan tiles stay missing, waiters wake; nothing waits for
-// it. A node that disposes its NodeInfo (clean stop) has `left`, same consequences. A node that
-// comes back (same node_id; NodeInfo.software_version carries the incarnation "pid P started T")
-// is alive again; rescan_missing() then re-runs only the tiles still missing, on the nodes that
+// it. A node that said goodbye first (status of job kShutdownJobId, done) and then disposed its
+// NodeInfo has `left`, same consequences. (Cyclone reports both as a disposed instance.) A node
+// that comes back (same node_id; NodeInfo.software_version carries the incarnation "pid P started
+// T") is alive again; rescan_missing() then re-runs only the tiles still missing, on the nodes that
 // host their tips, and those tiles are filled from the re-run alone.
 //
 // Lock-step time (bit-identical results across groupings): synchronise() runs every alive node
@@ -66,6 +67,7 @@ struct NodeRecord {
   double changed_at_s = 0;         // steady clock (seconds) of the last state change
   int incarnations = 1;            // times this node_id came (back) alive
   std::int64_t engine_sample = 0;  // latest reported by a status
+  bool said_goodbye = false;       // the node's kShutdownJobId status arrived
 };
 
 enum class JobPhase : std::uint8_t { sent, accepted, running, done, failed, rejected };
@@ -78,6 +80,12 @@ struct NodeJobRecord {
   JobStatusMsg status;  // latest from the node
   std::string reason;   // node's reason, or the orchestrator's (node lost)
   int sends = 0;
+  std::uint64_t lines_received = 0;  // scans: lines of this job from this node's tips
+  // Scans: a final status is held back until all the lines it counts (items_done) arrived, as
+  // statuses and lines travel on different topics with no order between them.
+  bool holding_final = false;
+  JobStatusMsg held_final;
+  double held_since_s = 0.0;
   bool finished() const noexcept {
     return phase == JobPhase::done || phase == JobPhase::failed || phase == JobPhase::rejected;
   }
@@ -183,6 +191,8 @@ class Orchestrator {
   void take_lines();
   void take_telemetry();
   void resend_unanswered();
+  void apply_status(NodeJobRecord& n, const JobStatusMsg& s);
+  void release_held_finals(bool force_old);
   void fail_jobs_of(const std::string& node_id, const std::string& reason);
   void send(const JobCommandMsg& command);
   std::string submit_locked(const JobRequest& request, std::unique_lock<std::mutex>& lock,
