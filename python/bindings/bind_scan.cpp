@@ -82,7 +82,8 @@ void bind_si100(py::module_& m) {
       .def_readwrite("vacancy_conductance_ratio", &P::vacancy_conductance_ratio)
       .def_readwrite("adsorbate_height_nm", &P::adsorbate_height_nm)
       .def_readwrite("adsorbate_radius_nm", &P::adsorbate_radius_nm);
-  py::class_<S, sim::Surface, std::shared_ptr<S>>(m, "Si100Surface")
+  // dynamic_attr: the Python factory records its size hint (size_nm) on the object.
+  py::class_<S, sim::Surface, std::shared_ptr<S>>(m, "Si100Surface", py::dynamic_attr())
       .def(py::init<const P&>(), py::arg("params"))
       .def_property_readonly("params", &S::params)
       .def("terrace_at", &S::terrace_at, py::arg("x_nm"), py::arg("y_nm"))

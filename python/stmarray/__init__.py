@@ -26,6 +26,8 @@ from .array import Array, ApproachReport, Record, SwitchOverReport, TipView
 from .dsp import LockIn, LockInResult, NotchBank
 from .surfaces import Surface
 from . import io
+from . import scan
+from .scan import ScanResult, ScanTile
 from .stitching import Mosaic, PairMatch, StitchSummary, Tile, TileTransform, WindowMatch, stitch
 
 __version__ = _core.version()
@@ -44,6 +46,8 @@ __all__ = [
     "LoopEvent",
     "NotchBank",
     "Record",
+    "ScanResult",
+    "ScanTile",
     "Surface",
     "SwitchOverReport",
     "TipStatus",
@@ -56,5 +60,6 @@ __all__ = [
     "TileTransform",
     "WindowMatch",
     "io",
+    "scan",
     "stitch",
 ]

@@ -10,6 +10,7 @@ import numpy as np
 
 from . import _core
 from .progress import ProgressBar
+from . import scan as _scan
 from .surfaces import Surface
 
 _RECORD_FIELDS = (
@@ -286,14 +287,23 @@ class Array:
         mechanical_coupling: float = 0.0,
         self_capacitance_F: float = 0.0,
         neighbour_capacitance_F: float = 0.0,
+        preamp_gain_V_per_A: float | None = None,
         cc_crossover_hz: float | None = None,
         didz_crossover_hz: float | None = None,
         threads: int = 1,
+        grid_cols: int | None = None,
+        field_nm: float | None = None,
+        calibration_errors: bool | dict = False,
+        calibration_seed: int | None = None,
     ) -> "Array":
         """A simulated array with the paper's defaults (PHYSICS.md).
 
         actuator: "piezotube" (4 kHz, Q 15) or "mems" (25 kHz, Q 100, electrostatic).
         channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp).
+        Chip geometry (see :func:`stmarray.scan.chip_geometry`): tips on a grid of ``grid_cols``
+        columns ``pitch_nm`` apart, each scanner reaching ``field_nm``; ``calibration_errors``
+        (True or a dict of spreads) seeds per-tip scale, rotation, offset, drift and creep from
+        ``calibration_seed`` (default ``seed``), kept as ground truth in ``array.geometry``.
         """
         n_tips = int(n_tips)
         if n_tips < 1:
@@ -327,6 +337,10 @@ class Array:
         cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = bool(noise)
         cfg.quantization = bool(quantization)
         cfg.pitch_nm = float(pitch_nm)
+        geometry = _scan.chip_geometry(n_tips=n_tips, pitch_nm=pitch_nm, grid_cols=grid_cols, field_nm=field_nm,
+                                       calibration_errors=calibration_errors, first_tip_id=first_tip_id,
+                                       seed=seed if calibration_seed is None else calibration_seed)
+        geometry.apply_to(cfg)
         xt = _core.CrosstalkParams()
         xt.mechanical_coupling = float(mechanical_coupling)
         xt.self_capacitance_F = float(self_capacitance_F)
@@ -350,7 +364,9 @@ class Array:
             ec.didz_crossover_hz = _positive("didz_crossover_hz", didz_crossover_hz)
         ec.threads = int(threads)
         engine = _core.ArrayEngine(bank, ec)
-        return cls(engine, bank, surface)
+        array = cls(engine, bank, surface)
+        array.geometry = geometry
+        return array
 
     # ------------------------------------------------------------------ basics
     @property
@@ -572,6 +588,42 @@ class Array:
             line = (float(line_length_nm), _positive("line_speed_nm_per_s", line_speed_nm_per_s),
                     float(line_origin_nm[0]), float(line_origin_nm[1]))
         return self._run(seconds, decimation=d, progress=progress, label="run", line_scan=line)
+
+    # ------------------------------------------------------------------ scanning (core/scan)
+    def scan(
+        self,
+        *,
+        tile_nm: float = 24.0,
+        pixels: int = 256,
+        lines: int | None = None,
+        speed_nm_per_s: float = 100.0,
+        overlap: float = 0.1,
+        tiles_per_tip: tuple[int, int] | int = (1, 1),
+        progress: bool | None = None,
+        tips=None,
+        on_line=None,
+        truth: bool = True,
+        job_id: str = "scan",
+        line_settle_s: float | None = None,
+        tile_settle_s: float | None = None,
+        tile_move_speed_nm_per_s: float | None = None,
+    ) -> "_scan.ScanResult":
+        """Scan every tip (or ``tips``) over a grid of ``tiles_per_tip`` = (x, y) tiles in its
+        field, all tips at once, trace and retrace, in whatever loop each tip is in.
+
+        A tile is ``pixels`` x ``lines`` (default: square) pixels of ``tile_nm / pixels`` nm;
+        neighbouring tiles share ``overlap`` of a tile. ``on_line(record)`` receives every
+        finished tip-line (``_core.scan.ScanLineRecord``) as it completes. Returns a
+        :class:`stmarray.scan.ScanResult` whose ``.tiles`` carry NumPy channels forward and
+        backward, nominal and (simulated) true positions; ``stmarray.stitch(result.tiles)``
+        stitches them. Tips that are not tracking give NaN lines (``tile.valid`` is False).
+        Raises ValueError for a job that does not fit (with the reason); Ctrl-C withdraws every
+        tip and raises KeyboardInterrupt.
+        """
+        return _scan.run_scan(self, tile_nm=tile_nm, pixels=pixels, lines=lines, speed_nm_per_s=speed_nm_per_s,
+                              overlap=overlap, tiles_per_tip=tiles_per_tip, progress=progress, tips=tips,
+                              on_line=on_line, truth=truth, job_id=job_id, line_settle_s=line_settle_s,
+                              tile_settle_s=tile_settle_s, tile_move_speed_nm_per_s=tile_move_speed_nm_per_s)
 
     def withdraw(self, tips=None) -> None:
         """Withdraw tips (default: all) to full retraction."""

@@ -36,3 +36,60 @@ class Surface:
             p.step_x_nm = step_x_nm
         p.step_nm = step_nm
         return _core.CorrugatedSurface(p)
+
+    @staticmethod
+    def si100_h(
+        *,
+        size_nm: float | tuple[float, float] = (120.0, 120.0),
+        seed: int = 1,
+        steps: str | bool | None = "vicinal",
+        terrace_width_nm: float = 40.0,
+        step_x_nm: float = 0.0,
+        db_fraction: float = 0.002,
+        defect_density_per_nm2: float = 0.004,
+        barrier_eV: float = 2.0,
+        conductance_S: float = 77.5e-6,
+        barrier_rel_rms: float = 0.02,
+        conductance_rel_rms: float = 0.02,
+        phi_sigma_correlation: float = -1.0,
+        **params,
+    ):
+        """Procedural Si(100)-2x1:H: dimer rows (0.384 nm x 0.768 nm), H sites, dangling bonds,
+        defects, single-layer steps (0.136 nm) and anti-correlated barrier / conductance fields.
+
+        The surface is infinite and evaluated where the tips are; ``size_nm`` (a number or
+        (x, y)) only records where the chip is meant to work (``surface.size_nm``).
+        steps: "vicinal" (seeded staircase of ``terrace_width_nm`` terraces; True), "single" (one
+        straight step at ``step_x_nm``) or "none" (None / False). Any other field of
+        ``Si100SurfaceParams`` can be given by name (e.g. ``row_corrugation_nm=0.03``).
+        """
+        size = (float(size_nm), float(size_nm)) if isinstance(size_nm, (int, float)) else tuple(map(float, size_nm))
+        if len(size) != 2 or not all(v > 0 for v in size):
+            raise ValueError(f"size_nm must be a positive number or (x, y) pair, got {size_nm!r}")
+        p = _core.Si100SurfaceParams()
+        if int(seed) < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        p.seed = int(seed)
+        kinds = {"vicinal": _core.Si100Steps.vicinal, True: _core.Si100Steps.vicinal,
+                 "single": _core.Si100Steps.single_straight, "none": _core.Si100Steps.none,
+                 None: _core.Si100Steps.none, False: _core.Si100Steps.none}
+        if steps not in kinds:
+            raise ValueError(f"steps must be 'vicinal', 'single' or 'none', got {steps!r}")
+        p.steps = kinds[steps]
+        p.terrace_width_nm = float(terrace_width_nm)
+        p.single_step_x_nm = float(step_x_nm)
+        p.natural_db_fraction = float(db_fraction)
+        p.defect_density_per_nm2 = float(defect_density_per_nm2)
+        p.barrier_eV = float(barrier_eV)
+        p.conductance_S = float(conductance_S)
+        p.barrier_rel_rms = float(barrier_rel_rms)
+        p.conductance_rel_rms = float(conductance_rel_rms)
+        p.phi_sigma_correlation = float(phi_sigma_correlation)
+        for name, value in params.items():
+            if name.startswith("_") or not hasattr(p, name):
+                valid = sorted(n for n in dir(p) if not n.startswith("_"))
+                raise TypeError(f"si100_h() got an unknown parameter {name!r}; valid: {', '.join(valid)}")
+            setattr(p, name, value)
+        surface = _core.Si100Surface(p)  # validates, with the C++ message on error
+        surface.size_nm = size
+        return surface
