@@ -300,6 +300,8 @@ class Array:
 
         actuator: "piezotube" (4 kHz, Q 15) or "mems" (25 kHz, Q 100, electrostatic).
         channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp).
+        preamp_gain_V_per_A: default 1 V/nA [paper]; on a shared channel of more than 8 tips the
+        default is scaled down (4 V / (k x 1 nA)) so k tips at ~0.5 nA stay well inside the ADC.
         Chip geometry (see :func:`stmarray.scan.chip_geometry`): tips on a grid of ``grid_cols``
         columns ``pitch_nm`` apart, each scanner reaching ``field_nm``; ``calibration_errors``
         (True or a dict of spreads) seeds per-tip scale, rotation, offset, drift and creep from
@@ -332,6 +334,13 @@ class Array:
             cfg.topology = _core.ChannelTopology.shared(n_tips, k)
         else:
             raise ValueError(f"channels must be 'dedicated' or 'shared', got {channels!r}")
+        k_ch = int(tips_per_channel) if channels == "shared" else 1
+        pre = _core.PreampParams()
+        if preamp_gain_V_per_A is not None:
+            pre.gain_V_per_A = _positive("preamp_gain_V_per_A", preamp_gain_V_per_A)
+        elif k_ch > 8:
+            pre.gain_V_per_A = 4.0 / (k_ch * 1e-9)
+        cfg.preamp = pre
         cfg.bias_V = float(bias_V)
         cfg.initial_gap_nm = _positive("initial_gap_nm", initial_gap_nm)
         cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = bool(noise)

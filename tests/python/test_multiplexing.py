@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+import stmarray as sa
+
+
+def test_plan_frequencies_assigns_tones_per_channel_slot():
+    array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=4, seed=1)
+    plan = array.plan_frequencies(band_hz=(2e3, 9e3), lpf_cutoff_hz=300, lpf_order=8, harmonics=5)
+    assert isinstance(plan, sa.FrequencyPlan)
+    assert len(plan.frequencies_hz) == 4
+    assert plan.guaranteed_rejection_db >= 60.0
+    assert all(2e3 <= f <= 9e3 for f in plan.frequencies_hz)
+    got = [array.tips[k].frequency_hz for k in range(8)]
+    assert got == list(plan.frequencies_hz) * 2
+    # every tip keeps the same modulation amplitude at the tip, whatever its tone
+    mods = [array.tips[k].modulation_nm for k in range(8)]
+    assert max(mods) == pytest.approx(min(mods), rel=1e-9)
+    assert plan.max_scan_speed_nm_per_s(0.384) > 0
+    assert "rejection" in repr(plan)
+
+
+def test_impossible_plan_raises_with_the_largest_count_that_fits():
+    array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=8, seed=1)
+    with pytest.raises(sa.InfeasiblePlanError) as err:
+        array.plan_frequencies(band_hz=(2e3, 3e3))
+    assert isinstance(err.value, ValueError)
+    assert err.value.requested_count == 8
+    assert 0 <= err.value.largest_feasible_count < 8
+    assert "cannot place" in str(err.value)
+
+
+def test_shared_channel_array_approaches_by_tone_and_images_in_didz():
+    array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=4, seed=3, initial_gap_nm=2.0)
+    array.plan_frequencies(band_hz=(2e3, 9e3))
+    report = array.approach(setpoint_A=0.5e-9, bias_V=-2.5, progress=False)
+    assert report.ok
+    assert set(report.mode) == {"constant_didz"}
+    rec = array.run(0.1, record_rate_hz=1000)
+    assert rec.didz_raw_A.shape == (8, 100)
+    assert np.all(rec.status == int(sa.TipStatus.tracking))
+    assert np.all(np.isnan(rec.barrier_eV))  # the DC current is the sum of four tips
+    assert np.all(rec.gap_nm > 0.6)
+    with pytest.raises(RuntimeError, match="shared channel"):
+        array.engine.engage_constant_current(0, 0.5e-9)
+    array.tips[2].withdraw()
+    rec = array.run(0.3)
+    assert array.tips[2].mode == "withdrawn"
+    assert array.tips[3].mode == "constant_didz"
+    assert rec.gap_nm[2, -1] >= 1.95  # back at full retraction (2 nm from the surface here)
+    assert rec.didz_raw_A[2, -1] < 1e-2 * rec.didz_raw_A[3, -1]  # only noise and leakage left
+
+
+def test_threads_give_identical_records():
+    out = []
+    for threads in (1, 2):
+        array = sa.Array.simulated(n_tips=256, channels="shared", tips_per_channel=4, seed=2,
+                                   initial_gap_nm=1.5, threads=threads)
+        array.plan_frequencies(band_hz=(2e3, 9e3))
+        for k in range(256):
+            array.engine.begin_approach(k, 0.5e-9, -2.5)
+        out.append(array.run(0.05, record_rate_hz=1000))
+        assert array.engine.effective_threads() == threads
+    np.testing.assert_array_equal(out[0].topography_nm, out[1].topography_nm)
+    np.testing.assert_array_equal(out[0].didz_raw_A, out[1].didz_raw_A)
