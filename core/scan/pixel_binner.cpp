@@ -49,6 +49,17 @@ std::uint32_t PixelBinner::tips_failed() const noexcept {
   return n;
 }
 
+void PixelBinner::on_run_start(engine::ArrayEngine& engine) {
+  if (!options_.truth) return;
+  sim_bank_ = dynamic_cast<tips::SimulatedTipBank*>(&engine.bank());
+  sim_checked_ = true;
+  if (!sim_bank_) {
+    options_.truth = false;  // hardware: no truth to record
+    return;
+  }
+  sim_bank_->take_block_means(blk_gap_, blk_h_);
+}
+
 void PixelBinner::on_block(const engine::ArrayEngine& engine, std::int64_t sample) {
   if (options_.truth && !sim_checked_) {
     // Taking the bank's block means restarts them, hence the const_cast (as TraceRecorder does).

@@ -65,6 +65,9 @@ class PixelBinner final : public engine::Observer {
   std::int64_t decimation() const noexcept {
     return schedule_.samples_per_pixel() / options_.blocks_per_pixel;
   }
+  // Restarts the bank's truth means (when recording truth), so the first block holds only its
+  // own samples.
+  void on_run_start(engine::ArrayEngine& engine) override;
   void on_block(const engine::ArrayEngine& engine, std::int64_t sample) override;
 
   std::uint32_t lines_delivered() const noexcept { return delivered_; }

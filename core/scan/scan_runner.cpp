@@ -90,6 +90,10 @@ class Collector final : public LineSink {
 class ChainObserver final : public engine::Observer {
  public:
   ChainObserver(engine::Observer& a, engine::Observer* b) : a_(a), b_(b) {}
+  void on_run_start(engine::ArrayEngine& e) override {
+    a_.on_run_start(e);
+    if (b_) b_->on_run_start(e);
+  }
   void on_block(const engine::ArrayEngine& e, std::int64_t sample) override {
     a_.on_block(e, sample);
     if (b_) b_->on_block(e, sample);
@@ -229,11 +233,6 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   bo.accept_hold = options.accept_hold;
   bo.truth = options.sampled_truth && sim_bank != nullptr;
   bo.first_tip_id = first_id;
-  if (bo.truth) {
-    // Restart the bank's truth means so the first block holds only its own samples.
-    Eigen::ArrayXd g(n), h(n);
-    dynamic_cast<tips::SimulatedTipBank&>(engine_.bank()).take_block_means(g, h);
-  }
   Collector collector(result, slot, options);
   PixelBinner binner(schedule, target, tip_pos, bo, collector);
   ChainObserver chain(binner, options.observer);

@@ -215,9 +215,10 @@ void bind_job(py::module_& s) {
       .def_readonly("items_total", &St::items_total)
       .def_readonly("tips_failed", &St::tips_failed)
       .def("__repr__", [](const St& x) {
-        return std::string("ScanStatus(") + scan::to_string(x.state) + ", progress=" +
-               std::to_string(x.progress) + ", lines " + std::to_string(x.items_done) + "/" +
-               std::to_string(x.items_total) + (x.reason.empty() ? "" : ", " + x.reason) + ")";
+        return std::string("ScanStatus(") + scan::to_string(x.state) +
+               ", progress=" + std::to_string(x.progress) + ", lines " +
+               std::to_string(x.items_done) + "/" + std::to_string(x.items_total) +
+               (x.reason.empty() ? "" : ", " + x.reason) + ")";
       });
 
   using L = scan::ScanLineRecord;
@@ -297,9 +298,9 @@ void bind_result(py::module_& s) {
 }
 
 scan::ScanResult run_scan(scan::ScanRunner& runner, const scan::ScanJobSpec& spec,
-                                           py::object on_line, py::object on_status,
-                                           py::object progress, int blocks_per_pixel, bool truth,
-                                           bool truth_heights, bool sampled_truth, bool accept_hold) {
+                          py::object on_line, py::object on_status, py::object progress,
+                          int blocks_per_pixel, bool truth, bool truth_heights, bool sampled_truth,
+                          bool accept_hold) {
   std::atomic<bool> cancel{false};
   bool interrupted = false;
   py::object pending;  // a Python exception raised by a callback, re-raised after the run
