@@ -132,3 +132,25 @@ def test_example_02_quick_mode(tmp_path):
     assert data["tile0_fwd_topography_nm"].shape == (24, 24)
     assert (out / "mosaic.gsf").is_file() and (out / "mosaic.json").is_file()
     assert (out / "mosaic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_callback_errors_stop_the_scan_and_ctrl_c_withdraws():
+    surface = sa.Surface.si100_h(steps="none", seed=2)
+    array = sa.Array.simulated(n_tips=1, surface=surface, seed=2, initial_gap_nm=20.0)
+    array.approach()
+
+    def boom(line):
+        raise RuntimeError("stop here")
+
+    t0 = array.time_s
+    with pytest.raises(RuntimeError, match="stop here"):
+        array.scan(tile_nm=1.0, pixels=8, lines=20, speed_nm_per_s=20.0, on_line=boom)
+    assert array.time_s - t0 < 0.5  # cancelled after the first line, not the whole tile (~0.9 s)
+    assert array.tips[0].mode == "constant_current"
+
+    def interrupt(line):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        array.scan(tile_nm=1.0, pixels=8, lines=20, speed_nm_per_s=20.0, on_line=interrupt)
+    assert array.tips[0].mode == "withdrawn"
