@@ -38,7 +38,7 @@ RasterSchedule::RasterSchedule(const ScanJobSpec& spec, double fs, std::int64_t 
   double d_max = (tile_start_nm(0)).norm() + rest_extent_nm;
   for (int m = 1; m < spec_.n_tiles(); ++m)
     d_max = std::max(d_max, (tile_start_nm(m) - tile_end_nm(m - 1)).norm());
-  const double ramp_s = kPi * d_max / (2.0 * spec_.tile_move_speed_nm_per_s);
+  const double ramp_s = kPi * d_max / (2.0 * spec_.move_speed_nm_per_s());
   move_ramp_ = static_cast<std::int64_t>(std::ceil(ramp_s * fs));
   move_total_ = ceil_to(static_cast<double>(move_ramp_) + spec_.tile_settle_s * fs, spp_);
   tile_ = move_total_ + spec_.lines_per_tile() * line_;

@@ -11,7 +11,8 @@
 //   M = S * ceil((pi d_max / (2 v_move) + tile_settle) fs / S),  G = S * ceil(line_settle fs / S)
 //
 // d_max is the longest tile-to-tile move (or first move from a rest position, bounded by
-// rest_extent_nm); a move follows a cosine profile, so its peak speed is pi d / (2 t) <= v_move.
+// rest_extent_nm); a move follows a cosine profile, so its peak speed is pi d / (2 t) <= v_move
+// (= ScanJobSpec::move_speed_nm_per_s()).
 //
 // Command in the tile frame (origin o_m, nm), q = sample within the segment, D = pixel_nm:
 //   trace    x = (q + 1/2) D / S                 (pixel p = floor(q / S), centre (p + 1/2) D)

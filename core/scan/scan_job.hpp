@@ -35,9 +35,13 @@ struct ScanJobSpec {
   int tiles_x = 1;                // tiles per tip along x and y
   int tiles_y = 1;
   // Settling [model]: a dwell before every line (the step to the next line happens in it) and
-  // a move (cosine profile at <= tile_move_speed) plus a dwell before every tile.
+  // a move plus a dwell before every tile. The loops stay engaged during a move, so it runs at
+  // move_speed_nm_per_s() = min(tile_move_speed, speed) along a cosine profile: faster than the
+  // loop can follow, a step edge or adsorbate crashes the tip (and on a shared channel the
+  // saturated preamp withdraws every tip on it). The di/dz loop at the paper's LPF follows
+  // 0.3 nm wide step edges up to ~10-20 nm/s.
   double line_settle_s = 0.005;
-  double tile_move_speed_nm_per_s = 200.0;
+  double tile_move_speed_nm_per_s = 20.0;
   double tile_settle_s = 0.05;
   std::vector<int> tips;  // target tips (engine indices); empty = all
 
@@ -53,6 +57,9 @@ struct ScanJobSpec {
   int tile_ix(int m) const noexcept { return m % tiles_x; }
   int tile_iy(int m) const noexcept { return m / tiles_x; }
   double seamless_pitch_nm() const noexcept { return tiles_x * step_x_nm(); }
+  double move_speed_nm_per_s() const noexcept {
+    return tile_move_speed_nm_per_s < speed_nm_per_s ? tile_move_speed_nm_per_s : speed_nm_per_s;
+  }
 
   // Throws std::invalid_argument naming the field, its value and the valid range.
   void validate() const;

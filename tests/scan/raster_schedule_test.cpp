@@ -92,8 +92,10 @@ TEST(RasterSchedule, CommandsMoveAtScanSpeedAndMovesStayUnderTheirLimit) {
     prev = c;
   }
   EXPECT_NEAR(max_scan_step * fs, r.effective_speed_nm_per_s(), 1e-6);
-  EXPECT_LE(max_move_step * fs, s.tile_move_speed_nm_per_s * 1.001);
-  EXPECT_GT(max_move_step * fs, 0.5 * s.tile_move_speed_nm_per_s);
+  // Moves never outrun the scan (the loops stay engaged): min(300, 70) nm/s here.
+  EXPECT_DOUBLE_EQ(s.move_speed_nm_per_s(), 70.0);
+  EXPECT_LE(max_move_step * fs, s.move_speed_nm_per_s() * 1.001);
+  EXPECT_GT(max_move_step * fs, 0.5 * s.move_speed_nm_per_s());
   // The step to the next line is spread over half the settle: pixel / (G / 2) per sample.
   EXPECT_NEAR(max_y_step, s.pixel_nm() / (0.5 * r.line_settle_samples()), 1e-12);
   EXPECT_EQ(r.command_nm(r.end_sample() + 10, rest), r.tile_end_nm(3));
