@@ -549,6 +549,13 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
       layout.tip_ids.erase(std::unique(layout.tip_ids.begin(), layout.tip_ids.end()),
                            layout.tip_ids.end());
       layout.n_tiles = static_cast<int>(std::max<std::uint32_t>(1, request.scan.tiles_per_tip));
+      for (const auto& kv : request.values)
+        if (kv.key == "tiles_x" && kv.value >= 1) layout.tiles_x = static_cast<int>(kv.value);
+      if (layout.tiles_x == 0) {  // the node's rule: a square grid when n_tiles is a square
+        const int r =
+            static_cast<int>(std::llround(std::sqrt(static_cast<double>(layout.n_tiles))));
+        layout.tiles_x = r * r == layout.n_tiles ? r : layout.n_tiles;
+      }
       layout.pixels = static_cast<int>(request.scan.pixels);
       layout.lines =
           static_cast<int>(request.scan.lines ? request.scan.lines : request.scan.pixels);

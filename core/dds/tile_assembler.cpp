@@ -60,6 +60,10 @@ TileAssembler::TileAssembler(const ScanLayout& layout) : layout_(layout) {
       AssembledTile& t = tiles_[i * layout_.n_tiles + m];
       t.tip_id = layout_.tip_ids[i];
       t.tile = m;
+      const int tx = layout_.tiles_x > 0 ? layout_.tiles_x : layout_.n_tiles;
+      t.tile_x = m % tx;
+      t.tile_y = m / tx;
+      t.pixel_nm = layout_.pixel_nm;
       t.owner_job = layout_.job_id;
       reset(t, layout_.lines, layout_.pixels);
     }

@@ -33,6 +33,7 @@ struct ScanLayout {
   std::string job_id;
   std::vector<std::int32_t> tip_ids;  // global ids of the target tips
   int n_tiles = 1;                    // per tip
+  int tiles_x = 0;  // grid columns (tile m at (m % tiles_x, m / tiles_x)); 0 = n_tiles
   int pixels = 0;
   int lines = 0;
   double pixel_nm = 0.0;
@@ -46,6 +47,8 @@ struct TileImages {
 struct AssembledTile {
   std::int32_t tip_id = 0;
   int tile = 0;
+  int tile_x = 0, tile_y = 0;  // position in the tip's tile grid
+  double pixel_nm = 0.0;
   std::string owner_job;  // the job whose lines fill it
   TileImages forward, backward;
   std::vector<std::uint8_t> have_forward, have_backward;  // per line

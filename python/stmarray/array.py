@@ -377,6 +377,32 @@ class Array:
         array.geometry = geometry
         return array
 
+    @classmethod
+    def connect(cls, *, domain_id: int, nodes=None, tag: str = "", timeout_s: float = 30.0,
+                lease_s: float = 1.0):
+        """Drive nodes in other processes or on other hosts over DDS (``python -m stmarray node``).
+
+        Joins ``domain_id`` with discovery tag ``tag`` and waits for ``nodes`` (a count or a list
+        of node ids). Returns a :class:`stmarray.connected.ConnectedArray` with the same job API
+        (approach, switch_to_didz, scan, run, withdraw) plus node state, telemetry and re-runs of
+        tiles a lost node never delivered.
+        """
+        from .connected import ConnectedArray
+
+        return ConnectedArray.connect(domain_id=domain_id, nodes=nodes, tag=tag, timeout_s=timeout_s,
+                                      lease_s=lease_s)
+
+    @classmethod
+    def simulated_nodes(cls, n_tips: int = 4, *, nodes: int = 1, **kwargs):
+        """A simulated array split over ``nodes`` in-process nodes that talk over DDS (loopback).
+
+        The same code path as :meth:`connect` with the nodes on threads of this process; keyword
+        arguments as :meth:`stmarray.connected.ConnectedArray.in_process`.
+        """
+        from .connected import ConnectedArray
+
+        return ConnectedArray.in_process(n_tips, nodes=nodes, **kwargs)
+
     # ------------------------------------------------------------------ basics
     @property
     def n_tips(self) -> int:

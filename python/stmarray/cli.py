@@ -14,6 +14,24 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=7)
     demo.add_argument("--quick", action="store_true", help="shorter run (for tests)")
     demo.add_argument("--actuator", choices=["piezotube", "mems"], default="piezotube")
+    node = sub.add_parser("node", add_help=False,
+                          help="host a chip of a simulated array on a DDS domain (stmarray-node options)",
+                          description="Options as stmarray-node: --domain N [--tag T] --seed S "
+                                      "--first-tip A --tips COUNT --n-tips-total N ... (--help)")
+    node.add_argument("node_args", nargs=argparse.REMAINDER)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["node"]:
+        # Everything after "node" belongs to the node's own parser (core/dds/node_options.hpp).
+        from . import _core
+
+        if getattr(_core, "dds", None) is None:
+            print("stmarray node: this build has no DDS support", file=sys.stderr)
+            return 2
+        try:
+            return int(_core.dds.run_node_main(argv[1:]))
+        except ValueError as e:
+            print(f"stmarray node: {e}", file=sys.stderr)
+            return 2
     args = parser.parse_args(argv)
 
     if args.command == "demo":

@@ -1,0 +1,341 @@
+"""An array whose tips live on nodes, driven over DDS: ``Array.connect`` and in-process nodes.
+
+Thin over ``core/dds`` (orchestrator.hpp, node.hpp). Every job goes to the nodes as a
+JobCommand and comes back as JobStatus (state, progress, reason); scan lines stream back as
+ScanLines and are assembled into tiles exactly once; telemetry arrives batched per node.
+
+- :meth:`ConnectedArray.connect` joins a DDS domain (loopback-only configuration, the given
+  domain id and discovery tag) and waits for the nodes, which run in other processes
+  (``python -m stmarray node ...`` or ``stmarray-node``).
+- :meth:`ConnectedArray.in_process` starts the nodes inside this process, each on its own
+  threads and its own DDS participant, still talking over DDS: one code path for one machine
+  and many.
+
+Approach and switch-over end when each node's tips are idle; afterwards every node is run to
+the latest engine time among them (``synchronise``), so a split array behaves exactly like one
+engine over all tips (bit for bit, without crosstalk). A node that dies is noticed within its
+liveliness lease (1 s): its part of the job fails with the reason, its tiles stay missing,
+:meth:`rescan_missing` re-runs only those once the node is back. Ctrl-C during a job withdraws
+every tip and raises KeyboardInterrupt.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+
+import numpy as np
+
+from . import _core
+from .progress import ProgressBar
+from .scan import ScanChannels, ScanResult, ScanTile
+
+__all__ = ["ConnectedArray", "JobFailed"]
+
+_counter = itertools.count()
+
+
+class JobFailed(RuntimeError):
+    """A job did not finish ``done`` on every node; ``.job`` holds the per-node record."""
+
+    def __init__(self, what: str, job: dict) -> None:
+        super().__init__(f"{what} {job['phase']}: {job['reason'] or 'timeout'}")
+        self.job = job
+
+
+def _dds():
+    dds = getattr(_core, "dds", None)
+    if dds is None:
+        raise RuntimeError("this stmarray build has no DDS support (configure with STMARRAY_WITH_DDS=ON)")
+    return dds
+
+
+class ConnectedArray:
+    """Tips on DDS nodes with the job API of :class:`stmarray.Array`.
+
+    Build one with :meth:`connect` or :meth:`in_process` (or ``stmarray.Array.connect``).
+    """
+
+    def __init__(self, orchestrator, *, domain_id: int, tag: str, nodes=(), lease_s: float = 1.0) -> None:
+        self.orchestrator = orchestrator
+        self.domain_id = int(domain_id)
+        self.tag = tag
+        self.lease_s = float(lease_s)
+        self._local_nodes = list(nodes)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def connect(cls, *, domain_id: int, nodes=None, tag: str = "", timeout_s: float = 30.0,
+                lease_s: float = 1.0) -> "ConnectedArray":
+        """Join ``domain_id`` (loopback only) and wait for ``nodes`` (a count, or node ids)."""
+        dds = _dds()
+        domain_id = int(domain_id)
+        if not 0 <= domain_id <= 230:
+            raise ValueError(f"domain_id must be in [0, 230], got {domain_id}")
+        orc = dds.Orchestrator(domain_id, tag, lease_s=float(lease_s))
+        arr = cls(orc, domain_id=domain_id, tag=tag, lease_s=lease_s)
+        if nodes is not None:
+            arr.wait_for_nodes(nodes, timeout_s=timeout_s)
+        return arr
+
+    @classmethod
+    def in_process(cls, n_tips: int = 4, *, nodes: int = 1, seed: int = 1, actuator: str = "piezotube",
+                   channels: str = "dedicated", tips_per_channel: int = 1, surface: str = "corrugated",
+                   surface_seed: int = 1, pitch_nm: float = 0.0, field_nm: float = 100.0,
+                   grid_cols: int = 0, initial_gap_nm: float = 20.0, bias_V: float = -2.5,
+                   noise: bool = True, domain_id: int | None = None, tag: str | None = None,
+                   lease_s: float = 1.0) -> "ConnectedArray":
+        """A simulated array split over ``nodes`` in-process nodes (contiguous tip ranges)."""
+        dds = _dds()
+        n_tips, nodes = int(n_tips), int(nodes)
+        if n_tips < 1 or not 1 <= nodes <= n_tips:
+            raise ValueError(f"need n_tips >= 1 and 1 <= nodes <= n_tips, got {n_tips} tips, {nodes} nodes")
+        if domain_id is None:
+            domain_id = 1 + (os.getpid() + 7 * next(_counter)) % 200
+        if tag is None:
+            tag = f"stmarray-py-{os.getpid()}-{next(_counter)}"
+        spec = dds.SimulatedChipSpec()
+        spec.n_tips_total = n_tips
+        spec.seed = int(seed)
+        spec.actuator = actuator
+        spec.channels = channels
+        spec.tips_per_channel = int(tips_per_channel)
+        spec.surface = surface
+        spec.surface_seed = int(surface_seed)
+        spec.pitch_nm = float(pitch_nm)
+        spec.field_nm = float(field_nm)
+        spec.grid_cols = int(grid_cols)
+        spec.initial_gap_nm = float(initial_gap_nm)
+        spec.bias_V = float(bias_V)
+        spec.noise = bool(noise)
+        spec.validate()
+        bounds = [round(i * n_tips / nodes) for i in range(nodes + 1)]
+        started = []
+        try:
+            for i in range(nodes):
+                c = dds.NodeConfig()
+                c.node_id = f"node-{i}"
+                c.chip = spec
+                c.first_tip = bounds[i]
+                c.n_tips = bounds[i + 1] - bounds[i]
+                c.domain_id = domain_id
+                c.tag = tag
+                c.local_domain_id = (domain_id + 1 + i) % 231
+                c.lease_s = float(lease_s)
+                node = dds.Node(c)
+                node.start()
+                started.append(node)
+            orc = dds.Orchestrator(domain_id, tag, local_domain_id=domain_id, lease_s=float(lease_s))
+        except Exception:
+            for n in started:
+                n.stop()
+            raise
+        arr = cls(orc, domain_id=domain_id, tag=tag, nodes=started, lease_s=lease_s)
+        arr.wait_for_nodes(nodes, timeout_s=30.0)
+        return arr
+
+    def close(self) -> None:
+        """Stop the in-process nodes (they withdraw their tips first)."""
+        for n in self._local_nodes:
+            n.stop()
+        self._local_nodes = []
+
+    def __enter__(self) -> "ConnectedArray":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ nodes
+    def wait_for_nodes(self, nodes, *, timeout_s: float = 30.0) -> list[dict]:
+        count = int(nodes) if isinstance(nodes, (int, np.integer)) else len(list(nodes))
+        if not self.orchestrator.wait_for_nodes(count, float(timeout_s)):
+            seen = [n["node_id"] for n in self.nodes if n["state"] == "alive"]
+            raise TimeoutError(f"{count} nodes expected on domain {self.domain_id} (tag {self.tag!r}), "
+                               f"{len(seen)} alive after {timeout_s} s: {seen}")
+        if not isinstance(nodes, (int, np.integer)):
+            alive = {n["node_id"] for n in self.nodes if n["state"] == "alive"}
+            missing = [n for n in nodes if n not in alive]
+            if missing:
+                raise TimeoutError(f"nodes {missing} are not alive")
+        return self.nodes
+
+    @property
+    def nodes(self) -> list[dict]:
+        """Every node seen: id, state (alive / lost / left), reason, tip ids and positions."""
+        return self.orchestrator.nodes()
+
+    @property
+    def tip_ids(self) -> list[int]:
+        return sorted(t for n in self.nodes if n["state"] == "alive" for t in n["tip_ids"])
+
+    @property
+    def n_tips(self) -> int:
+        return len(self.tip_ids)
+
+    def telemetry(self, node_id: str | None = None) -> dict | None:
+        """Latest batched telemetry of a node (default: the first alive one), NumPy per tip."""
+        if node_id is None:
+            alive = [n["node_id"] for n in self.nodes if n["state"] == "alive"]
+            if not alive:
+                return None
+            node_id = alive[0]
+        return self.orchestrator.telemetry(node_id)
+
+    # ------------------------------------------------------------------ jobs
+    def _tips(self, tips) -> list[int]:
+        if tips is None:
+            return []
+        if isinstance(tips, (int, np.integer)):
+            tips = [int(tips)]
+        return [int(t) for t in tips]
+
+    def _wait(self, job_id: str, label: str, timeout_s: float, progress, strict: bool = True) -> dict:
+        bar = ProgressBar(label, enabled=progress)
+        try:
+            job = self.orchestrator.wait(job_id, float(timeout_s), bar)
+        except KeyboardInterrupt:
+            self.withdraw()
+            raise
+        finally:
+            bar.close()
+        if strict and job["phase"] != "done":
+            raise JobFailed(f"{label} job {job_id}", job)
+        return job
+
+    def _run(self, kind: str, label: str, values: dict, *, tips=None, nodes=None, timeout_s: float,
+             progress=None, strict: bool = True) -> dict:
+        job_id = self.orchestrator.submit(kind, {k: float(v) for k, v in values.items()},
+                                          tips=self._tips(tips), nodes=list(nodes or []))
+        return self._wait(job_id, label, timeout_s, progress, strict)
+
+    def approach(self, setpoint_A: float = 0.5e-9, bias_V: float | None = None, *, tips=None, nodes=None,
+                 timeout_s: float = 60.0, progress: bool | None = None, strict: bool = True,
+                 synchronise: bool = True) -> dict:
+        """Approach tips until tunnelling (every node at once), then align the nodes' clocks."""
+        values = {"setpoint_A": setpoint_A, "timeout_s": timeout_s}
+        if bias_V is not None:
+            values["bias_V"] = bias_V
+        job = self._run("approach", "approach", values, tips=tips, nodes=nodes, timeout_s=timeout_s + 60.0,
+                        progress=progress, strict=strict)
+        if synchronise:
+            self.synchronise()
+        return job
+
+    def switch_to_didz(self, *, settle_s: float = 0.4, average_s: float = 0.2, timeout_s: float = 10.0,
+                       tips=None, nodes=None, progress: bool | None = None, strict: bool = True,
+                       synchronise: bool = True) -> dict:
+        """Switch tips from constant current to constant di/dz (set-points from the measurement)."""
+        job = self._run("switch_over", "switch-over",
+                        {"settle_s": settle_s, "average_s": average_s, "timeout_s": timeout_s},
+                        tips=tips, nodes=nodes, timeout_s=timeout_s + 60.0, progress=progress, strict=strict)
+        if synchronise:
+            self.synchronise()
+        return job
+
+    def run(self, seconds: float, *, progress: bool | None = None) -> dict:
+        """Advance every node's engine by ``seconds`` (loops keep running)."""
+        seconds = float(seconds)
+        if not (seconds >= 0 and math.isfinite(seconds)):
+            raise ValueError(f"seconds must be finite and >= 0, got {seconds!r}")
+        return self._run("run", "run", {"duration_s": seconds}, timeout_s=3600.0, progress=progress)
+
+    def set_parameters(self, *, tips=None, nodes=None, **values: float) -> dict:
+        """Set loop and tip parameters, e.g. ``bias_V=-1.5, didz_ki_V_per_s=0.8`` (all or nothing)."""
+        if not values:
+            raise ValueError("give at least one parameter, e.g. bias_V=-2.0")
+        return self._run("set_parameters", "set parameters", values, tips=tips, nodes=nodes, timeout_s=30.0,
+                         progress=False)
+
+    def withdraw(self, tips=None) -> dict | None:
+        """Withdraw tips (default: all, on every alive node); cancels running jobs."""
+        try:
+            return self._run("withdraw", "withdraw", {}, tips=tips, timeout_s=10.0, progress=False,
+                             strict=False)
+        except ValueError:
+            return None  # no alive node
+
+    def synchronise(self, timeout_s: float = 60.0) -> int:
+        """Run every alive node up to the latest engine sample among them; returns it."""
+        return int(self.orchestrator.synchronise(float(timeout_s)))
+
+    # ------------------------------------------------------------------ scanning
+    def scan(self, *, tile_nm: float = 24.0, pixels: int = 256, lines: int | None = None,
+             speed_nm_per_s: float = 100.0, overlap: float = 0.1, tiles_per_tip=(1, 1), tips=None,
+             progress: bool | None = None, timeout_s: float = 3600.0, job_id: str = "",
+             line_settle_s: float = 0.005, tile_settle_s: float = 0.05,
+             tile_move_speed_nm_per_s: float = 200.0, strict: bool = False) -> ScanResult:
+        """Scan every tip (or ``tips``) over ``tiles_per_tip`` = (x, y) tiles, on every node at once.
+
+        Returns a :class:`stmarray.scan.ScanResult` of the tiles that arrived complete (tile
+        protocol: ``stmarray.stitch(result.tiles)``); ``result.missing`` lists (tip_id, tile) of
+        the rest (a node was lost, a job was rejected), see :meth:`rescan_missing`.
+        """
+        tx, ty = (tiles_per_tip, 1) if isinstance(tiles_per_tip, (int, np.integer)) else tiles_per_tip
+        job_id = self.orchestrator.submit_scan(
+            float(tile_nm), int(pixels), int(lines or 0), float(speed_nm_per_s), float(overlap), int(tx), int(ty),
+            float(line_settle_s), float(tile_settle_s), float(tile_move_speed_nm_per_s),
+            tips=self._tips(tips), job_id=job_id)
+        job = self._wait(job_id, "scan", timeout_s, progress, strict=strict)
+        return self.scan_result(job_id, job=job)
+
+    def missing_tiles(self, job_id: str) -> list[tuple[int, int]]:
+        return [tuple(k) for k in self.orchestrator.missing_tiles(job_id)]
+
+    def rescan_missing(self, job_id: str, *, timeout_s: float = 3600.0, progress: bool | None = None) -> ScanResult:
+        """Re-run only the tiles of ``job_id`` still missing (their nodes must be alive again)."""
+        rerun = self.orchestrator.rescan_missing(job_id)
+        if rerun:
+            self._wait(rerun, "re-scan", timeout_s, progress, strict=False)
+        return self.scan_result(job_id)
+
+    def scan_result(self, job_id: str, *, job: dict | None = None) -> ScanResult:
+        """The tiles of scan ``job_id`` assembled so far, as a ScanResult."""
+        job = job or self.orchestrator.job(job_id)
+        counts = self.orchestrator.scan_counts(job_id)
+        missing = set(self.missing_tiles(job_id))
+        tiles = []
+        per_tip = None
+        for n in self.nodes:
+            for tip in n["tip_ids"]:
+                m = 0
+                while True:
+                    t = self.orchestrator.tile(job_id, int(tip), m)
+                    if t is None:
+                        break
+                    per_tip = m + 1
+                    if (tip, m) not in missing:
+                        tiles.append(_scan_tile(t, len(tiles)))
+                    m += 1
+        tiles.sort(key=lambda t: (t.tip_id, t.index))
+        for i, t in enumerate(tiles):
+            t.id = t.tip_id * (per_tip or 1) + t.index
+        result = ScanResult(
+            job_id=job_id, tiles=tiles, tips=sorted({t.tip_id for t in tiles}), tiles_per_tip=per_tip or 0,
+            samples_per_pixel=0, effective_speed_nm_per_s=float("nan"), start_time_s=float("nan"),
+            end_time_s=float("nan"), state=job["phase"], reason=job["reason"],
+            lines_done=int(counts["added"]), lines_total=int(counts["lines_expected"]),
+            tips_failed=sum(int(n["tips_failed"]) for n in job["nodes"]), cancelled=False)
+        result.missing = sorted(missing)
+        result.counts = counts
+        return result
+
+    def __repr__(self) -> str:
+        states = ", ".join(f"{n['node_id']}:{n['state']}" for n in self.nodes)
+        return f"ConnectedArray(domain {self.domain_id}, {self.n_tips} tips on [{states}])"
+
+
+def _channels(d: dict) -> ScanChannels:
+    arrays = {k: np.asarray(d[k], dtype=np.float32) for k in
+              ("topography_nm", "current_A", "didz_raw_A", "didz_A_per_m", "barrier_eV")}
+    received = np.asarray(d["line_received"], dtype=bool)
+    finite = np.all(np.isfinite(arrays["topography_nm"]), axis=1)
+    return ScanChannels(**arrays, line_valid=received & finite)
+
+
+def _scan_tile(t: dict, i: int) -> ScanTile:
+    return ScanTile(id=i, tip=int(t["tip_id"]), tip_id=int(t["tip_id"]), index=int(t["tile"]),
+                    tile_x=int(t["tile_x"]), tile_y=int(t["tile_y"]), pixel_nm=float(t["pixel_nm"]),
+                    nominal_origin_nm=tuple(t["nominal_origin_nm"]), start_time_s=float(t["start_time_s"]),
+                    forward=_channels(t["forward"]), backward=_channels(t["backward"]))

@@ -1,0 +1,86 @@
+"""The DDS path from Python: in-process nodes, a node started with ``python -m stmarray node``
+driven through ``Array.connect``, rejections as exceptions with the node's reason."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import stmarray as sa
+from stmarray import _core
+
+pytestmark = pytest.mark.skipif(getattr(_core, "dds", None) is None, reason="built without DDS")
+
+
+def _small_scan(arr):
+    return arr.scan(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=0.5, tiles_per_tip=(2, 2))
+
+
+def test_in_process_nodes_scan_every_tile_once_and_stitch():
+    with sa.Array.simulated_nodes(4, nodes=2, seed=3, pitch_nm=4.0, field_nm=20.0, grid_cols=2) as arr:
+        assert [n["state"] for n in arr.nodes] == ["alive", "alive"]
+        assert arr.tip_ids == [0, 1, 2, 3]
+        assert arr.approach()["phase"] == "done"
+        assert arr.switch_to_didz(settle_s=0.2, average_s=0.1)["phase"] == "done"
+        result = _small_scan(arr)
+        assert result.state == "done"
+        assert result.missing == []
+        assert result.counts["added"] == 4 * 4 * 16 * 2
+        assert result.counts["duplicates"] == 0
+        assert len(result.tiles) == 16
+        t = result.tile(2, 3)
+        assert t.shape == (16, 16) and t.pixel_nm == pytest.approx(0.25)
+        assert (t.tile_x, t.tile_y) == (1, 1)
+        assert np.all(np.isfinite(t.forward.topography_nm)) and t.valid
+        # tip 2 sits at row 1, column 0 of the 2-column grid, 4 nm pitch
+        assert t.nominal_origin_nm[1] == pytest.approx(4.0 - 3.0 + 2.0 + 0.125)
+        mosaic = sa.stitch(result.tiles)
+        assert mosaic.height.shape[0] > 16
+        tel = arr.telemetry("node-1")
+        assert list(tel["mode"]) == [int(sa.ZMode.constant_didz)] * 2
+        assert arr.withdraw()["phase"] == "done"
+
+
+def test_a_rejected_job_raises_with_the_nodes_reason():
+    with sa.Array.simulated_nodes(2, nodes=1, seed=4) as arr:
+        with pytest.raises(sa.connected.JobFailed, match="setpoint_A = 5 is out of range"):
+            arr.approach(setpoint_A=5.0)
+        with pytest.raises(sa.connected.JobFailed, match="unknown parameter 'gain'"):
+            arr.set_parameters(gain=2.0)
+        with pytest.raises(ValueError, match="not hosted by any alive node"):
+            arr.approach(tips=[7])
+
+
+def test_cli_node_driven_through_array_connect():
+    domain = 1 + (os.getpid() * 13) % 200
+    tag = f"pytest-cli-{os.getpid()}"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "stmarray", "node", "--domain", str(domain), "--tag", tag, "--node-id", "cli-node",
+         "--n-tips-total", "4", "--first-tip", "2", "--tips", "2", "--initial-gap-nm", "20", "--pitch-nm", "4",
+         "--field-nm", "20", "--seed", "9"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+    try:
+        assert "ready cli-node" in proc.stdout.readline()
+        arr = sa.Array.connect(domain_id=domain, tag=tag, nodes=["cli-node"], timeout_s=20)
+        assert arr.tip_ids == [2, 3]
+        assert arr.approach()["phase"] == "done"
+        result = arr.scan(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=0.5)
+        assert result.state == "done" and len(result.tiles) == 2
+        t0 = time.time()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+        # the node said goodbye: it left (not lost), before its lease could have run out
+        deadline = time.time() + 5
+        while time.time() < deadline and arr.nodes[0]["state"] == "alive":
+            time.sleep(0.01)
+        assert arr.nodes[0]["state"] == "left"
+        assert time.time() - t0 < 1.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
