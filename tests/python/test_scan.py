@@ -127,9 +127,9 @@ def test_example_02_quick_mode(tmp_path):
     print(proc.stdout)
     m = re.search(r"mean ([0-9.]+) at true positions, (-?[0-9.]+) at nominal", proc.stdout)
     assert float(m.group(1)) > 0.9 and float(m.group(1)) > float(m.group(2))
-    assert "tiles      8 of 24x24 px" in proc.stdout
+    assert "tiles      8 of 32x24 px" in proc.stdout
     data = np.load(out / "tiles.npz")
-    assert data["tile0_fwd_topography_nm"].shape == (24, 24)
+    assert data["tile0_fwd_topography_nm"].shape == (24, 32)
     assert (out / "mosaic.gsf").is_file() and (out / "mosaic.json").is_file()
     assert (out / "mosaic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
