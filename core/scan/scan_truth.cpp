@@ -34,6 +34,13 @@ void ScanTruthModel::fill(const RasterTrajectory& traj, Eigen::Index k, int m, b
   const int P = sch.pixels(), L = sch.lines();
   const std::int64_t S = sch.samples_per_pixel();
   const sim::Surface& surface = bank_.surface();
+  // true_position_nm() with the per-tip trigonometry hoisted out of the sample loop (same
+  // arithmetic, so still the bank's positions bit for bit).
+  const bool has_error = !bank_.config().lateral_error.empty();
+  const tips::LateralError e = lateral_error(k);
+  const double sc = 1.0 + e.scale, co = std::cos(e.rotation_rad), si = std::sin(e.rotation_rad);
+  const Eigen::Vector2d o = bank_.origin_nm(k);
+  const double fs = bank_.sample_rate_hz();
   for (int d = 0; d < 2; ++d) {
     const Direction dir = d == 0 ? Direction::forward : Direction::backward;
     ScanTruth& t = d == 0 ? out.truth_forward : out.truth_backward;
@@ -45,10 +52,21 @@ void ScanTruthModel::fill(const RasterTrajectory& traj, Eigen::Index k, int m, b
         const std::int64_t n0 = sch.pixel_first_sample(m, r, dir, p);
         double sx = 0.0, sy = 0.0, sh = 0.0;
         for (std::int64_t j = 0; j < S; ++j) {
-          const Eigen::Vector2d q = true_position_nm(k, traj.command_nm(k, n0 + j), n0 + j);
-          sx += q.x();
-          sy += q.y();
-          if (heights) sh += surface.sample(q.x(), q.y()).height_nm;
+          const Eigen::Vector2d c = traj.command_nm(k, n0 + j);
+          double qx, qy;
+          if (has_error) {
+            const double tt = static_cast<double>(n0 + j + bank_offset_) / fs;
+            const double cx = sc * (co * c.x() - si * c.y());
+            const double cy = sc * (si * c.x() + co * c.y());
+            qx = o.x() + cx + e.offset_x_nm + e.drift_x_nm_per_s * tt;
+            qy = o.y() + cy + e.offset_y_nm + e.drift_y_nm_per_s * tt;
+          } else {
+            qx = o.x() + c.x();
+            qy = o.y() + c.y();
+          }
+          sx += qx;
+          sy += qy;
+          if (heights) sh += surface.sample(qx, qy).height_nm;
         }
         const double inv = 1.0 / static_cast<double>(S);
         t.x_nm(r, p) = sx * inv;
