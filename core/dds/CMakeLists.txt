@@ -25,5 +25,9 @@ target_link_libraries(stmarray_dds PUBLIC CycloneDDS::ddsc Eigen3::Eigen Threads
                                           stmarray_core
                                    PRIVATE stmarray_dds_types)
 
+# Code that can be built with or without DDS (bench_dds.cpp, which tests/CMakeLists.txt builds
+# either way) tests this to know whether the DDS layer is there.
+target_compile_definitions(stmarray_dds PUBLIC STMARRAY_DDS_AVAILABLE=1)
+
 add_executable(stmarray-node ${CMAKE_CURRENT_SOURCE_DIR}/node_main.cpp)
 target_link_libraries(stmarray-node PRIVATE stmarray_dds)

@@ -18,6 +18,16 @@
 //               every tile complete with no duplicates.
 //
 // Usage: bench_dds [--smoke] [--json FILE]     (--smoke: 64 tips, ~1 s per part)
+//
+// Without the DDS layer (STMARRAY_WITH_DDS=OFF) this builds to a stub that says so and passes.
+
+#ifndef STMARRAY_DDS_AVAILABLE
+#include <cstdio>
+int main() {
+  std::puts("bench_dds: built without DDS (STMARRAY_WITH_DDS=OFF); nothing to measure");
+  return 0;
+}
+#else
 
 #include <poll.h>
 #include <signal.h>
@@ -309,7 +319,7 @@ SyntheticResult run_synthetic(const SyntheticParams& p) {
   std::uint64_t paced = 0, burst = 0, tel = 0, gaps = 0;
   // One taker per topic, each woken by its own reader, so neither waits for the other.
   std::thread line_taker([&] {
-    std::vector<Sample<ScanLineMsg>> ls;
+    std::vector<Sample<ScanLineMsg> > ls;
     while (!stop.load()) {
       if (!lr.wait_for_data(0.01)) continue;
       ls.clear();
@@ -330,7 +340,7 @@ SyntheticResult run_synthetic(const SyntheticParams& p) {
     }
   });
   std::thread telemetry_taker([&] {
-    std::vector<Sample<TelemetryMsg>> ts;
+    std::vector<Sample<TelemetryMsg> > ts;
     std::int64_t last_seq = -1;
     while (!stop.load()) {
       if (!tr.wait_for_data(0.01)) continue;
@@ -450,7 +460,7 @@ NodeResult run_node(int tips, int pixels, int threads) {
   std::vector<double> lat;
   std::atomic<bool> stop{false};
   std::thread collector([&] {
-    std::vector<Sample<ScanLineMsg>> ls;
+    std::vector<Sample<ScanLineMsg> > ls;
     while (!stop.load()) {
       lr.wait_for_data(0.002);
       ls.clear();
@@ -614,3 +624,5 @@ int main(int argc, char** argv) {
   }
   return syn.ok && node.ok ? 0 : 1;
 }
+
+#endif  // STMARRAY_DDS_AVAILABLE

@@ -335,5 +335,27 @@ TEST(Node, StopWithdrawsEveryTipAndTheOrchestratorSeesItLeave) {
   EXPECT_EQ(bye->state, JobState::done);
 }
 
+TEST(Node, ANodeRestartedUnderItsIdIsANewIncarnationWithAFreshEngine) {
+  Rig rig(0, 2);
+  auto& orc = *rig.orchestrator;
+  ASSERT_TRUE(orc.wait_for_nodes(1, 10.0));
+  ASSERT_EQ(orc.run(run_request(0.02), 10.0).phase(), JobPhase::done);
+  EXPECT_EQ(orc.node("node-a")->engine_sample, 2000);
+  rig.node->stop();
+  ASSERT_TRUE(orc.wait_for_node("node-a", NodeState::left, 5.0));
+  EXPECT_THROW(orc.submit(run_request(0.01)), std::invalid_argument);  // nobody to run it
+  NodeConfig c = rig.node->config();
+  rig.node.reset();
+  rig.node = std::make_unique<Node>(c);
+  rig.node->start();
+  ASSERT_TRUE(orc.wait_for_node("node-a", NodeState::alive, 10.0));
+  const auto rec = orc.node("node-a");
+  EXPECT_EQ(rec->incarnations, 2);
+  EXPECT_EQ(rec->engine_sample, 0);
+  const auto r = orc.run(run_request(0.01), 10.0);
+  ASSERT_EQ(r.phase(), JobPhase::done) << r.reason();
+  EXPECT_EQ(std::llround(r.nodes[0].status.engine_time_s * 1e5), 1000);
+}
+
 }  // namespace
 }  // namespace stmarray::dds
