@@ -189,7 +189,9 @@ void run(long samples_per_pixel) {
     sum_ratio_cur += var_cur / var_cur_pred;
   }
   const double n = static_cast<double>(res.tiles.size());
-  const std::string key = "S" + std::to_string(samples_per_pixel);
+  char key_buf[32];
+  std::snprintf(key_buf, sizeof key_buf, "S%ld", samples_per_pixel);
+  const std::string key = key_buf;
   ::testing::Test::RecordProperty(key + "_gap_var_ratio", std::to_string(sum_ratio_gap / n));
   ::testing::Test::RecordProperty(key + "_current_var_ratio", std::to_string(sum_ratio_cur / n));
   std::printf("S=%ld: measured / predicted variance, gap image %.4f, current image %.4f\n",
