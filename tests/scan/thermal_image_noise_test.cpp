@@ -96,11 +96,14 @@ double variance(const std::vector<double>& v) {
   return s2 / v.size() - m * m;
 }
 
-void run(long samples_per_pixel) {
+// lines: enough that the squared envelope (correlated over ~1.3 ms) has ~10^3 independent
+// values per tip.
+void run(long samples_per_pixel, int lines) {
   sim::CorrugatedSurface::Params flat;
   flat.amplitude_x_nm = flat.amplitude_y_nm = 0.0;
   RigOptions o;
-  o.chip.rows = o.chip.cols = 2;
+  o.chip.rows = 2;  // 8 independent tips: the squared envelope is a slow, heavy-tailed statistic
+  o.chip.cols = 4;
   o.chip.pitch_nm = 100.0;
   o.actuator = sim::ActuatorKind::mems;
   o.shot_noise = o.preamp_noise = false;  // thermal motion alone
@@ -112,7 +115,7 @@ void run(long samples_per_pixel) {
 
   ScanJobSpec job;
   job.pixels = 32;
-  job.lines = 48;
+  job.lines = lines;
   job.tile_nm = 2.0;
   job.speed_nm_per_s = e.sample_rate_hz() * job.pixel_nm() / samples_per_pixel;
   ScanRunOptions opt;
@@ -130,7 +133,7 @@ void run(long samples_per_pixel) {
   const double k = cfg.actuator.stiffness_N_per_m, w0 = kTwoPi * cfg.actuator.resonance_hz;
   const double mass = k / (w0 * w0), c = mass * w0 / cfg.actuator.quality_factor;
 
-  double sum_ratio_gap = 0, sum_ratio_cur = 0;
+  double sum_ratio_gap = 0, sum_ratio_cur = 0, sum2_ratio_cur = 0;
   for (const ScanTile& t : res.tiles) {
     ASSERT_TRUE(t.valid());
     const double drive = cfg.hv_amplifier.gain * e.loops().u_V()[t.tip];
@@ -187,6 +190,7 @@ void run(long samples_per_pixel) {
     EXPECT_GT(var_cur, 3.0 * var_cur_linear);
     sum_ratio_gap += var_gap / var_time;
     sum_ratio_cur += var_cur / var_cur_pred;
+    sum2_ratio_cur += (var_cur / var_cur_pred) * (var_cur / var_cur_pred);
   }
   const double n = static_cast<double>(res.tiles.size());
   char key_buf[32];
@@ -197,12 +201,22 @@ void run(long samples_per_pixel) {
   std::printf("S=%ld: measured / predicted variance, gap image %.4f, current image %.4f\n",
               samples_per_pixel, sum_ratio_gap / n, sum_ratio_cur / n);
   EXPECT_NEAR(sum_ratio_gap / n, 1.0, 0.1);
-  EXPECT_NEAR(sum_ratio_cur / n, 1.0, 0.1);
+  // The current image's variance is carried by the resonance's squared envelope, correlated
+  // over ~Q / (pi f0) = 1.3 ms and heavy-tailed, so its variance estimate scatters by ~10 % per
+  // tip even with ~10^3 independent values. Tolerance: 10 %, or 3 standard errors of the tips'
+  // mean.
+  const double mean_cur = sum_ratio_cur / n;
+  const double se_cur =
+      std::sqrt(std::max(0.0, sum2_ratio_cur / n - mean_cur * mean_cur) / (n - 1));
+  std::printf("S=%ld: current image ratio %.4f +- %.4f (standard error over tips)\n",
+              samples_per_pixel, mean_cur, se_cur);
+  EXPECT_NEAR(mean_cur, 1.0, std::max(0.1, 3.0 * se_cur));
+  EXPECT_LT(se_cur, 0.06);
 }
 
-TEST(ThermalImageNoise, ShortPixelsKeepTheResonanceLeakage) { run(8); }
+TEST(ThermalImageNoise, ShortPixelsKeepTheResonanceLeakage) { run(8, 256); }
 
-TEST(ThermalImageNoise, ImagePixelsAverageTheResonanceAway) { run(100); }
+TEST(ThermalImageNoise, ImagePixelsAverageTheResonanceAway) { run(100, 64); }
 
 }  // namespace
 }  // namespace stmarray::scan
