@@ -14,6 +14,8 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=7)
     demo.add_argument("--quick", action="store_true", help="shorter run (for tests)")
     demo.add_argument("--actuator", choices=["piezotube", "mems"], default="piezotube")
+    demo.add_argument("--single-tip", action="store_true",
+                      help="the single-tip switch-over demo instead of the 16-tip array job")
     node = sub.add_parser("node", add_help=False,
                           help="host a chip of a simulated array on a DDS domain (stmarray-node options)",
                           description="Options as stmarray-node: --domain N [--tag T] --seed S "
@@ -35,11 +37,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "demo":
-        from .demo import print_summary, run_switchover_demo
+        from .demo import print_array_summary, print_summary, run_array_demo, run_switchover_demo
 
-        summary = run_switchover_demo(args.out, seed=args.seed, quick=args.quick,
-                                      actuator=args.actuator)
-        print_summary(summary)
+        if args.single_tip:
+            summary = run_switchover_demo(args.out, seed=args.seed, quick=args.quick,
+                                          actuator=args.actuator)
+            print_summary(summary)
+        else:
+            summary = run_array_demo(args.out, seed=args.seed, quick=args.quick)
+            print_array_summary(summary)
         return 0
     parser.error(f"unknown command {args.command}")
     return 2

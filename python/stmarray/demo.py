@@ -17,6 +17,95 @@ import numpy as np
 from .array import Array
 
 
+def _fill_invalid_lines(height: np.ndarray) -> tuple[np.ndarray, int]:
+    """Replace NaN pixels (lines a tip did not track) by interpolation along the slow axis.
+
+    Returns the filled copy and how many lines were filled, so the summary can say so.
+    """
+    h = np.array(height, dtype=np.float32, copy=True)
+    bad_rows = np.where(~np.isfinite(h).all(axis=1))[0]
+    if len(bad_rows) == 0:
+        return h, 0
+    good = np.where(np.isfinite(h).all(axis=1))[0]
+    if len(good) == 0:
+        raise RuntimeError("a tile has no valid line at all")
+    for c in range(h.shape[1]):
+        h[bad_rows, c] = np.interp(bad_rows, good, h[good, c])
+    return h, len(bad_rows)
+
+
+def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
+                   progress: bool | None = None) -> dict:
+    """The main job: a 16-tip simulated array on in-process DDS nodes scans and stitches.
+
+    16 tips on a 4x4 chip, four per preamp (each with its own tone), split over two nodes that
+    talk to the orchestrator over Cyclone DDS on loopback. Approach (each tip detects tunnelling
+    from its own tone), constant di/dz, one tile per tip where neighbouring tips' tiles overlap,
+    stitch, and write the mosaic as GSF + JSON sidecar + PNG.
+    """
+    from .connected import ConnectedArray
+    from .stitching import Tile, stitch
+
+    os.makedirs(out_dir, exist_ok=True)
+    wall0 = time.perf_counter()
+    # The stitcher keeps a search margin inside each overlap and needs ~1000 px beyond it: tiles
+    # of 64 px overlapping by 60 % leave it ~22 px x 64 lines per neighbour pair.
+    tile_nm, pixels, overlap, speed = (8.0, 32, 0.6, 20.0) if quick else (16.0, 64, 0.6, 20.0)
+    pitch_nm = tile_nm * (1.0 - overlap)
+    arr = ConnectedArray.in_process(16, nodes=2, channels="shared", tips_per_channel=4,
+                                    surface="si100", surface_seed=seed, pitch_nm=pitch_nm,
+                                    field_nm=2 * tile_nm, grid_cols=4, initial_gap_nm=20.0, seed=seed)
+    try:
+        arr.approach(setpoint_A=0.5e-9, bias_V=-2.5, progress=progress)
+        arr.switch_to_didz(progress=progress)
+        result = arr.scan(tile_nm=tile_nm, pixels=pixels, speed_nm_per_s=speed, overlap=overlap,
+                          tiles_per_tip=(1, 1), progress=progress)
+        telemetry = arr.telemetry()
+    finally:
+        arr.close()
+    tiles, filled = [], 0
+    for t in result.tiles:
+        h, n = _fill_invalid_lines(t.forward.topography_nm)
+        filled += n
+        tiles.append(Tile(h, pixel_nm=t.pixel_nm, origin_nm=tuple(t.nominal_origin_nm), tip=t.tip, id=t.tip_id))
+    mosaic = stitch(tiles)
+    simulated_s = float(telemetry["time_s"]) if telemetry else float("nan")
+    wall = time.perf_counter() - wall0
+    meta = {"tiles": len(tiles), "tile_nm": tile_nm, "pixels": pixels, "speed_nm_per_s": speed,
+            "overlap": overlap, "pitch_nm": pitch_nm, "channels": "shared, 4 tips per preamp",
+            "surface": "Si(100)-2x1:H", "filled_invalid_lines": filled}
+    mosaic.save(os.path.join(out_dir, "mosaic.gsf"), metadata=meta, seeds={"array": seed, "surface": seed})
+    mosaic.plot(os.path.join(out_dir, "mosaic.png"))
+    flags = list(mosaic.flags)
+    used = [r for r, f in zip(mosaic.residuals_px, flags) if f == "ok"]
+    return {
+        "tiles": len(tiles),
+        "missing_tiles": len(result.missing),
+        "filled_invalid_lines": filled,
+        "pairs": len(flags),
+        "pairs_used": len(used),
+        "flags": {f: flags.count(f) for f in sorted(set(flags))},
+        "residual_rms_px": float(np.sqrt(np.mean(np.square(used)))) if used else float("nan"),
+        "mosaic_px": list(mosaic.height.shape),
+        "simulated_s": simulated_s,
+        "wall_s": wall,
+        "realtime_factor": simulated_s / wall,
+        "files": [os.path.join(out_dir, f) for f in ("mosaic.gsf", "mosaic.json", "mosaic.png")],
+    }
+
+
+def print_array_summary(s: dict) -> None:
+    print("stmarray demo: 16 simulated tips (4 per shared preamp) on 2 in-process DDS nodes")
+    print(f"  tiles               {s['tiles']} scanned, {s['missing_tiles']} missing, "
+          f"{s['filled_invalid_lines']} untracked lines filled")
+    print(f"  stitching           {s['pairs']} overlapping pairs, {s['pairs_used']} registered; "
+          f"flags {s['flags']}; residual RMS {s['residual_rms_px']:.3f} px")
+    print(f"  mosaic              {s['mosaic_px'][1]} x {s['mosaic_px'][0]} px")
+    print(f"  time                {s['simulated_s']:.1f} s simulated in {s['wall_s']:.1f} s wall "
+          f"({s['realtime_factor']:.2f}x real time)")
+    print(f"  files               {', '.join(s['files'])}")
+
+
 def run_switchover_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
                         actuator: str = "piezotube", progress: bool | None = None) -> dict:
     os.makedirs(out_dir, exist_ok=True)
