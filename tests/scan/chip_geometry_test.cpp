@@ -95,7 +95,7 @@ TEST(ChipGeometry, NoSpreadMeansPerfectScanners) {
 }
 
 // The bank configured by apply_to() puts its tips exactly where true_position_nm() says.
-TEST(ChipGeometry, GroundTruthEqualsTheSimulatedBankBitForBit) {
+TEST(ChipGeometry, GroundTruthMatchesTheSimulatedBank) {
   ChipGeometryParams p = chip(2, 3);
   p.errors.drift_max_nm_per_s = 5.0;  // large, so time matters visibly
   ChipGeometry g(p);
@@ -116,8 +116,10 @@ TEST(ChipGeometry, GroundTruthEqualsTheSimulatedBankBitForBit) {
     if (n % 500 != 499) continue;
     for (int k = 0; k < 4; ++k) {
       const Eigen::Vector2d q = g.true_position_nm(2 + k, {x[k], y[k]}, t);
-      EXPECT_EQ(q.x(), bank->true_x_nm()[k]);
-      EXPECT_EQ(q.y(), bank->true_y_nm()[k]);
+      // Same formula; Eigen's fixed-size kernels may fuse multiply-adds on FMA machines
+      // (-march=native), so allow the last bits (1e-12 nm).
+      EXPECT_NEAR(q.x(), bank->true_x_nm()[k], 1e-12);
+      EXPECT_NEAR(q.y(), bank->true_y_nm()[k], 1e-12);
     }
   }
   EXPECT_NE(cfg.lateral_error[0].drift_x_nm_per_s, 0.0);
