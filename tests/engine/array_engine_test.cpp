@@ -239,7 +239,7 @@ TEST(SharedChannel, SixteenTonesOnOnePreampRejectEachOtherAsPlanned) {
       EXPECT_EQ(c.rig.eng->loops().status(k), loop::TipStatus::tracking);
     }
   }
-  std::printf("shared 16 on one preamp: guaranteed %.1f dB, measured worst %.1f dB; withdrawing a tip "
+  std::printf("shared 16 on one preamp: guaranteed %.2f dB, measured worst %.2f dB; withdrawing a tip "
               "moved the others by at most %.3g pm (bound %.3g pm)\n",
               base.plan.guaranteed_rejection_db, worst_db, worst_z_pm, bound_z_pm);
   RecordProperty("guaranteed_rejection_db", std::to_string(base.plan.guaranteed_rejection_db));
