@@ -48,9 +48,10 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
 
     os.makedirs(out_dir, exist_ok=True)
     wall0 = time.perf_counter()
+    # 0.125 nm pixels (the dimer period spans 3 px) at 20 nm/s: the di/dz loops track every line.
     # The stitcher keeps a search margin inside each overlap and needs ~1000 px beyond it: tiles
     # of 64 px overlapping by 60 % leave it ~22 px x 64 lines per neighbour pair.
-    tile_nm, pixels, overlap, speed = (8.0, 32, 0.6, 20.0) if quick else (16.0, 64, 0.6, 20.0)
+    tile_nm, pixels, overlap, speed = (4.0, 32, 0.6, 20.0) if quick else (8.0, 64, 0.6, 20.0)
     pitch_nm = tile_nm * (1.0 - overlap)
     arr = ConnectedArray.in_process(16, nodes=2, channels="shared", tips_per_channel=4,
                                     surface="si100", surface_seed=seed, pitch_nm=pitch_nm,
