@@ -320,7 +320,7 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
     // in that time.
     double speed_nm_per_s = 400.0;
     if (p.detection == loop::Detection::tone)
-      speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lock_in_.settle_time_s(tip, 0.1));
+      speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
     p.speed_V_per_s = speed_nm_per_s / gain;
   }
   if (p.coarse_step_nm <= 0.0)
@@ -329,6 +329,16 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
   bank_->clear_fault(tip);
   loops_.clear_fault(tip);
   loops_.begin_approach(tip, p);
+}
+
+double ArrayEngine::lpf_settle_time_s(Eigen::Index tip) {
+  // The step response is simulated; tips share a handful of LPF designs, so remember each.
+  const mux::LockInParams& p = lock_in_.params(tip);
+  for (const auto& [key, t] : settle_cache_)
+    if (key.kind == p.lpf_kind && key.order == p.lpf_order && key.cutoff_hz == p.lpf_cutoff_hz) return t;
+  const double t = lock_in_.settle_time_s(tip, 0.1);
+  settle_cache_.push_back({SettleKey{p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz}, t});
+  return t;
 }
 
 void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params) {

@@ -185,6 +185,13 @@ class ArrayEngine {
     Eigen::Index t0, t1, c0, c1;
   };
   void update_calibration(Eigen::Index tip);
+  double lpf_settle_time_s(Eigen::Index tip);  // to 10 %, cached per LPF design
+  struct SettleKey {
+    mux::LowpassKind kind;
+    int order;
+    double cutoff_hz;
+  };
+  std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
   std::vector<Shard> make_shards(int threads) const;
   void step_shard(const Shard& s, LateralTrajectory* trajectory) noexcept;
