@@ -143,9 +143,12 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
     base_nm_[k] += s.height_nm;
   }
   preamps_.reset(channel_current_A_);
-  drive_snap_V_ = hv_.output_V();
-  drive_prev_V_ = drive_snap_V_;
-  z_snap_nm_ = actuators_.displacement_nm();
+  for (int r = 0; r < 3; ++r) {
+    drive_ring_V_[r] = hv_.output_V();
+    z_ring_nm_[r] = actuators_.displacement_nm();
+  }
+  crosstalk_on_ = config_.crosstalk.mechanical_coupling > 0.0 || config_.crosstalk.self_capacitance_F > 0.0 ||
+                  config_.crosstalk.neighbour_capacitance_F > 0.0;
   dac_lsb_ = config_.dac.lsb_V();
   dac_half_codes_ = std::ldexp(1.0, config_.dac.bits - 1);
   adc_lsb_ = config_.adc.lsb_V();
@@ -270,6 +273,10 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   const double fs = config_.sample_rate_hz;
   const double t = static_cast<double>(sample_count_) / fs;
   const Eigen::Index m = te - tb;
+  const int r_cur = static_cast<int>(sample_count_ % 3), r_next = (r_cur + 1) % 3, r_prev = (r_cur + 2) % 3;
+  const Eigen::ArrayXd& z_cur = z_ring_nm_[r_cur];
+  const Eigen::ArrayXd& d_cur = drive_ring_V_[r_cur];
+  const Eigen::ArrayXd& d_prev = drive_ring_V_[r_prev];
 
   // DAC and HV amplifier; the actuator sees the HV output held over this sample.
   if (config_.quantization) {
@@ -284,7 +291,7 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
     const double c = config_.crosstalk.mechanical_coupling * config_.actuator.stiffness_N_per_m * 1e-9;
     for (Eigen::Index k = tb; k < te; ++k) {
       double s = 0.0;
-      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) s += z_snap_nm_[neighbour_index_[q]];
+      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) s += z_cur[neighbour_index_[q]];
       extra_force_N_[k] = c * s;
     }
   }
@@ -331,13 +338,18 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
     // i = C dV/dt of the actuator drives (backward difference over the last sample; committed
     // values, so a neighbour in another shard is seen the same way).
     for (Eigen::Index k = tb; k < te; ++k) {
-      double dv = xt.self_capacitance_F * (drive_snap_V_[k] - drive_prev_V_[k]);
+      double dv = xt.self_capacitance_F * (d_cur[k] - d_prev[k]);
       for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) {
         const int j = neighbour_index_[q];
-        dv += xt.neighbour_capacitance_F * (drive_snap_V_[j] - drive_prev_V_[j]);
+        dv += xt.neighbour_capacitance_F * (d_cur[j] - d_prev[j]);
       }
       node_current_A_[k] += dv * fs;
     }
+  }
+
+  if (crosstalk_on_) {
+    z_ring_nm_[r_next].segment(tb, m) = actuators_.displacement_nm().segment(tb, m);
+    drive_ring_V_[r_next].segment(tb, m) = hv_.output_V().segment(tb, m);
   }
 
   // Channel sums, preamps, ADC (this shard's channels hold exactly this shard's tips).
@@ -354,11 +366,7 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
 }
 
 void SimulatedTipBank::commit_sample() noexcept {
-  // drive_prev_ <- the drive this sample started from; snapshots <- the state it ends in.
-  drive_prev_V_ = drive_snap_V_;
-  drive_snap_V_ = hv_.output_V();
-  z_snap_nm_ = actuators_.displacement_nm();
-  ++sample_count_;
+  ++sample_count_;  // advances the crosstalk ring: [next] becomes [cur]
   ++acc_samples_;
 }
 

@@ -155,8 +155,13 @@ class SimulatedTipBank final : public TipBank {
   std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
   std::vector<int> channel_of_;
   Eigen::ArrayXd bias_V_, base_nm_, dac_V_, drive_prev_V_, extra_force_N_;
-  // Committed at the end of each sample: what other shards may read (crosstalk sources).
-  Eigen::ArrayXd z_snap_nm_, drive_snap_V_;
+  // Crosstalk sources other shards may read, in a ring of three samples indexed by
+  // sample_count_ % 3: [cur] = state at the start of this sample (read), [prev] = one sample
+  // earlier (read, for dV/dt), [next] = written by each shard for its own tips at the end of its
+  // step. No serial copy between samples (that would pull every other shard's fresh data across
+  // cores each sample), and no shard ever writes what another may still be reading.
+  Eigen::ArrayXd z_ring_nm_[3], drive_ring_V_[3];
+  bool crosstalk_on_ = false;
   Eigen::ArrayXd acc_gap_nm_, acc_h_nm_;
   std::int64_t acc_samples_ = 0;
   double dac_lsb_ = 0, dac_half_codes_ = 0, adc_lsb_ = 0, adc_half_codes_ = 0;

@@ -558,10 +558,15 @@ class SampleBarrier {
   }
 
  private:
+  // Plain loads first: in a virtual machine a loop of PAUSE instructions can trigger
+  // pause-loop exits, which deschedule the vCPU for tens of microseconds per sample. Then PAUSE,
+  // then yield, so an oversubscribed machine still makes progress.
   template <typename F>
   static void spin_until(F done) noexcept {
     for (int i = 0; !done(); ++i) {
-      if (i < 4000) {
+      if (i < 20000) {
+        continue;
+      } else if (i < 24000) {
 #if defined(__x86_64__) || defined(__i386__)
         __builtin_ia32_pause();
 #endif
