@@ -74,7 +74,6 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   bias_V_ = Eigen::ArrayXd::Constant(n_, config_.bias_V);
   dac_V_ = zeros;
-  drive_prev_V_ = zeros;
   extra_force_N_ = zeros;
   true_x_nm_ = true_y_nm_ = h_nm_ = phi_eV_ = sigma_S_ = gap_nm_ = current_A_ = zeros;
   node_current_A_ = zeros;
@@ -136,7 +135,6 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   dac_V_.setConstant(config_.quantization ? config_.dac.quantize(z_command_min_V()) : z_command_min_V());
   hv_.reset(dac_V_);
   actuators_.reset(hv_.output_V());
-  drive_prev_V_ = hv_.output_V();
   base_nm_ = Eigen::ArrayXd::Constant(n_, config_.initial_gap_nm) + actuators_.displacement_nm();
   for (Eigen::Index k = 0; k < n_; ++k) {
     const sim::SurfaceSample s = surface_->sample(origin_[k].x(), origin_[k].y());

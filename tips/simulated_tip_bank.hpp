@@ -154,7 +154,7 @@ class SimulatedTipBank final : public TipBank {
   std::vector<Eigen::Vector2d> origin_;
   std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
   std::vector<int> channel_of_;
-  Eigen::ArrayXd bias_V_, base_nm_, dac_V_, drive_prev_V_, extra_force_N_;
+  Eigen::ArrayXd bias_V_, base_nm_, dac_V_, extra_force_N_;
   // Crosstalk sources other shards may read, in a ring of three samples indexed by
   // sample_count_ % 3: [cur] = state at the start of this sample (read), [prev] = one sample
   // earlier (read, for dV/dt), [next] = written by each shard for its own tips at the end of its

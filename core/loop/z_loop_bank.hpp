@@ -183,7 +183,7 @@ class ZLoopBank {
   std::vector<SwitchOverParams> switch_;
   std::vector<SafetyParams> safety_;
   MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_;
-  Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, ki_cc_pi_, ki_dz_pi_, soft_u0_,
+  Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
       soft_travel_;
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
