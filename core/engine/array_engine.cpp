@@ -1,5 +1,8 @@
 #include "core/engine/array_engine.hpp"
 
+#include "core/engine/bessel_ratio.hpp"
+#include "core/engine/sample_barrier.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <thread>
@@ -20,28 +23,6 @@ std::string tip_msg(Eigen::Index tip, const std::string& what) {
   return "tip " + std::to_string(tip) + ": " + what;
 }
 
-// y = 2 I1(x) / I0(x): ratio of the first harmonic to the DC current of an exponential junction
-// under gap modulation x = 2 kappa a. Monotonic from 0 to 2; inverted by safeguarded Newton.
-double bessel_ratio(double x) {
-  return 2.0 * std::cyl_bessel_i(1.0, x) / std::cyl_bessel_i(0.0, x);
-}
-double invert_bessel_ratio(double y) {
-  if (!(y > 0.0) || !(y < 2.0)) return std::numeric_limits<double>::quiet_NaN();
-  double lo = 0.0, hi = 50.0, x = y;  // y ~ x for small x
-  for (int it = 0; it < 60; ++it) {
-    const double i0 = std::cyl_bessel_i(0.0, x), i1 = std::cyl_bessel_i(1.0, x);
-    const double f = 2.0 * i1 / i0 - y;
-    if (std::abs(f) < 1e-14) break;
-    if (f > 0) hi = x; else lo = x;
-    // d/dx (2 I1/I0) = 2 (I1' I0 - I1 I1) / I0^2, I1' = I0 - I1/x
-    const double d1 = x > 1e-12 ? i0 - i1 / x : 0.5;
-    const double df = 2.0 * (d1 * i0 - i1 * i1) / (i0 * i0);
-    double next = df > 0 ? x - f / df : 0.5 * (lo + hi);
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    x = next;
-  }
-  return x;
-}
 }  // namespace
 
 void EngineConfig::validate(double fs) const {
@@ -536,50 +517,6 @@ void ArrayEngine::commit_sample() noexcept {
   loops_.end_sample();
   ++sample_;
 }
-
-namespace {
-// Master/worker barrier: workers arrive and spin; the master waits for all of them, runs the
-// per-sample commit (and any block work) alone, then releases the next sample. Spinning with a
-// pause, then yielding, so an oversubscribed machine degrades instead of stalling.
-class SampleBarrier {
- public:
-  explicit SampleBarrier(int workers) : workers_(workers) {}
-  void worker_arrive_and_wait() noexcept {
-    const std::uint64_t gen = generation_.load(std::memory_order_acquire);
-    arrived_.fetch_add(1, std::memory_order_acq_rel);
-    spin_until([&] { return generation_.load(std::memory_order_acquire) != gen; });
-  }
-  void master_wait_all() noexcept {
-    spin_until([&] { return arrived_.load(std::memory_order_acquire) == workers_; });
-  }
-  void master_release() noexcept {
-    arrived_.store(0, std::memory_order_relaxed);
-    generation_.fetch_add(1, std::memory_order_acq_rel);
-  }
-
- private:
-  // Plain loads first: in a virtual machine a loop of PAUSE instructions can trigger
-  // pause-loop exits, which deschedule the vCPU for tens of microseconds per sample. Then PAUSE,
-  // then yield, so an oversubscribed machine still makes progress.
-  template <typename F>
-  static void spin_until(F done) noexcept {
-    for (int i = 0; !done(); ++i) {
-      if (i < 20000) {
-        continue;
-      } else if (i < 24000) {
-#if defined(__x86_64__) || defined(__i386__)
-        __builtin_ia32_pause();
-#endif
-      } else {
-        std::this_thread::yield();
-      }
-    }
-  }
-  const int workers_;
-  alignas(64) std::atomic<int> arrived_{0};
-  alignas(64) std::atomic<std::uint64_t> generation_{0};
-};
-}  // namespace
 
 RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   if (samples < 0) throw std::invalid_argument("run: samples must be >= 0");
