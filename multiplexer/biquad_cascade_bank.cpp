@@ -1,14 +1,17 @@
-#include <algorithm>
 #include "multiplexer/biquad_cascade_bank.hpp"
 
+#include <algorithm>
 #include <sstream>
 #include <stdexcept>
 
 namespace stmarray::mux {
 namespace {
 
-bool is_identity(double b0, double b1, double b2, double a1, double a2) {
-  return b0 == 1.0 && b1 == 0.0 && b2 == 0.0 && a1 == 0.0 && a2 == 0.0;
+bool is_identity(const Biquad& q) {
+  return q.b0 == 1.0 && q.b1 == 0.0 && q.b2 == 0.0 && q.a1 == 0.0 && q.a2 == 0.0;
+}
+bool same(const Biquad& p, const Biquad& q) {
+  return p.b0 == q.b0 && p.b1 == q.b1 && p.b2 == q.b2 && p.a1 == q.a1 && p.a2 == q.a2;
 }
 
 }  // namespace
@@ -25,11 +28,23 @@ BiquadCascadeBank::BiquadCascadeBank(Eigen::Index lanes, int max_sections)
     m << "BiquadCascadeBank: max_sections = " << max_sections << " is invalid; it must be >= 0";
     throw std::invalid_argument(m.str());
   }
-  const auto n = static_cast<std::size_t>(max_sections);
-  b0_.assign(n, Eigen::ArrayXd::Ones(lanes));
-  for (auto* v : {&b1_, &b2_, &a1_, &a2_, &s1_, &s2_}) v->assign(n, Eigen::ArrayXd::Zero(lanes));
-  uniform_.assign(n, 1);  // all identity: uniform
+  const Eigen::Index blocks = (lanes + kBlock - 1) / kBlock;
+  const Eigen::Index states = blocks * max_sections * kBlock;
+  s1_ = s2_ = Eigen::ArrayXd::Zero(states);
+  coef_ = Eigen::ArrayXd::Zero(states * kCoefs);
+  uniform_coef_ = Eigen::ArrayXd::Zero(static_cast<Eigen::Index>(max_sections) * kCoefs);
+  for (Eigen::Index b = 0; b < blocks; ++b)
+    for (int s = 0; s < max_sections; ++s)
+      coef_.segment(((b * max_sections + s) * kCoefs + kB0) * kBlock, kBlock).setOnes();
+  for (int s = 0; s < max_sections; ++s) uniform_coef_[s * kCoefs + kB0] = 1.0;
+  uniform_.assign(static_cast<std::size_t>(max_sections), 1);  // all identity: uniform
   lane_used_.assign(static_cast<std::size_t>(lanes), 0);
+}
+
+Biquad BiquadCascadeBank::section(Eigen::Index lane, int s) const noexcept {
+  return {coef_[coef_index(lane, s, kB0)], coef_[coef_index(lane, s, kB1)],
+          coef_[coef_index(lane, s, kB2)], coef_[coef_index(lane, s, kA1)],
+          coef_[coef_index(lane, s, kA2)]};
 }
 
 void BiquadCascadeBank::set_lane(Eigen::Index lane, const std::vector<Biquad>& sections) {
@@ -45,116 +60,159 @@ void BiquadCascadeBank::set_lane(Eigen::Index lane, const std::vector<Biquad>& s
       << " per lane";
     throw std::invalid_argument(m.str());
   }
+  int used = 0;
   for (int s = 0; s < max_sections_; ++s) {
     const Biquad q = s < static_cast<int>(sections.size()) ? sections[s] : Biquad::identity();
-    b0_[s](lane) = q.b0;
-    b1_[s](lane) = q.b1;
-    b2_[s](lane) = q.b2;
-    a1_[s](lane) = q.a1;
-    a2_[s](lane) = q.a2;
-    s1_[s](lane) = 0.0;
-    s2_[s](lane) = 0.0;
-  }
-  // Highest non-identity section of this lane; the bank runs the maximum over lanes. O(lanes)
-  // integer work per call (configuring every lane stays cheap at thousands of lanes).
-  int used = 0;
-  for (int s = max_sections_ - 1; s >= 0; --s) {
-    if (!is_identity(b0_[s](lane), b1_[s](lane), b2_[s](lane), a1_[s](lane), a2_[s](lane))) {
-      used = s + 1;
-      break;
-    }
+    coef_[coef_index(lane, s, kB0)] = q.b0;
+    coef_[coef_index(lane, s, kB1)] = q.b1;
+    coef_[coef_index(lane, s, kB2)] = q.b2;
+    coef_[coef_index(lane, s, kA1)] = q.a1;
+    coef_[coef_index(lane, s, kA2)] = q.a2;
+    s1_[state_index(lane, s)] = 0.0;
+    s2_[state_index(lane, s)] = 0.0;
+    if (!is_identity(q)) used = s + 1;
   }
   update_uniform(lane);
-  if (lane_used_.size() != static_cast<std::size_t>(lanes_)) lane_used_.assign(lanes_, 0);
   lane_used_[static_cast<std::size_t>(lane)] = used;
+  // The bank runs the highest section any lane uses: O(lanes) integer work per call, so
+  // configuring every lane stays cheap at thousands of lanes.
   active_sections_ = 0;
   for (int u : lane_used_) active_sections_ = std::max(active_sections_, u);
 }
 
+void BiquadCascadeBank::update_uniform(Eigen::Index lane) {
+  for (int s = 0; s < max_sections_; ++s) {
+    const Biquad ref = section(0, s);
+    auto& u = uniform_[static_cast<std::size_t>(s)];
+    if (lane != 0 && u && !same(section(lane, s), ref)) {
+      u = 0;
+    } else if (lane == 0 || !u) {
+      bool all = true;
+      for (Eigen::Index l = 1; l < lanes_ && all; ++l) all = same(section(l, s), ref);
+      u = all ? 1 : 0;
+    }
+    if (u) {
+      uniform_coef_[s * kCoefs + kB0] = ref.b0;
+      uniform_coef_[s * kCoefs + kB1] = ref.b1;
+      uniform_coef_[s * kCoefs + kB2] = ref.b2;
+      uniform_coef_[s * kCoefs + kA1] = ref.a1;
+      uniform_coef_[s * kCoefs + kA2] = ref.a2;
+    }
+  }
+}
+
 std::vector<Biquad> BiquadCascadeBank::lane_sections(Eigen::Index lane) const {
   std::vector<Biquad> out;
-  for (int s = 0; s < active_sections_; ++s) {
-    out.push_back({b0_[s](lane), b1_[s](lane), b2_[s](lane), a1_[s](lane), a2_[s](lane)});
-  }
+  for (int s = 0; s < active_sections_; ++s) out.push_back(section(lane, s));
   return out;
 }
 
 void BiquadCascadeBank::reset() noexcept {
-  for (int s = 0; s < max_sections_; ++s) {
-    s1_[s].setZero();
-    s2_[s].setZero();
-  }
+  s1_.setZero();
+  s2_.setZero();
 }
 
 void BiquadCascadeBank::settle_lane(Eigen::Index lane, double constant_input) noexcept {
   if (lane < 0 || lane >= lanes_) return;
   double x = constant_input;
   for (int s = 0; s < max_sections_; ++s) {
-    const double b0 = b0_[s](lane), b1 = b1_[s](lane), b2 = b2_[s](lane);
-    const double a1 = a1_[s](lane), a2 = a2_[s](lane);
-    const double den = 1.0 + a1 + a2;
+    const Biquad q = section(lane, s);
+    const double den = 1.0 + q.a1 + q.a2;
     // A pole at z = 1 has no steady state for a constant input; leave that section at rest.
-    const double y = den != 0.0 ? (b0 + b1 + b2) / den * x : 0.0;
+    const double y = den != 0.0 ? (q.b0 + q.b1 + q.b2) / den * x : 0.0;
     // Fixed point of the transposed DF-II update with x and y constant.
-    s2_[s](lane) = b2 * x - a2 * y;
-    s1_[s](lane) = b1 * x - a1 * y + s2_[s](lane);
+    const double s2 = q.b2 * x - q.a2 * y;
+    s2_[state_index(lane, s)] = s2;
+    s1_[state_index(lane, s)] = q.b1 * x - q.a1 * y + s2;
     x = y;
   }
 }
 
 void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept { step(inout, 0, lanes_); }
 
-void BiquadCascadeBank::update_uniform(Eigen::Index lane) {
-  if (uniform_.size() != static_cast<std::size_t>(max_sections_)) uniform_.assign(max_sections_, 1);
-  auto same = [&](int s, Eigen::Index l) {
-    return b0_[s](l) == b0_[s](0) && b1_[s](l) == b1_[s](0) && b2_[s](l) == b2_[s](0) &&
-           a1_[s](l) == a1_[s](0) && a2_[s](l) == a2_[s](0);
-  };
-  for (int s = 0; s < max_sections_; ++s) {
-    if (lane != 0 && uniform_[s] && !same(s, lane)) {
-      uniform_[s] = 0;
-    } else if (lane == 0 || !uniform_[s]) {
-      bool all = true;
-      for (Eigen::Index l = 1; l < lanes_ && all; ++l) all = same(s, l);
-      uniform_[s] = all ? 1 : 0;
+template <int G>
+void BiquadCascadeBank::step_blocks(double* io, Eigen::Index block) noexcept {
+  // G consecutive blocks' whole cascades as fixed-size Eigen arrays (SIMD packets), x kept in
+  // registers; G independent chains hide the per-section latency (y feeds the next section).
+  // Element-wise the arithmetic is exactly step_lanes' (no contraction into FMA).
+  using Vec = Eigen::Array<double, kBlock, 1>;
+  using CMap = Eigen::Map<const Vec>;
+  using MMap = Eigen::Map<Vec>;
+  constexpr Eigen::Index W = kBlock;
+  const Eigen::Index stride = static_cast<Eigen::Index>(max_sections_) * W;  // between blocks
+  Vec x[G];
+  for (int g = 0; g < G; ++g) x[g] = CMap(io + (block + g) * W);
+  double* s1 = s1_.data() + block * stride;
+  double* s2 = s2_.data() + block * stride;
+  const double* c = coef_.data() + block * stride * kCoefs;
+  const std::uint8_t* uniform = uniform_.data();
+  const double* uc = uniform_coef_.data();
+  const int active = active_sections_;
+  for (int s = 0; s < active; ++s, s1 += W, s2 += W, c += kCoefs * W, uc += kCoefs) {
+    if (uniform[s]) {
+      const double b0 = uc[kB0], b1 = uc[kB1], b2 = uc[kB2], a1 = uc[kA1], a2 = uc[kA2];
+      for (int g = 0; g < G; ++g) {
+        MMap S1(s1 + g * stride), S2(s2 + g * stride);
+        const Vec y = b0 * x[g] + S1;
+        S1 = b1 * x[g] - a1 * y + S2;
+        S2 = b2 * x[g] - a2 * y;
+        x[g] = y;
+      }
+    } else {
+      for (int g = 0; g < G; ++g) {
+        MMap S1(s1 + g * stride), S2(s2 + g * stride);
+        const double* cg = c + g * stride * kCoefs;
+        const Vec y = CMap(cg + kB0 * W) * x[g] + S1;
+        S1 = CMap(cg + kB1 * W) * x[g] - CMap(cg + kA1 * W) * y + S2;
+        S2 = CMap(cg + kB2 * W) * x[g] - CMap(cg + kA2 * W) * y;
+        x[g] = y;
+      }
     }
+  }
+  for (int g = 0; g < G; ++g) {
+    MMap out(io + (block + g) * W);
+    out = x[g];
+  }
+}
+
+void BiquadCascadeBank::step_lanes(double* io, Eigen::Index begin, Eigen::Index end) noexcept {
+  for (Eigen::Index l = begin; l < end; ++l) {
+    double x = io[l];
+    for (int s = 0; s < active_sections_; ++s) {
+      const Eigen::Index i = state_index(l, s);
+      double b0, b1, b2, a1, a2;
+      if (uniform_[static_cast<std::size_t>(s)]) {
+        const double* u = uniform_coef_.data() + s * kCoefs;
+        b0 = u[kB0], b1 = u[kB1], b2 = u[kB2], a1 = u[kA1], a2 = u[kA2];
+      } else {
+        b0 = coef_[coef_index(l, s, kB0)], b1 = coef_[coef_index(l, s, kB1)];
+        b2 = coef_[coef_index(l, s, kB2)], a1 = coef_[coef_index(l, s, kA1)];
+        a2 = coef_[coef_index(l, s, kA2)];
+      }
+      const double y = b0 * x + s1_[i];
+      s1_[i] = b1 * x - a1 * y + s2_[i];
+      s2_[i] = b2 * x - a2 * y;
+      x = y;
+    }
+    io[l] = x;
   }
 }
 
 void BiquadCascadeBank::step(Eigen::ArrayXd& inout, Eigen::Index begin, Eigen::Index end) noexcept {
-  const Eigen::Index n = end;
-  double* __restrict io = inout.data();
-  for (int s = 0; s < active_sections_; ++s) {
-    if (uniform_[s]) {
-      // Every lane has the same coefficients (one LPF design for all tips, one tone set on
-      // every channel): broadcast them and stream only the states.
-      const double b0 = b0_[s](0), b1 = b1_[s](0), b2 = b2_[s](0), a1 = a1_[s](0), a2 = a2_[s](0);
-      double* __restrict s1 = s1_[s].data();
-      double* __restrict s2 = s2_[s].data();
-      for (Eigen::Index l = begin; l < n; ++l) {
-        const double x = io[l];
-        const double y = b0 * x + s1[l];
-        s1[l] = b1 * x - a1 * y + s2[l];
-        s2[l] = b2 * x - a2 * y;
-        io[l] = y;
-      }
-      continue;
-    }
-    const double* __restrict b0 = b0_[s].data();
-    const double* __restrict b1 = b1_[s].data();
-    const double* __restrict b2 = b2_[s].data();
-    const double* __restrict a1 = a1_[s].data();
-    const double* __restrict a2 = a2_[s].data();
-    double* __restrict s1 = s1_[s].data();
-    double* __restrict s2 = s2_[s].data();
-    for (Eigen::Index l = begin; l < n; ++l) {
-      const double x = io[l];
-      const double y = b0[l] * x + s1[l];
-      s1[l] = b1[l] * x - a1[l] * y + s2[l];
-      s2[l] = b2[l] * x - a2[l] * y;
-      io[l] = y;
-    }
+  if (begin >= end || active_sections_ == 0) return;
+  double* io = inout.data();
+  const Eigen::Index first_full = (begin + kBlock - 1) / kBlock * kBlock;
+  const Eigen::Index last_full = end / kBlock * kBlock;
+  if (first_full >= last_full) {
+    step_lanes(io, begin, end);
+    return;
   }
+  step_lanes(io, begin, first_full);
+  Eigen::Index b = first_full / kBlock;
+  const Eigen::Index b_end = last_full / kBlock;
+  for (; b + 4 <= b_end; b += 4) step_blocks<4>(io, b);
+  for (; b < b_end; ++b) step_blocks<1>(io, b);
+  step_lanes(io, last_full, end);
 }
 
 }  // namespace stmarray::mux
