@@ -16,38 +16,27 @@ inline std::uint64_t mix64(std::uint64_t z) noexcept {
   return z ^ (z >> 31);
 }
 
-inline std::uint64_t rotl(std::uint64_t x, int k) noexcept { return (x << k) | (x >> (64 - k)); }
-
-// Ziggurat for the half-normal f(x) = exp(-x^2/2) with 256 layers of equal area v (Marsaglia &
-// Tsang 2000). x_[0] = v / f(r) is the virtual width of the base layer (rectangle plus tail),
-// x_[1] = r, x_[256] = 0. Layer i is accepted outright when x < x_[i+1]; otherwise the exact
-// rejection test against f, or the exact tail method for the base layer, makes the draw exact.
-struct Ziggurat {
-  static constexpr int kLayers = 256;
-  static constexpr double kR = 3.6541528853610088;  // right edge of the base layer
-  double x[kLayers + 1];
-  double f[kLayers + 1];
-
-  Ziggurat() noexcept {
-    const double fr = std::exp(-0.5 * kR * kR);
-    // Area of one layer: rectangle r * f(r) plus the tail integral of f beyond r.
-    const double v =
-        kR * fr + std::sqrt(0.5 * 3.14159265358979323846) * std::erfc(kR / std::sqrt(2.0));
-    x[0] = v / fr;
-    x[1] = kR;
-    for (int i = 1; i < kLayers - 1; ++i)
-      x[i + 1] = std::sqrt(-2.0 * std::log(v / x[i] + std::exp(-0.5 * x[i] * x[i])));
-    x[kLayers] = 0.0;
-    for (int i = 0; i <= kLayers; ++i) f[i] = std::exp(-0.5 * x[i] * x[i]);
-  }
-};
-
-const Ziggurat& ziggurat() noexcept {
-  static const Ziggurat z;
+detail::ZigguratTables build_ziggurat() noexcept {
+  using Z = detail::ZigguratTables;
+  Z z{};
+  const double fr = std::exp(-0.5 * Z::kR * Z::kR);
+  // Area of one layer: rectangle r * f(r) plus the tail integral of f beyond r.
+  const double v =
+      Z::kR * fr + std::sqrt(0.5 * 3.14159265358979323846) * std::erfc(Z::kR / std::sqrt(2.0));
+  z.x[0] = v / fr;
+  z.x[1] = Z::kR;
+  for (int i = 1; i < Z::kLayers - 1; ++i)
+    z.x[i + 1] = std::sqrt(-2.0 * std::log(v / z.x[i] + std::exp(-0.5 * z.x[i] * z.x[i])));
+  z.x[Z::kLayers] = 0.0;
+  for (int i = 0; i <= Z::kLayers; ++i) z.f[i] = std::exp(-0.5 * z.x[i] * z.x[i]);
   return z;
 }
 
 }  // namespace
+
+namespace detail {
+const ZigguratTables kZiggurat = build_ziggurat();
+}  // namespace detail
 
 std::uint64_t derive_seed(std::uint64_t base, std::uint64_t stream) noexcept {
   // Two independent bijective mixes combined and mixed again: for a fixed base, distinct streams
@@ -69,49 +58,25 @@ void Rng::seed(std::uint64_t seed) noexcept {
   if ((s_[0] | s_[1] | s_[2] | s_[3]) == 0) s_[0] = 1;  // the all-zero state is a fixed point
 }
 
-std::uint64_t Rng::next_u64() noexcept {
-  // xoshiro256++ (Blackman & Vigna 2019).
-  const std::uint64_t result = rotl(s_[0] + s_[3], 23) + s_[0];
-  const std::uint64_t t = s_[1] << 17;
-  s_[2] ^= s_[0];
-  s_[3] ^= s_[1];
-  s_[1] ^= s_[2];
-  s_[0] ^= s_[3];
-  s_[2] ^= t;
-  s_[3] = rotl(s_[3], 45);
-  return result;
-}
-
-// The top 53 bits fit a signed 64-bit integer, whose conversion to double is one instruction
-// (unsigned 64-bit conversion is several on x86-64).
-inline double top53(std::uint64_t u) noexcept {
-  return static_cast<double>(static_cast<std::int64_t>(u >> 11)) * 0x1.0p-53;
-}
-
-double Rng::uniform() noexcept { return top53(next_u64()); }
-
-double Rng::normal() noexcept {
-  const Ziggurat& z = ziggurat();
+double Rng::normal_rejected(std::uint64_t u) noexcept {
+  // Layer i's draw fell outside its core: the exact rejection test against f, or the exact tail
+  // method for the base layer; a rejected draw starts over with a fresh one.
+  const detail::ZigguratTables& z = detail::kZiggurat;
   for (;;) {
-    const std::uint64_t u = next_u64();
-    const int i = static_cast<int>(u & 0xFF);      // layer: low 8 bits
-    const std::uint64_t sign = (u & 0x100) << 55;  // sign: bit 8 -> bit 63
-    const double x = top53(u) * z.x[i];            // 53 high bits
-    // Branch-free sign: a random sign is a 50 % misprediction as a branch.
-    const auto with_sign = [sign](double v) {
-      return std::bit_cast<double>(std::bit_cast<std::uint64_t>(v) ^ sign);
-    };
-    if (x < z.x[i + 1]) return with_sign(x);  // inside the layer's core: ~98.8 %
+    const int i = static_cast<int>(u & 0xFF);
+    const double x = top53(u) * z.x[i];
+    if (x < z.x[i + 1]) return with_sign(x, u);
     if (i == 0) {
       // Tail beyond r (Marsaglia 1964): x = r + a with a ~ Exp(r), accepted with exp(-a^2/2).
       for (;;) {
-        const double a = -std::log1p(-uniform()) / Ziggurat::kR;
+        const double a = -std::log1p(-uniform()) / detail::ZigguratTables::kR;
         const double b = -std::log1p(-uniform());
-        if (2.0 * b > a * a) return with_sign(Ziggurat::kR + a);
+        if (2.0 * b > a * a) return with_sign(detail::ZigguratTables::kR + a, u);
       }
     }
     const double y = z.f[i] + uniform() * (z.f[i + 1] - z.f[i]);
-    if (y < std::exp(-0.5 * x * x)) return with_sign(x);
+    if (y < std::exp(-0.5 * x * x)) return with_sign(x, u);
+    u = next_u64();
   }
 }
 

@@ -12,9 +12,24 @@
 // is a bijection in stream (no two streams share a seed) and every input bit flips about half
 // of the output bits, so neighbouring tip ids give unrelated generators.
 
+#include <bit>
 #include <cstdint>
 
 namespace stmarray::sim {
+
+namespace detail {
+// Ziggurat for the half-normal f(x) = exp(-x^2/2) with 256 layers of equal area v (Marsaglia &
+// Tsang 2000). x[0] = v / f(r) is the virtual width of the base layer (rectangle plus tail),
+// x[1] = r, x[256] = 0. Built once at static initialisation (random.cpp); no Rng may draw
+// normals from another translation unit's static initialiser.
+struct ZigguratTables {
+  static constexpr int kLayers = 256;
+  static constexpr double kR = 3.6541528853610088;  // right edge of the base layer
+  double x[kLayers + 1];
+  double f[kLayers + 1];
+};
+extern const ZigguratTables kZiggurat;
+}  // namespace detail
 
 std::uint64_t derive_seed(std::uint64_t base, std::uint64_t stream) noexcept;
 
@@ -22,12 +37,44 @@ class Rng {
  public:
   explicit Rng(std::uint64_t seed = 0) noexcept;
   void seed(std::uint64_t seed) noexcept;
-  std::uint64_t next_u64() noexcept;
-  double uniform() noexcept;  // [0, 1)
-  double normal() noexcept;   // N(0, 1)
+  inline std::uint64_t next_u64() noexcept;
+  double uniform() noexcept { return top53(next_u64()); }  // [0, 1)
+  // N(0, 1). The common case (a draw inside its layer's core, ~98.8 %) is inline; the rest
+  // (rejection test, tail) continues out of line from the same draw.
+  double normal() noexcept {
+    const std::uint64_t u = next_u64();
+    const int i = static_cast<int>(u & 0xFF);  // layer: low 8 bits
+    const double x = top53(u) * detail::kZiggurat.x[i];
+    if (x < detail::kZiggurat.x[i + 1]) return with_sign(x, u);
+    return normal_rejected(u);
+  }
 
  private:
+  static std::uint64_t rotl(std::uint64_t x, int k) noexcept { return (x << k) | (x >> (64 - k)); }
+  // The top 53 bits fit a signed 64-bit integer, whose conversion to double is one instruction
+  // (unsigned 64-bit conversion is several on x86-64).
+  static double top53(std::uint64_t u) noexcept {
+    return static_cast<double>(static_cast<std::int64_t>(u >> 11)) * 0x1.0p-53;
+  }
+  // Sign from bit 8 of the draw, branch-free (a random sign is a 50 % misprediction as a branch).
+  static double with_sign(double v, std::uint64_t u) noexcept {
+    return std::bit_cast<double>(std::bit_cast<std::uint64_t>(v) ^ ((u & 0x100) << 55));
+  }
+  double normal_rejected(std::uint64_t u) noexcept;
   std::uint64_t s_[4];
 };
+
+inline std::uint64_t Rng::next_u64() noexcept {
+  // xoshiro256++ (Blackman & Vigna 2019).
+  const std::uint64_t result = rotl(s_[0] + s_[3], 23) + s_[0];
+  const std::uint64_t t = s_[1] << 17;
+  s_[2] ^= s_[0];
+  s_[3] ^= s_[1];
+  s_[1] ^= s_[2];
+  s_[0] ^= s_[3];
+  s_[2] ^= t;
+  s_[3] = rotl(s_[3], 45);
+  return result;
+}
 
 }  // namespace stmarray::sim
