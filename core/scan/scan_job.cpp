@@ -47,6 +47,9 @@ void ScanJobSpec::validate() const {
           "tile_move_speed_nm_per_s must be > 0, got " + num(tile_move_speed_nm_per_s));
   require(std::isfinite(tile_settle_s) && tile_settle_s >= 0.0 && tile_settle_s <= 600.0,
           "tile_settle_s must be in [0, 600] s, got " + num(tile_settle_s));
+  require(std::isfinite(feature_ln_slope_per_nm) && feature_ln_slope_per_nm >= 0.0,
+          "feature_ln_slope_per_nm must be >= 0 per nm (0 = from the simulated surface), got " +
+              num(feature_ln_slope_per_nm));
   for (std::size_t i = 0; i < tips.size(); ++i) {
     require(tips[i] >= 0, "tips must be engine tip indices >= 0, got " + num(tips[i]));
     for (std::size_t j = 0; j < i; ++j)

@@ -44,6 +44,14 @@ struct ScanJobSpec {
   double tile_move_speed_nm_per_s = 20.0;
   double tile_settle_s = 0.05;
   std::vector<int> tips;  // target tips (engine indices); empty = all
+  // Tracking check (tracking_limit.hpp): before anything moves, the runner predicts how far each
+  // tip's loop will lag the steepest feature on its path at this speed and rejects a job that
+  // would clip a current channel or trip the crash detector (at 20-25 nm/s a dangling bond on
+  // Si(100)-2x1:H does). false: run anyway (e.g. to study the loss of tracking).
+  bool check_tracking = true;
+  // The steepest rise of ln(signal) per nm along the fast axis, at a fixed tip height, that the
+  // scan must follow. 0 = sample the simulated bank's surface (no check on other banks).
+  double feature_ln_slope_per_nm = 0.0;
 
   int lines_per_tile() const noexcept { return lines > 0 ? lines : pixels; }
   double pixel_nm() const noexcept { return tile_nm / pixels; }

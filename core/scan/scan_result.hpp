@@ -17,6 +17,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,11 @@ struct ScanResult {
   std::vector<TipCalibration> calibration;  // ground truth per target tip (simulated banks)
   ScanStatus status;
   bool cancelled = false;
+  // The tracking check (tracking_limit.hpp): the speed above which a tip is predicted to lose
+  // tracking (infinity if nothing limits it or the check did not run) and, when the job runs
+  // closer than kTrackingMarginalFraction to it, why (also in the final status reason).
+  double tracking_limit_nm_per_s = std::numeric_limits<double>::infinity();
+  std::string tracking_note;
   const ScanTile& tile(int tip, int m) const;  // throws std::out_of_range
 };
 

@@ -10,6 +10,7 @@
 #include "core/scan/raster_schedule.hpp"
 #include "core/scan/raster_trajectory.hpp"
 #include "core/scan/scan_truth.hpp"
+#include "core/scan/tracking_limit.hpp"
 #include "tips/simulated_tip_bank.hpp"
 
 namespace stmarray::scan {
@@ -173,6 +174,19 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
     throw std::invalid_argument(why);
   }
 
+  // Tracking check: refuse a speed at which a tip's loop would lag the steepest feature on its
+  // path far enough to be withdrawn (tracking_limit.hpp).
+  TrackingAssessment tracking;
+  if (spec.check_tracking) {
+    tracking = assess_tracking(spec, schedule, engine_, geometry_, first_id);
+    if (tracking.exceeded()) {
+      const std::string why = "scan job: " + tracking.describe() +
+                              " (or set check_tracking = false to run it anyway)";
+      emit(JobState::rejected, why);
+      throw std::invalid_argument(why);
+    }
+  }
+
   std::vector<std::uint8_t> target(n, 0);
   std::vector<int> slot(n, -1);
   for (std::size_t i = 0; i < spec.tips.size(); ++i) {
@@ -195,6 +209,9 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   result.effective_speed_nm_per_s = schedule.effective_speed_nm_per_s();
   result.start_time_s = engine_.time_s();
   result.tips = spec.tips;
+  result.tracking_limit_nm_per_s = tracking.max_speed_nm_per_s;
+  if (spec.check_tracking && tracking.marginal())
+    result.tracking_note = "marginal: " + tracking.describe();
   const int T = spec.n_tiles(), L = spec.lines_per_tile(), P = spec.pixels;
   result.tiles.resize(spec.tips.size() * static_cast<std::size_t>(T));
   for (std::size_t i = 0; i < spec.tips.size(); ++i) {
@@ -273,10 +290,13 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   } else if (status.tips_failed >= spec.tips.size()) {
     emit(JobState::failed, "no target tip delivered a fully valid scan (" +
                                std::to_string(status.tips_failed) + " of " +
-                               std::to_string(spec.tips.size()) + " tips not tracking)");
+                               std::to_string(spec.tips.size()) + " tips not tracking)" +
+                               (result.tracking_note.empty() ? "" : "; " + result.tracking_note));
   } else {
-    emit(JobState::done,
-         status.tips_failed ? std::to_string(status.tips_failed) + " tips not tracking" : "");
+    std::string reason =
+        status.tips_failed ? std::to_string(status.tips_failed) + " tips not tracking" : "";
+    if (!result.tracking_note.empty()) reason += (reason.empty() ? "" : "; ") + result.tracking_note;
+    emit(JobState::done, reason);
   }
   result.status = status;
   return result;

@@ -642,6 +642,8 @@ class Array:
         line_settle_s: float | None = None,
         tile_settle_s: float | None = None,
         tile_move_speed_nm_per_s: float | None = None,
+        check_tracking: bool = True,
+        feature_ln_slope_per_nm: float | None = None,
     ) -> "_scan.ScanResult":
         """Scan every tip (or ``tips``) over a grid of ``tiles_per_tip`` = (x, y) tiles in its
         field, all tips at once, trace and retrace, in whatever loop each tip is in.
@@ -654,11 +656,19 @@ class Array:
         stitches them. Tips that are not tracking give NaN lines (``tile.valid`` is False).
         Raises ValueError for a job that does not fit (with the reason); Ctrl-C withdraws every
         tip and raises KeyboardInterrupt.
+
+        Tracking check (core/scan/tracking_limit.hpp): before anything moves, the job predicts how
+        far each tip's loop will lag the steepest feature on its path (on a simulated array, from
+        the surface itself; e.g. a dangling bond on Si(100)-2x1:H) and raises ValueError naming
+        the tracking limit in nm/s when a tip would clip its preamp or trip the crash detector.
+        ``check_tracking=False`` runs it anyway; ``feature_ln_slope_per_nm`` gives the steepest
+        rise of ln(signal) per nm by hand (for surfaces the check cannot sample).
         """
         return _scan.run_scan(self, tile_nm=tile_nm, pixels=pixels, lines=lines, speed_nm_per_s=speed_nm_per_s,
                               overlap=overlap, tiles_per_tip=tiles_per_tip, progress=progress, tips=tips,
                               on_line=on_line, truth=truth, job_id=job_id, line_settle_s=line_settle_s,
-                              tile_settle_s=tile_settle_s, tile_move_speed_nm_per_s=tile_move_speed_nm_per_s)
+                              tile_settle_s=tile_settle_s, tile_move_speed_nm_per_s=tile_move_speed_nm_per_s,
+                              check_tracking=check_tracking, feature_ln_slope_per_nm=feature_ln_slope_per_nm)
 
     def withdraw(self, tips=None) -> None:
         """Withdraw tips (default: all) to full retraction."""

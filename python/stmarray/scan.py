@@ -139,6 +139,11 @@ class ScanResult:
     cancelled: bool
     calibration: list = field(default_factory=list, repr=False)  # per target tip (simulation truth)
     spec: object = field(default=None, repr=False)               # the C++ ScanJobSpec
+    # The tracking check (core/scan/tracking_limit.hpp): the speed above which a tip is predicted
+    # to lose tracking (inf: nothing limits it) and, when the job ran within 10 % of it, why.
+    # None when the extension module predates them.
+    tracking_limit_nm_per_s: float | None = None
+    tracking_note: str = ""
 
     @property
     def ok(self) -> bool:
@@ -179,7 +184,10 @@ class ScanResult:
                    start_time_s=float(r.start_time_s), end_time_s=float(r.end_time_s), state=s.state.name,
                    reason=s.reason, lines_done=int(s.items_done), lines_total=int(s.items_total),
                    tips_failed=int(s.tips_failed), cancelled=bool(r.cancelled), calibration=list(r.calibration),
-                   spec=r.spec)
+                   spec=r.spec,
+                   tracking_limit_nm_per_s=(float(r.tracking_limit_nm_per_s)
+                                            if hasattr(r, "tracking_limit_nm_per_s") else None),
+                   tracking_note=str(getattr(r, "tracking_note", "")))
 
     def __repr__(self) -> str:
         n = len(self.tiles)
@@ -241,7 +249,8 @@ def _geometry_of(array):
 
 
 def run_scan(array, *, tile_nm, pixels, lines, speed_nm_per_s, overlap, tiles_per_tip, progress, tips, on_line,
-             truth, job_id, line_settle_s, tile_settle_s, tile_move_speed_nm_per_s) -> ScanResult:
+             truth, job_id, line_settle_s, tile_settle_s, tile_move_speed_nm_per_s, check_tracking=True,
+             feature_ln_slope_per_nm=None) -> ScanResult:
     from . import _core
     from .progress import ProgressBar
 
@@ -264,6 +273,15 @@ def run_scan(array, *, tile_nm, pixels, lines, speed_nm_per_s, overlap, tiles_pe
         spec.tile_move_speed_nm_per_s = float(tile_move_speed_nm_per_s)
     if tips is not None:
         spec.tips = array._tips(tips)
+    # The tracking check runs in the C++ runner (it raises ValueError with the limit); switching it
+    # off or giving a feature slope needs the ScanJobSpec fields bound.
+    for name, value in (("check_tracking", None if check_tracking else False),
+                        ("feature_ln_slope_per_nm", feature_ln_slope_per_nm)):
+        if value is None:
+            continue
+        if not hasattr(spec, name):
+            raise NotImplementedError(f"this build of stmarray._core does not expose ScanJobSpec.{name}")
+        setattr(spec, name, bool(value) if name == "check_tracking" else float(value))
     geometry = _geometry_of(array)
     spec.validate(geometry.field_nm, array.sample_rate_hz)  # ValueError with the reason, before anything runs
     runner = _core.scan.ScanRunner(array.engine, geometry)
