@@ -7,15 +7,18 @@ namespace stmarray::stitch {
 
 namespace {
 
-// Autocorrelation along the contiguous axis of lines [0, n_lines) of length len, taken from
+// Autocorrelation of the first difference along lines [0, n_lines) of length len, taken from
 // element (line·line_step + k·elem_step).
 std::vector<double> autocorr(const float* base, int n_lines, int len, Eigen::Index line_step,
                              Eigen::Index elem_step, int stride, int max_lag) {
   std::vector<double> acc(static_cast<std::size_t>(max_lag + 1), 0.0);
+  --len;  // differences
   std::vector<double> line(static_cast<std::size_t>(len));
   for (int l = 0; l < n_lines; l += stride) {
     double mean = 0;
-    for (int k = 0; k < len; ++k) mean += line[k] = base[l * line_step + k * elem_step];
+    for (int k = 0; k < len; ++k)
+      mean += line[k] = static_cast<double>(base[l * line_step + (k + 1) * elem_step]) -
+                        base[l * line_step + k * elem_step];
     mean /= len;
     for (double& v : line) v -= mean;
     for (int lag = 0; lag <= max_lag; ++lag) {

@@ -1,6 +1,11 @@
 // lattice_period.hpp — shortest repeat distance of an image along x and along y.
 //
-// R_x(l) = Σ_r Σ_c z̃(r, c)·z̃(r, c + l) / Σ z̃²  (z̃: each line minus its mean), likewise along y.
+// R_x(l) = Σ_r Σ_c d(r, c)·d(r, c + l) / Σ d²  with d(r, c) = z(r, c + 1) − z(r, c) minus its line
+// mean, likewise along y. The first difference matters on real tiles: a step inside a tile
+// makes the autocorrelation of z itself a slow ramp with no maximum at the lattice period
+// (the period came out wrong or not at all), while in d it is one spike at lag 0; and d
+// weights each period by its frequency, so the dimer period (0.384 nm, weak in scanned tiles)
+// is not passed over for the row period (0.768 nm).
 // The period is the first lag l ≥ 2 px at which R has a local maximum that rises at least
 // `min_prominence` above the minimum before it and exceeds `min_peak`; refined by a parabola.
 // Used to default the registration search radius to a fraction of the period: a lattice-

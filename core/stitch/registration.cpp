@@ -172,6 +172,8 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
     throw std::invalid_argument("register_window: search radius must be > 0 px in x and y");
   if (!(opt.ambiguity_ratio >= 1.0))
     throw std::invalid_argument("register_window: ambiguity_ratio must be ≥ 1");
+  if (!(opt.min_peak_margin >= 0.0))
+    throw std::invalid_argument("register_window: min_peak_margin must be ≥ 0 (NCC units)");
   if (wins.size() != s_pred.size())
     throw std::invalid_argument("register_windows: one prediction per window");
   for (const PixelRect& win : wins)
@@ -240,9 +242,18 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
         break;
       }
     ratio = second_v > -1 ? (1.0 - second_v) / std::max(1e-9, 1.0 - best_v) : 0.0;
+    // x is clearly a better match than y: by the ratio of their misfits and by an absolute
+    // margin (on a lattice, 1 − NCC at lattice-equivalent shifts varies by tens of % with the
+    // noise and the content at the window's edges, so a ratio alone is not significant).
+    auto clearly_better = [&](double x, double y) {
+      return (1.0 - y) >= opt.ambiguity_ratio * (1.0 - x) && x - y >= opt.min_peak_margin;
+    };
+    // Outside the window, lattice-equivalent peaks about as high as the best one are what a
+    // periodic surface always shows; the prior excludes them. Only one that is clearly better
+    // says the prior does not contain the true match.
     bool beaten_outside = false;
-    for (const Peak& q : outside) beaten_outside = beaten_outside || q.v > best.v;
-    if (beaten_outside || (second_v > -1 && ratio < opt.ambiguity_ratio))
+    for (const Peak& q : outside) beaten_outside = beaten_outside || clearly_better(q.v, best.v);
+    if (beaten_outside || (second_v > -1 && !clearly_better(best_v, second_v)))
       status = WindowStatus::kAmbiguous;
     else if (best_v < opt.min_peak_ncc)
       status = WindowStatus::kLowQuality;

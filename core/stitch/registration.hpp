@@ -8,9 +8,11 @@
 //  1. Normalised cross-correlation (cv::matchTemplate, TM_CCOEFF_NORMED) at integer shifts over
 //     an extended map of half-size ⌈1.5·R + 2⌉ px per axis.
 //  2. best = highest local maximum inside the window; second = next local maximum inside the
-//     window at least 2 px away. Ambiguous if (1 − second) < ambiguity_ratio·(1 − best), i.e. the
-//     second match is nearly as good as the best, or if a local maximum outside the window beats
-//     the best (the prior does not contain the true match). Ambiguous windows are never used.
+//     window at least 2 px away. x is "clearly better" than y if (1 − y) ≥ ambiguity_ratio·(1 − x)
+//     and x − y ≥ min_peak_margin. Ambiguous unless the best is clearly better than the second,
+//     or if a local maximum outside the window is clearly better than the best (the prior does
+//     not contain the true match; outside peaks merely as high are the lattice's equivalents,
+//     which the prior excludes). Ambiguous windows are never used.
 //  3. Sub-pixel: parabolic fit on the NCC peak, then Gauss–Newton (Lucas–Kanade) on the cubic-
 //     interpolated image with gain, offset and plane terms (tiles of different tips differ in
 //     z offset and tilt), iterated to |Δs| < lk_tolerance_px.
@@ -31,7 +33,8 @@ struct PixelRect {
 
 struct RegistrationOptions {
   Eigen::Vector2d search_radius_px{2.0, 2.0};  // R per axis (x, y)
-  double ambiguity_ratio = 1.5;                // see step 2; > 1
+  double ambiguity_ratio = 1.5;                // see step 2; ≥ 1
+  double min_peak_margin = 0.05;               // see step 2; NCC units, ≥ 0
   double min_peak_ncc = 0.3;                   // below: low quality
   // Floor on the shift's standard deviation: the LK covariance only knows about noise, not
   // about model error (interpolation, intensity model, sharp features), so without a floor a

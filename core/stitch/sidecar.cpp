@@ -45,6 +45,7 @@ io::Json stitch_result_json(const StitchResult& r, const io::Json& scan_params,
   sm["overlap_height_rms_nm"] = u.overlap_height_rms_nm;
   sm["search_radius_nm"] = vec2(u.search_radius_nm);
   sm["lattice_period_nm"] = vec2(u.lattice_period_nm);
+  sm["registration_blur_px"] = u.registration_blur_px;
   sm["registration_s"] = u.registration_s;
   sm["solve_s"] = u.solve_s;
   sm["level_s"] = u.level_s;

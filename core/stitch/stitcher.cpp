@@ -6,14 +6,13 @@
 #include <cmath>
 #include <exception>
 #include <mutex>
-#include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
 #include <stdexcept>
 #include <thread>
 #include <unordered_map>
 
 #include "core/stitch/lattice_period.hpp"
 #include "core/stitch/overlap.hpp"
+#include "core/stitch/registration_image.hpp"
 
 namespace stmarray::stitch {
 
@@ -166,8 +165,25 @@ void register_pair(const std::vector<Tile>& tiles, const std::vector<const Image
 
 }  // namespace
 
-StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
+StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
+                    const StitchProgress& progress) {
   const auto t_start = Clock::now();
+  std::mutex progress_mutex;
+  auto report = [&](double fraction, const char* stage) {
+    if (!progress) return;
+    std::lock_guard<std::mutex> lock(progress_mutex);
+    progress(fraction, stage);
+  };
+  // Shares of the run: registration is most of it; the rest are single steps.
+  constexpr double kRegistrationEnd = 0.7, kReregistrationEnd = 0.8, kSolveEnd = 0.85,
+                   kLevelEnd = 0.95;
+  // Counted under the lock, so fractions reach the callback in increasing order.
+  std::size_t pairs_done = 0;
+  auto pair_done = [&](double from, double to, std::size_t total, const char* stage) {
+    if (!progress) return;
+    std::lock_guard<std::mutex> lock(progress_mutex);
+    progress(from + (to - from) * static_cast<double>(++pairs_done) / total, stage);
+  };
   validate_tiles(tiles);
   if (opt.windows_per_pair < 1 || opt.min_window_px < 4 || opt.min_overlap_px < 4)
     throw std::invalid_argument(
@@ -178,6 +194,8 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
         "window would contain the next lattice-equivalent match");
   if (!(opt.ambiguity_ratio >= 1.0))
     throw std::invalid_argument("stitch: ambiguity_ratio must be ≥ 1 (1 = flag only exact ties)");
+  if (!(opt.min_peak_margin >= 0.0))
+    throw std::invalid_argument("stitch: min_peak_margin must be ≥ 0 (NCC units; 0 = ratio only)");
   if (!(opt.search_radius_nm.allFinite() && opt.search_radius_nm.minCoeff() >= 0))
     throw std::invalid_argument("stitch: search_radius_nm must be ≥ 0 per axis (0 = automatic)");
   if (!(opt.fallback_radius_px > 0) || !(opt.registration_blur_px >= 0) ||
@@ -208,13 +226,20 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     for (auto& kv : tip_index) kv.second = k++;
   }
 
-  // 1. search radius
+  // 1. search radius. The period is estimated on plane-removed copies of up to
+  // kPeriodSampleTiles tiles spread over the list. Across a single-layer step of Si(100) the rows
+  // turn by 90°, so the along-x period on one terrace is the across-x one on the next, and a
+  // sampled tile may show either: the radius of both axes comes from the shortest period seen
+  // on any axis (a wrong-period match is then out of reach on every terrace).
+  constexpr int kPeriodSampleTiles = 8;
   Eigen::Vector2d radius_nm = opt.search_radius_nm;
-  if (!(radius_nm.x() > 0 && radius_nm.y() > 0)) {
+  double shortest_period_nm = 0;
+  {
     std::vector<double> px_, py_;
-    for (int k = 0; k < std::min(n, 3); ++k) {
-      const Eigen::Vector2d p = estimate_lattice_period_px(
-          tiles[k * (n - 1) / std::max(1, std::min(n, 3) - 1)].height_nm);
+    const int m = std::min(n, kPeriodSampleTiles);
+    for (int k = 0; k < m; ++k) {
+      const Tile& t = tiles[static_cast<std::size_t>(k) * (n - 1) / std::max(1, m - 1)];
+      const Eigen::Vector2d p = estimate_lattice_period_px(registration_image(t.height_nm, 0.0));
       if (p.x() > 0) px_.push_back(p.x() * px_mean);
       if (p.y() > 0) py_.push_back(p.y() * px_mean);
     }
@@ -224,17 +249,19 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
       return v[v.size() / 2];
     };
     res.summary.lattice_period_nm = Eigen::Vector2d(med(px_), med(py_));
-    for (int ax = 0; ax < 2; ++ax) {
-      if (radius_nm(ax) > 0) continue;
-      const double period = res.summary.lattice_period_nm(ax);
-      radius_nm(ax) =
-          period > 0 ? opt.radius_fraction_of_period * period : opt.fallback_radius_px * px_mean;
-    }
+    for (const std::vector<double>* v : {&px_, &py_})
+      for (double x : *v) shortest_period_nm = shortest_period_nm > 0 ? std::min(shortest_period_nm, x) : x;
+  }
+  for (int ax = 0; ax < 2; ++ax) {
+    if (radius_nm(ax) > 0) continue;
+    radius_nm(ax) = shortest_period_nm > 0 ? opt.radius_fraction_of_period * shortest_period_nm
+                                           : opt.fallback_radius_px * px_mean;
   }
   res.summary.search_radius_nm = radius_nm;
   RegistrationOptions ropt;
   ropt.search_radius_px = radius_nm / px_mean;
   ropt.ambiguity_ratio = opt.ambiguity_ratio;
+  ropt.min_peak_margin = opt.min_peak_margin;
   ropt.min_peak_ncc = opt.min_peak_ncc;
 
   // 2.–3. pairs and registration around the nominal positions
@@ -245,24 +272,19 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     tr[k].translation_nm = tiles[k].nominal_origin_nm;
   }
   const auto t_reg = Clock::now();
-  // Registration works on lightly smoothed copies: interpolating white noise changes its
-  // variance with the sub-pixel shift, which biases Lucas–Kanade towards half-pixel positions
-  // by ~0.1–0.2 px at STM noise levels; a Gaussian of ~1 px removes that bias and keeps the
-  // lattice (features of ≥ 1.5 px).
-  std::vector<Image> smoothed;
-  if (opt.registration_blur_px > 0) {
-    smoothed.resize(tiles.size());
-    parallel_for(tiles.size(), threads, [&](std::size_t k) {
-      smoothed[k] = tiles[k].height_nm;
-      cv::Mat m(static_cast<int>(smoothed[k].rows()), static_cast<int>(smoothed[k].cols()), CV_32F,
-                smoothed[k].data());
-      cv::GaussianBlur(m, m, cv::Size(0, 0), opt.registration_blur_px, opt.registration_blur_px,
-                       cv::BORDER_REFLECT);
-    });
-  }
+  // Registration correlates plane-removed, lightly smoothed copies (registration_image.hpp).
+  // The blur is capped at a fifth of the shortest lattice period (which it then attenuates to
+  // 45 %): at 0.125 nm pixels the 0.384 nm dimer period spans 3 px, and σ = 1 px would leave 12 %.
+  const double blur_px = shortest_period_nm > 0
+                             ? std::min(opt.registration_blur_px, 0.2 * shortest_period_nm / px_mean)
+                             : opt.registration_blur_px;
+  res.summary.registration_blur_px = blur_px;
+  std::vector<Image> reg_images(tiles.size());
+  parallel_for(tiles.size(), threads, [&](std::size_t k) {
+    reg_images[k] = registration_image(tiles[k].height_nm, blur_px);
+  });
   std::vector<const Image*> images(tiles.size());
-  for (std::size_t k = 0; k < tiles.size(); ++k)
-    images[k] = smoothed.empty() ? &tiles[k].height_nm : &smoothed[k];
+  for (std::size_t k = 0; k < tiles.size(); ++k) images[k] = &reg_images[k];
   const auto cand = candidate_pairs(tiles);
   res.pairs.resize(cand.size());
   for (std::size_t q = 0; q < cand.size(); ++q) {
@@ -271,9 +293,13 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     res.pairs[q].id_i = tiles[cand[q].first].id;
     res.pairs[q].id_j = tiles[cand[q].second].id;
   }
-  parallel_for(res.pairs.size(), threads,
-               [&](std::size_t q) { register_pair(tiles, images, tr, ropt, opt, res.pairs[q]); });
+  report(0.0, "registration");
+  parallel_for(res.pairs.size(), threads, [&](std::size_t q) {
+    register_pair(tiles, images, tr, ropt, opt, res.pairs[q]);
+    pair_done(0.0, kRegistrationEnd, res.pairs.size(), "registration");
+  });
   res.summary.registration_s = seconds_since(t_reg);
+  report(kRegistrationEnd, "solve");
 
   // 4. global solve
   std::vector<SolveTile> stiles(tiles.size());
@@ -323,9 +349,11 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
         redo.push_back(q);
     if (!redo.empty()) {
       const auto t2 = Clock::now();
+      pairs_done = 0;
       parallel_for(redo.size(), threads, [&](std::size_t k) {
         register_pair(tiles, images, tr, ropt, opt, res.pairs[redo[k]]);
         res.pairs[redo[k]].registrations = 2;
+        pair_done(kRegistrationEnd, kReregistrationEnd, redo.size(), "reregistration");
       });
       res.summary.registration_s += seconds_since(t2);
       for (std::size_t q : redo) res.summary.reregistered_ok += res.pairs[q].flag == PairFlag::kOk;
@@ -343,6 +371,7 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
       res.pairs[q].flag = PairFlag::kOutlier;
   }
 
+  report(kSolveEnd, "levelling");
   // 6. levelling
   std::vector<std::pair<int, int>> accepted;
   for (const PairResult& p : res.pairs)
@@ -356,6 +385,7 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
     res.summary.level_s = seconds_since(t_level);
   }
 
+  report(kLevelEnd, "blending");
   // 7. blending
   if (opt.make_mosaic) {
     const auto t_blend = Clock::now();
@@ -399,6 +429,7 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt) {
   for (const Tile& t : tiles) s.tile_pixels += static_cast<long long>(t.height_nm.size());
   s.mosaic_pixels = static_cast<long long>(res.mosaic_height_nm.size());
   s.total_s = seconds_since(t_start);
+  report(1.0, "done");
   return res;
 }
 

@@ -1,8 +1,9 @@
 // stitcher.hpp — tiles with nominal positions in, one mosaic with transforms and flags out.
 //
 // Pipeline (each step documented in its own header):
-//  1. search radius R: given, or 0.45 × the lattice period found in the tiles
-//     (lattice_period.hpp) — a wrong-period match lies one period away, outside ±R;
+//  1. search radius R: given, or 0.45 × the shortest lattice period found in sampled tiles on
+//     either axis (lattice_period.hpp) — a wrong-period match lies one period away, outside ±R;
+//     registration copies: plane removed, blurred (registration_image.hpp);
 //  2. candidate pairs: tiles whose nominal rectangles overlap (spatial hash, O(n));
 //  3. pairwise registration (registration.hpp) of `windows_per_pair` windows along each overlap,
 //     restricted to ±R around the prior, one ambiguity test per pair on the windows' summed
@@ -17,6 +18,7 @@
 // Units: nm and pixels as named. Threads: `threads` (0 = up to 2).
 #pragma once
 
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -33,16 +35,18 @@ struct StitchOptions {
   Eigen::Vector2d search_radius_nm{0, 0};  // per axis; 0 = automatic from the lattice period
   double radius_fraction_of_period = 0.45;
   double fallback_radius_px = 6.0;  // automatic radius where no period is found
-  double ambiguity_ratio = 1.5;
+  double ambiguity_ratio = 1.5;   // registration.hpp, step 2
+  double min_peak_margin = 0.05;  // registration.hpp, step 2
   double min_peak_ncc = 0.3;
   double registration_blur_px = 1.0;  // Gaussian σ applied before registration; 0 = none
   int windows_per_pair = 3;
   int min_window_px = 16;  // window length along the overlap
   int min_overlap_px = 8;  // window width across the overlap
-  // Pairs whose usable overlap has fewer pixels are flagged low_overlap: on a small patch the
-  // NCC of lattice-equivalent shifts differs by less than its own noise, so the ambiguity test
-  // would not be reliable (tile corners touching diagonally are the usual case).
-  int min_overlap_area_px = 1024;
+  // Pairs whose usable overlap (inside the search margin) has fewer pixels are flagged
+  // low_overlap: too few samples for a significant NCC peak. 256 px: lattice-equivalent shifts
+  // are excluded by the prior (registration.hpp), so the patch need only hold a few lattice
+  // cells; 1024 px flagged every pair of the demo's 64 px tiles at 60 % overlap.
+  int min_overlap_area_px = 256;
   double prior_sigma_nm = 0;  // 0 = the search radius (max over axes)
   double scale_prior_sigma = 0.01;
   bool estimate_similarity = true;
@@ -79,7 +83,8 @@ struct StitchSummary {
   double residual_max_px = 0;        // accepted pairs
   double overlap_height_rms_nm = 0;  // after levelling
   Eigen::Vector2d search_radius_nm{0, 0};
-  Eigen::Vector2d lattice_period_nm{0, 0};  // 0 where none was found or it was not estimated
+  Eigen::Vector2d lattice_period_nm{0, 0};  // median over sampled tiles; 0 where none was found
+  double registration_blur_px = 0;          // σ actually used (capped by the lattice period)
   double registration_s = 0, solve_s = 0, level_s = 0, blend_s = 0, total_s = 0;
   long long tile_pixels = 0, mosaic_pixels = 0;
 };
@@ -95,8 +100,15 @@ struct StitchResult {
   StitchSummary summary;
 };
 
+// Progress of one stitch: fraction done in [0, 1] and the stage ("registration",
+// "reregistration", "solve", "levelling", "blending", "done"). Called once per registered pair
+// and at every stage boundary, never concurrently (calls from worker threads are serialised);
+// an exception it throws abandons the stitch and reaches the caller.
+using StitchProgress = std::function<void(double fraction, const char* stage)>;
+
 // Throws std::invalid_argument for invalid tiles (validate_tiles), pixel sizes that differ by
 // more than 0.5 % between tiles, or invalid options.
-StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt = {});
+StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt = {},
+                    const StitchProgress& progress = {});
 
 }  // namespace stmarray::stitch

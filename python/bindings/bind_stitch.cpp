@@ -198,6 +198,7 @@ void bind_options(py::module_& s) {
       .def_readwrite("radius_fraction_of_period", &SO::radius_fraction_of_period)
       .def_readwrite("fallback_radius_px", &SO::fallback_radius_px)
       .def_readwrite("ambiguity_ratio", &SO::ambiguity_ratio)
+      .def_readwrite("min_peak_margin", &SO::min_peak_margin)
       .def_readwrite("min_peak_ncc", &SO::min_peak_ncc)
       .def_readwrite("registration_blur_px", &SO::registration_blur_px)
       .def_readwrite("windows_per_pair", &SO::windows_per_pair)
@@ -291,6 +292,7 @@ void bind_results(py::module_& s) {
       .def_readonly("overlap_height_rms_nm", &SS::overlap_height_rms_nm)
       .def_readonly("search_radius_nm", &SS::search_radius_nm)
       .def_readonly("lattice_period_nm", &SS::lattice_period_nm)
+      .def_readonly("registration_blur_px", &SS::registration_blur_px)
       .def_readonly("registration_s", &SS::registration_s)
       .def_readonly("solve_s", &SS::solve_s)
       .def_readonly("level_s", &SS::level_s)
@@ -351,13 +353,22 @@ void bind_tiles(py::module_& s) {
 
   s.def(
       "stitch",
-      [](const std::vector<T>& tiles, const stitch::StitchOptions& options) {
+      [](const std::vector<T>& tiles, const stitch::StitchOptions& options, py::object progress) {
+        stitch::StitchProgress report;
+        if (!progress.is_none())
+          report = [&progress](double fraction, const char* stage) {
+            py::gil_scoped_acquire gil;
+            progress(fraction, stage);
+          };
         py::gil_scoped_release release;
-        return stitch::stitch(tiles, options);
+        return stitch::stitch(tiles, options, report);
       },
       py::arg("tiles"), py::arg("options") = stitch::StitchOptions{},
-      "Register, solve, level and blend (stitcher.hpp). Runs without the GIL. Raises ValueError "
-      "for invalid tiles or options.");
+      py::arg("progress") = py::none(),
+      "Register, solve, level and blend (stitcher.hpp). Runs without the GIL; progress(fraction, "
+      "stage), if given, is called per registered pair and at every stage (with the GIL, never "
+      "concurrently); an exception it raises aborts the stitch. Raises ValueError for invalid "
+      "tiles or options.");
 
   using SP = stitch::SyntheticLatticeParams;
   py::class_<SP>(s, "SyntheticLatticeParams",

@@ -266,6 +266,7 @@ class StitchSummary:
     overlap_height_rms_nm: float
     search_radius_nm: tuple[float, float]
     lattice_period_nm: tuple[float, float]  # (0, 0) where none was found
+    registration_blur_px: float  # Gaussian sigma used on the registration copies
     registration_s: float
     solve_s: float
     level_s: float
@@ -305,6 +306,7 @@ def stitch(
     radius_fraction_of_period: float | None = None,
     fallback_radius_px: float | None = None,
     ambiguity_ratio: float | None = None,
+    min_peak_margin: float | None = None,
     min_peak_ncc: float | None = None,
     registration_blur_px: float | None = None,
     windows_per_pair: int | None = None,
@@ -335,17 +337,21 @@ def stitch(
             None/0 = ``radius_fraction_of_period`` (default 0.45) x the lattice period found in
             the tiles, or ``fallback_radius_px`` pixels where there is no lattice. Larger than
             half a period lets lattice-equivalent matches in; those pairs are flagged ambiguous.
-        ambiguity_ratio: a pair is ambiguous if (1 - second) < ratio x (1 - best) NCC peak.
+        ambiguity_ratio, min_peak_margin: a pair is ambiguous unless its best NCC peak beats the
+            second by both (1 - second) >= ratio x (1 - best) and best - second >= margin, or if
+            a peak just outside the search window clearly beats it in the same sense.
         mosaic_pixel_nm: mosaic pixel (default: mean tile pixel).
         feather_px: blending ramp at tile edges (default: a quarter of the smaller tile side).
         options: a full ``_core.stitch.StitchOptions``; keyword arguments given here override it.
             The other keywords are the fields of StitchOptions (stitcher.hpp); None keeps the
             C++ default.
         channels: extra channel names to take from tile-like objects (see the protocol).
-        progress: True for a progress bar on stderr, or a callable taking a fraction in [0, 1].
-            The C++ stitch is one call, so it is reported at the start (0) and the end (1).
+        progress: True for a progress bar on stderr, or a callable taking a fraction in [0, 1];
+            reported after every registered pair and at each later stage (solve, levelling,
+            blending), from the calling thread's point of view one call at a time.
 
-    The C++ work runs without the GIL; Ctrl-C takes effect when it returns.
+    The C++ work runs without the GIL; with ``progress`` given, Ctrl-C takes effect at the next
+    progress report (raised from it), else when the stitch returns.
 
     Raises:
         ValueError: no tiles, invalid tiles (the message names the tile), pixel sizes that differ
@@ -369,7 +375,7 @@ def stitch(
 
     opt = _core.stitch.StitchOptions() if options is None else copy.copy(options)
     fields = dict(radius_fraction_of_period=radius_fraction_of_period, fallback_radius_px=fallback_radius_px,
-                  ambiguity_ratio=ambiguity_ratio, min_peak_ncc=min_peak_ncc,
+                  ambiguity_ratio=ambiguity_ratio, min_peak_margin=min_peak_margin, min_peak_ncc=min_peak_ncc,
                   registration_blur_px=registration_blur_px, windows_per_pair=windows_per_pair,
                   min_window_px=min_window_px, min_overlap_px=min_overlap_px,
                   min_overlap_area_px=min_overlap_area_px, prior_sigma_nm=prior_sigma_nm,
@@ -392,13 +398,12 @@ def stitch(
 
     bar = ProgressBar("stitch", enabled=True) if progress is True else None
     report = bar if bar is not None else (progress if callable(progress) else None)
-    if report is not None:
-        report(0.0)
-    result = _core.stitch.stitch([t._core for t in tiles], opt)
-    if report is not None:
-        report(1.0)
-    if bar is not None:
-        bar.close()
+    try:
+        result = _core.stitch.stitch([t._core for t in tiles], opt,
+                                     None if report is None else (lambda f, _stage: report(f)))
+    finally:
+        if bar is not None:
+            bar.close()
     return Mosaic(result, tiles)
 
 
