@@ -27,7 +27,7 @@ def test_example_03_stitches_numpy_tiles_saves_and_plots(tmp_path):
     assert doc["scan_params"]["example"] == "03_stitch_numpy_tiles" and doc["scan_params"]["quick"] is True
     assert abs(doc["scan_params"]["rms_position_error_px"] - rms) <= 5e-5  # printed to 4 decimals
     assert doc["seeds"] == {"tiles": 7}
-    assert len(doc["tiles"]) == 4 and doc["summary"]["ok"] == 4
+    assert len(doc["tiles"]) == 4 and doc["summary"]["ok"] == 6  # 4 edge pairs, 2 diagonal
     h, meta = sa.io.read_gsf(out / "mosaic.gsf")
     assert h.shape == (doc["mosaic"]["rows"], doc["mosaic"]["cols"]) and meta["z_units"] == "m"
     assert (out / "mosaic_weight.gsf").is_file()

@@ -21,7 +21,8 @@ import stmarray as sa
 
 A_NM, B_NM = 0.384, 0.768
 PX_NM = 0.06
-EDGE_PAIRS = 12  # edge-sharing pairs of a 3 x 3 grid; the 8 corner-touching ones are low_overlap
+# every pair of a 3 x 3 grid: 12 edge-sharing and 8 corner-overlapping, all above min_overlap_area_px
+REGISTRABLE_PAIRS = 20
 
 
 def _lattice_sites(rng, extent_nm, defects):
@@ -118,8 +119,8 @@ def test_positions_recovered_to_a_tenth_of_a_pixel(stitched):
         rms = position_rms_px(mosaic, truth)
         print(f"RMS position error {rms:.4f} px, {mosaic}")
         assert rms < 0.1
-        assert mosaic.summary.ok == EDGE_PAIRS
-        assert mosaic.flags.count("low_overlap") == 8
+        assert mosaic.summary.ok == REGISTRABLE_PAIRS
+        assert mosaic.flags.count("low_overlap") == 0
         # the prior alone is off by up to 0.2 period = 1.3 px along x, 2.6 px along y
         prior = SimpleNamespace(tiles=mosaic.tiles, transforms=[
             sa.TileTransform(id=0, tip=0, scale=1.0, rotation_rad=0.0, translation_nm=t.origin_nm, z_offset_nm=0.0,
@@ -130,8 +131,8 @@ def test_positions_recovered_to_a_tenth_of_a_pixel(stitched):
         # automatic search radius: 0.45 x the lattice period found in the tiles (to within the
         # spectral resolution of a 160 px tile: ~25 periods along x, so about 4 %)
         np.testing.assert_allclose(mosaic.summary.lattice_period_nm, (A_NM, B_NM), rtol=0.04)
-        np.testing.assert_allclose(mosaic.summary.search_radius_nm, 0.45 * np.array(mosaic.summary.lattice_period_nm),
-                                   rtol=1e-9)
+        # both axes from the shortest period seen (rows turn 90 degrees across a step)
+        np.testing.assert_allclose(mosaic.summary.search_radius_nm, 0.45 * A_NM, rtol=0.04)
         assert [t.id for t in mosaic.transforms] == list(range(100, 109))
         assert all(t.connected for t in mosaic.transforms)
 
@@ -140,7 +141,7 @@ def test_no_wrong_period_match_is_accepted(stitched):
     for mosaic, truth in stitched:
         err = accepted_window_errors_px(mosaic, truth)
         print(f"{err.size} accepted windows, worst {err.max():.3f} px (a period is {A_NM / PX_NM:.1f} px)")
-        assert err.size >= 3 * EDGE_PAIRS
+        assert err.size >= 3 * 12  # three windows on each edge pair
         assert err.max() < 1.0
 
 
@@ -149,7 +150,7 @@ def test_defect_free_lattice_with_a_wide_search_is_flagged_ambiguous():
     tiles, truth = lattice_tiles(5, defects=False)
     mosaic = sa.stitch(tiles, search_radius_nm=(1.2 * A_NM, 1.2 * B_NM), reregister_flagged=False)
     print(mosaic)
-    assert mosaic.flags.count("ambiguous") == EDGE_PAIRS == mosaic.summary.ambiguous
+    assert mosaic.flags.count("ambiguous") == 12 == mosaic.summary.ambiguous  # edge pairs; corners are too small for the wider margin
     assert mosaic.summary.ok == 0
     assert not any(t.connected for t in mosaic.transforms)  # placed by their priors only
     assert mosaic.residuals_px.shape == (mosaic.summary.pairs,)
@@ -261,7 +262,7 @@ def test_plot_writes_a_png_with_flag_markers(tmp_path):
     ax = fig.axes[0]
     assert ax.get_xlabel() == "x (nm)" and fig.axes[1].get_ylabel() == "height (nm)"  # colour bar
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert f"ambiguous ({EDGE_PAIRS})" in labels
+    assert "ambiguous (12)" in labels
     assert any(t.get_text().endswith(" nm") for t in ax.texts)  # scale bar
     assert os.listdir(tmp_path) == ["m.png"]
     with pytest.raises(ValueError, match="no channel 'didz'"):
@@ -325,9 +326,10 @@ def test_options_progress_repr_and_gil():
     opts = sa._core.stitch.StitchOptions(windows_per_pair=4)
     seen = []
     m = sa.stitch(tiles, options=opts, ambiguity_ratio=2.0, progress=seen.append)
-    assert seen == [0.0, 1.0]
+    # per registered pair, then solve, levelling, blending: rising to 1
+    assert len(seen) > len(m.pairs) and seen[-1] == 1.0 and seen == sorted(seen)
     assert opts.ambiguity_ratio == 1.5  # the caller's options are not modified
-    assert all(len(p.windows) == 4 for p in m.pairs if p.flag == "ok")
+    assert max(len(p.windows) for p in m.pairs if p.flag == "ok") == 4  # corner pairs hold fewer
     r = repr(m)
     assert r.startswith("Mosaic(") and f"{m.summary.pairs} pairs: ok {m.summary.ok}" in r
     assert "Tile(160x160 px" in repr(tiles[0])
