@@ -8,32 +8,7 @@
 
 namespace stmarray::sim {
 
-namespace {
-
-// Guards that keep the exponent finite for any input: a NaN or negative gap is contact, a NaN or
-// negative barrier is no barrier, and both are capped so that 2kappa * delta never becomes
-// inf * 0. At the caps exp(-x) is already 0 to double precision.
-constexpr double kMaxGap_nm = 1e6;
-constexpr double kMaxBarrier_eV = 1e6;
-
-inline double safe_gap(double gap_nm) noexcept {
-  const double g = gap_nm > 0.0 ? gap_nm : 0.0;  // NaN compares false -> contact
-  return g < kMaxGap_nm ? g : kMaxGap_nm;
-}
-
-inline double safe_two_kappa(double barrier_eV) noexcept {
-  const double b = barrier_eV > 0.0 ? barrier_eV : 0.0;
-  return kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(b < kMaxBarrier_eV ? b : kMaxBarrier_eV);
-}
-
-}  // namespace
-
 double Junction::two_kappa_per_nm(double barrier_eV) noexcept { return safe_two_kappa(barrier_eV); }
-
-double Junction::current_A(double gap_nm, double barrier_eV, double conductance_S,
-                           double bias_V) noexcept {
-  return conductance_S * bias_V * std::exp(-safe_two_kappa(barrier_eV) * safe_gap(gap_nm));
-}
 
 void Junction::current_A(const Eigen::ArrayXd& gap_nm, const Eigen::ArrayXd& barrier_eV,
                          const Eigen::ArrayXd& conductance_S, const Eigen::ArrayXd& bias_V,
@@ -44,11 +19,10 @@ void Junction::current_A(const Eigen::ArrayXd& gap_nm, const Eigen::ArrayXd& bar
   const double* s = conductance_S.data();
   const double* v = bias_V.data();
   double* out = current_A.data();
-  // std::exp per element rather than Eigen's packet exp: the packet and scalar-tail paths differ
-  // in the last bit, which would make a tip's current depend on its position in the batch (and
-  // so on thread count and tip grouping).
-  for (Eigen::Index k = 0; k < n; ++k)
-    out[k] = s[k] * v[k] * std::exp(-safe_two_kappa(b[k]) * safe_gap(g[k]));
+  // The scalar law per element (vexp, not Eigen's packet exp: Eigen's packet and scalar-tail
+  // paths differ in the last bit, which would make a tip's current depend on its position in
+  // the batch, and so on thread count and tip grouping).
+  for (Eigen::Index k = 0; k < n; ++k) out[k] = Junction::current_A(g[k], b[k], s[k], v[k]);
 }
 
 double Junction::gap_for_current_nm(double current_A, double barrier_eV, double conductance_S,

@@ -15,14 +15,21 @@
 //   phi[eV] = 0.952 * (d ln|i| / dz[angstrom])^2
 
 #include <Eigen/Core>
+#include <cmath>
+
+#include "sim/units.hpp"
+#include "sim/vector_math.hpp"
 
 namespace stmarray::sim {
 
 struct Junction {
   // 2 kappa in 1/nm for a barrier of phi eV.
   static double two_kappa_per_nm(double barrier_eV) noexcept;
+  // Inline and branch-free (the exponential is sim::vexp), so loops over tips vectorise.
   static double current_A(double gap_nm, double barrier_eV, double conductance_S,
-                          double bias_V) noexcept;
+                          double bias_V) noexcept {
+    return conductance_S * bias_V * vexp(-safe_two_kappa(barrier_eV) * safe_gap(gap_nm));
+  }
   // Batch over tips (same formula, vectorisable).
   static void current_A(const Eigen::ArrayXd& gap_nm, const Eigen::ArrayXd& barrier_eV,
                         const Eigen::ArrayXd& conductance_S, const Eigen::ArrayXd& bias_V,
@@ -34,6 +41,21 @@ struct Junction {
   // Barrier height phi = 0.952 * (d ln|i| / dz[angstrom])^2 from di/dz in A/m and i in A
   // (signs cancel). Returns 0 for i == 0 or non-finite input.
   static double barrier_from_didz_eV(double didz_A_per_m, double current_A) noexcept;
+
+ private:
+  // Guards that keep the exponent finite for any input: a NaN or negative gap is contact, a NaN
+  // or negative barrier is no barrier, and both are capped so that 2kappa * delta never becomes
+  // inf * 0. At the caps exp(-x) is already 0 to double precision.
+  static constexpr double kMaxGap_nm = 1e6;
+  static constexpr double kMaxBarrier_eV = 1e6;
+  static double safe_gap(double gap_nm) noexcept {
+    const double g = gap_nm > 0.0 ? gap_nm : 0.0;  // NaN compares false -> contact
+    return g < kMaxGap_nm ? g : kMaxGap_nm;
+  }
+  static double safe_two_kappa(double barrier_eV) noexcept {
+    const double b = barrier_eV > 0.0 ? barrier_eV : 0.0;
+    return kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(b < kMaxBarrier_eV ? b : kMaxBarrier_eV);
+  }
 };
 
 }  // namespace stmarray::sim

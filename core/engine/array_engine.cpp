@@ -12,6 +12,7 @@
 #include <string>
 
 #include "sim/units.hpp"
+#include "sim/vector_math.hpp"
 
 namespace stmarray::engine {
 
@@ -474,11 +475,24 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
   lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
   osc_.step(t0, t1);
 
+  // Logs by sim::vlog (vectorises; the same bits in a SIMD packet as in a scalar tail, so a
+  // tip's result does not depend on the shard it is in). Arguments are floored at 1e-300.
   for (Eigen::Index c = c0; c < c1; ++c) {
     const double i_abs = std::abs(notch_V_[c]) * inv_gain_V_per_A_[c];
-    ln_channel_A_[c] = i_abs > 1e-300 ? std::log(i_abs) : kLnFloor;
+    const double ln = sim::vlog(i_abs > 1e-300 ? i_abs : 1e-300);
+    ln_channel_A_[c] = i_abs > 1e-300 ? ln : kLnFloor;
   }
-  lock_in_.log_amplitude(amp_tmp_, t0, t1);
+  {
+    // ln A = ln 2 + ln(X^2 + Y^2) / 2 with A = 2 |X + jY| >= 1e-300: one log and no square root.
+    constexpr double kLn2 = 0.69314718055994530942;
+    constexpr double kFloor = 0.25 * 1e-300 * 1e-300;
+    const double* x = lock_in_.x().data();
+    const double* y = lock_in_.y().data();
+    for (Eigen::Index k = t0; k < t1; ++k) {
+      const double p = x[k] * x[k] + y[k] * y[k];
+      amp_tmp_[k] = kLn2 + 0.5 * sim::vlog(p > kFloor ? p : kFloor);
+    }
+  }
   for (Eigen::Index k = t0; k < t1; ++k) {
     const int c = channel_of_[k];
     ln_current_A_[k] = ln_channel_A_[c];
