@@ -182,6 +182,8 @@ void bind_job(py::module_& s) {
       .def_readwrite("line_settle_s", &J::line_settle_s)
       .def_readwrite("tile_move_speed_nm_per_s", &J::tile_move_speed_nm_per_s)
       .def_readwrite("tile_settle_s", &J::tile_settle_s)
+      .def_readwrite("check_tracking", &J::check_tracking)
+      .def_readwrite("feature_ln_slope_per_nm", &J::feature_ln_slope_per_nm)
       .def_readwrite("tips", &J::tips)
       .def_property_readonly("lines_per_tile", &J::lines_per_tile)
       .def_property_readonly("pixel_nm", &J::pixel_nm)
@@ -294,7 +296,9 @@ void bind_result(py::module_& s) {
       .def_readonly("tiles", &R::tiles)
       .def_readonly("calibration", &R::calibration)
       .def_readonly("status", &R::status)
-      .def_readonly("cancelled", &R::cancelled);
+      .def_readonly("cancelled", &R::cancelled)
+      .def_readonly("tracking_limit_nm_per_s", &R::tracking_limit_nm_per_s)
+      .def_readonly("tracking_note", &R::tracking_note);
 }
 
 scan::ScanResult run_scan(scan::ScanRunner& runner, const scan::ScanJobSpec& spec,
