@@ -25,10 +25,11 @@ add_compile_options(-Wall -Wextra -Wpedantic -Wno-unused-parameter)
 # No fused multiply-add contraction: a tip computes bit-identically whether it lands in a
 # vectorised loop body or a scalar remainder, so results do not depend on array size or threads.
 add_compile_options(-ffp-contract=off)
-# Nothing enables floating-point traps, so the compiler may evaluate both arms of a select
-# (if-conversion), which lets loops with floors and clamps vectorise. Results are unchanged:
-# this permits no reassociation and no change of rounding.
-add_compile_options(-fno-trapping-math)
+# Nothing enables floating-point traps or reads errno after a math call, so the compiler may
+# evaluate both arms of a select (if-conversion) and inline sqrt without an errno branch,
+# which lets loops with floors, clamps and square roots vectorise. Results are unchanged:
+# neither permits reassociation or a change of rounding.
+add_compile_options(-fno-trapping-math -fno-math-errno)
 if(CMAKE_BUILD_TYPE STREQUAL "Release")
   # -O3 with vectorisation; no -ffast-math: the reference engine must stay IEEE-exact so that
   # thread counts and tip groupings give identical results.

@@ -80,4 +80,120 @@ double Rng::normal_rejected(std::uint64_t u) noexcept {
   }
 }
 
+namespace {
+
+// out[k] = the ziggurat's common-case normal for draw uu[k]; rej[k] = 1 where the draw fell
+// outside its layer's core (Rng::normal's first test). Out of line: inlined into its caller
+// the loop does not vectorise (GCC 12).
+[[gnu::noinline]] void ziggurat_core(const std::uint64_t* __restrict uu, double* __restrict out,
+                   std::uint64_t* __restrict rej, std::int64_t begin, std::int64_t end) noexcept {
+  const detail::ZigguratTables& z = detail::kZiggurat;
+  for (std::int64_t k = begin; k < end; ++k) {
+    const std::uint64_t u = uu[k];
+    const auto i = static_cast<std::int64_t>(u & 0xFF);
+    const double x = static_cast<double>(static_cast<std::int64_t>(u >> 11)) * 0x1.0p-53 * z.x[i];
+    out[k] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(x) ^ ((u & 0x100) << 55));
+    rej[k] = x < z.x[i + 1] ? 0 : 1;
+  }
+}
+
+}  // namespace
+
+RngBank::RngBank(std::int64_t streams) {
+  const auto n = static_cast<std::size_t>(streams > 0 ? streams : 0);
+  s0_.assign(n, 0);
+  s1_.assign(n, 0);
+  s2_.assign(n, 0);
+  s3_.assign(n, 0);
+  u_.assign(n, 0);
+  reject_.assign(n, 0);
+  for (std::int64_t k = 0; k < streams; ++k) seed(k, 0);
+}
+
+void RngBank::seed(std::int64_t k, std::uint64_t seed) noexcept {
+  const Rng r(seed);
+  const auto i = static_cast<std::size_t>(k);
+  s0_[i] = r.s_[0];
+  s1_[i] = r.s_[1];
+  s2_[i] = r.s_[2];
+  s3_[i] = r.s_[3];
+}
+
+Rng RngBank::stream(std::int64_t k) const noexcept {
+  const auto i = static_cast<std::size_t>(k);
+  Rng r;
+  r.s_[0] = s0_[i];
+  r.s_[1] = s1_[i];
+  r.s_[2] = s2_[i];
+  r.s_[3] = s3_[i];
+  return r;
+}
+
+double RngBank::normal(std::int64_t k) noexcept {
+  Rng r = stream(k);
+  const double x = r.normal();
+  const auto i = static_cast<std::size_t>(k);
+  s0_[i] = r.s_[0];
+  s1_[i] = r.s_[1];
+  s2_[i] = r.s_[2];
+  s3_[i] = r.s_[3];
+  return x;
+}
+
+void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,
+                     const std::uint8_t* active) noexcept {
+  double* __restrict out = out_;
+  std::uint64_t* __restrict s0 = s0_.data();
+  std::uint64_t* __restrict s1 = s1_.data();
+  std::uint64_t* __restrict s2 = s2_.data();
+  std::uint64_t* __restrict s3 = s3_.data();
+  std::uint64_t* __restrict uu = u_.data();
+  std::uint64_t* __restrict rej = reject_.data();
+  // Pass 1, vectorised: one xoshiro256++ step per stream (as Rng::next_u64); inactive streams
+  // compute and keep their old state.
+  if (active != nullptr) {
+    for (std::int64_t k = begin; k < end; ++k) {
+      const std::uint64_t a = s0[k], b = s1[k], c = s2[k], d = s3[k];
+      uu[k] = ((a + d) << 23 | (a + d) >> 41) + a;
+      const std::uint64_t c1 = c ^ a;
+      const std::uint64_t d1 = d ^ b;
+      const std::uint64_t m = std::uint64_t{0} - static_cast<std::uint64_t>(active[k] != 0);
+      s0[k] = a ^ (d1 & m);
+      s1[k] = b ^ (c1 & m);
+      s2[k] = c ^ ((a ^ (b << 17)) & m);
+      s3[k] = (d & ~m) | ((d1 << 45 | d1 >> 19) & m);
+    }
+  } else {
+    for (std::int64_t k = begin; k < end; ++k) {
+      const std::uint64_t a = s0[k], b = s1[k], c = s2[k], d = s3[k];
+      uu[k] = ((a + d) << 23 | (a + d) >> 41) + a;
+      const std::uint64_t c1 = c ^ a;
+      const std::uint64_t d1 = d ^ b;
+      constexpr std::uint64_t m = ~std::uint64_t{0};
+      s0[k] = a ^ (d1 & m);
+      s1[k] = b ^ (c1 & m);
+      s2[k] = c ^ ((a ^ (b << 17)) & m);
+      s3[k] = (d & ~m) | ((d1 << 45 | d1 >> 19) & m);
+    }
+  }
+  // Pass 2, vectorised: the ziggurat's common case (as Rng::normal).
+  ziggurat_core(uu, out, rej, begin, end);
+  if (active != nullptr) {
+    for (std::int64_t k = begin; k < end; ++k) {
+      out[k] = active[k] ? out[k] : 0.0;
+      rej[k] = active[k] ? rej[k] : 0;
+    }
+  }
+  // Pass 3, scalar: the rest of Rng::normal for the draws that left their layer's core.
+  for (std::int64_t k = begin; k < end; ++k) {
+    if (!rej[k]) continue;
+    Rng r = stream(k);
+    out[k] = r.normal_rejected(uu[k]);
+    s0[k] = r.s_[0];
+    s1[k] = r.s_[1];
+    s2[k] = r.s_[2];
+    s3[k] = r.s_[3];
+  }
+}
+
 }  // namespace stmarray::sim

@@ -14,6 +14,7 @@
 
 #include <bit>
 #include <cstdint>
+#include <vector>
 
 namespace stmarray::sim {
 
@@ -61,7 +62,33 @@ class Rng {
     return std::bit_cast<double>(std::bit_cast<std::uint64_t>(v) ^ ((u & 0x100) << 55));
   }
   double normal_rejected(std::uint64_t u) noexcept;
+  friend class RngBank;
   std::uint64_t s_[4];
+};
+
+// Many independent streams with their states stored as arrays over streams (structure of
+// arrays), so one normal draw for every stream of a range is a vectorised loop: the xoshiro
+// step and the ziggurat's common case run in SIMD lanes, and the few draws that fall outside
+// their layer's core (~1.2 %) finish on the scalar path. Stream k gives exactly the draws an Rng
+// seeded the same way gives, bit for bit, in the same order.
+class RngBank {
+ public:
+  RngBank() = default;
+  explicit RngBank(std::int64_t streams);  // every stream seeded with 0 (call seed())
+  std::int64_t size() const noexcept { return static_cast<std::int64_t>(s0_.size()); }
+  void seed(std::int64_t stream, std::uint64_t seed) noexcept;  // as Rng::seed
+  Rng stream(std::int64_t k) const noexcept;                    // a copy of stream k's state
+  // out[k] = the next N(0, 1) draw of stream k, for k in [begin, end). With `active`, only
+  // streams with active[k] != 0 draw (the others keep their state; out[k] is then 0).
+  void normal(double* out, std::int64_t begin, std::int64_t end,
+              const std::uint8_t* active = nullptr) noexcept;
+  // One draw of one stream (scalar).
+  double normal(std::int64_t k) noexcept;
+
+ private:
+  std::vector<std::uint64_t> s0_, s1_, s2_, s3_;
+  std::vector<std::uint64_t> u_;       // scratch: the draw, per stream
+  std::vector<std::uint64_t> reject_;  // scratch: the draw fell outside its layer's core
 };
 
 inline std::uint64_t Rng::next_u64() noexcept {

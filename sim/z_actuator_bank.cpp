@@ -174,10 +174,11 @@ ZActuatorBank::ZActuatorBank(Eigen::Index n_tips, double sample_rate_hz)
   table_.assign(static_cast<std::size_t>(n_tips), nullptr);
   table_data_.assign(static_cast<std::size_t>(n_tips), nullptr);
   inv_h_m_per_N_.setZero(n_tips);
-  rng_.resize(static_cast<std::size_t>(n_tips));
+  rng_ = RngBank(n_tips);
   for (Eigen::Index k = 0; k < n_tips; ++k)
-    rng_[static_cast<std::size_t>(k)].seed(
-        derive_seed(kDefaultSeedBase, static_cast<std::uint64_t>(k)));
+    rng_.seed(k, derive_seed(kDefaultSeedBase, static_cast<std::uint64_t>(k)));
+  n0_.setZero(n_tips);
+  n1_.setZero(n_tips);
   if (n_tips > 0) {
     // Every tip starts as the default piezotube: discretise once and copy.
     configure(0, def);
@@ -187,7 +188,13 @@ ZActuatorBank::ZActuatorBank(Eigen::Index n_tips, double sample_rate_hz)
         (*a)[k] = (*a)[0];
       noisy_[k] = noisy_[0];
     }
+    update_piezo_noise_mask();
   }
+}
+
+void ZActuatorBank::update_piezo_noise_mask() noexcept {
+  piezo_noisy_ = (is_mems_ == 0 && noisy_ != 0).cast<std::uint8_t>();
+  all_piezo_noisy_ = (piezo_noisy_ != 0).all();
 }
 
 Eigen::Index ZActuatorBank::check(Eigen::Index tip, const char* where) const {
@@ -267,6 +274,7 @@ void ZActuatorBank::configure(Eigen::Index tip, const ZActuatorParams& p) {
   z_nm_[tip] = v_nm_per_s_[tip] = 0.0;
   pulled_in_[tip] = 0;
   n_mems_ = (is_mems_ != 0).count();
+  update_piezo_noise_mask();
 }
 
 const ZActuatorParams& ZActuatorBank::params(Eigen::Index tip) const {
@@ -274,7 +282,7 @@ const ZActuatorParams& ZActuatorBank::params(Eigen::Index tip) const {
 }
 
 void ZActuatorBank::set_seed(Eigen::Index tip, std::uint64_t seed) {
-  rng_[static_cast<std::size_t>(check(tip, "set_seed"))].seed(seed);
+  rng_.seed(check(tip, "set_seed"), seed);
 }
 
 void ZActuatorBank::set_thermal_noise(bool enabled) noexcept { thermal_enabled_ = enabled; }
@@ -396,13 +404,17 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& ex
       }
     }
     if (thermal) {
+      // Two draws per noisy piezotube, from its own stream (n0 then n1); a masked-out tip draws
+      // nothing and its zero draws add nothing.
       const double *l00 = l00_.data(), *l10 = l10_.data(), *l11 = l11_.data();
+      const std::uint8_t* mask = all_piezo_noisy_ ? nullptr : piezo_noisy_.data();
+      double* n0 = n0_.data();
+      double* n1 = n1_.data();
+      rng_.normal(n0, begin, end, mask);
+      rng_.normal(n1, begin, end, mask);
       for (Eigen::Index k = begin; k < end; ++k) {
-        if (mems[k] || !noisy[k]) continue;  // constant per tip: predicted
-        Rng& r = rng_[static_cast<std::size_t>(k)];
-        const double n0 = r.normal(), n1 = r.normal();
-        z[k] += l00[k] * n0;
-        v[k] += l10[k] * n0 + l11[k] * n1;
+        z[k] += l00[k] * n0[k];
+        v[k] += l10[k] * n0[k] + l11[k] * n1[k];
       }
     }
   }
@@ -432,8 +444,8 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& ex
       double vn = (a[2] + f * (b[2] - a[2])) * zk + (a[3] + f * (b[3] - a[3])) * vk +
                   (a[5] + f * (b[5] - a[5])) * F;
       if (thermal && noisy[k]) {
-        Rng& r = rng_[static_cast<std::size_t>(k)];
-        const double n0 = r.normal(), n1 = r.normal();
+        const double n0 = rng_.normal(k);
+        const double n1 = rng_.normal(k);
         zn += (a[6] + f * (b[6] - a[6])) * n0;
         vn += (a[7] + f * (b[7] - a[7])) * n0 + (a[8] + f * (b[8] - a[8])) * n1;
       }

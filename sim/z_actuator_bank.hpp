@@ -168,7 +168,11 @@ class ZActuatorBank {
   Eigen::ArrayXd inv_h_m_per_N_;                     // per tip: table node spacing^-1
   std::vector<std::shared_ptr<const Table>> distinct_tables_;
   Eigen::Index n_mems_ = 0;
-  std::vector<Rng> rng_;
+  void update_piezo_noise_mask() noexcept;
+  Eigen::Array<std::uint8_t, Eigen::Dynamic, 1> piezo_noisy_;  // piezotube with thermal noise
+  bool all_piezo_noisy_ = false;
+  RngBank rng_;                // one thermal-noise stream per tip
+  Eigen::ArrayXd n0_, n1_;     // scratch: this sample's two draws per tip
 };
 
 }  // namespace stmarray::sim

@@ -113,13 +113,14 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
 
   // Per-tip physics and seeds.
   actuators_.set_thermal_noise(config_.thermal_noise);
-  shot_rng_.resize(n_);
+  shot_rng_ = sim::RngBank(n_);
+  shot_draw_.setZero(n_);
   for (Eigen::Index k = 0; k < n_; ++k) {
     const std::uint64_t id = static_cast<std::uint64_t>(config_.first_tip_id + k);
     hv_.configure(k, config_.hv_amplifier);
     actuators_.configure(k, config_.actuator);
     actuators_.set_seed(k, sim::derive_seed(config_.seed, id * kStreams + kStreamThermal));
-    shot_rng_[k].seed(sim::derive_seed(config_.seed, id * kStreams + kStreamShot));
+    shot_rng_.seed(k, sim::derive_seed(config_.seed, id * kStreams + kStreamShot));
   }
   preamps_.set_noise(config_.preamp_noise);
   for (Eigen::Index c = 0; c < topology_.n_channels(); ++c) {
@@ -263,6 +264,28 @@ inline double quantize(double v, double lsb, double half_codes) noexcept {
   code = code > half_codes - 1.0 ? half_codes - 1.0 : code;
   return code * lsb;
 }
+
+// Gap, junction current and the gap statistics for tips [b, e). Out of line and branch-free over
+// restrict pointers, so the loop and its exponential vectorise (inlined into step_shard, GCC 12
+// does not vectorise it).
+[[gnu::noinline]] void junction_range(const double* __restrict z, const double* __restrict base,
+                                      const double* __restrict h, const double* __restrict phi,
+                                      const double* __restrict sigma, const double* __restrict bias,
+                                      double* __restrict gap, double* __restrict acc_gap,
+                                      double* __restrict acc_h, double* __restrict current,
+                                      double* __restrict min_gap, std::int64_t* __restrict contact,
+                                      Eigen::Index b, Eigen::Index e) noexcept {
+  for (Eigen::Index k = b; k < e; ++k) {
+    const double g = base[k] - z[k] - h[k];
+    gap[k] = g;
+    acc_gap[k] += g;
+    acc_h[k] += h[k];
+    current[k] = sim::Junction::current_A(g, phi[k], sigma[k], bias[k]);
+    min_gap[k] = g < min_gap[k] ? g : min_gap[k];
+    contact[k] += g <= 0.0 ? 1 : 0;
+  }
+}
+
 }  // namespace
 
 void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index cb, Eigen::Index ce,
@@ -314,20 +337,15 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   surface_->sample_range(true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, tb, te);
 
   // Junction.
-  const Eigen::ArrayXd& z = actuators_.displacement_nm();
-  for (Eigen::Index k = tb; k < te; ++k) {
-    const double g = base_nm_[k] - z[k] - h_nm_[k];
-    gap_nm_[k] = g;
-    acc_gap_nm_[k] += g;
-    acc_h_nm_[k] += h_nm_[k];
-    current_A_[k] = sim::Junction::current_A(g, phi_eV_[k], sigma_S_[k], bias_V_[k]);
-    if (g < min_gap_nm_[k]) min_gap_nm_[k] = g;
-    if (g <= 0.0) ++contact_samples_[k];
-  }
+  junction_range(actuators_.displacement_nm().data(), base_nm_.data(), h_nm_.data(), phi_eV_.data(),
+                 sigma_S_.data(), bias_V_.data(), gap_nm_.data(), acc_gap_nm_.data(),
+                 acc_h_nm_.data(), current_A_.data(), min_gap_nm_.data(),
+                 contact_samples_.data(), tb, te);
   if (config_.shot_noise) {
     const double e_fs = kElementaryCharge_C * fs;
+    shot_rng_.normal(shot_draw_.data(), tb, te);
     for (Eigen::Index k = tb; k < te; ++k)
-      node_current_A_[k] = current_A_[k] + std::sqrt(e_fs * std::abs(current_A_[k])) * shot_rng_[k].normal();
+      node_current_A_[k] = current_A_[k] + std::sqrt(e_fs * std::abs(current_A_[k])) * shot_draw_[k];
   } else {
     node_current_A_.segment(tb, m) = current_A_.segment(tb, m);
   }

@@ -150,7 +150,8 @@ class SimulatedTipBank final : public TipBank {
   sim::HvAmplifierBank hv_;
   sim::ZActuatorBank actuators_;
   sim::PreampBank preamps_;
-  std::vector<sim::Rng> shot_rng_;
+  sim::RngBank shot_rng_;     // one shot-noise stream per tip
+  Eigen::ArrayXd shot_draw_;  // scratch: this sample's draws
   std::vector<Eigen::Vector2d> origin_;
   std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
   std::vector<int> channel_of_;

@@ -170,3 +170,48 @@ TEST(DeriveSeed, NeighbouringStreamsUncorrelated) {
 
 }  // namespace
 }  // namespace stmarray::sim
+
+// RngBank stream k draws exactly what an Rng with the same seed draws, bit for bit, including
+// the draws that leave their layer's core (rejection and tail paths), in vectorised ranges of
+// any alignment, with and without an activity mask.
+TEST(RngBank, StreamsMatchScalarRngBitForBit) {
+  constexpr std::int64_t kStreams = 37;  // odd: vector bodies plus scalar remainders
+  stmarray::sim::RngBank bank(kStreams);
+  std::vector<stmarray::sim::Rng> ref;
+  for (std::int64_t k = 0; k < kStreams; ++k) {
+    const std::uint64_t seed = stmarray::sim::derive_seed(99, static_cast<std::uint64_t>(k));
+    bank.seed(k, seed);
+    ref.emplace_back(seed);
+  }
+  std::vector<double> out(kStreams);
+  std::vector<std::uint8_t> active(kStreams);
+  std::int64_t compared = 0, beyond_core = 0;
+  for (int step = 0; step < 4000; ++step) {
+    // Ranges of varying start and length; every third step masked.
+    const std::int64_t b = step % 5, e = kStreams - (step % 3);
+    const bool masked = step % 3 == 0;
+    for (std::int64_t k = 0; k < kStreams; ++k) active[static_cast<std::size_t>(k)] = (k + step) % 4 != 0;
+    bank.normal(out.data(), b, e, masked ? active.data() : nullptr);
+    for (std::int64_t k = b; k < e; ++k) {
+      const auto i = static_cast<std::size_t>(k);
+      if (masked && !active[i]) {
+        EXPECT_EQ(out[i], 0.0);
+        continue;
+      }
+      const double want = ref[i].normal();
+      ASSERT_EQ(std::bit_cast<std::uint64_t>(out[i]), std::bit_cast<std::uint64_t>(want))
+          << "stream " << k << " step " << step;
+      ++compared;
+      beyond_core += std::abs(want) > 3.0 ? 1 : 0;
+    }
+  }
+  EXPECT_GT(compared, 100000);
+  EXPECT_GT(beyond_core, 50);  // the tails were exercised
+  // Streams that were never drawn from (outside every range) still match.
+  for (std::int64_t k = 0; k < kStreams; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    EXPECT_EQ(bank.normal(k), ref[i].normal()) << "stream " << k;
+    stmarray::sim::Rng copy = bank.stream(k);
+    EXPECT_EQ(copy.next_u64(), ref[i].next_u64());
+  }
+}
