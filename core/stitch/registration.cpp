@@ -30,9 +30,12 @@ const char* to_string(WindowStatus s) noexcept {
   return "?";
 }
 
-Eigen::Vector2i registration_margin_px(const Eigen::Vector2d& r) noexcept {
-  return Eigen::Vector2i(static_cast<int>(std::ceil(1.5 * r.x() + 2.0)),
-                         static_cast<int>(std::ceil(1.5 * r.y() + 2.0)));
+Eigen::Vector2i registration_margin_px(const Eigen::Vector2d& r,
+                                       const Eigen::Vector2d& guard) noexcept {
+  const double gx = guard.x() < 0 ? 0.5 * r.x() : guard.x();
+  const double gy = guard.y() < 0 ? 0.5 * r.y() : guard.y();
+  return Eigen::Vector2i(static_cast<int>(std::ceil(r.x() + gx + 2.0)),
+                         static_cast<int>(std::ceil(r.y() + gy + 2.0)));
 }
 
 namespace {
@@ -182,7 +185,7 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
       throw std::invalid_argument("register_window: window must be at least 4x4 and inside tile a");
 
   std::vector<WindowMatch> out(wins.size());
-  const Eigen::Vector2i M = registration_margin_px(opt.search_radius_px);
+  const Eigen::Vector2i M = registration_margin_px(opt.search_radius_px, opt.guard_px);
   std::vector<Correlation> corr(wins.size());
   cv::Mat sum;
   double total_w = 0;
@@ -213,18 +216,24 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
     return std::abs(d.x()) <= opt.search_radius_px.x() + 0.5 &&
            std::abs(d.y()) <= opt.search_radius_px.y() + 0.5;
   };
+  // x is clearly a better match than y: by the ratio of their misfits and by an absolute
+  // margin (on a lattice, 1 − NCC at lattice-equivalent shifts varies by tens of % with the
+  // noise and the content at the window's edges, so a ratio alone is not significant).
+  auto clearly_better = [&](double x, double y) {
+    return (1.0 - y) >= opt.ambiguity_ratio * (1.0 - x) && x - y >= opt.min_peak_margin;
+  };
+  auto is_local_max = [](const cv::Mat& map, int m, int n) {
+    const float v = map.at<float>(m, n);
+    for (int dm = -1; dm <= 1; ++dm)
+      for (int dn = -1; dn <= 1; ++dn)
+        if ((dm || dn) && map.at<float>(m + dm, n + dn) > v) return false;
+    return true;
+  };
   std::vector<Peak> inside, outside;
   for (int m = 1; m < sum.rows - 1; ++m) {
     for (int n = 1; n < sum.cols - 1; ++n) {
-      const float v = sum.at<float>(m, n);
-      bool is_max = true;
-      for (int dm = -1; dm <= 1 && is_max; ++dm)
-        for (int dn = -1; dn <= 1; ++dn)
-          if ((dm || dn) && sum.at<float>(m + dm, n + dn) > v) {
-            is_max = false;
-            break;
-          }
-      if (is_max) (in_window(m, n) ? inside : outside).push_back(Peak{m, n, v});
+      if (is_local_max(sum, m, n))
+        (in_window(m, n) ? inside : outside).push_back(Peak{m, n, sum.at<float>(m, n)});
     }
   }
   WindowStatus status = WindowStatus::kOk;
@@ -242,12 +251,6 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
         break;
       }
     ratio = second_v > -1 ? (1.0 - second_v) / std::max(1e-9, 1.0 - best_v) : 0.0;
-    // x is clearly a better match than y: by the ratio of their misfits and by an absolute
-    // margin (on a lattice, 1 − NCC at lattice-equivalent shifts varies by tens of % with the
-    // noise and the content at the window's edges, so a ratio alone is not significant).
-    auto clearly_better = [&](double x, double y) {
-      return (1.0 - y) >= opt.ambiguity_ratio * (1.0 - x) && x - y >= opt.min_peak_margin;
-    };
     // Outside the window, lattice-equivalent peaks about as high as the best one are what a
     // periodic surface always shows; the prior excludes them. Only one that is clearly better
     // says the prior does not contain the true match.
@@ -257,6 +260,31 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
       status = WindowStatus::kAmbiguous;
     else if (best_v < opt.min_peak_ncc)
       status = WindowStatus::kLowQuality;
+  }
+  // Each window's own peak inside the window, and whether it clearly beats the window's other
+  // local maxima: the stitcher compares windows with each other (a relative drift of the two
+  // tips during the scan gives windows along the slow axis different shifts, which the summed
+  // map would blur into an ambiguous or an averaged peak).
+  for (std::size_t w = 0; w < wins.size(); ++w) {
+    if (!corr[w].in_bounds) continue;
+    const cv::Mat& nc = corr[w].ncc;
+    Peak own{0, 0, -2}, second{0, 0, -2};
+    std::vector<Peak> peaks;
+    for (int m = 1; m < nc.rows - 1; ++m)
+      for (int n = 1; n < nc.cols - 1; ++n)
+        if (in_window(m, n) && is_local_max(nc, m, n))
+          peaks.push_back(Peak{m, n, nc.at<float>(m, n)});
+    for (const Peak& q : peaks)
+      if (q.v > own.v) own = q;
+    for (const Peak& q : peaks)
+      if (std::max(std::abs(q.m - own.m), std::abs(q.n - own.n)) >= 2 && q.v > second.v)
+        second = q;
+    if (own.v > -2) {
+      out[w].own_shift_px =
+          Eigen::Vector2d(corr[w].k0.x() + own.n - M.x(), corr[w].k0.y() + own.m - M.y());
+      out[w].own_unique =
+          own.v >= opt.min_peak_ncc && (second.v <= -2 || clearly_better(own.v, second.v));
+    }
   }
   for (std::size_t w = 0; w < wins.size(); ++w) {
     WindowMatch& o = out[w];

@@ -4,15 +4,25 @@
 // sought only within |s − s_pred| ≤ R per axis, because an atomic lattice repeats: outside a
 // fraction of the period an unconstrained correlation has lattice-equivalent peaks of nearly
 // the same height and locks onto the wrong one.
+// R covers the prior's uncertainty (the stitcher sets it from prior_uncertainty_nm). When R is
+// below half a lattice period the window holds one lattice-equivalent peak and the prior alone
+// resolves the period; when it is wider, several lie inside and only an aperiodic feature (a
+// defect, dangling bond, step) can make the true one stand out — step 2 demands that it does.
 // Steps:
 //  1. Normalised cross-correlation (cv::matchTemplate, TM_CCOEFF_NORMED) at integer shifts over
-//     an extended map of half-size ⌈1.5·R + 2⌉ px per axis.
+//     an extended map of half-size ⌈R + G + 2⌉ px per axis: the window plus a guard band G
+//     (default R/2; the stitcher makes it reach a lattice period beyond the window, so the
+//     lattice-equivalents of a peak near the window's edge are all on the map).
 //  2. best = highest local maximum inside the window; second = next local maximum inside the
 //     window at least 2 px away. x is "clearly better" than y if (1 − y) ≥ ambiguity_ratio·(1 − x)
 //     and x − y ≥ min_peak_margin. Ambiguous unless the best is clearly better than the second,
 //     or if a local maximum outside the window is clearly better than the best (the prior does
 //     not contain the true match; outside peaks merely as high are the lattice's equivalents,
 //     which the prior excludes). Ambiguous windows are never used.
+//     Each window's own map is searched as well (own_shift_px, own_unique: its own best peak
+//     clearly beats its others), so the caller can tell windows that disagree about the shift —
+//     a pair that is not one rigid offset (drift shears tiles along the slow axis) — from a
+//     pair that is merely ambiguous.
 //  3. Sub-pixel: parabolic fit on the NCC peak, then Gauss–Newton (Lucas–Kanade) on the cubic-
 //     interpolated image with gain, offset and plane terms (tiles of different tips differ in
 //     z offset and tilt), iterated to |Δs| < lk_tolerance_px.
@@ -33,6 +43,8 @@ struct PixelRect {
 
 struct RegistrationOptions {
   Eigen::Vector2d search_radius_px{2.0, 2.0};  // R per axis (x, y)
+  // G per axis; negative = R/2 (map half-size ⌈1.5·R + 2⌉, as before guards were configurable)
+  Eigen::Vector2d guard_px{-1.0, -1.0};
   double ambiguity_ratio = 1.5;                // see step 2; ≥ 1
   double min_peak_margin = 0.05;               // see step 2; NCC units, ≥ 0
   double min_peak_ncc = 0.3;                   // below: low quality
@@ -56,10 +68,17 @@ struct WindowMatch {
   double peak_ratio = 0;   // (1 − second)/(1 − best); large = unique; 0 if no second
   int lk_iterations = 0;
   WindowStatus status = WindowStatus::kNoPeak;
+  // this window's own NCC peak inside the search window (integer shift u_b − u_a, px) and
+  // whether it clearly beats the window's other peaks and reaches min_peak_ncc
+  Eigen::Vector2d own_shift_px{0, 0};
+  bool own_unique = false;
 };
 
-// Half-size of the correlation map actually computed for radius R (per axis).
-Eigen::Vector2i registration_margin_px(const Eigen::Vector2d& search_radius_px) noexcept;
+// Half-size ⌈R + G + 2⌉ of the correlation map computed for radius R and guard G (per axis;
+// a negative guard means R/2).
+Eigen::Vector2i registration_margin_px(
+    const Eigen::Vector2d& search_radius_px,
+    const Eigen::Vector2d& guard_px = Eigen::Vector2d(-1.0, -1.0)) noexcept;
 
 // Registers the windows of one overlap together: their NCC maps (indexed by integer shift from
 // each window's rounded prediction) are summed with weights = window pixel counts, the peak

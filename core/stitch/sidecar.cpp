@@ -38,12 +38,15 @@ io::Json stitch_result_json(const StitchResult& r, const io::Json& scan_params,
   sm["no_match"] = u.no_match;
   sm["low_overlap"] = u.low_overlap;
   sm["outlier"] = u.outlier;
+  sm["sheared"] = u.sheared;
   sm["reregistered_ok"] = u.reregistered_ok;
   sm["disconnected_tiles"] = u.disconnected_tiles;
   sm["residual_rms_px"] = u.residual_rms_px;
   sm["residual_max_px"] = u.residual_max_px;
   sm["overlap_height_rms_nm"] = u.overlap_height_rms_nm;
   sm["search_radius_nm"] = vec2(u.search_radius_nm);
+  sm["prior_uncertainty_nm"] = vec2(u.prior_uncertainty_nm);
+  sm["window_holds_several_periods"] = u.window_holds_several_periods;
   sm["lattice_period_nm"] = vec2(u.lattice_period_nm);
   sm["registration_blur_px"] = u.registration_blur_px;
   sm["registration_s"] = u.registration_s;

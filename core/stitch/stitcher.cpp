@@ -28,6 +28,8 @@ const char* to_string(PairFlag f) noexcept {
       return "low_overlap";
     case PairFlag::kOutlier:
       return "outlier";
+    case PairFlag::kSheared:
+      return "sheared";
   }
   return "?";
 }
@@ -116,7 +118,7 @@ void register_pair(const std::vector<Tile>& tiles, const std::vector<const Image
   pr.peak_ncc = -1;
   pr.peak_ratio = 0;
   pr.measured_offset_nm.setZero();
-  const Eigen::Vector2i M = registration_margin_px(ropt.search_radius_px);
+  const Eigen::Vector2i M = registration_margin_px(ropt.search_radius_px, ropt.guard_px);
   const Eigen::Vector2d inset_b(M.x() + 3.0, M.y() + 3.0);
   const auto rect = overlap_in_a(a, tr[pr.i], b, tr[pr.j], 1.0, inset_b);
   if (!rect || std::min(rect->cols, rect->rows) < opt.min_overlap_px ||
@@ -148,10 +150,24 @@ void register_pair(const std::vector<Tile>& tiles, const std::vector<const Image
   }
   pr.windows = register_windows(*images[pr.i], *images[pr.j], wins, preds, ropt);
   int n_ok = 0;
-  bool any_ambiguous = false;
+  bool any_ambiguous = false, sheared = false;
   for (std::size_t w = 0; w < pr.windows.size(); ++w) {
     const WindowMatch& m = pr.windows[w];
     any_ambiguous = any_ambiguous || m.status == WindowStatus::kAmbiguous;
+    // Windows against each other: their deviations from the prediction (which carries the
+    // current scale/rotation) may differ by what the similarity can explain, not more. Refined
+    // shifts where both windows refined; else their own integer peaks where both are unique
+    // (± ½ px rounding each) — also when the summed map was ambiguous, as a shear makes it.
+    for (std::size_t v = 0; v < w; ++v) {
+      const WindowMatch& o = pr.windows[v];
+      const double allowed = std::max(opt.shear_floor_px, opt.max_shear * (m.u_a - o.u_a).norm());
+      if (m.status == WindowStatus::kOk && o.status == WindowStatus::kOk)
+        sheared = sheared || ((m.u_b - ub_pred[w]) - (o.u_b - ub_pred[v])).norm() > allowed;
+      else if (m.own_unique && o.own_unique)
+        sheared = sheared || ((m.u_a + m.own_shift_px - ub_pred[w]) -
+                              (o.u_a + o.own_shift_px - ub_pred[v]))
+                                     .norm() > allowed + 1.0;
+    }
     pr.peak_ncc = std::max(pr.peak_ncc, m.peak_ncc);
     pr.peak_ratio = std::max(pr.peak_ratio, m.peak_ratio);
     if (m.status == WindowStatus::kOk) {
@@ -160,7 +176,10 @@ void register_pair(const std::vector<Tile>& tiles, const std::vector<const Image
     }
   }
   if (n_ok > 0) pr.measured_offset_nm /= static_cast<double>(n_ok);
-  pr.flag = any_ambiguous ? PairFlag::kAmbiguous : (n_ok > 0 ? PairFlag::kOk : PairFlag::kNoMatch);
+  pr.flag = sheared         ? PairFlag::kSheared
+             : any_ambiguous ? PairFlag::kAmbiguous
+             : n_ok > 0      ? PairFlag::kOk
+                             : PairFlag::kNoMatch;
 }
 
 }  // namespace
@@ -198,6 +217,16 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
     throw std::invalid_argument("stitch: min_peak_margin must be ≥ 0 (NCC units; 0 = ratio only)");
   if (!(opt.search_radius_nm.allFinite() && opt.search_radius_nm.minCoeff() >= 0))
     throw std::invalid_argument("stitch: search_radius_nm must be ≥ 0 per axis (0 = automatic)");
+  if (!(opt.prior_uncertainty_nm.allFinite() && opt.prior_uncertainty_nm.minCoeff() >= 0))
+    throw std::invalid_argument(
+        "stitch: prior_uncertainty_nm must be ≥ 0 nm per axis (σ of each tile's nominal "
+        "position error; 0 = unknown)");
+  if (!(opt.prior_uncertainty_k > 0) || !(opt.refine_margin_px >= 0))
+    throw std::invalid_argument(
+        "stitch: prior_uncertainty_k must be > 0 (e.g. 3) and refine_margin_px ≥ 0");
+  if (!(opt.max_shear > 0) || !(opt.shear_floor_px > 0))
+    throw std::invalid_argument(
+        "stitch: max_shear (e.g. 0.02) and shear_floor_px (e.g. 0.5) must be > 0");
   if (!(opt.fallback_radius_px > 0) || !(opt.registration_blur_px >= 0) ||
       !(opt.prior_sigma_nm >= 0) || !(opt.scale_prior_sigma > 0) || !(opt.outlier_k > 0))
     throw std::invalid_argument(
@@ -254,12 +283,29 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
   }
   for (int ax = 0; ax < 2; ++ax) {
     if (radius_nm(ax) > 0) continue;
+    if (opt.prior_uncertainty_nm(ax) > 0) {
+      // the pair's offset error is the difference of two tiles' errors: σ_pair = √2·σ
+      radius_nm(ax) = opt.prior_uncertainty_k * std::sqrt(2.0) * opt.prior_uncertainty_nm(ax) +
+                      opt.refine_margin_px * px_mean;
+      continue;
+    }
     radius_nm(ax) = shortest_period_nm > 0 ? opt.radius_fraction_of_period * shortest_period_nm
                                            : opt.fallback_radius_px * px_mean;
   }
   res.summary.search_radius_nm = radius_nm;
+  res.summary.prior_uncertainty_nm = opt.prior_uncertainty_nm;
+  res.summary.window_holds_several_periods =
+      shortest_period_nm > 0 && radius_nm.maxCoeff() >= 0.5 * shortest_period_nm;
   RegistrationOptions ropt;
   ropt.search_radius_px = radius_nm / px_mean;
+  // Guard band beyond the window: R/2, but at most a period (+1 px) — that already puts every
+  // lattice-equivalent of a peak at the window's edge on the map, and a wider band would only
+  // eat overlap (the map's margin is taken from the overlap on both sides).
+  for (int ax = 0; ax < 2; ++ax)
+    ropt.guard_px(ax) =
+        shortest_period_nm > 0
+            ? std::min(0.5 * ropt.search_radius_px(ax), shortest_period_nm / px_mean + 1.0)
+            : 0.5 * ropt.search_radius_px(ax);
   ropt.ambiguity_ratio = opt.ambiguity_ratio;
   ropt.min_peak_margin = opt.min_peak_margin;
   ropt.min_peak_ncc = opt.min_peak_ncc;
@@ -307,7 +353,9 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
     stiles[k] =
         SolveTile{tiles[k].nominal_origin_nm, tiles[k].pixel_nm, tip_index.at(tiles[k].tip)};
   SolveOptions sopt;
-  sopt.prior_sigma_nm = opt.prior_sigma_nm > 0 ? opt.prior_sigma_nm : radius_nm.maxCoeff();
+  sopt.prior_sigma_nm = opt.prior_sigma_nm > 0                   ? opt.prior_sigma_nm
+                        : opt.prior_uncertainty_nm.maxCoeff() > 0 ? opt.prior_uncertainty_nm.maxCoeff()
+                                                                  : radius_nm.maxCoeff();
   sopt.scale_prior_sigma = opt.scale_prior_sigma;
   sopt.estimate_similarity = opt.estimate_similarity;
   sopt.outlier_k = opt.outlier_k;
@@ -421,6 +469,9 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
         break;
       case PairFlag::kOutlier:
         ++s.outlier;
+        break;
+      case PairFlag::kSheared:
+        ++s.sheared;
         break;
     }
   }

@@ -194,7 +194,13 @@ void bind_options(py::module_& s) {
         return o;
       }))
       .def_readwrite("search_radius_nm", &SO::search_radius_nm,
-                     "(x, y) nm; 0 = automatic from the lattice period")
+                     "(x, y) nm; 0 = from prior_uncertainty_nm, else the lattice period")
+      .def_readwrite("prior_uncertainty_nm", &SO::prior_uncertainty_nm,
+                     "(x, y) nm: σ of each tile's nominal position error; 0 = unknown")
+      .def_readwrite("prior_uncertainty_k", &SO::prior_uncertainty_k)
+      .def_readwrite("refine_margin_px", &SO::refine_margin_px)
+      .def_readwrite("max_shear", &SO::max_shear)
+      .def_readwrite("shear_floor_px", &SO::shear_floor_px)
       .def_readwrite("radius_fraction_of_period", &SO::radius_fraction_of_period)
       .def_readwrite("fallback_radius_px", &SO::fallback_radius_px)
       .def_readwrite("ambiguity_ratio", &SO::ambiguity_ratio)
@@ -227,7 +233,8 @@ void bind_results(py::module_& s) {
       .value("ambiguous", stitch::PairFlag::kAmbiguous)
       .value("no_match", stitch::PairFlag::kNoMatch)
       .value("low_overlap", stitch::PairFlag::kLowOverlap)
-      .value("outlier", stitch::PairFlag::kOutlier);
+      .value("outlier", stitch::PairFlag::kOutlier)
+      .value("sheared", stitch::PairFlag::kSheared);
   py::enum_<stitch::WindowStatus>(s, "WindowStatus")
       .value("ok", stitch::WindowStatus::kOk)
       .value("ambiguous", stitch::WindowStatus::kAmbiguous)
@@ -260,6 +267,8 @@ void bind_results(py::module_& s) {
       .def_readonly("second_ncc", &WM::second_ncc)
       .def_readonly("peak_ratio", &WM::peak_ratio)
       .def_readonly("lk_iterations", &WM::lk_iterations)
+      .def_readonly("own_shift_px", &WM::own_shift_px)
+      .def_readonly("own_unique", &WM::own_unique)
       .def_readonly("status", &WM::status);
 
   using PR = stitch::PairResult;
@@ -285,13 +294,16 @@ void bind_results(py::module_& s) {
       .def_readonly("no_match", &SS::no_match)
       .def_readonly("low_overlap", &SS::low_overlap)
       .def_readonly("outlier", &SS::outlier)
+      .def_readonly("sheared", &SS::sheared)
       .def_readonly("reregistered_ok", &SS::reregistered_ok)
       .def_readonly("disconnected_tiles", &SS::disconnected_tiles)
       .def_readonly("residual_rms_px", &SS::residual_rms_px)
       .def_readonly("residual_max_px", &SS::residual_max_px)
       .def_readonly("overlap_height_rms_nm", &SS::overlap_height_rms_nm)
       .def_readonly("search_radius_nm", &SS::search_radius_nm)
+      .def_readonly("prior_uncertainty_nm", &SS::prior_uncertainty_nm)
       .def_readonly("lattice_period_nm", &SS::lattice_period_nm)
+      .def_readonly("window_holds_several_periods", &SS::window_holds_several_periods)
       .def_readonly("registration_blur_px", &SS::registration_blur_px)
       .def_readonly("registration_s", &SS::registration_s)
       .def_readonly("solve_s", &SS::solve_s)
