@@ -16,6 +16,7 @@ _FLAG_STYLE = {  # marker, colour: why a pair was not used
     "no_match": ("s", "#7f7f7f"),
     "low_overlap": (".", "#bcbd22"),
     "outlier": ("D", "#d62728"),
+    "sheared": ("^", "#9467bd"),
 }
 
 

@@ -6,10 +6,17 @@ Thin over ``core/stitch`` (stitcher.hpp). Each tile is placed by
 
 with ``T`` per tile (offsets, drift) and ``s``, ``theta`` shared by the tiles of one tip (its
 scanner calibration). Pairs of overlapping tiles are registered only within a search radius
-around their nominal offset (automatic: 0.45 lattice periods, so a wrong-period match is out of
-reach); pairs whose best match is not clearly better than a lattice-equivalent one are flagged
-``ambiguous`` and never used. A global weighted least squares solves all transforms, heights
-are levelled (offset + plane per tile) and feather-blended.
+around their nominal offset. The radius comes from how well the nominal positions are known,
+``prior_uncertainty_nm`` (sigma of each tile's position error): R = 3 * sqrt(2) * sigma + 1 px.
+Where R exceeds half a lattice period several lattice-equivalent matches lie inside, and a pair
+is accepted only if its best match clearly beats all of them (defects, dangling bonds and steps
+make the true one unique); otherwise it is flagged ``ambiguous`` and never used. Without
+``prior_uncertainty_nm`` the radius is 0.45 lattice periods, which is only right if the nominal
+positions are good to ~0.1 period (0.04 nm on Si(100)) — pass the uncertainty for real data
+(:func:`prior_uncertainty_for` derives it from a simulated chip's error spread). Pairs whose
+windows along the overlap disagree (drift during the scan shears the tiles) are flagged
+``sheared``. A global weighted least squares solves all transforms, heights are levelled
+(offset + plane per tile) and feather-blended.
 
 Tiles are :class:`Tile` objects or anything that looks like a scan tile (the *tile protocol*):
 
@@ -48,7 +55,8 @@ from . import _core
 from .io import _pair, write_gsf
 from .progress import ProgressBar
 
-__all__ = ["Mosaic", "PairMatch", "StitchSummary", "Tile", "TileTransform", "WindowMatch", "stitch"]
+__all__ = ["Mosaic", "PairMatch", "StitchSummary", "Tile", "TileTransform", "WindowMatch", "prior_uncertainty_for",
+           "stitch"]
 
 _CHANNEL_NAME = re.compile(r"^[A-Za-z0-9_]+$")
 _RESERVED_CHANNELS = ("height", "weight")
@@ -242,7 +250,7 @@ class PairMatch:
     j: int
     id_i: int
     id_j: int
-    flag: str  # ok, ambiguous, no_match, low_overlap, outlier; only "ok" pairs are used
+    flag: str  # ok, ambiguous, no_match, low_overlap, outlier, sheared; only "ok" pairs are used
     residual_px: float  # RMS misfit of its windows after the global solve
     peak_ncc: float
     peak_ratio: float  # (1 - second) / (1 - best) of the NCC map; 0 = no second peak
@@ -259,13 +267,16 @@ class StitchSummary:
     no_match: int
     low_overlap: int
     outlier: int
+    sheared: int
     reregistered_ok: int
     disconnected_tiles: int
     residual_rms_px: float
     residual_max_px: float
     overlap_height_rms_nm: float
     search_radius_nm: tuple[float, float]
+    prior_uncertainty_nm: tuple[float, float]  # as passed; (0, 0) = unknown
     lattice_period_nm: tuple[float, float]  # (0, 0) where none was found
+    window_holds_several_periods: bool  # lattice-equivalent matches were inside the search window
     registration_blur_px: float  # Gaussian sigma used on the registration copies
     registration_s: float
     solve_s: float
@@ -303,6 +314,11 @@ def stitch(
     tiles: Iterable,
     *,
     search_radius_nm: float | tuple[float, float] | None = None,
+    prior_uncertainty_nm: float | tuple[float, float] | None = None,
+    prior_uncertainty_k: float | None = None,
+    refine_margin_px: float | None = None,
+    max_shear: float | None = None,
+    shear_floor_px: float | None = None,
     radius_fraction_of_period: float | None = None,
     fallback_radius_px: float | None = None,
     ambiguity_ratio: float | None = None,
@@ -333,10 +349,22 @@ def stitch(
         tiles: :class:`Tile` objects or tile-like objects (module docstring), e.g. a scan's
             ``.tiles``; an object with a ``.tiles`` attribute is taken as its tiles. All tiles must
             have the same pixel size within 0.5 %.
-        search_radius_nm: registration window around the nominal offset, nm, one value or (x, y);
-            None/0 = ``radius_fraction_of_period`` (default 0.45) x the lattice period found in
-            the tiles, or ``fallback_radius_px`` pixels where there is no lattice. Larger than
-            half a period lets lattice-equivalent matches in; those pairs are flagged ambiguous.
+        prior_uncertainty_nm: standard deviation, nm, of each tile's nominal position error
+            (one value or (x, y)): what the instrument's spec says about offsets, drift and
+            scale x field. The search window is then R = ``prior_uncertainty_k`` (3) x sqrt(2) x
+            sigma + ``refine_margin_px`` (1) px. None = the tiles' own ``.prior_uncertainty_nm``
+            if they carry one, else unknown: R = 0.45 lattice periods, right only if the nominal
+            positions are good to ~0.1 period. See :func:`prior_uncertainty_for`. A window wider
+            than the usable overlap flags the pair ``low_overlap``.
+        search_radius_nm: the registration window around the nominal offset, nm, one value or
+            (x, y), overriding the above; None/0 = from ``prior_uncertainty_nm``, else
+            ``radius_fraction_of_period`` (0.45) x the lattice period found in the tiles, or
+            ``fallback_radius_px`` pixels where there is no lattice. Larger than half a period
+            lets lattice-equivalent matches in; a pair is then accepted only if its best match
+            clearly beats every one of them, else flagged ambiguous.
+        max_shear, shear_floor_px: the windows of a pair must agree within max(shear_floor_px,
+            max_shear x their distance) px (defaults 0.5 px, 2 %), else the pair is flagged
+            ``sheared`` (relative drift during the scan: no single offset describes it).
         ambiguity_ratio, min_peak_margin: a pair is ambiguous unless its best NCC peak beats the
             second by both (1 - second) >= ratio x (1 - best) and best - second >= margin, or if
             a peak just outside the search window clearly beats it in the same sense.
@@ -358,6 +386,8 @@ def stitch(
             by more than 0.5 %, duplicate ids, or invalid options.
         TypeError: an element is not a tile.
     """
+    if prior_uncertainty_nm is None:
+        prior_uncertainty_nm = getattr(tiles, "prior_uncertainty_nm", None)
     if hasattr(tiles, "tiles") and not isinstance(tiles, (list, tuple)):
         tiles = tiles.tiles
     tiles = [Tile.from_tile_like(t, channels=channels) for t in tiles]
@@ -381,13 +411,20 @@ def stitch(
                   min_overlap_area_px=min_overlap_area_px, prior_sigma_nm=prior_sigma_nm,
                   scale_prior_sigma=scale_prior_sigma, estimate_similarity=estimate_similarity,
                   outlier_k=outlier_k, min_outlier_px=min_outlier_px, reregister_flagged=reregister_flagged,
-                  level=level, threads=threads)
+                  level=level, threads=threads, prior_uncertainty_k=prior_uncertainty_k,
+                  refine_margin_px=refine_margin_px, max_shear=max_shear, shear_floor_px=shear_floor_px)
     for name, value in fields.items():
         if value is not None:
             setattr(opt, name, value)
     if search_radius_nm is not None:
         r = np.broadcast_to(np.asarray(search_radius_nm, dtype=float), (2,))
         opt.search_radius_nm = r.copy()
+    if prior_uncertainty_nm is not None:
+        u = np.broadcast_to(np.asarray(prior_uncertainty_nm, dtype=float), (2,))
+        if not (np.all(np.isfinite(u)) and np.all(u >= 0)):
+            raise ValueError(f"stitch: prior_uncertainty_nm must be >= 0 nm (sigma of each tile's nominal "
+                             f"position error, per axis), got {prior_uncertainty_nm!r}")
+        opt.prior_uncertainty_nm = u.copy()
     blend = opt.blend
     if mosaic_pixel_nm is not None:
         blend.pixel_nm = mosaic_pixel_nm
@@ -519,7 +556,7 @@ class Mosaic:
         return (f"Mosaic({cols}x{rows} px at {self.pixel_nm:.4g} nm/px = {cols * self.pixel_nm:.1f} x "
                 f"{rows * self.pixel_nm:.1f} nm, {len(self.tiles)} tiles, {s.pairs} pairs: ok {s.ok}, "
                 f"ambiguous {s.ambiguous}, no_match {s.no_match}, low_overlap {s.low_overlap}, outlier "
-                f"{s.outlier}; residual RMS {s.residual_rms_px:.3f} px, channels {sorted(self.channels)})")
+                f"{s.outlier}, sheared {s.sheared}; residual RMS {s.residual_rms_px:.3f} px, channels {sorted(self.channels)})")
 
 
 def _units_of(name: str) -> str:
@@ -527,3 +564,48 @@ def _units_of(name: str) -> str:
         if name.endswith(suffix):
             return unit
     return ""
+
+
+def prior_uncertainty_for(calibration, *, time_s: float, field_nm: float | None = None) -> float:
+    """Sigma (nm, per axis) of a tile's nominal position error implied by a calibration-error spread.
+
+    ``calibration`` is what the user knows of the instrument, not its ground truth: a
+    ``_core.scan.CalibrationErrorSpread`` (the bounds of the simulated chip's errors), a
+    ``_core.scan.ChipGeometry`` (its ``params.errors`` and ``params.field_nm``), or an object with a
+    ``.geometry`` (e.g. :class:`stmarray.Array`). Each bound is a uniform draw (chip_geometry.hpp),
+    so it contributes bound / sqrt(3): the offset directly; the scale, rotation and creep times
+    half the field (the largest command); the drift speed times ``time_s`` (bank time at the end
+    of the scan, e.g. ``scan.end_time_s``: drift accumulates from the bank's start) over sqrt(2)
+    for a uniform direction. Combined in quadrature. Pass the result as
+    ``stitch(scan, prior_uncertainty_nm=...)``::
+
+        mosaic = sa.stitch(scan, prior_uncertainty_nm=sa.stitching.prior_uncertainty_for(
+            array, time_s=scan.end_time_s))
+    """
+    spread, field = calibration, field_nm
+    geometry = getattr(calibration, "geometry", None)
+    if geometry is not None:
+        calibration = geometry
+    params = getattr(calibration, "params", None)
+    if params is not None:
+        params = params() if callable(params) else params
+        spread = params.errors
+        field = params.field_nm if field is None else field
+    else:
+        spread = calibration
+    if not hasattr(spread, "offset_max_nm"):
+        raise TypeError(f"prior_uncertainty_for: {type(calibration).__name__} is not a CalibrationErrorSpread, "
+                        f"ChipGeometry or object with .geometry")
+    if field is None:
+        raise ValueError("prior_uncertainty_for: give field_nm (the scanner field) with a bare spread")
+    t = float(time_s)
+    if not (math.isfinite(t) and t >= 0):
+        raise ValueError(f"prior_uncertainty_for: time_s must be >= 0 s, got {time_s!r}")
+    half_field = 0.5 * float(field)
+    r3 = math.sqrt(3.0)
+    terms = (spread.offset_max_nm / r3,
+             spread.scale_max / r3 * half_field,
+             spread.rotation_max_rad / r3 * half_field,
+             spread.creep_fraction_max / r3 * half_field,
+             spread.drift_max_nm_per_s * t / (r3 * math.sqrt(2.0)))
+    return float(math.sqrt(sum(v * v for v in terms)))

@@ -22,7 +22,10 @@ def _scan(calibration_errors):
                                calibration_errors=calibration_errors, seed=5, initial_gap_nm=20.0)
     array.approach(setpoint_A=0.5e-9, bias_V=-2.5)
     array.switch_to_didz()
-    return array.scan(tile_nm=TILE_NM, pixels=PIXELS, speed_nm_per_s=SPEED, overlap=OVERLAP)
+    result = array.scan(tile_nm=TILE_NM, pixels=PIXELS, speed_nm_per_s=SPEED, overlap=OVERLAP)
+    # what a user knows from the instrument's spec (the spread, never the drawn errors)
+    result.prior_sigma_nm = sa.stitching.prior_uncertainty_for(array, time_s=result.end_time_s)
+    return result
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +38,13 @@ def calibrated():
     # PHYSICS.md's scale (0.3 %) and rotation (0.2 deg) errors; offsets and drift small enough
     # that the nominal positions are within half a dimer period of the truth.
     return _scan({"offset_max_nm": 0.04, "drift_max_nm_per_s": 5e-4, "creep_fraction_max": 0.002})
+
+
+@pytest.fixture(scope="module")
+def default_spread():
+    # The simulator's default spread (offsets ±3 nm, drift 0.05 nm/s, scale 0.3 %, rotation
+    # 0.2°, creep 1 %): nominal positions ~20 px (2.5 nm) off, more than a 6 nm tile's overlap.
+    return _scan(True)
 
 
 def _true_point(tile, u):
@@ -149,3 +159,48 @@ def test_progress_is_reported_per_pair_and_stage(perfect):
     sa.stitch(perfect.tiles, progress=seen.append)
     assert seen[-1] == 1.0 and len(seen) > len(perfect.tiles)
     assert all(b >= a for a, b in zip(seen, seen[1:]))
+
+
+def test_default_spread_never_accepts_a_wrong_period_match(default_spread):
+    tiles = default_spread.tiles
+    sigma = default_spread.prior_sigma_nm
+    # offsets 3/sqrt(3) nm, drift 0.05 nm/s x 30 s / sqrt(6), scale/rotation/creep x 6 nm half field
+    assert sigma == pytest.approx(1.84, abs=0.02)
+    # Before: a window of 0.45 dimer periods around priors 20 px off accepted lattice-equivalent
+    # matches (every accepted window wrong).
+    blind = sa.stitch(tiles)
+    _, wrong_blind, total_blind = _report("default spread, prior unknown", tiles, blind)
+    assert wrong_blind > 0
+    # With the spread's uncertainty the window (3 sqrt(2) sigma + 1 px = 7.9 nm) is wider than
+    # these tiles' overlaps: every pair is flagged, none guessed.
+    mosaic = sa.stitch(tiles, prior_uncertainty_nm=sigma)
+    _, wrong, total = _report("default spread, prior from the spread", tiles, mosaic)
+    assert mosaic.summary.search_radius_nm[0] == pytest.approx(3 * 2**0.5 * sigma + tiles[0].pixel_nm)
+    assert mosaic.summary.window_holds_several_periods
+    assert wrong == 0 and total == 0
+    assert mosaic.flags.count("ok") == 0 and set(mosaic.flags) == {"low_overlap"}
+
+
+def test_prior_uncertainty_wider_than_half_a_period_on_scanned_tiles(calibrated):
+    # sigma 0.05 nm: R = 0.34 nm, more than half the 0.384 nm dimer period — lattice-equivalent
+    # peaks are inside, and only pairs whose true peak clearly beats them are accepted.
+    tiles = calibrated.tiles
+    mosaic = sa.stitch(tiles, prior_uncertainty_nm=0.05)
+    rms, wrong, _ = _report("scanned, sigma 0.05 nm", tiles, mosaic)
+    assert mosaic.summary.window_holds_several_periods
+    assert wrong == 0
+    assert mosaic.flags.count("ok") >= REGISTRABLE_PAIRS // 2
+    assert rms <= 0.15
+
+
+def test_prior_uncertainty_for_a_spread():
+    spread = sa._core.scan.CalibrationErrorSpread.none()
+    spread.offset_max_nm = 3.0
+    assert sa.stitching.prior_uncertainty_for(spread, time_s=0.0, field_nm=10.0) == pytest.approx(3 / 3**0.5)
+    spread.offset_max_nm = 0.0
+    spread.drift_max_nm_per_s = 0.1
+    assert sa.stitching.prior_uncertainty_for(spread, time_s=60.0, field_nm=10.0) == pytest.approx(6 / 6**0.5)
+    with pytest.raises(ValueError, match="field_nm"):
+        sa.stitching.prior_uncertainty_for(spread, time_s=1.0)
+    with pytest.raises(ValueError, match="prior_uncertainty_nm"):
+        sa.stitch([sa.Tile(np.zeros((8, 8)), pixel_nm=0.1, origin_nm=(0, 0))], prior_uncertainty_nm=-1)
