@@ -1,6 +1,7 @@
 #include "core/engine/array_engine.hpp"
 
 #include "core/engine/bessel_ratio.hpp"
+#include "core/engine/engine_stages.hpp"
 #include "core/engine/sample_barrier.hpp"
 
 #include <algorithm>
@@ -63,7 +64,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);
   u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
-  u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = ln_current_A_ = ln_didz_A_ = coarse_nm_ = amp_tmp_ = zeros;
+  u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = ln_current_A_ = ln_didz_A_ = coarse_nm_ = zeros;
   z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = frequency_hz_ = zeros;
   channel_V_ = notch_V_ = ln_channel_A_ = Eigen::ArrayXd::Zero(n_channels_);
   inv_gain_V_per_A_ = ln_gain_ = Eigen::ArrayXd::Zero(n_channels_);
@@ -455,49 +456,26 @@ int ArrayEngine::effective_threads() const {
 void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noexcept {
   const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
   if (trajectory) trajectory->positions(sample_, t0, t1, x_nm_, y_nm_);
-  const Eigen::ArrayXd& s = osc_.sin();
-  for (Eigen::Index k = t0; k < t1; ++k)
-    u_cmd_[k] = u_[k] + (modulation_on_[k] ? modulation_V_[k] * s[k] : 0.0);
+  const int* ch = channel_of_.data();
+  stages::command(u_.data(), modulation_on_.data(), modulation_V_.data(), osc_.sin().data(),
+                  u_cmd_.data(), t0, t1);
 
   bank_->step_shard(t0, t1, c0, c1, u_cmd_, x_nm_, y_nm_, channel_V_);
 
-  const double rail = 0.999 * bank_->adc_full_scale_V();
-  for (Eigen::Index c = c0; c < c1; ++c) {
-    chan_sat_[c] = std::abs(channel_V_[c]) >= rail;
-    notch_V_[c] = channel_V_[c];
-    // ln|i| of the notch-filtered current, per channel (every tip on it shares the value).
-  }
-  for (Eigen::Index k = t0; k < t1; ++k) {
-    lock_in_in_[k] = channel_V_[channel_of_[k]];
-    channel_saturated_[k] = chan_sat_[channel_of_[k]];
-  }
+  notch_V_.segment(c0, c1 - c0) = channel_V_.segment(c0, c1 - c0);
   notch_.step(notch_V_, c0, c1);
+  // Saturation of the raw ADC sample and ln|i| of the notch-filtered current, per channel
+  // (every tip on a channel shares them); logs by sim::vlog (vectorises; the same bits in a
+  // SIMD packet as in a scalar tail, so a tip's result does not depend on its shard).
+  stages::channel_stage(channel_V_.data(), notch_V_.data(), inv_gain_V_per_A_.data(),
+                        0.999 * bank_->adc_full_scale_V(), kLnFloor, chan_sat_.data(),
+                        ln_channel_A_.data(), c0, c1);
+  stages::fan_out(channel_V_.data(), chan_sat_.data(), ch, lock_in_in_.data(),
+                  channel_saturated_.data(), t0, t1);
   lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
   osc_.step(t0, t1);
-
-  // Logs by sim::vlog (vectorises; the same bits in a SIMD packet as in a scalar tail, so a
-  // tip's result does not depend on the shard it is in). Arguments are floored at 1e-300.
-  for (Eigen::Index c = c0; c < c1; ++c) {
-    const double i_abs = std::abs(notch_V_[c]) * inv_gain_V_per_A_[c];
-    const double ln = sim::vlog(i_abs > 1e-300 ? i_abs : 1e-300);
-    ln_channel_A_[c] = i_abs > 1e-300 ? ln : kLnFloor;
-  }
-  {
-    // ln A = ln 2 + ln(X^2 + Y^2) / 2 with A = 2 |X + jY| >= 1e-300: one log and no square root.
-    constexpr double kLn2 = 0.69314718055994530942;
-    constexpr double kFloor = 0.25 * 1e-300 * 1e-300;
-    const double* x = lock_in_.x().data();
-    const double* y = lock_in_.y().data();
-    for (Eigen::Index k = t0; k < t1; ++k) {
-      const double p = x[k] * x[k] + y[k] * y[k];
-      amp_tmp_[k] = kLn2 + 0.5 * sim::vlog(p > kFloor ? p : kFloor);
-    }
-  }
-  for (Eigen::Index k = t0; k < t1; ++k) {
-    const int c = channel_of_[k];
-    ln_current_A_[k] = ln_channel_A_[c];
-    ln_didz_A_[k] = amp_tmp_[k] - ln_gain_[c];
-  }
+  stages::logs(lock_in_.x().data(), lock_in_.y().data(), ln_channel_A_.data(), ln_gain_.data(), ch,
+               ln_current_A_.data(), ln_didz_A_.data(), t0, t1);
   bank_->faults(bank_fault_, t0, t1);
   loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
               coarse_nm_, t0, t1);
@@ -509,19 +487,14 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
   const Eigen::Index m = t1 - t0;
   acc_u_.segment(t0, m) += u_.segment(t0, m);
   acc_e_.segment(t0, m) += loops_.error().segment(t0, m);
-  for (Eigen::Index k = t0; k < t1; ++k) {
-    const int c = channel_of_[k];
-    acc_i_[k] += notch_V_[c] * inv_gain_V_per_A_[c];
-    acc_a_[k] += 2.0 * std::sqrt(lock_in_.x()[k] * lock_in_.x()[k] + lock_in_.y()[k] * lock_in_.y()[k]) *
-                 inv_gain_V_per_A_[c];
-  }
+  stages::accumulate(notch_V_.data(), inv_gain_V_per_A_.data(), lock_in_.x().data(),
+                     lock_in_.y().data(), ch, acc_i_.data(), acc_a_.data(),
+                     matched_dc_ ? nullptr : acc_dc_.data(), t0, t1);
   if (matched_dc_) {
+    // Dedicated channels: channel index == tip index.
     for (Eigen::Index k = t0; k < t1; ++k) dc_tmp_[k] = std::abs(notch_V_[k]) * inv_gain_V_per_A_[k];
     dc_lpf_.step(dc_tmp_, t0, t1);
     acc_dc_.segment(t0, m) += dc_tmp_.segment(t0, m);
-  } else {
-    for (Eigen::Index k = t0; k < t1; ++k)
-      acc_dc_[k] += std::abs(notch_V_[channel_of_[k]]) * inv_gain_V_per_A_[channel_of_[k]];
   }
 }
 

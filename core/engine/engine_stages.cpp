@@ -1,0 +1,75 @@
+#include "core/engine/engine_stages.hpp"
+
+#include "sim/vector_math.hpp"
+
+namespace stmarray::engine::stages {
+
+namespace {
+constexpr double kLn2 = 0.69314718055994530942;
+}  // namespace
+
+[[gnu::noinline]] void command(const double* __restrict u, const std::uint8_t* __restrict mod_on,
+                               const double* __restrict mod_V, const double* __restrict sin,
+                               double* __restrict u_cmd, long t0, long t1) noexcept {
+  for (long k = t0; k < t1; ++k) u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * sin[k] : 0.0);
+}
+
+[[gnu::noinline]] void channel_stage(const double* __restrict channel_V,
+                                     const double* __restrict notch_V,
+                                     const double* __restrict inv_gain, double rail_V,
+                                     double ln_floor, std::uint8_t* __restrict chan_sat,
+                                     double* __restrict ln_channel, long c0, long c1) noexcept {
+  for (long c = c0; c < c1; ++c) {
+    const double v = channel_V[c];
+    chan_sat[c] = (v < 0.0 ? -v : v) >= rail_V ? 1 : 0;
+    const double n = notch_V[c];
+    const double i_abs = (n < 0.0 ? -n : n) * inv_gain[c];
+    const double ln = sim::vlog(i_abs > 1e-300 ? i_abs : 1e-300);
+    ln_channel[c] = i_abs > 1e-300 ? ln : ln_floor;
+  }
+}
+
+[[gnu::noinline]] void fan_out(const double* __restrict channel_V,
+                               const std::uint8_t* __restrict chan_sat, const int* __restrict ch,
+                               double* __restrict lock_in_in, std::uint8_t* __restrict saturated,
+                               long t0, long t1) noexcept {
+  for (long k = t0; k < t1; ++k) {
+    lock_in_in[k] = channel_V[ch[k]];
+    saturated[k] = chan_sat[ch[k]];
+  }
+}
+
+[[gnu::noinline]] void logs(const double* __restrict x, const double* __restrict y,
+                            const double* __restrict ln_channel, const double* __restrict ln_gain,
+                            const int* __restrict ch, double* __restrict ln_current,
+                            double* __restrict ln_didz, long t0, long t1) noexcept {
+  // ln A = ln 2 + ln(X^2 + Y^2) / 2 with A >= 1e-300: one log and no square root.
+  constexpr double kFloor = 0.25 * 1e-300 * 1e-300;
+  for (long k = t0; k < t1; ++k) {
+    const double p = x[k] * x[k] + y[k] * y[k];
+    const int c = ch[k];
+    ln_current[k] = ln_channel[c];
+    ln_didz[k] = (kLn2 + 0.5 * sim::vlog(p > kFloor ? p : kFloor)) - ln_gain[c];
+  }
+}
+
+[[gnu::noinline]] void accumulate(const double* __restrict notch_V,
+                                  const double* __restrict inv_gain, const double* __restrict x,
+                                  const double* __restrict y, const int* __restrict ch,
+                                  double* __restrict acc_i, double* __restrict acc_a,
+                                  double* __restrict acc_dc, long t0, long t1) noexcept {
+  for (long k = t0; k < t1; ++k) {
+    const int c = ch[k];
+    const double g = inv_gain[c];
+    acc_i[k] += notch_V[c] * g;
+    acc_a[k] += 2.0 * __builtin_sqrt(x[k] * x[k] + y[k] * y[k]) * g;
+  }
+  if (acc_dc != nullptr) {
+    for (long k = t0; k < t1; ++k) {
+      const double n = notch_V[ch[k]];
+      acc_dc[k] += (n < 0.0 ? -n : n) * inv_gain[ch[k]];
+    }
+  }
+}
+
+}  // namespace stmarray::engine::stages

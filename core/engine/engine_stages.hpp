@@ -1,0 +1,37 @@
+#pragma once
+// The engine's own per-tip stages for one shard, as plain loops over restrict pointers: no
+// aliasing between the arrays, no branches in the loop bodies, so they vectorise (GCC does not
+// vectorise the same loops written over the engine's members inside step_shard). Every lane
+// does the same operations whatever its position, so results do not depend on shard bounds.
+//
+// Index ranges: tips [t0, t1), channels [c0, c1); ch[k] is tip k's channel.
+
+#include <cstdint>
+
+namespace stmarray::engine::stages {
+
+// u_cmd = u + (mod_on ? a sin : 0)
+void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
+             double* u_cmd, long t0, long t1) noexcept;
+
+// Per channel: saturation flag and ln|i| (A) of the notch-filtered signal, floored at ln_floor.
+void channel_stage(const double* channel_V, const double* notch_V, const double* inv_gain,
+                   double rail_V, double ln_floor, std::uint8_t* chan_sat, double* ln_channel,
+                   long c0, long c1) noexcept;
+
+// Per tip: its channel's ADC sample and saturation flag.
+void fan_out(const double* channel_V, const std::uint8_t* chan_sat, const int* ch,
+             double* lock_in_in, std::uint8_t* saturated, long t0, long t1) noexcept;
+
+// Per tip: ln of the raw lock-in amplitude A = 2 |X + jY| (A, floored at 1e-300 before the
+// channel's gain is removed), and its channel's ln|i|.
+void logs(const double* x, const double* y, const double* ln_channel, const double* ln_gain,
+          const int* ch, double* ln_current, double* ln_didz, long t0, long t1) noexcept;
+
+// Block accumulators: current (A, signed), raw amplitude (A), and |current| when no matched
+// low-pass is used (acc_dc may be null otherwise).
+void accumulate(const double* notch_V, const double* inv_gain, const double* x, const double* y,
+                const int* ch, double* acc_i, double* acc_a, double* acc_dc, long t0,
+                long t1) noexcept;
+
+}  // namespace stmarray::engine::stages
