@@ -144,6 +144,10 @@ class ScanResult:
     # None when the extension module predates them.
     tracking_limit_nm_per_s: float | None = None
     tracking_note: str = ""
+    # Sigma (nm, per axis) of a tile's nominal position error implied by the chip's calibration
+    # error *spread* (its specification, never the drawn errors): stmarray.stitch() sizes its
+    # search window from it. 0 for perfect scanners.
+    prior_uncertainty_nm: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -294,4 +298,7 @@ def run_scan(array, *, tile_nm, pixels, lines, speed_nm_per_s, overlap, tiles_pe
         raise
     finally:
         bar.close()
-    return ScanResult._from_core(core)
+    result = ScanResult._from_core(core)
+    from .stitching import prior_uncertainty_for  # stitching imports nothing from here
+    result.prior_uncertainty_nm = float(prior_uncertainty_for(geometry, time_s=result.end_time_s))
+    return result
