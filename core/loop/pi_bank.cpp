@@ -80,6 +80,34 @@ void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, 
   }
 }
 
+void PiBank::step_all(const Eigen::ArrayXd& error, Eigen::ArrayXd& u_V, Eigen::Index begin,
+                      Eigen::Index end) noexcept {
+  // step() with every tip active, branch-free: the same values (clamping sets u to the limit and
+  // the integrator to limit - p exactly as step() does).
+  const double* __restrict err = error.data();
+  const double* __restrict ki = ki_T_half_.data();
+  const double* __restrict kp = kp_.data();
+  const double* __restrict lo = u_min_.data();
+  const double* __restrict hi = u_max_.data();
+  double* __restrict integ = integral_.data();
+  double* __restrict prev = prev_error_.data();
+  std::uint8_t* __restrict sat = saturated_.data();
+  double* __restrict out = u_V.data();
+  for (Eigen::Index k = begin; k < end; ++k) {
+    const double e = err[k];
+    const double integral = integ[k] + ki[k] * (e + prev[k]);
+    const double p = kp[k] * e;
+    const double u = integral + p;
+    const bool above = u > hi[k];
+    const bool below = !above && u < lo[k];
+    const double uc = above ? hi[k] : (below ? lo[k] : u);
+    integ[k] = (above || below) ? uc - p : integral;
+    prev[k] = e;
+    sat[k] = (above || below) ? 1 : 0;
+    out[k] = uc;
+  }
+}
+
 double design_ki_for_crossover(double crossover_hz, double plant_gain_per_V) {
   if (!(crossover_hz > 0.0) || !(plant_gain_per_V > 0.0))
     throw std::invalid_argument("design_ki_for_crossover: crossover_hz and plant gain must be > 0");

@@ -43,7 +43,13 @@ class PiBank {
             Eigen::ArrayXd& u_V) noexcept;
   void step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
             Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept;  // tips [begin, end)
+  // step() with every tip of [begin, end) active (branch-free; the same results).
+  void step_all(const Eigen::ArrayXd& error, Eigen::ArrayXd& u_V, Eigen::Index begin,
+                Eigen::Index end) noexcept;
   bool saturated(Eigen::Index k) const noexcept { return saturated_[k] != 0; }
+  const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& saturated_flags() const noexcept {
+    return saturated_;
+  }
   double integral(Eigen::Index k) const noexcept { return integral_[k]; }
 
  private:

@@ -173,6 +173,12 @@ class ZLoopBank {
  private:
   void check(Eigen::Index k) const;
   void trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept;
+  // The common case of step() (every tip of the range in constant di/dz, nothing happening):
+  // returns false, having written nothing, when the range needs the general step.
+  bool step_steady_didz(const Eigen::ArrayXd& ln_didz_A, const MaskArray& channel_saturated,
+                        const MaskArray& bank_fault, Eigen::ArrayXd& u_V, MaskArray& modulation_on,
+                        Eigen::ArrayXd& coarse_request_nm, Eigen::Index begin,
+                        Eigen::Index end) noexcept;
   void configure_pi(Eigen::Index k, double ki) ;
 
   double fs_ = 1e5;
@@ -182,6 +188,8 @@ class ZLoopBank {
   std::vector<ApproachParams> approach_;
   std::vector<SwitchOverParams> switch_;
   std::vector<SafetyParams> safety_;
+  Eigen::ArrayXd crash_margin_;   // safety_[k].crash_ln_margin, as an array
+  Eigen::ArrayXi crash_samples_;  // safety_[k].crash_samples, as an array
   MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_;
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
       soft_travel_;

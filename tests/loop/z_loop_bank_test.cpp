@@ -134,6 +134,56 @@ TEST(ZLoopBank, SaturatedChannelIsACrashInConstantCurrent) {
   EXPECT_EQ(loops.status(0), TipStatus::tip_crash);
 }
 
+// The steady constant-di/dz path (every tip of a range in di/dz, nothing happening) gives the
+// same bits as the general step: bank A runs 8 di/dz tips alone (steady path whenever no trip is
+// due); bank B runs the same 8 plus a ninth tip on hold, so its range always takes the general
+// step. Inputs drive the PI into both limits, a blinding saturation streak and a crash.
+TEST(ZLoopBank, SteadyDidzPathMatchesTheGeneralStepBitForBit) {
+  constexpr int kTips = 8;
+  ZLoopBank a(kTips, kFs, -10, 10), b(kTips + 1, kFs, -10, 10);
+  Eigen::ArrayXd ln_i_a = Eigen::ArrayXd::Constant(kTips, std::log(0.5e-9));
+  Eigen::ArrayXd ln_i_b = Eigen::ArrayXd::Constant(kTips + 1, std::log(0.5e-9));
+  Eigen::ArrayXd ln_a_a = ln_i_a, ln_a_b = ln_i_b;
+  Eigen::ArrayXd ua(kTips), ub(kTips + 1), ca(kTips), cb(kTips + 1);
+  MaskArray sat_a = MaskArray::Zero(kTips), sat_b = MaskArray::Zero(kTips + 1);
+  MaskArray fa = MaskArray::Zero(kTips), fb = MaskArray::Zero(kTips + 1), ma(kTips), mb(kTips + 1);
+  for (int k = 0; k < kTips; ++k) {
+    const LoopGains g{2.0, 40.0 + 10.0 * k, 1e4};
+    a.set_gains(k, g);
+    b.set_gains(k, g);
+    a.set_didz_setpoint_A(k, 0.165e-9);
+    b.set_didz_setpoint_A(k, 0.165e-9);
+    a.engage_didz(k, std::log(0.165e-9));
+    b.engage_didz(k, std::log(0.165e-9));
+  }
+  b.hold_at(kTips, 0.0, true);
+  int steps_compared = 0, saturated_samples = 0;
+  for (int n = 0; n < 60000; ++n) {
+    for (int k = 0; k < kTips; ++k) {
+      // Slow sweeps of +-2 in ln around the set-point drive the integrators to both limits.
+      const double v = std::log(0.165e-9) + 2.0 * std::sin(2e-4 * n * (k + 1)) +
+                       (n > 30000 && n < 30004 && k == 3 ? 8.0 : 0.0);  // crash on tip 3
+      ln_a_a[k] = ln_a_b[k] = v;
+      sat_a[k] = sat_b[k] = (n > 20000 && n < 20000 + 60 && k == 5) ? 1 : 0;  // blinding on tip 5
+    }
+    a.step(ln_i_a, ln_a_a, sat_a, fa, ua, ma, ca);
+    b.step(ln_i_b, ln_a_b, sat_b, fb, ub, mb, cb);
+    for (int k = 0; k < kTips; ++k) {
+      ASSERT_EQ(ua[k], ub[k]) << "tip " << k << " sample " << n;
+      ASSERT_EQ(ma[k], mb[k]) << "tip " << k << " sample " << n;
+      ASSERT_EQ(a.mode(k), b.mode(k)) << "tip " << k << " sample " << n;
+      ASSERT_EQ(a.status(k), b.status(k)) << "tip " << k << " sample " << n;
+      saturated_samples += a.status(k) == TipStatus::saturated ? 1 : 0;
+    }
+    ++steps_compared;
+  }
+  EXPECT_EQ(steps_compared, 60000);
+  EXPECT_GT(saturated_samples, 1000);  // the clamped branch of the PI was exercised
+  EXPECT_EQ(a.status(3), TipStatus::tip_crash);
+  EXPECT_EQ(a.status(5), TipStatus::tip_crash);  // blinded by the saturation streak
+  EXPECT_EQ(a.mode(0), ZMode::constant_didz);
+}
+
 TEST(ZLoopBank, ValidatesSettings) {
   ZLoopBank loops(1, kFs, -10, 10);
   EXPECT_THROW(loops.set_cc_setpoint_A(0, -1e-9), std::invalid_argument);
