@@ -121,7 +121,7 @@ void RngBank::seed(std::int64_t k, std::uint64_t seed) noexcept {
 
 Rng RngBank::stream(std::int64_t k) const noexcept {
   const auto i = static_cast<std::size_t>(k);
-  Rng r;
+  Rng r{Rng::Unseeded{}};
   r.s_[0] = s0_[i];
   r.s_[1] = s1_[i];
   r.s_[2] = s2_[i];

@@ -62,6 +62,8 @@ class Rng {
     return std::bit_cast<double>(std::bit_cast<std::uint64_t>(v) ^ ((u & 0x100) << 55));
   }
   double normal_rejected(std::uint64_t u) noexcept;
+  struct Unseeded {};
+  explicit Rng(Unseeded) noexcept : s_{} {}  // for RngBank, which sets the state itself
   friend class RngBank;
   std::uint64_t s_[4];
 };
