@@ -43,8 +43,11 @@ struct EngineConfig {
   // phase lag reaches 45 deg (40 Hz for the paper's 8th-order 300 Hz Butterworth).
   double didz_crossover_hz = 0.0;
   int threads = 1;
-  // A thread is only worth its per-sample hand-off with enough tips to step.
-  int min_tips_per_thread = 128;
+  // A thread is only worth its per-sample hand-off with enough tips to step: besides the barrier
+  // (~0.3 us), every per-tip array costs a cross-core cache transfer where two threads' ranges
+  // meet. Measured on 2 cores (bench_engine): 2 threads run 256 tips at 0.65x and 1024 at 1.14x
+  // the speed of one, 4096 at 2.05x.
+  int min_tips_per_thread = 512;
   void validate(double sample_rate_hz) const;
 };
 

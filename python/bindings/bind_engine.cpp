@@ -242,6 +242,7 @@ void bind_engine(py::module_& m) {
       .def_readwrite("cc_crossover_hz", &EC::cc_crossover_hz)
       .def_readwrite("didz_crossover_hz", &EC::didz_crossover_hz)
       .def_readwrite("threads", &EC::threads)
+      .def_readwrite("min_tips_per_thread", &EC::min_tips_per_thread)
       .def_property(
           "notch_bandwidth_hz", [](const EC& c) { return c.notch.bandwidth_hz; },
           [](EC& c, double v) { c.notch.bandwidth_hz = v; })

@@ -291,6 +291,7 @@ class Array:
         cc_crossover_hz: float | None = None,
         didz_crossover_hz: float | None = None,
         threads: int = 1,
+        min_tips_per_thread: int | None = None,
         grid_cols: int | None = None,
         field_nm: float | None = None,
         calibration_errors: bool | dict = False,
@@ -306,6 +307,9 @@ class Array:
         columns ``pitch_nm`` apart, each scanner reaching ``field_nm``; ``calibration_errors``
         (True or a dict of spreads) seeds per-tip scale, rotation, offset, drift and creep from
         ``calibration_seed`` (default ``seed``), kept as ground truth in ``array.geometry``.
+        threads: up to this many threads step the array, each owning whole channels, but only
+        while each gets at least ``min_tips_per_thread`` tips (default 512: below that the
+        hand-off costs more than the second core gives). Results do not depend on either.
         """
         n_tips = int(n_tips)
         if n_tips < 1:
@@ -372,6 +376,10 @@ class Array:
         if didz_crossover_hz is not None:
             ec.didz_crossover_hz = _positive("didz_crossover_hz", didz_crossover_hz)
         ec.threads = int(threads)
+        if min_tips_per_thread is not None:
+            if int(min_tips_per_thread) < 1:
+                raise ValueError(f"min_tips_per_thread must be >= 1, got {min_tips_per_thread}")
+            ec.min_tips_per_thread = int(min_tips_per_thread)
         engine = _core.ArrayEngine(bank, ec)
         array = cls(engine, bank, surface)
         array.geometry = geometry

@@ -55,7 +55,7 @@ def test_threads_give_identical_records():
     out = []
     for threads in (1, 2):
         array = sa.Array.simulated(n_tips=256, channels="shared", tips_per_channel=4, seed=2,
-                                   initial_gap_nm=1.5, threads=threads)
+                                   initial_gap_nm=1.5, threads=threads, min_tips_per_thread=64)
         array.plan_frequencies(band_hz=(2e3, 9e3))
         for k in range(256):
             array.engine.begin_approach(k, 0.5e-9, -2.5)
