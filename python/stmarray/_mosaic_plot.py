@@ -40,8 +40,19 @@ def _tile_centres_nm(mosaic) -> np.ndarray:
     return np.array(out).reshape(-1, 2)
 
 
+def _plane_removed(img: np.ndarray, covered: np.ndarray, pixel_nm: float) -> np.ndarray:
+    """img minus its least-squares plane over the covered pixels (SPM 'plane level' for display)."""
+    rows, cols = np.nonzero(covered)
+    if rows.size < 3:
+        return img
+    a = np.column_stack([np.ones(rows.size), cols * pixel_nm, rows * pixel_nm])
+    coef, *_ = np.linalg.lstsq(a, np.asarray(img, dtype=float)[rows, cols], rcond=None)
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    return img - (coef[0] + coef[1] * xx * pixel_nm + coef[2] * yy * pixel_nm)
+
+
 def plot_mosaic(mosaic, path=None, *, channel="height", show_flags=True, show_tiles=False, cmap="afmhot",
-                title=None, dpi=150):
+                title=None, dpi=150, level="plane"):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
@@ -53,6 +64,13 @@ def plot_mosaic(mosaic, path=None, *, channel="height", show_flags=True, show_ti
     else:
         raise ValueError(f"plot: no channel '{channel}'; choose 'height' or one of {sorted(mosaic.channels)}")
     covered = mosaic.weight > 0
+    if level == "plane":
+        # The stitcher levels tiles against each other; the mosaic's own plane (sample tilt, the
+        # controller's absolute z) is a gauge the overlaps cannot see and would swamp the lattice.
+        img = _plane_removed(img, covered, mosaic.pixel_nm)
+        label = "height, plane removed (nm)" if channel == "height" else f"{label}, plane removed"
+    elif level != "none":
+        raise ValueError(f"plot: level must be 'plane' or 'none', got {level!r}")
     data = np.ma.masked_where(~covered, img)
     finite = np.asarray(img)[covered]
     vmin, vmax = (np.percentile(finite, [0.5, 99.5]) if finite.size else (0.0, 1.0))

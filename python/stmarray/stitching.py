@@ -537,8 +537,14 @@ class Mosaic:
         return written
 
     def plot(self, path: str | os.PathLike | None = None, *, channel: str = "height", show_flags: bool = True,
-             show_tiles: bool = False, cmap: str = "afmhot", title: str | None = None, dpi: int = 150):
+             show_tiles: bool = False, cmap: str = "afmhot", title: str | None = None, dpi: int = 150,
+             level: str = "plane"):
         """A figure of the mosaic (nm axes, scale bar, colour bar); saved as PNG if ``path`` is given.
+
+        ``level="plane"`` (default) shows the image minus its least-squares plane, as SPM viewers
+        do: the overlaps fix the tiles' planes relative to each other, not the mosaic's own plane
+        (sample tilt, absolute z), which would hide the lattice. ``level="none"`` shows the data as
+        stored; the GSF files always hold the data as stored.
 
         ``channel`` is "height" or one of ``channels``; uncovered pixels are blank. With
         ``show_flags`` every pair not used (ambiguous, no_match, low_overlap, outlier) is marked at
@@ -548,7 +554,7 @@ class Mosaic:
         from ._mosaic_plot import plot_mosaic
 
         return plot_mosaic(self, path, channel=channel, show_flags=show_flags, show_tiles=show_tiles,
-                           cmap=cmap, title=title, dpi=dpi)
+                           cmap=cmap, title=title, dpi=dpi, level=level)
 
     def __repr__(self) -> str:
         s = self.summary

@@ -260,13 +260,29 @@ def test_plot_writes_a_png_with_flag_markers(tmp_path):
     png = (tmp_path / "m.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
     ax = fig.axes[0]
-    assert ax.get_xlabel() == "x (nm)" and fig.axes[1].get_ylabel() == "height (nm)"  # colour bar
+    assert ax.get_xlabel() == "x (nm)" and fig.axes[1].get_ylabel() == "height, plane removed (nm)"  # colour bar
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "ambiguous (12)" in labels
     assert any(t.get_text().endswith(" nm") for t in ax.texts)  # scale bar
     assert os.listdir(tmp_path) == ["m.png"]
     with pytest.raises(ValueError, match="no channel 'didz'"):
         mosaic.plot(channel="didz")
+    with pytest.raises(ValueError, match="level must be"):
+        mosaic.plot(level="median")
+
+
+def test_plot_removes_the_mosaic_plane_for_display_only():
+    tiles, _ = lattice_tiles(5, defects=False)
+    mosaic = sa.stitch(tiles, search_radius_nm=(1.2 * A_NM, 1.2 * B_NM), reregister_flagged=False)
+    stored = mosaic.height.copy()
+    rows, cols = np.indices(stored.shape)
+    mosaic.height = stored + 0.3 * cols + 0.1 * rows  # a tilt far above the lattice corrugation
+    raw = mosaic.plot(level="none").axes[0].get_images()[0].get_array()
+    flat = mosaic.plot().axes[0].get_images()[0].get_array()
+    covered = mosaic.weight > 0
+    assert np.ptp(raw[covered]) > 10 * np.ptp(flat[covered])
+    assert np.ptp(flat[covered]) == pytest.approx(np.ptp(stored[covered]), rel=0.05)
+    np.testing.assert_array_equal(mosaic.height, stored + 0.3 * cols + 0.1 * rows)  # data untouched
 
 
 def test_gsf_round_trip_from_numpy(tmp_path):
