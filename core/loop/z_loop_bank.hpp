@@ -172,6 +172,8 @@ class ZLoopBank {
 
  private:
   void check(Eigen::Index k) const;
+  // A channel clipped this long blinds every lock-in on it: withdraw all its engaged tips.
+  static constexpr int kBlindSaturationSamples = 50;
   void trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept;
   // The common case of step() (every tip of the range in constant di/dz, nothing happening):
   // returns false, having written nothing, when the range needs the general step.
