@@ -38,7 +38,11 @@ BiquadCascadeBank::BiquadCascadeBank(Eigen::Index lanes, int max_sections)
       coef_.segment(((b * max_sections + s) * kCoefs + kB0) * kBlock, kBlock).setOnes();
   for (int s = 0; s < max_sections; ++s) uniform_coef_[s * kCoefs + kB0] = 1.0;
   uniform_.assign(static_cast<std::size_t>(max_sections), 1);  // all identity: uniform
+  differs_.assign(static_cast<std::size_t>(lanes) * static_cast<std::size_t>(max_sections), 0);
+  differ_count_.assign(static_cast<std::size_t>(max_sections), 0);
   lane_used_.assign(static_cast<std::size_t>(lanes), 0);
+  used_histogram_.assign(static_cast<std::size_t>(max_sections) + 1, 0);
+  used_histogram_[0] = lanes;
 }
 
 Biquad BiquadCascadeBank::section(Eigen::Index lane, int s) const noexcept {
@@ -73,24 +77,38 @@ void BiquadCascadeBank::set_lane(Eigen::Index lane, const std::vector<Biquad>& s
     if (!is_identity(q)) used = s + 1;
   }
   update_uniform(lane);
-  lane_used_[static_cast<std::size_t>(lane)] = used;
-  // The bank runs the highest section any lane uses: O(lanes) integer work per call, so
-  // configuring every lane stays cheap at thousands of lanes.
-  active_sections_ = 0;
-  for (int u : lane_used_) active_sections_ = std::max(active_sections_, u);
+  // The bank runs the highest section any lane uses, kept as a histogram of the lanes' counts:
+  // O(max_sections) per call, so configuring every lane of a large bank stays linear.
+  int& old_used = lane_used_[static_cast<std::size_t>(lane)];
+  --used_histogram_[static_cast<std::size_t>(old_used)];
+  ++used_histogram_[static_cast<std::size_t>(used)];
+  old_used = used;
+  active_sections_ = max_sections_;
+  while (active_sections_ > 0 && used_histogram_[static_cast<std::size_t>(active_sections_)] == 0)
+    --active_sections_;
 }
 
 void BiquadCascadeBank::update_uniform(Eigen::Index lane) {
+  // Per section: which lanes differ from lane 0, and how many. Setting lane 0 re-compares every
+  // lane (O(lanes)); any other lane only itself (O(1)), so configuring lanes 0, 1, ..., n-1 in
+  // turn is linear in n.
+  const auto S = static_cast<std::size_t>(max_sections_);
+  auto set_differs = [&](Eigen::Index l, int s, bool d) {
+    auto& f = differs_[static_cast<std::size_t>(l) * S + static_cast<std::size_t>(s)];
+    if (f == d) return;
+    f = d ? 1 : 0;
+    auto& count = differ_count_[static_cast<std::size_t>(s)];
+    count = d ? count + 1 : count - 1;
+  };
   for (int s = 0; s < max_sections_; ++s) {
     const Biquad ref = section(0, s);
-    auto& u = uniform_[static_cast<std::size_t>(s)];
-    if (lane != 0 && u && !same(section(lane, s), ref)) {
-      u = 0;
-    } else if (lane == 0 || !u) {
-      bool all = true;
-      for (Eigen::Index l = 1; l < lanes_ && all; ++l) all = same(section(l, s), ref);
-      u = all ? 1 : 0;
+    if (lane == 0) {
+      for (Eigen::Index l = 1; l < lanes_; ++l) set_differs(l, s, !same(section(l, s), ref));
+    } else {
+      set_differs(lane, s, !same(section(lane, s), ref));
     }
+    const bool u = differ_count_[static_cast<std::size_t>(s)] == 0;
+    uniform_[static_cast<std::size_t>(s)] = u ? 1 : 0;
     if (u) {
       uniform_coef_[s * kCoefs + kB0] = ref.b0;
       uniform_coef_[s * kCoefs + kB1] = ref.b1;

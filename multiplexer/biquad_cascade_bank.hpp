@@ -70,7 +70,10 @@ class BiquadCascadeBank {
   int max_sections_ = 0;
   int active_sections_ = 0;     // highest section index in use + 1 (skip trailing identities)
   std::vector<int> lane_used_;  // per lane: highest non-identity section + 1
+  std::vector<Eigen::Index> used_histogram_;  // lanes per lane_used_ value 0..max_sections
   std::vector<std::uint8_t> uniform_;  // per section: all lanes share its coefficients
+  std::vector<std::uint8_t> differs_;  // [lane][section]: its coefficients differ from lane 0's
+  std::vector<Eigen::Index> differ_count_;  // per section: lanes that differ from lane 0
   Eigen::ArrayXd uniform_coef_;        // [section][coef], valid where uniform_
   Eigen::ArrayXd coef_;                // [block][section][coef][lane in block]
   Eigen::ArrayXd s1_, s2_;             // [block][section][lane in block]

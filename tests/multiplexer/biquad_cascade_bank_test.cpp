@@ -81,6 +81,49 @@ TEST(BiquadCascadeBank, ManyLanesEqualSingleLanesBitForBit) {
               compared, most);
 }
 
+// Sections whose coefficients are equal on every lane run with broadcast coefficients; the
+// bank must notice every change of that (a lane leaving or rejoining the common design, lane 0
+// itself changing) or a lane would be filtered with another lane's coefficients.
+TEST(BiquadCascadeBank, SharedCoefficientTrackingFollowsEveryChange) {
+  constexpr int kLanes = 40, kSamples = 300;
+  const auto a = design_lowpass(LowpassKind::butterworth, 8, 300, kFs);
+  const auto b = design_lowpass(LowpassKind::butterworth, 8, 2000, kFs);
+  BiquadCascadeBank bank(kLanes, 4);
+  std::vector<std::vector<Biquad>> design(kLanes, a);
+  for (int l = 0; l < kLanes; ++l) bank.set_lane(l, a);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  auto check = [&](const char* stage) {
+    bank.reset();
+    std::vector<Reference> refs;
+    for (int l = 0; l < kLanes; ++l) refs.emplace_back(design[static_cast<std::size_t>(l)]);
+    Eigen::ArrayXd x(kLanes);
+    for (int n = 0; n < kSamples; ++n) {
+      for (int l = 0; l < kLanes; ++l) x(l) = noise(rng);
+      const Eigen::ArrayXd in = x;
+      bank.step(x, 0, 13);  // ranges that split blocks, as threads would
+      bank.step(x, 13, kLanes);
+      for (int l = 0; l < kLanes; ++l)
+        ASSERT_EQ(x(l), refs[static_cast<std::size_t>(l)].step(in(l))) << stage << ", lane " << l;
+    }
+  };
+  auto set = [&](int l, const std::vector<Biquad>& d) {
+    bank.set_lane(l, d);
+    design[static_cast<std::size_t>(l)] = d;
+  };
+  check("all lanes on one design");
+  set(17, b);
+  check("one lane leaves it");
+  set(17, a);
+  check("and rejoins");
+  set(0, b);
+  check("lane 0 changes");
+  for (int l = 1; l < kLanes; ++l) set(l, b);
+  check("every lane on the new design");
+  set(kLanes - 1, {});
+  check("the last lane empty");
+}
+
 TEST(BiquadCascadeBank, TrailingIdentitySectionsAreSkippedAndRecomputed) {
   BiquadCascadeBank bank(3, 8);
   EXPECT_EQ(bank.active_sections(), 0);
