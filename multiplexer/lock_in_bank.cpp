@@ -138,16 +138,6 @@ void LockInBank::log_amplitude(Eigen::ArrayXd& out) const noexcept {
   out = (2.0 * (x_.square() + y_.square()).sqrt()).max(1e-300).log();
 }
 
-void LockInBank::log_amplitude(Eigen::ArrayXd& out, Eigen::Index b, Eigen::Index e) const noexcept {
-  // ln A = ln 2 + ln(X^2 + Y^2) / 2: one log and no square root; the same floor as above.
-  constexpr double kLn2 = 0.69314718055994530942;
-  constexpr double kFloor = 0.25 * 1e-300 * 1e-300;  // A >= 1e-300
-  for (Eigen::Index k = b; k < e; ++k) {
-    const double p = std::max(x_[k] * x_[k] + y_[k] * y_[k], kFloor);
-    out[k] = kLn2 + 0.5 * std::log(p);
-  }
-}
-
 void LockInBank::phase_rad(Eigen::ArrayXd& out) const noexcept {
   out.resize(n_);
   for (Eigen::Index k = 0; k < n_; ++k) out(k) = std::atan2(y_(k), x_(k));

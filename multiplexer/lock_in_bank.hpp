@@ -65,7 +65,6 @@ class LockInBank {
   // out is resized to size() (no allocation when it already has that size).
   void amplitude(Eigen::ArrayXd& out) const noexcept;       // 2 sqrt(X^2 + Y^2)
   void log_amplitude(Eigen::ArrayXd& out) const noexcept;   // ln A, floor at ln(1e-300)
-  void log_amplitude(Eigen::ArrayXd& out, Eigen::Index begin, Eigen::Index end) const noexcept;
   void phase_rad(Eigen::ArrayXd& out) const noexcept;
   // Time for the LPF step response to stay within rel_tol of its final value.
   double settle_time_s(Eigen::Index tip, double rel_tol = 1e-3) const;

@@ -82,11 +82,33 @@ double Rng::normal_rejected(std::uint64_t u) noexcept {
 
 namespace {
 
+// One xoshiro256++ step (Rng::next_u64) for streams [begin, end) stored as arrays, the draw
+// into uu; with kMasked, streams whose active flag is 0 keep their state.
+template <bool kMasked>
+void xoshiro_step(std::uint64_t* __restrict s0, std::uint64_t* __restrict s1,
+                  std::uint64_t* __restrict s2, std::uint64_t* __restrict s3,
+                  std::uint64_t* __restrict uu, const std::uint8_t* __restrict active,
+                  std::int64_t begin, std::int64_t end) noexcept {
+  for (std::int64_t k = begin; k < end; ++k) {
+    const std::uint64_t a = s0[k], b = s1[k], c = s2[k], d = s3[k];
+    uu[k] = ((a + d) << 23 | (a + d) >> 41) + a;
+    const std::uint64_t c1 = c ^ a;
+    const std::uint64_t d1 = d ^ b;
+    const std::uint64_t m =
+        kMasked ? std::uint64_t{0} - static_cast<std::uint64_t>(active[k] != 0) : ~std::uint64_t{0};
+    s0[k] = a ^ (d1 & m);
+    s1[k] = b ^ (c1 & m);
+    s2[k] = c ^ ((a ^ (b << 17)) & m);
+    s3[k] = (d & ~m) | ((d1 << 45 | d1 >> 19) & m);
+  }
+}
+
 // out[k] = the ziggurat's common-case normal for draw uu[k]; rej[k] = 1 where the draw fell
 // outside its layer's core (Rng::normal's first test). Out of line: inlined into its caller
 // the loop does not vectorise (GCC 12).
 [[gnu::noinline]] void ziggurat_core(const std::uint64_t* __restrict uu, double* __restrict out,
-                   std::uint64_t* __restrict rej, std::int64_t begin, std::int64_t end) noexcept {
+                                    std::uint64_t* __restrict rej, std::int64_t begin,
+                                    std::int64_t end) noexcept {
   const detail::ZigguratTables& z = detail::kZiggurat;
   for (std::int64_t k = begin; k < end; ++k) {
     const std::uint64_t u = uu[k];
@@ -151,31 +173,10 @@ void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,
   std::uint64_t* __restrict rej = reject_.data();
   // Pass 1, vectorised: one xoshiro256++ step per stream (as Rng::next_u64); inactive streams
   // compute and keep their old state.
-  if (active != nullptr) {
-    for (std::int64_t k = begin; k < end; ++k) {
-      const std::uint64_t a = s0[k], b = s1[k], c = s2[k], d = s3[k];
-      uu[k] = ((a + d) << 23 | (a + d) >> 41) + a;
-      const std::uint64_t c1 = c ^ a;
-      const std::uint64_t d1 = d ^ b;
-      const std::uint64_t m = std::uint64_t{0} - static_cast<std::uint64_t>(active[k] != 0);
-      s0[k] = a ^ (d1 & m);
-      s1[k] = b ^ (c1 & m);
-      s2[k] = c ^ ((a ^ (b << 17)) & m);
-      s3[k] = (d & ~m) | ((d1 << 45 | d1 >> 19) & m);
-    }
-  } else {
-    for (std::int64_t k = begin; k < end; ++k) {
-      const std::uint64_t a = s0[k], b = s1[k], c = s2[k], d = s3[k];
-      uu[k] = ((a + d) << 23 | (a + d) >> 41) + a;
-      const std::uint64_t c1 = c ^ a;
-      const std::uint64_t d1 = d ^ b;
-      constexpr std::uint64_t m = ~std::uint64_t{0};
-      s0[k] = a ^ (d1 & m);
-      s1[k] = b ^ (c1 & m);
-      s2[k] = c ^ ((a ^ (b << 17)) & m);
-      s3[k] = (d & ~m) | ((d1 << 45 | d1 >> 19) & m);
-    }
-  }
+  if (active != nullptr)
+    xoshiro_step<true>(s0, s1, s2, s3, uu, active, begin, end);
+  else
+    xoshiro_step<false>(s0, s1, s2, s3, uu, nullptr, begin, end);
   // Pass 2, vectorised: the ziggurat's common case (as Rng::normal).
   ziggurat_core(uu, out, rej, begin, end);
   if (active != nullptr) {

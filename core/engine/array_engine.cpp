@@ -13,7 +13,6 @@
 #include <string>
 
 #include "sim/units.hpp"
-#include "sim/vector_math.hpp"
 
 namespace stmarray::engine {
 

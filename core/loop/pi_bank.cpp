@@ -55,44 +55,17 @@ void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, 
   step(error, active, u_V, 0, size());
 }
 
-void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
-                  Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept {
-  for (Eigen::Index k = begin; k < end; ++k) {
-    if (!active[k]) continue;
-    const double e = error[k];
-    double integral = integral_[k] + ki_T_half_[k] * (e + prev_error_[k]);
-    const double p = kp_[k] * e;
-    double u = integral + p;
-    std::uint8_t sat = 0;
-    if (u > u_max_[k]) {
-      u = u_max_[k];
-      integral = u - p;
-      sat = 1;
-    } else if (u < u_min_[k]) {
-      u = u_min_[k];
-      integral = u - p;
-      sat = 1;
-    }
-    integral_[k] = integral;
-    prev_error_[k] = e;
-    saturated_[k] = sat;
-    u_V[k] = u;
-  }
-}
+namespace {
 
-void PiBank::step_all(const Eigen::ArrayXd& error, Eigen::ArrayXd& u_V, Eigen::Index begin,
-                      Eigen::Index end) noexcept {
-  // step() with every tip active, branch-free: the same values (clamping sets u to the limit and
-  // the integrator to limit - p exactly as step() does).
-  const double* __restrict err = error.data();
-  const double* __restrict ki = ki_T_half_.data();
-  const double* __restrict kp = kp_.data();
-  const double* __restrict lo = u_min_.data();
-  const double* __restrict hi = u_max_.data();
-  double* __restrict integ = integral_.data();
-  double* __restrict prev = prev_error_.data();
-  std::uint8_t* __restrict sat = saturated_.data();
-  double* __restrict out = u_V.data();
+// One Tustin PI update with integrator clamping for tips [begin, end), branch-free: a clamped
+// output sits on the limit and the integrator takes limit - p. With kMasked, tips whose active
+// flag is 0 keep their state and output untouched.
+template <bool kMasked>
+void pi_update(const double* __restrict err, const std::uint8_t* __restrict active,
+               const double* __restrict ki, const double* __restrict kp,
+               const double* __restrict lo, const double* __restrict hi,
+               double* __restrict integ, double* __restrict prev, std::uint8_t* __restrict sat,
+               double* __restrict out, Eigen::Index begin, Eigen::Index end) noexcept {
   for (Eigen::Index k = begin; k < end; ++k) {
     const double e = err[k];
     const double integral = integ[k] + ki[k] * (e + prev[k]);
@@ -101,11 +74,28 @@ void PiBank::step_all(const Eigen::ArrayXd& error, Eigen::ArrayXd& u_V, Eigen::I
     const bool above = u > hi[k];
     const bool below = !above && u < lo[k];
     const double uc = above ? hi[k] : (below ? lo[k] : u);
-    integ[k] = (above || below) ? uc - p : integral;
-    prev[k] = e;
-    sat[k] = (above || below) ? 1 : 0;
-    out[k] = uc;
+    const bool on = !kMasked || active[k] != 0;
+    integ[k] = on ? ((above || below) ? uc - p : integral) : integ[k];
+    prev[k] = on ? e : prev[k];
+    sat[k] = on ? ((above || below) ? 1 : 0) : sat[k];
+    out[k] = on ? uc : out[k];
   }
+}
+
+}  // namespace
+
+void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
+                  Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept {
+  pi_update<true>(error.data(), active.data(), ki_T_half_.data(), kp_.data(), u_min_.data(),
+                  u_max_.data(), integral_.data(), prev_error_.data(), saturated_.data(), u_V.data(),
+                  begin, end);
+}
+
+void PiBank::step_all(const Eigen::ArrayXd& error, Eigen::ArrayXd& u_V, Eigen::Index begin,
+                      Eigen::Index end) noexcept {
+  pi_update<false>(error.data(), nullptr, ki_T_half_.data(), kp_.data(), u_min_.data(),
+                   u_max_.data(), integral_.data(), prev_error_.data(), saturated_.data(),
+                   u_V.data(), begin, end);
 }
 
 double design_ki_for_crossover(double crossover_hz, double plant_gain_per_V) {

@@ -102,7 +102,6 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   gains_.assign(n, LoopGains{});
   approach_.assign(n, ApproachParams{});
   switch_.assign(n, SwitchOverParams{});
-  safety_.assign(n, SafetyParams{});
   crash_margin_ = Eigen::ArrayXd::Constant(n, SafetyParams{}.crash_ln_margin);
   crash_samples_ = Eigen::ArrayXi::Constant(n, SafetyParams{}.crash_samples);
   mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = MaskArray::Zero(n);
@@ -144,7 +143,6 @@ void ZLoopBank::set_gains(Eigen::Index k, const LoopGains& g) {
 void ZLoopBank::set_safety(Eigen::Index k, const SafetyParams& p) {
   check(k);
   p.validate();
-  safety_[k] = p;
   crash_margin_[k] = p.crash_ln_margin;
   crash_samples_[k] = p.crash_samples;
 }
@@ -315,10 +313,10 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
                          m == ZMode::constant_didz || m == ZMode::approaching;
     if (engaged) {
       const double over = tone ? ln_didz_A[k] - ln_dz_sp_[k] : ln_current_A[k] - ln_cc_sp_[k];
-      bool crash = over > safety_[k].crash_ln_margin;
+      bool crash = over > crash_margin_[k];
       if (!tone && channel_saturated[k]) crash = true;
       crash_count_[k] = crash ? crash_count_[k] + 1 : 0;
-      if (crash_count_[k] >= safety_[k].crash_samples) {
+      if (crash_count_[k] >= crash_samples_[k]) {
         trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn);
         continue;
       }

@@ -189,9 +189,8 @@ class ZLoopBank {
   std::vector<LoopGains> gains_;
   std::vector<ApproachParams> approach_;
   std::vector<SwitchOverParams> switch_;
-  std::vector<SafetyParams> safety_;
-  Eigen::ArrayXd crash_margin_;   // safety_[k].crash_ln_margin, as an array
-  Eigen::ArrayXi crash_samples_;  // safety_[k].crash_samples, as an array
+  Eigen::ArrayXd crash_margin_;   // per tip: SafetyParams::crash_ln_margin
+  Eigen::ArrayXi crash_samples_;  // per tip: SafetyParams::crash_samples
   MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_;
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
       soft_travel_;
