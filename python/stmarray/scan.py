@@ -18,6 +18,7 @@ works on it as it is.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -140,9 +141,9 @@ class ScanResult:
     calibration: list = field(default_factory=list, repr=False)  # per target tip (simulation truth)
     spec: object = field(default=None, repr=False)               # the C++ ScanJobSpec
     # The tracking check (core/scan/tracking_limit.hpp): the speed above which a tip is predicted
-    # to lose tracking (inf: nothing limits it) and, when the job ran within 10 % of it, why.
-    # None when the extension module predates them.
-    tracking_limit_nm_per_s: float | None = None
+    # to lose tracking (inf: nothing limits it or the check was off) and, when the job ran within
+    # 10 % of it, why.
+    tracking_limit_nm_per_s: float = math.inf
     tracking_note: str = ""
     # Sigma (nm, per axis) of a tile's nominal position error implied by the chip's calibration
     # error *spread* (its specification, never the drawn errors): stmarray.stitch() sizes its
@@ -188,10 +189,8 @@ class ScanResult:
                    start_time_s=float(r.start_time_s), end_time_s=float(r.end_time_s), state=s.state.name,
                    reason=s.reason, lines_done=int(s.items_done), lines_total=int(s.items_total),
                    tips_failed=int(s.tips_failed), cancelled=bool(r.cancelled), calibration=list(r.calibration),
-                   spec=r.spec,
-                   tracking_limit_nm_per_s=(float(r.tracking_limit_nm_per_s)
-                                            if hasattr(r, "tracking_limit_nm_per_s") else None),
-                   tracking_note=str(getattr(r, "tracking_note", "")))
+                   spec=r.spec, tracking_limit_nm_per_s=float(r.tracking_limit_nm_per_s),
+                   tracking_note=str(r.tracking_note))
 
     def __repr__(self) -> str:
         n = len(self.tiles)
@@ -277,15 +276,10 @@ def run_scan(array, *, tile_nm, pixels, lines, speed_nm_per_s, overlap, tiles_pe
         spec.tile_move_speed_nm_per_s = float(tile_move_speed_nm_per_s)
     if tips is not None:
         spec.tips = array._tips(tips)
-    # The tracking check runs in the C++ runner (it raises ValueError with the limit); switching it
-    # off or giving a feature slope needs the ScanJobSpec fields bound.
-    for name, value in (("check_tracking", None if check_tracking else False),
-                        ("feature_ln_slope_per_nm", feature_ln_slope_per_nm)):
-        if value is None:
-            continue
-        if not hasattr(spec, name):
-            raise NotImplementedError(f"this build of stmarray._core does not expose ScanJobSpec.{name}")
-        setattr(spec, name, bool(value) if name == "check_tracking" else float(value))
+    # The tracking check runs in the C++ runner (it raises ValueError with the limit).
+    spec.check_tracking = bool(check_tracking)
+    if feature_ln_slope_per_nm is not None:
+        spec.feature_ln_slope_per_nm = float(feature_ln_slope_per_nm)
     geometry = _geometry_of(array)
     spec.validate(geometry.field_nm, array.sample_rate_hz)  # ValueError with the reason, before anything runs
     runner = _core.scan.ScanRunner(array.engine, geometry)

@@ -594,7 +594,6 @@ def prior_uncertainty_for(calibration, *, time_s: float, field_nm: float | None 
         calibration = geometry
     params = getattr(calibration, "params", None)
     if params is not None:
-        params = params() if callable(params) else params
         spread = params.errors
         field = params.field_nm if field is None else field
     else:
