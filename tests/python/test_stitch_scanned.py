@@ -22,10 +22,7 @@ def _scan(calibration_errors):
                                calibration_errors=calibration_errors, seed=5, initial_gap_nm=20.0)
     array.approach(setpoint_A=0.5e-9, bias_V=-2.5)
     array.switch_to_didz()
-    result = array.scan(tile_nm=TILE_NM, pixels=PIXELS, speed_nm_per_s=SPEED, overlap=OVERLAP)
-    # what a user knows from the instrument's spec (the spread, never the drawn errors)
-    result.prior_sigma_nm = sa.stitching.prior_uncertainty_for(array, time_s=result.end_time_s)
-    return result
+    return array.scan(tile_nm=TILE_NM, pixels=PIXELS, speed_nm_per_s=SPEED, overlap=OVERLAP)
 
 
 @pytest.fixture(scope="module")
@@ -156,14 +153,15 @@ def test_wide_window_flags_lattice_equivalent_matches_never_accepts_them(perfect
 
 def test_progress_is_reported_per_pair_and_stage(perfect):
     seen = []
-    sa.stitch(perfect.tiles, progress=seen.append)
-    assert seen[-1] == 1.0 and len(seen) > len(perfect.tiles)
+    mosaic = sa.stitch(perfect.tiles, progress=seen.append)
+    assert seen[-1] == 1.0 and len(seen) > len(mosaic.pairs)
     assert all(b >= a for a, b in zip(seen, seen[1:]))
 
 
 def test_default_spread_never_accepts_a_wrong_period_match(default_spread):
     tiles = default_spread.tiles
-    sigma = default_spread.prior_sigma_nm
+    # what the scan knows from the chip's spec (the spread, never the drawn errors)
+    sigma = default_spread.prior_uncertainty_nm
     # offsets 3/sqrt(3) nm, drift 0.05 nm/s x 30 s / sqrt(6), scale/rotation/creep x 6 nm half field
     assert sigma == pytest.approx(1.84, abs=0.02)
     # Before: a window of 0.45 dimer periods around priors 20 px off accepted lattice-equivalent
@@ -173,8 +171,10 @@ def test_default_spread_never_accepts_a_wrong_period_match(default_spread):
     assert wrong_blind > 0
     # With the spread's uncertainty the window (3 sqrt(2) sigma + 1 px = 7.9 nm) is wider than
     # these tiles' overlaps: every pair is flagged, none guessed.
-    mosaic = sa.stitch(tiles, prior_uncertainty_nm=sigma)
+    # the scan result carries it: stitching the result (not its bare tiles) uses it unasked
+    mosaic = sa.stitch(default_spread)
     _, wrong, total = _report("default spread, prior from the spread", tiles, mosaic)
+    assert tuple(mosaic.summary.prior_uncertainty_nm) == (sigma, sigma)
     assert mosaic.summary.search_radius_nm[0] == pytest.approx(3 * 2**0.5 * sigma + tiles[0].pixel_nm)
     assert mosaic.summary.window_holds_several_periods
     assert wrong == 0 and total == 0
