@@ -52,6 +52,30 @@ struct Peak {
   float v;
 };
 
+bool is_local_max(const cv::Mat& map, int m, int n) {
+  const float v = map.at<float>(m, n);
+  for (int dm = -1; dm <= 1; ++dm)
+    for (int dn = -1; dn <= 1; ++dn)
+      if ((dm || dn) && map.at<float>(m + dm, n + dn) > v) return false;
+  return true;
+}
+
+// Step 2's two candidates among the local maxima inside the window: the highest, and the
+// highest at least 2 px (per axis) from it. v = −2 where there is none (NCC ≥ −1).
+struct BestPeaks {
+  Peak best{0, 0, -2}, second{0, 0, -2};
+};
+
+BestPeaks best_and_second(const std::vector<Peak>& peaks) {
+  BestPeaks r;
+  for (const Peak& q : peaks)
+    if (q.v > r.best.v) r.best = q;
+  for (const Peak& q : peaks)
+    if (std::max(std::abs(q.m - r.best.m), std::abs(q.n - r.best.n)) >= 2 && q.v > r.second.v)
+      r.second = q;
+  return r;
+}
+
 // Lucas–Kanade refinement of the shift s with photometric gain, offset and plane.
 // Returns false if it diverges (moves more than `max_move` px from s0 or singular).
 bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vector2d& s,
@@ -222,34 +246,28 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
   auto clearly_better = [&](double x, double y) {
     return (1.0 - y) >= opt.ambiguity_ratio * (1.0 - x) && x - y >= opt.min_peak_margin;
   };
-  auto is_local_max = [](const cv::Mat& map, int m, int n) {
-    const float v = map.at<float>(m, n);
-    for (int dm = -1; dm <= 1; ++dm)
-      for (int dn = -1; dn <= 1; ++dn)
-        if ((dm || dn) && map.at<float>(m + dm, n + dn) > v) return false;
-    return true;
+  // local maxima of an NCC map, inside the window and (if asked) outside it
+  auto local_maxima = [&](const cv::Mat& map, std::vector<Peak>& inside,
+                          std::vector<Peak>* outside) {
+    for (int m = 1; m < map.rows - 1; ++m)
+      for (int n = 1; n < map.cols - 1; ++n) {
+        if (!is_local_max(map, m, n)) continue;
+        const bool in = in_window(m, n);
+        if (in || outside) (in ? inside : *outside).push_back(Peak{m, n, map.at<float>(m, n)});
+      }
   };
   std::vector<Peak> inside, outside;
-  for (int m = 1; m < sum.rows - 1; ++m) {
-    for (int n = 1; n < sum.cols - 1; ++n) {
-      if (is_local_max(sum, m, n))
-        (in_window(m, n) ? inside : outside).push_back(Peak{m, n, sum.at<float>(m, n)});
-    }
-  }
+  local_maxima(sum, inside, &outside);
   WindowStatus status = WindowStatus::kOk;
   double best_v = -1, second_v = -1, ratio = 0;
   Peak best{0, 0, -1};
   if (inside.empty()) {
     status = WindowStatus::kNoPeak;
   } else {
-    std::sort(inside.begin(), inside.end(), [](const Peak& x, const Peak& y) { return x.v > y.v; });
-    best = inside.front();
+    const BestPeaks bp = best_and_second(inside);
+    best = bp.best;
     best_v = best.v;
-    for (std::size_t k = 1; k < inside.size(); ++k)
-      if (std::max(std::abs(inside[k].m - best.m), std::abs(inside[k].n - best.n)) >= 2) {
-        second_v = inside[k].v;
-        break;
-      }
+    if (bp.second.v > -2) second_v = bp.second.v;
     ratio = second_v > -1 ? (1.0 - second_v) / std::max(1e-9, 1.0 - best_v) : 0.0;
     // Outside the window, lattice-equivalent peaks about as high as the best one are what a
     // periodic surface always shows; the prior excludes them. Only one that is clearly better
@@ -267,18 +285,9 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
   // map would blur into an ambiguous or an averaged peak).
   for (std::size_t w = 0; w < wins.size(); ++w) {
     if (!corr[w].in_bounds) continue;
-    const cv::Mat& nc = corr[w].ncc;
-    Peak own{0, 0, -2}, second{0, 0, -2};
     std::vector<Peak> peaks;
-    for (int m = 1; m < nc.rows - 1; ++m)
-      for (int n = 1; n < nc.cols - 1; ++n)
-        if (in_window(m, n) && is_local_max(nc, m, n))
-          peaks.push_back(Peak{m, n, nc.at<float>(m, n)});
-    for (const Peak& q : peaks)
-      if (q.v > own.v) own = q;
-    for (const Peak& q : peaks)
-      if (std::max(std::abs(q.m - own.m), std::abs(q.n - own.n)) >= 2 && q.v > second.v)
-        second = q;
+    local_maxima(corr[w].ncc, peaks, nullptr);
+    const auto [own, second] = best_and_second(peaks);
     if (own.v > -2) {
       out[w].own_shift_px =
           Eigen::Vector2d(corr[w].k0.x() + own.n - M.x(), corr[w].k0.y() + own.m - M.y());
