@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "sim/junction.hpp"
 #include "sim/units.hpp"
 #include "tips/simulated_tip_bank.hpp"
 
@@ -87,19 +88,20 @@ void sample_path(const sim::Surface& surface, const ScanJobSpec& spec,
   std::vector<double> h(n_x), two_k(n_x), sig(n_x), px(n_x), py(n_x), v(n_x), neg_k(n_x);
   std::vector<double> v_max, v_min, k_negmax, k_unused, csum(n_x + 1);
 
-  // The operating gap: from the set-point on the surface's typical barrier and conductance
-  // (medians along the first line of the first tile).
-  std::vector<double> ks, ss;
+  // The operating gap: the junction's at the set-point on the surface's typical barrier and
+  // conductance (medians along the first line of the first tile).
+  std::vector<double> bs, ss;
   const Eigen::Vector2d o0 = spec.tile_origin_nm(0);
   for (int j = 0; j < n_x; ++j) {
     const Eigen::Vector2d p =
         geometry.true_position_nm(chip_tip, o0 + Eigen::Vector2d(j * dx, 0.5 * D), 0.0);
     const sim::SurfaceSample s = surface.sample(p.x(), p.y());
-    ks.push_back(kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(std::max(s.barrier_eV, 1e-6)));
+    bs.push_back(std::max(s.barrier_eV, 1e-6));
     ss.push_back(s.conductance_S);
   }
-  const double k_ref = median_of(ks), s_ref = median_of(ss);
-  const double d0 = std::log(s_ref * std::abs(in.bias_V) / in.current_A) / k_ref;
+  const double b_ref = median_of(bs), s_ref = median_of(ss);
+  const double k_ref = sim::Junction::two_kappa_per_nm(b_ref);
+  const double d0 = sim::Junction::gap_for_current_nm(in.current_A, b_ref, s_ref, in.bias_V);
 
   out.feature_ln_slope_per_nm = 0.0;
   out.static_excess_ln = 0.0;
@@ -118,7 +120,7 @@ void sample_path(const sim::Surface& surface, const ScanJobSpec& spec,
             geometry.true_position_nm(chip_tip, o + Eigen::Vector2d(j * dx, (r + 0.5) * D), t_s);
         const sim::SurfaceSample s = surface.sample(p.x(), p.y());
         h[j] = s.height_nm;
-        two_k[j] = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(std::max(s.barrier_eV, 1e-6));
+        two_k[j] = sim::Junction::two_kappa_per_nm(std::max(s.barrier_eV, 1e-6));
         neg_k[j] = -two_k[j];
         sig[j] = std::max(s.conductance_S, 1e-30);
         px[j] = p.x();
@@ -193,8 +195,7 @@ TrackingAssessment assess_tracking(const ScanJobSpec& spec, const RasterSchedule
                          static_cast<double>(std::max<std::size_t>(1, spec.tips.size()));
     a.line_stride = std::max(1, static_cast<int>(std::ceil(total / kTrackingMaxSamples)));
   }
-  const double two_kappa0 =
-      kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(engine.config().nominal_barrier_eV);
+  const double two_kappa0 = sim::Junction::two_kappa_per_nm(engine.config().nominal_barrier_eV);
   const double crash_margin = loop::SafetyParams{}.crash_ln_margin;
 
   for (int k : spec.tips) {
