@@ -164,7 +164,8 @@ TEST(TrackingLimit, FastScansOfABareLatticeStayAllowed) {
   job.feature_ln_slope_per_nm = 20.0;
   const TrackingAssessment b = assess(r, job);
   const TipTracking& t = b.tips[0];
-  const double h = std::min(std::log((t.full_scale_A) / t.operating_current_A), 3.4);
+  const double h = std::min(std::log(t.full_scale_A / t.operating_current_A),
+                            loop::SafetyParams{}.crash_ln_margin);
   EXPECT_NEAR(b.max_speed_nm_per_s, h * t.velocity_constant_per_s / (kTrackingTransientFactor * 20.0),
               1e-9 * b.max_speed_nm_per_s);
   EXPECT_TRUE(b.exceeded());
