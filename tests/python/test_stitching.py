@@ -131,8 +131,12 @@ def test_positions_recovered_to_a_tenth_of_a_pixel(stitched):
         # automatic search radius: 0.45 x the lattice period found in the tiles (to within the
         # spectral resolution of a 160 px tile: ~25 periods along x, so about 4 %)
         np.testing.assert_allclose(mosaic.summary.lattice_period_nm, (A_NM, B_NM), rtol=0.04)
-        # both axes from the shortest period seen (rows turn 90 degrees across a step)
-        np.testing.assert_allclose(mosaic.summary.search_radius_nm, 0.45 * A_NM, rtol=0.04)
+        # both axes from the shortest period seen (rows turn 90 degrees across a step), which is
+        # no longer than either axis's median period
+        radius = mosaic.summary.search_radius_nm
+        assert radius[0] == radius[1]
+        assert radius[0] <= 0.45 * min(mosaic.summary.lattice_period_nm) * (1 + 1e-12)
+        np.testing.assert_allclose(radius, 0.45 * A_NM, rtol=0.04)
         assert [t.id for t in mosaic.transforms] == list(range(100, 109))
         assert all(t.connected for t in mosaic.transforms)
 
