@@ -171,6 +171,7 @@ ZActuatorBank::ZActuatorBank(Eigen::Index n_tips, double sample_rate_hz)
   is_mems_.setZero(n_tips);
   pulled_in_.setZero(n_tips);
   noisy_.setZero(n_tips);
+  piezo_noisy_.setZero(n_tips);
   table_.assign(static_cast<std::size_t>(n_tips), nullptr);
   table_data_.assign(static_cast<std::size_t>(n_tips), nullptr);
   inv_h_m_per_N_.setZero(n_tips);
@@ -188,13 +189,10 @@ ZActuatorBank::ZActuatorBank(Eigen::Index n_tips, double sample_rate_hz)
         (*a)[k] = (*a)[0];
       noisy_[k] = noisy_[0];
     }
-    update_piezo_noise_mask();
+    piezo_noisy_ = (is_mems_ == 0 && noisy_ != 0).cast<std::uint8_t>();
+    n_mems_ = (is_mems_ != 0).count();
+    n_piezo_noisy_ = (piezo_noisy_ != 0).count();
   }
-}
-
-void ZActuatorBank::update_piezo_noise_mask() noexcept {
-  piezo_noisy_ = (is_mems_ == 0 && noisy_ != 0).cast<std::uint8_t>();
-  all_piezo_noisy_ = (piezo_noisy_ != 0).all();
 }
 
 Eigen::Index ZActuatorBank::check(Eigen::Index tip, const char* where) const {
@@ -232,6 +230,7 @@ void ZActuatorBank::configure(Eigen::Index tip, const ZActuatorParams& p) {
   p.validate();
   const auto t = static_cast<std::size_t>(tip);
   params_[t] = p;
+  const Eigen::Index was_mems = is_mems_[tip], was_piezo_noisy = piezo_noisy_[tip];
   const double w0 = kTwoPi * p.resonance_hz, T = 1.0 / sample_rate_hz_;
   if (p.kind == ActuatorKind::piezotube) {
     double c[kStride];
@@ -273,8 +272,10 @@ void ZActuatorBank::configure(Eigen::Index tip, const ZActuatorParams& p) {
   z_m_[tip] = v_m_per_s_[tip] = 0.0;
   z_nm_[tip] = v_nm_per_s_[tip] = 0.0;
   pulled_in_[tip] = 0;
-  n_mems_ = (is_mems_ != 0).count();
-  update_piezo_noise_mask();
+  // Counts kept per call (O(1)), so configuring every tip of a large bank stays linear.
+  piezo_noisy_[tip] = static_cast<std::uint8_t>(!is_mems_[tip] && noisy_[tip]);
+  n_mems_ += is_mems_[tip] - was_mems;
+  n_piezo_noisy_ += piezo_noisy_[tip] - was_piezo_noisy;
 }
 
 const ZActuatorParams& ZActuatorBank::params(Eigen::Index tip) const {
@@ -407,7 +408,7 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& ex
       // Two draws per noisy piezotube, from its own stream (n0 then n1); a masked-out tip draws
       // nothing and its zero draws add nothing.
       const double *l00 = l00_.data(), *l10 = l10_.data(), *l11 = l11_.data();
-      const std::uint8_t* mask = all_piezo_noisy_ ? nullptr : piezo_noisy_.data();
+      const std::uint8_t* mask = n_piezo_noisy_ == n ? nullptr : piezo_noisy_.data();
       double* n0 = n0_.data();
       double* n1 = n1_.data();
       rng_.normal(n0, begin, end, mask);

@@ -168,9 +168,8 @@ class ZActuatorBank {
   Eigen::ArrayXd inv_h_m_per_N_;                     // per tip: table node spacing^-1
   std::vector<std::shared_ptr<const Table>> distinct_tables_;
   Eigen::Index n_mems_ = 0;
-  void update_piezo_noise_mask() noexcept;
   Eigen::Array<std::uint8_t, Eigen::Dynamic, 1> piezo_noisy_;  // piezotube with thermal noise
-  bool all_piezo_noisy_ = false;
+  Eigen::Index n_piezo_noisy_ = 0;
   RngBank rng_;                // one thermal-noise stream per tip
   Eigen::ArrayXd n0_, n1_;     // scratch: this sample's two draws per tip
 };

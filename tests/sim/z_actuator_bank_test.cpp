@@ -587,6 +587,39 @@ TEST(ZActuatorBank, SeededNoiseDeterministicAndNoDrawsWhenOff) {
   EXPECT_EQ(bank.thermal_variance_nm2(0), 0.0);
 }
 
+// A bank of mixed tips (noisy and cold piezotubes, a MEMS) draws exactly what each tip draws
+// alone with the same seed: the masked noise path skips the cold and MEMS tips' streams.
+TEST(ZActuatorBank, MixedBankMatchesSingleTipBanksBitForBit) {
+  ZActuatorParams cold = ZActuatorParams::piezotube();
+  cold.temperature_K = 0;
+  const std::vector<ZActuatorParams> kinds = {ZActuatorParams::piezotube(), unbiased_mems(), cold,
+                                              ZActuatorParams::piezotube()};
+  const auto n = static_cast<Eigen::Index>(kinds.size());
+  ZActuatorBank bank(n, kFs);
+  std::vector<ZActuatorBank> alone;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    bank.configure(k, kinds[static_cast<std::size_t>(k)]);
+    bank.set_seed(k, 100 + k);
+    alone.emplace_back(1, kFs);
+    alone.back().configure(0, kinds[static_cast<std::size_t>(k)]);
+    alone.back().set_seed(0, 100 + k);
+  }
+  Eigen::ArrayXd drive = Eigen::ArrayXd::Zero(n), one = Eigen::ArrayXd::Zero(1);
+  bank.reset(drive);
+  for (auto& a : alone) a.reset(one);
+  for (int s = 0; s < 2000; ++s) {
+    for (Eigen::Index k = 0; k < n; ++k) drive[k] = 0.5 * std::sin(1e-2 * s * (k + 1));
+    bank.step(drive);
+    for (Eigen::Index k = 0; k < n; ++k) {
+      one[0] = drive[k];
+      alone[static_cast<std::size_t>(k)].step(one);
+      ASSERT_EQ(bank.displacement_nm()[k], alone[static_cast<std::size_t>(k)].displacement_nm()[0])
+          << "tip " << k << " sample " << s;
+    }
+  }
+  EXPECT_NE(bank.displacement_nm()[0], bank.displacement_nm()[3]);  // noise is on and per tip
+}
+
 TEST(ZActuatorBank, Validation) {
   ZActuatorParams p = ZActuatorParams::mems();
   p.bias_V = 300.0;  // beyond the 272.7 V pull-in voltage
