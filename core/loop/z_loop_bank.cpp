@@ -147,6 +147,14 @@ void ZLoopBank::set_safety(Eigen::Index k, const SafetyParams& p) {
   crash_samples_[k] = p.crash_samples;
 }
 
+SafetyParams ZLoopBank::safety(Eigen::Index k) const {
+  check(k);
+  SafetyParams p;
+  p.crash_ln_margin = crash_margin_[k];
+  p.crash_samples = crash_samples_[k];
+  return p;
+}
+
 void ZLoopBank::set_cc_setpoint_A(Eigen::Index k, double sp) {
   check(k);
   require(std::isfinite(sp) && sp > 0 && sp < 1e-6,

@@ -119,6 +119,7 @@ class ZLoopBank {
   void set_gains(Eigen::Index k, const LoopGains& gains);
   const LoopGains& gains(Eigen::Index k) const { return gains_.at(k); }
   void set_safety(Eigen::Index k, const SafetyParams& p);
+  SafetyParams safety(Eigen::Index k) const;
   void set_cc_setpoint_A(Eigen::Index k, double setpoint_A);
   void set_didz_setpoint_A(Eigen::Index k, double setpoint_A);
   double cc_setpoint_A(Eigen::Index k) const;

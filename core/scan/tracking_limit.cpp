@@ -196,11 +196,10 @@ TrackingAssessment assess_tracking(const ScanJobSpec& spec, const RasterSchedule
     a.line_stride = std::max(1, static_cast<int>(std::ceil(total / kTrackingMaxSamples)));
   }
   const double two_kappa0 = sim::Junction::two_kappa_per_nm(engine.config().nominal_barrier_eV);
-  const double crash_margin = loop::SafetyParams{}.crash_ln_margin;
-
   for (int k : spec.tips) {
     TipTracking t;
     t.tip = k;
+    const double crash_margin = loops.safety(k).crash_ln_margin;
     const loop::ZMode mode = loops.mode(k);
     if (!engaged(mode) || mode == loop::ZMode::switching_over) {
       a.tips.push_back(t);

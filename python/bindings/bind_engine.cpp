@@ -304,6 +304,7 @@ void bind_engine(py::module_& m) {
            py::arg("tip"), py::arg("setpoint_A"))
       .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(k, p); },
            py::arg("tip"), py::arg("params"))
+      .def("safety", [](const E& e, Eigen::Index k) { return e.loops().safety(k); }, py::arg("tip"))
       .def("busy", [](const E& e, Eigen::Index k) { return e.loops().busy(k); }, py::arg("tip"))
       .def("u_V", [](const E& e) { return e.loops().u_V(); })
       .def_property_readonly("bank", [](E& e) { return &e.bank(); }, py::return_value_policy::reference_internal)

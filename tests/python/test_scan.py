@@ -103,6 +103,24 @@ def test_scan_tiles_follow_the_stitch_tile_protocol(scanned):
     assert mosaic.shape[0] >= 20 and mosaic.shape[1] >= 24
 
 
+def test_tracking_check_refuses_a_job_too_fast_for_its_loops_and_reports_the_limit(scanned):
+    array, _, _, _ = scanned
+    # A feature of ln slope 20 /nm (a dangling bond, given by hand) at 60 nm/s outruns the
+    # ~39 Hz di/dz loops (limit ~ 3.4 x 245 /s / (1.22 x 20 /nm) ~ 34 nm/s): refused before
+    # anything moves, the limit named.
+    t0 = array.engine.time_s
+    with pytest.raises(ValueError, match=r"tracking limit is [0-9.]+ nm/s"):
+        array.scan(tile_nm=1.0, pixels=8, lines=2, speed_nm_per_s=60.0, feature_ln_slope_per_nm=20.0,
+                   progress=False)
+    assert array.engine.time_s == t0
+    slow = array.scan(tile_nm=1.0, pixels=8, lines=2, speed_nm_per_s=2.0, feature_ln_slope_per_nm=20.0,
+                      progress=False)
+    assert slow.ok and 2.0 < slow.tracking_limit_nm_per_s < 60.0
+    forced = array.scan(tile_nm=1.0, pixels=8, lines=2, speed_nm_per_s=60.0, feature_ln_slope_per_nm=20.0,
+                        check_tracking=False, progress=False)
+    assert forced.state == "done"  # the check is off: the job runs (nothing to cross here)
+
+
 def test_invalid_jobs_raise_with_the_reason_and_withdrawn_tips_give_nan_lines(scanned):
     array, _, _, _ = scanned
     with pytest.raises(ValueError, match="field of 12"):

@@ -171,6 +171,17 @@ TEST(TrackingLimit, FastScansOfABareLatticeStayAllowed) {
   EXPECT_TRUE(b.exceeded());
   // The di/dz loop's velocity constant is 2 pi f_x (the engine's gain design, f_x ~ 39 Hz).
   EXPECT_NEAR(t.velocity_constant_per_s / (2.0 * kPi), 38.97, 0.5);
+
+  // The tip's own crash margin, when tighter than the ADC headroom, sets the limit.
+  loop::SafetyParams tight;
+  tight.crash_ln_margin = 1.0;
+  r.engine->loops().set_safety(0, tight);
+  const TrackingAssessment c = assess(r, job);
+  EXPECT_NEAR(c.max_speed_nm_per_s,
+              std::min(std::log(t.full_scale_A / t.operating_current_A), 1.0) *
+                  t.velocity_constant_per_s / (kTrackingTransientFactor * 20.0),
+              1e-9 * c.max_speed_nm_per_s);
+  EXPECT_LT(c.max_speed_nm_per_s, b.max_speed_nm_per_s);
 }
 
 TEST(TrackingLimit, ValidatesTheFeatureSlope) {
