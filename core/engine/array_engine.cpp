@@ -2,11 +2,8 @@
 
 #include "core/engine/bessel_ratio.hpp"
 #include "core/engine/engine_stages.hpp"
-#include "core/engine/sample_barrier.hpp"
 
 #include <algorithm>
-#include <atomic>
-#include <thread>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -17,7 +14,6 @@
 namespace stmarray::engine {
 
 namespace {
-constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
 constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
 
 std::string tip_msg(Eigen::Index tip, const std::string& what) {
@@ -384,7 +380,7 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
   check(tip);
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a modulation amplitude > 0"));
-  if (!(ln_didz_A_[tip] > kLnFloor + 1.0))
+  if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
     throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
                                         "with modulation on until the lock-in settles first"));
   loops_.set_didz_setpoint_A(tip, setpoint_A);
@@ -411,181 +407,6 @@ double ArrayEngine::barrier_eV(Eigen::Index tip, double raw_A, double current_A)
   const double two_kappa = x / tip_mod_nm_[tip];
   const double r = two_kappa / kTwoKappa_per_nm_per_sqrt_eV;
   return r * r;
-}
-
-std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
-  // Cut the channel list into `threads` runs of roughly equal tip counts. A cut is valid only
-  // where the channels on each side hold contiguous, disjoint tip ranges; otherwise one shard.
-  const mux::ChannelTopology& topo = bank_->topology();
-  std::vector<Shard> out;
-  if (threads > 1 && bank_->supports_shards()) {
-    const Eigen::Index per = (n_ + threads - 1) / threads;
-    Eigen::Index c = 0, t_next = 0;
-    bool ok = true;
-    while (c < n_channels_ && ok) {
-      Shard sh{t_next, t_next, c, c};
-      Eigen::Index lo = n_, hi = -1, count = 0;
-      while (c < n_channels_ && (count < per || static_cast<int>(out.size()) == threads - 1)) {
-        for (int k : topo.tips_on(c)) {
-          lo = std::min<Eigen::Index>(lo, k);
-          hi = std::max<Eigen::Index>(hi, k);
-          ++count;
-        }
-        ++c;
-      }
-      if (lo != t_next || hi - lo + 1 != count) ok = false;
-      sh.t1 = hi + 1;
-      sh.c1 = c;
-      t_next = sh.t1;
-      out.push_back(sh);
-    }
-    if (ok && t_next == n_) return out;
-    out.clear();
-  }
-  out.push_back(Shard{0, n_, 0, n_channels_});
-  return out;
-}
-
-int ArrayEngine::effective_threads() const {
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / config_.min_tips_per_thread));
-  const int want = std::min(threads_, by_size);
-  return static_cast<int>(make_shards(want).size());
-}
-
-void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noexcept {
-  const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
-  if (trajectory) trajectory->positions(sample_, t0, t1, x_nm_, y_nm_);
-  const int* ch = channel_of_.data();
-  stages::command(u_.data(), modulation_on_.data(), modulation_V_.data(), osc_.sin().data(),
-                  u_cmd_.data(), t0, t1);
-
-  bank_->step_shard(t0, t1, c0, c1, u_cmd_, x_nm_, y_nm_, channel_V_);
-
-  notch_V_.segment(c0, c1 - c0) = channel_V_.segment(c0, c1 - c0);
-  notch_.step(notch_V_, c0, c1);
-  // Saturation of the raw ADC sample and ln|i| of the notch-filtered current, per channel
-  // (every tip on a channel shares them); logs by sim::vlog (vectorises; the same bits in a
-  // SIMD packet as in a scalar tail, so a tip's result does not depend on its shard).
-  stages::channel_stage(channel_V_.data(), notch_V_.data(), inv_gain_V_per_A_.data(),
-                        0.999 * bank_->adc_full_scale_V(), kLnFloor, chan_sat_.data(),
-                        ln_channel_A_.data(), c0, c1);
-  stages::fan_out(channel_V_.data(), chan_sat_.data(), ch, lock_in_in_.data(),
-                  channel_saturated_.data(), t0, t1);
-  lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
-  osc_.step(t0, t1);
-  stages::logs(lock_in_.x().data(), lock_in_.y().data(), ln_channel_A_.data(), ln_gain_.data(), ch,
-               ln_current_A_.data(), ln_didz_A_.data(), t0, t1);
-  bank_->faults(bank_fault_, t0, t1);
-  loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
-              coarse_nm_, t0, t1);
-  for (Eigen::Index k = t0; k < t1; ++k) {
-    if (coarse_nm_[k] != 0.0) bank_->coarse_step_nm(k, coarse_nm_[k]);
-  }
-
-  // Block accumulators (the recorded quantities).
-  const Eigen::Index m = t1 - t0;
-  acc_u_.segment(t0, m) += u_.segment(t0, m);
-  acc_e_.segment(t0, m) += loops_.error().segment(t0, m);
-  stages::accumulate(notch_V_.data(), inv_gain_V_per_A_.data(), lock_in_.x().data(),
-                     lock_in_.y().data(), ch, acc_i_.data(), acc_a_.data(),
-                     matched_dc_ ? nullptr : acc_dc_.data(), t0, t1);
-  if (matched_dc_) {
-    // Dedicated channels: channel index == tip index.
-    for (Eigen::Index k = t0; k < t1; ++k) dc_tmp_[k] = std::abs(notch_V_[k]) * inv_gain_V_per_A_[k];
-    dc_lpf_.step(dc_tmp_, t0, t1);
-    acc_dc_.segment(t0, m) += dc_tmp_.segment(t0, m);
-  }
-}
-
-void ArrayEngine::commit_sample() noexcept {
-  bank_->commit_sample();
-  osc_.end_sample();
-  loops_.end_sample();
-  ++sample_;
-}
-
-RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
-  if (samples < 0) throw std::invalid_argument("run: samples must be >= 0");
-  if (control.decimation < 1) throw std::invalid_argument("run: decimation must be >= 1");
-  RunResult result;
-  const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
-  std::int64_t in_block = 0;
-  acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / config_.min_tips_per_thread));
-  const std::vector<Shard> shards = make_shards(std::min(threads_, by_size));
-  const int n_workers = static_cast<int>(shards.size()) - 1;
-
-  // Everything that is not per-tip work happens here, on the calling thread, between samples.
-  // Returns true when the run should stop after this sample.
-  std::int64_t done = 0;
-  auto between_samples = [&]() -> bool {
-    commit_sample();
-    ++done;
-    bool stop = false;
-    if (++in_block == control.decimation) {
-      const double inv = 1.0 / static_cast<double>(in_block);
-      blk_u_ = acc_u_ * inv; blk_i_ = acc_i_ * inv; blk_a_ = acc_a_ * inv; blk_e_ = acc_e_ * inv;
-      blk_dc_ = acc_dc_ * inv;
-      acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
-      in_block = 0;
-      if (control.observer) control.observer->on_block(*this, sample_);
-      if (control.cancel && control.cancel->load(std::memory_order_relaxed)) {
-        result.cancelled = true;
-        stop = true;
-      }
-      if (control.until_idle && !stop) {
-        bool busy = false;
-        for (Eigen::Index k = 0; k < n_ && !busy; ++k) busy = loops_.busy(k);
-        if (!busy) {
-          result.idle = true;
-          stop = true;
-        }
-      }
-    }
-    if (control.progress && done % progress_every == 0)
-      control.progress(static_cast<double>(done) / static_cast<double>(samples));
-    return stop || done >= samples;
-  };
-
-  if (samples == 0) return result;
-  if (control.observer) control.observer->on_run_start(*this);
-  if (n_workers == 0) {
-    for (;;) {
-      step_shard(shards[0], control.trajectory);
-      if (between_samples()) break;
-    }
-  } else {
-    SampleBarrier barrier(n_workers);
-    std::atomic<bool> stop{false};
-    std::vector<std::thread> workers;
-    workers.reserve(static_cast<std::size_t>(n_workers));
-    for (int w = 1; w <= n_workers; ++w) {
-      workers.emplace_back([&, w] {
-        for (;;) {
-          step_shard(shards[static_cast<std::size_t>(w)], control.trajectory);
-          barrier.worker_arrive_and_wait();
-          if (stop.load(std::memory_order_acquire)) break;
-        }
-      });
-    }
-    for (;;) {
-      step_shard(shards[0], control.trajectory);
-      barrier.master_wait_all();
-      const bool last = between_samples();
-      if (last) stop.store(true, std::memory_order_release);
-      barrier.master_release();
-      if (last) break;
-    }
-    for (auto& t : workers) t.join();
-  }
-  result.samples = done;
-  return result;
-}
-
-RunResult ArrayEngine::run_seconds(double seconds, const RunControl& control) {
-  if (!(seconds >= 0.0) || !std::isfinite(seconds))
-    throw std::invalid_argument("run: seconds must be finite and >= 0, got " + std::to_string(seconds));
-  return run(static_cast<std::int64_t>(std::llround(seconds * fs_)), control);
 }
 
 }  // namespace stmarray::engine

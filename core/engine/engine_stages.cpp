@@ -17,7 +17,7 @@ constexpr double kLn2 = 0.69314718055994530942;
 [[gnu::noinline]] void channel_stage(const double* __restrict channel_V,
                                      const double* __restrict notch_V,
                                      const double* __restrict inv_gain, double rail_V,
-                                     double ln_floor, std::uint8_t* __restrict chan_sat,
+                                     std::uint8_t* __restrict chan_sat,
                                      double* __restrict ln_channel, long c0, long c1) noexcept {
   for (long c = c0; c < c1; ++c) {
     const double v = channel_V[c];
@@ -25,7 +25,7 @@ constexpr double kLn2 = 0.69314718055994530942;
     const double n = notch_V[c];
     const double i_abs = (n < 0.0 ? -n : n) * inv_gain[c];
     const double ln = sim::vlog(i_abs > 1e-300 ? i_abs : 1e-300);
-    ln_channel[c] = i_abs > 1e-300 ? ln : ln_floor;
+    ln_channel[c] = i_abs > 1e-300 ? ln : kLnFloor;
   }
 }
 

@@ -10,14 +10,17 @@
 
 namespace stmarray::engine::stages {
 
+inline constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
+
 // u_cmd = u + (mod_on ? a sin : 0)
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
              double* u_cmd, long t0, long t1) noexcept;
 
-// Per channel: saturation flag and ln|i| (A) of the notch-filtered signal, floored at ln_floor.
+// Per channel: saturation flag and ln|i| (A) of the notch-filtered signal (kLnFloor below
+// 1e-300 A).
 void channel_stage(const double* channel_V, const double* notch_V, const double* inv_gain,
-                   double rail_V, double ln_floor, std::uint8_t* chan_sat, double* ln_channel,
-                   long c0, long c1) noexcept;
+                   double rail_V, std::uint8_t* chan_sat, double* ln_channel, long c0,
+                   long c1) noexcept;
 
 // Per tip: its channel's ADC sample and saturation flag.
 void fan_out(const double* channel_V, const std::uint8_t* chan_sat, const int* ch,
