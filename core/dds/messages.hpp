@@ -20,6 +20,8 @@
 #include <string>
 #include <vector>
 
+#include "core/scan/scan_records.hpp"
+
 namespace stmarray::dds {
 
 struct PointNm {
@@ -98,7 +100,9 @@ struct JobCommandMsg {
   bool operator==(const JobCommandMsg&) const = default;
 };
 
-enum class JobState : std::uint8_t { accepted, rejected, running, progress, done, failed };
+// The scan room's job states, carried as they are (the wire enum mirrors them, see
+// wire_conversion.cpp).
+using JobState = scan::JobState;
 
 struct JobStatusMsg {
   std::string job_id;

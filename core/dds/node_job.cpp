@@ -179,24 +179,6 @@ const char* to_string(JobKind kind) noexcept {
   return "unknown";
 }
 
-const char* to_string(JobState state) noexcept {
-  switch (state) {
-    case JobState::accepted:
-      return "accepted";
-    case JobState::rejected:
-      return "rejected";
-    case JobState::running:
-      return "running";
-    case JobState::progress:
-      return "progress";
-    case JobState::done:
-      return "done";
-    case JobState::failed:
-      return "failed";
-  }
-  return "unknown";
-}
-
 NodeJob parse_node_job(const JobCommandMsg& cmd, const NodeLimits& limits) {
   NodeJob job;
   job.job_id = cmd.job_id;

@@ -105,6 +105,5 @@ struct NodeJob {
 NodeJob parse_node_job(const JobCommandMsg& command, const NodeLimits& limits);
 
 const char* to_string(JobKind kind) noexcept;
-const char* to_string(JobState state) noexcept;
 
 }  // namespace stmarray::dds
