@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/benchmarks/bench_args.hpp"
 #include "multiplexer/frequency_planner.hpp"
 #include "multiplexer/lock_in_bank.hpp"
 #include "multiplexer/notch_bank.hpp"
@@ -32,7 +33,7 @@ using namespace stmarray::mux;
 constexpr double kFs = 1e5;
 constexpr int kTipsPerChannel = 4;
 
-double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+using stmarray::bench::cpu_seconds;
 double wall_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -165,18 +166,10 @@ PlanResult run_plan(int tones, double cutoff_hz, int repeats) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool smoke = false;
-  std::string json;
-  for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--smoke") == 0) {
-      smoke = true;
-    } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
-      json = argv[++i];
-    } else {
-      std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
-      return 2;
-    }
-  }
+  const auto args = stmarray::bench::parse_bench_args(argc, argv);
+  if (!args) return 2;
+  const bool smoke = args->smoke;
+  const std::string json = args->json;
   const int steps = smoke ? 200 : 20000;
   std::vector<ChainResult> chain;
   for (const int tips : {16, 256, 4096}) {

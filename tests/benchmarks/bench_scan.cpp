@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/benchmarks/bench_args.hpp"
 #include "core/engine/array_engine.hpp"
 #include "core/scan/chip_geometry.hpp"
 #include "core/scan/raster_schedule.hpp"
@@ -32,7 +33,7 @@ namespace {
 
 using namespace stmarray;
 
-double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+using stmarray::bench::cpu_seconds;
 
 struct Result {
   int tips = 0;
@@ -104,18 +105,10 @@ Result run(int tips, int lines, std::shared_ptr<const sim::Surface> surface) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool smoke = false;
-  std::string json;
-  for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--smoke") == 0)
-      smoke = true;
-    else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc)
-      json = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
-      return 2;
-    }
-  }
+  const auto args = stmarray::bench::parse_bench_args(argc, argv);
+  if (!args) return 2;
+  const bool smoke = args->smoke;
+  const std::string json = args->json;
   sim::Si100Surface::Params sp;
   sp.seed = 7;
   auto surface = std::make_shared<sim::Si100Surface>(sp);

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/benchmarks/bench_args.hpp"
 #include "sim/lattice_hash.hpp"
 #include "sim/si100_surface.hpp"
 #include "sim/surface_cache.hpp"
@@ -26,7 +27,7 @@ using stmarray::sim::Si100Surface;
 using stmarray::sim::Si100SurfaceCache;
 using stmarray::sim::Surface;
 
-double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+using stmarray::bench::cpu_seconds;
 
 struct Result {
   int tips = 0;
@@ -82,18 +83,10 @@ double random_point_ns(const Si100Surface& s, int n) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool smoke = false;
-  std::string json;
-  for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--smoke") == 0)
-      smoke = true;
-    else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc)
-      json = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
-      return 2;
-    }
-  }
+  const auto args = stmarray::bench::parse_bench_args(argc, argv);
+  if (!args) return 2;
+  const bool smoke = args->smoke;
+  const std::string json = args->json;
   Si100Surface::Params p;
   p.seed = 7;
   const Si100Surface surface(p);

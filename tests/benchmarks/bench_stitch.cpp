@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/benchmarks/bench_args.hpp"
 #include "core/io/atomic_file.hpp"
 #include "core/io/json.hpp"
 #include "core/stitch/global_solve.hpp"
@@ -85,18 +86,10 @@ void make_solve_problem(int nx, int ny, std::vector<SolveTile>& tiles,
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool smoke = false;
-  std::string json_path;
-  for (int k = 1; k < argc; ++k) {
-    if (!std::strcmp(argv[k], "--smoke"))
-      smoke = true;
-    else if (!std::strcmp(argv[k], "--json") && k + 1 < argc)
-      json_path = argv[++k];
-    else {
-      std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
-      return 2;
-    }
-  }
+  const auto args = stmarray::bench::parse_bench_args(argc, argv);
+  if (!args) return 2;
+  const bool smoke = args->smoke;
+  const std::string json_path = args->json;
   const int repeats = smoke ? 1 : 5;
   io::Json out = io::Json::object();
   out["benchmark"] = "stitch";
