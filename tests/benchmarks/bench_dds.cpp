@@ -29,11 +29,8 @@ int main() {
 }
 #else
 
-#include <poll.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -56,8 +53,8 @@ int main() {
 #include "core/dds/node_options.hpp"
 #include "core/dds/orchestrator.hpp"
 #include "core/scan/raster_schedule.hpp"
+#include "tests/support/spawned_process.hpp"
 
-extern char** environ;
 
 namespace {
 
@@ -95,76 +92,18 @@ Percentiles percentiles(std::vector<double> v) {
 
 // --- child processes ---------------------------------------------------------------------------
 
-class Child {
+// A re-execution of this benchmark (kChildFlag first), stdout on a pipe.
+class Child : public stmarray::test::SpawnedProcess {
  public:
-  explicit Child(const std::vector<std::string>& args_in) {
-    int fds[2];
-    if (pipe(fds) != 0) throw std::runtime_error("pipe failed");
-    posix_spawn_file_actions_t a;
-    posix_spawn_file_actions_init(&a);
-    posix_spawn_file_actions_adddup2(&a, fds[1], STDOUT_FILENO);
-    posix_spawn_file_actions_addclose(&a, fds[0]);
-    posix_spawn_file_actions_addclose(&a, fds[1]);
-    std::vector<std::string> args = {"/proc/self/exe", kChildFlag};
-    args.insert(args.end(), args_in.begin(), args_in.end());
-    std::vector<char*> argv;
-    for (auto& s : args) argv.push_back(s.data());
-    argv.push_back(nullptr);
-    const int rc = posix_spawn(&pid_, "/proc/self/exe", &a, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&a);
-    close(fds[1]);
-    if (rc != 0) throw std::runtime_error("posix_spawn failed");
-    fd_ = fds[0];
-  }
-  ~Child() {
-    if (pid_ > 0 && !reaped_) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    if (fd_ >= 0) close(fd_);
-  }
-  // Next line containing `word` within timeout_s ("" on timeout or exit).
-  std::string wait_for(const std::string& word, double timeout_s) {
-    const double deadline = wall_s() + timeout_s;
-    for (;;) {
-      const auto nl = buf_.find('\n');
-      if (nl != std::string::npos) {
-        std::string line = buf_.substr(0, nl);
-        buf_.erase(0, nl + 1);
-        if (line.find(word) != std::string::npos) return line;
-        continue;
-      }
-      const double left = deadline - wall_s();
-      if (left <= 0) return {};
-      pollfd p{fd_, POLLIN, 0};
-      if (poll(&p, 1, static_cast<int>(left * 1e3) + 1) <= 0) return {};
-      char tmp[512];
-      const ssize_t n = read(fd_, tmp, sizeof tmp);
-      if (n <= 0) return {};
-      buf_.append(tmp, static_cast<std::size_t>(n));
-    }
-  }
-  void signal(int s) {
-    if (pid_ > 0 && !reaped_) kill(pid_, s);
-  }
-  int wait_exit(double timeout_s) {
-    const double deadline = wall_s() + timeout_s;
-    while (wall_s() < deadline) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        reaped_ = true;
-        return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    return -1;
-  }
+  explicit Child(const std::vector<std::string>& args)
+      : SpawnedProcess("/proc/self/exe", argv(args)) {}
 
  private:
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  bool reaped_ = false;
-  std::string buf_;
+  static std::vector<std::string> argv(const std::vector<std::string>& args) {
+    std::vector<std::string> out = {"/proc/self/exe", kChildFlag};
+    out.insert(out.end(), args.begin(), args.end());
+    return out;
+  }
 };
 
 struct SyntheticParams {
@@ -360,9 +299,9 @@ SyntheticResult run_synthetic(const SyntheticParams& p) {
       }
     }
   });
-  const bool ready = !child.wait_for("ready", 30.0).empty();
+  const bool ready = !child.wait_for_line("ready", 30.0).empty();
   const double t0 = wall_s();
-  const std::string done = ready ? child.wait_for("done", p.seconds + 120.0) : std::string();
+  const std::string done = ready ? child.wait_for_line("done", p.seconds + 120.0) : std::string();
   r.paced_s = wall_s() - t0;
   unsigned long long ls = 0, ts = 0, to = 0;
   int bl = 0, acked = 0;
@@ -437,7 +376,7 @@ NodeResult run_node(int tips, int pixels, int threads) {
                "--node-id", "bench-node", "--n-tips-total", std::to_string(tips), "--tips",
                std::to_string(tips), "--initial-gap-nm", "20", "--threads", std::to_string(threads),
                "--seed", "3"});
-  if (child.wait_for("ready", 30.0).empty() || !orc.wait_for_nodes(1, 30.0)) {
+  if (child.wait_for_line("ready", 30.0).empty() || !orc.wait_for_nodes(1, 30.0)) {
     r.failure = "node did not start";
     return r;
   }

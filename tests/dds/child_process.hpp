@@ -15,27 +15,24 @@
 #include <string>
 
 #include "core/dds/loopback_config.hpp"
+#include "tests/support/spawned_process.hpp"
 
 namespace stmarray::dds::test {
 
 class ChildProcess {
  public:
+  // SIGKILL if still running, then reap, on destruction.
   ChildProcess(const std::string& role, const LoopbackOptions& options, double lifetime_s);
-  ~ChildProcess();  // SIGKILL if still running, then reap
-  ChildProcess(const ChildProcess&) = delete;
-  ChildProcess& operator=(const ChildProcess&) = delete;
 
   // True once the child printed "ready" within timeout_s.
-  bool wait_ready(double timeout_s);
-  void kill_now();  // SIGKILL, no goodbye messages
+  bool wait_ready(double timeout_s) { return !process_.wait_for_line("ready", timeout_s).empty(); }
+  void kill_now() { process_.signal(SIGKILL); }  // no goodbye messages
   // Waits for exit; returns the exit status (or -1 if it did not exit within timeout_s).
-  int wait_exit(double timeout_s);
-  pid_t pid() const noexcept { return pid_; }
+  int wait_exit(double timeout_s) { return process_.wait_exit(timeout_s); }
+  pid_t pid() const noexcept { return process_.pid(); }
 
  private:
-  pid_t pid_ = -1;
-  int stdout_fd_ = -1;
-  bool reaped_ = false;
+  stmarray::test::SpawnedProcess process_;
 };
 
 }  // namespace stmarray::dds::test

@@ -4,11 +4,8 @@
 #include "tests/dds/child_process.hpp"
 
 #include <gtest/gtest.h>
-#include <poll.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -23,7 +20,6 @@
 #include "core/dds/domain.hpp"
 #include "core/dds/endpoints.hpp"
 
-extern char** environ;
 
 namespace stmarray::dds::test {
 namespace {
@@ -156,74 +152,17 @@ int run_child(int argc, char** argv) {
 
 }  // namespace
 
+namespace {
+std::vector<std::string> child_args(const std::string& role, const LoopbackOptions& options,
+                                    double lifetime_s) {
+  return {"/proc/self/exe", kChildFlag, role, std::to_string(options.domain_id),
+          options.discovery_tag.empty() ? "-" : options.discovery_tag, std::to_string(lifetime_s)};
+}
+}  // namespace
+
 ChildProcess::ChildProcess(const std::string& role, const LoopbackOptions& options,
-                           double lifetime_s) {
-  int fds[2];
-  if (pipe(fds) != 0) throw std::runtime_error("pipe() failed");
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_adddup2(&actions, fds[1], STDOUT_FILENO);
-  posix_spawn_file_actions_addclose(&actions, fds[0]);
-  posix_spawn_file_actions_addclose(&actions, fds[1]);
-  const std::string domain = std::to_string(options.domain_id);
-  const std::string tag = options.discovery_tag.empty() ? "-" : options.discovery_tag;
-  const std::string lifetime = std::to_string(lifetime_s);
-  std::vector<std::string> args = {"/proc/self/exe", kChildFlag, role, domain, tag, lifetime};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const int rc = posix_spawn(&pid_, "/proc/self/exe", &actions, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  close(fds[1]);
-  if (rc != 0) {
-    close(fds[0]);
-    throw std::runtime_error(std::string("posix_spawn failed: ") + std::strerror(rc));
-  }
-  stdout_fd_ = fds[0];
-}
-
-ChildProcess::~ChildProcess() {
-  if (!reaped_ && pid_ > 0) {
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-  }
-  if (stdout_fd_ >= 0) close(stdout_fd_);
-}
-
-bool ChildProcess::wait_ready(double timeout_s) {
-  std::string seen;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  while (seen.find("ready\n") == std::string::npos) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-        deadline - std::chrono::steady_clock::now());
-    if (left.count() <= 0) return false;
-    pollfd p{stdout_fd_, POLLIN, 0};
-    if (poll(&p, 1, static_cast<int>(left.count())) <= 0) return false;
-    char buf[64];
-    const ssize_t n = read(stdout_fd_, buf, sizeof buf);
-    if (n <= 0) return false;  // child exited
-    seen.append(buf, static_cast<std::size_t>(n));
-  }
-  return true;
-}
-
-void ChildProcess::kill_now() {
-  if (pid_ > 0 && !reaped_) kill(pid_, SIGKILL);
-}
-
-int ChildProcess::wait_exit(double timeout_s) {
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  while (std::chrono::steady_clock::now() < deadline) {
-    int status = 0;
-    const pid_t r = waitpid(pid_, &status, WNOHANG);
-    if (r == pid_) {
-      reaped_ = true;
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return -1;
-}
+                           double lifetime_s)
+    : process_("/proc/self/exe", child_args(role, options, lifetime_s)) {}
 
 }  // namespace stmarray::dds::test
 

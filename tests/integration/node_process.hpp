@@ -10,6 +10,7 @@
 
 #include "core/dds/loopback_config.hpp"
 #include "core/dds/simulated_chip.hpp"
+#include "tests/support/spawned_process.hpp"
 
 namespace stmarray::dds::test {
 
@@ -19,20 +20,16 @@ std::vector<std::string> node_args(const LoopbackOptions& loopback, const std::s
 
 class NodeProcess {
  public:
-  explicit NodeProcess(const std::vector<std::string>& args);
-  ~NodeProcess();  // SIGKILL if still running, then reap
-  NodeProcess(const NodeProcess&) = delete;
-  NodeProcess& operator=(const NodeProcess&) = delete;
+  explicit NodeProcess(const std::vector<std::string>& args);  // SIGKILL and reap at the end
 
-  bool wait_ready(double timeout_s);  // true once the node printed "ready"
-  void signal(int sig);
-  int wait_exit(double timeout_s);  // exit code, 128 + signal, or -1 on timeout
-  pid_t pid() const noexcept { return pid_; }
+  // true once the node printed "ready"
+  bool wait_ready(double timeout_s) { return !process_.wait_for_line("ready", timeout_s).empty(); }
+  void signal(int sig) { process_.signal(sig); }
+  int wait_exit(double timeout_s) { return process_.wait_exit(timeout_s); }  // or -1: timeout
+  pid_t pid() const noexcept { return process_.pid(); }
 
  private:
-  pid_t pid_ = -1;
-  int stdout_fd_ = -1;
-  bool reaped_ = false;
+  stmarray::test::SpawnedProcess process_;
 };
 
 }  // namespace stmarray::dds::test
