@@ -417,6 +417,19 @@ void Orchestrator::resend_unanswered() {
   for (const auto& c : again) send(c);
 }
 
+void Orchestrator::dispatch(const std::string& job_id, const std::vector<JobCommandMsg>& commands,
+                            std::unique_lock<std::mutex>& lock) {
+  // Remembered for resending, then sent without the lock (a write may block on the network).
+  const double t = now_s();
+  for (const auto& c : commands) {
+    commands_[command_key(job_id, c.target_node_id)] = c;
+    last_send_s_[command_key(job_id, c.target_node_id)] = t;
+  }
+  ++version_;
+  lock.unlock();
+  for (const auto& c : commands) send(c);
+}
+
 void Orchestrator::send(const JobCommandMsg& command) {
   std::lock_guard<std::mutex> lock(send_mutex_);
   (void)endpoints_->command_writer.write(command);  // a timeout is covered by re-sending
@@ -576,14 +589,7 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
     scan_of_job_[job_id] = rec.scan_job;
   }
   jobs_[job_id] = rec;
-  const double t = now_s();
-  for (const auto& c : commands) {
-    commands_[command_key(job_id, c.target_node_id)] = c;
-    last_send_s_[command_key(job_id, c.target_node_id)] = t;
-  }
-  ++version_;
-  lock.unlock();
-  for (const auto& c : commands) send(c);
+  dispatch(job_id, commands, lock);
   lock.lock();
   return job_id;
 }
@@ -749,14 +755,7 @@ std::string Orchestrator::rescan_missing(const std::string& scan_job) {
   st.assembler->reopen(missing, job_id);
   scan_of_job_[job_id] = scan_job;
   jobs_[job_id] = rec;
-  const double t = now_s();
-  for (const auto& c : commands) {
-    commands_[command_key(job_id, c.target_node_id)] = c;
-    last_send_s_[command_key(job_id, c.target_node_id)] = t;
-  }
-  ++version_;
-  lock.unlock();
-  for (const auto& c : commands) send(c);
+  dispatch(job_id, commands, lock);
   return job_id;
 }
 

@@ -195,6 +195,9 @@ class Orchestrator {
   void release_held_finals(bool force_old);
   void fail_jobs_of(const std::string& node_id, const std::string& reason);
   void send(const JobCommandMsg& command);
+  // Records a new job's commands (for resending) and sends them; returns with `lock` released.
+  void dispatch(const std::string& job_id, const std::vector<JobCommandMsg>& commands,
+                std::unique_lock<std::mutex>& lock);
   std::string submit_locked(const JobRequest& request, std::unique_lock<std::mutex>& lock,
                             const std::string& scan_job);
 
