@@ -1,66 +1,15 @@
 #include "core/dds/orchestrator.hpp"
 
-#include <dds/dds.h>
-
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <set>
 #include <stdexcept>
 
-#include "core/dds/dds_error.hpp"
-#include "core/dds/node.hpp"
 #include "core/dds/node_job.hpp"
+#include "core/dds/orchestrator_detail.hpp"
 
 namespace stmarray::dds {
-namespace {
-
-std::int64_t wall_ns() {
-  using namespace std::chrono;
-  return duration_cast<nanoseconds>(system_clock::now().time_since_epoch()).count();
-}
-
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
-std::string command_key(const std::string& job, const std::string& node) {
-  return job + '\n' + node;
-}
-
-int phase_rank(JobPhase p) {
-  switch (p) {
-    case JobPhase::sent:
-      return 0;
-    case JobPhase::accepted:
-      return 1;
-    case JobPhase::running:
-      return 2;
-    default:
-      return 3;
-  }
-}
-
-JobPhase phase_of(JobState s) {
-  switch (s) {
-    case JobState::accepted:
-      return JobPhase::accepted;
-    case JobState::rejected:
-      return JobPhase::rejected;
-    case JobState::running:
-    case JobState::progress:
-      return JobPhase::running;
-    case JobState::done:
-      return JobPhase::done;
-    case JobState::failed:
-      return JobPhase::failed;
-  }
-  return JobPhase::failed;
-}
-
-}  // namespace
+using namespace detail;
 
 const char* to_string(NodeState s) noexcept {
   switch (s) {
@@ -141,34 +90,6 @@ std::string JobRecord::reason() const {
 
 // --- endpoints ---------------------------------------------------------------------------------
 
-struct Orchestrator::Endpoints {
-  Endpoints(const Domain& d, const QosOptions& q)
-      : node_topic(d, q),
-        command_topic(d, q),
-        status_topic(d, q),
-        line_topic(d, q),
-        telemetry_topic(d, q),
-        node_reader(node_topic),
-        command_writer(command_topic),
-        status_reader(status_topic),
-        line_reader(line_topic),
-        telemetry_reader(telemetry_topic) {}
-  Topic<NodeInfoMsg> node_topic;
-  Topic<JobCommandMsg> command_topic;
-  Topic<JobStatusMsg> status_topic;
-  Topic<ScanLineMsg> line_topic;
-  Topic<TelemetryMsg> telemetry_topic;
-  Reader<NodeInfoMsg> node_reader;
-  Writer<JobCommandMsg> command_writer;
-  Reader<JobStatusMsg> status_reader;
-  Reader<ScanLineMsg> line_reader;
-  Reader<TelemetryMsg> telemetry_reader;
-  // scratch
-  std::vector<Sample<NodeInfoMsg>> node_samples;
-  std::vector<JobStatusMsg> statuses;
-  std::vector<ScanLineMsg> lines;
-  std::vector<Sample<TelemetryMsg>> telemetry;
-};
 
 double Orchestrator::now_s() noexcept {
   using namespace std::chrono;
@@ -192,230 +113,6 @@ Orchestrator::~Orchestrator() {
 }
 
 // --- background thread -------------------------------------------------------------------------
-
-void Orchestrator::loop() {
-  const dds_entity_t ws = dds_create_waitset(domain_->participant());
-  std::vector<dds_entity_t> conditions;
-  for (EntityHandle r : {endpoints_->node_reader.handle(), endpoints_->status_reader.handle(),
-                         endpoints_->line_reader.handle(), endpoints_->telemetry_reader.handle()}) {
-    const dds_entity_t c = dds_create_readcondition(r, DDS_ANY_STATE);
-    if (ws > 0 && c > 0) dds_waitset_attach(ws, c, c);
-    conditions.push_back(c);
-  }
-  while (!stop_.load()) {
-    if (ws > 0) {
-      dds_waitset_wait(ws, nullptr, 0, DDS_MSECS(20));
-    } else {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    try {
-      // NodeInfo last: whatever a node sent before it left (its goodbye status, its last lines
-      // and telemetry) is recorded before anyone is told it left.
-      take_status();
-      take_lines();
-      take_telemetry();
-      take_node_info();
-      resend_unanswered();
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        release_held_finals(true);
-        changed_.notify_all();
-      }
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "orchestrator: %s\n", e.what());
-    }
-  }
-  for (dds_entity_t c : conditions)
-    if (c > 0) dds_delete(c);
-  if (ws > 0) dds_delete(ws);
-}
-
-void Orchestrator::fail_jobs_of(const std::string& node_id, const std::string& reason) {
-  for (auto& [id, job] : jobs_)
-    for (auto& n : job.nodes)
-      if (n.node_id == node_id && !n.finished()) {
-        n.phase = JobPhase::failed;
-        n.reason = reason;
-      }
-}
-
-void Orchestrator::take_node_info() {
-  auto& samples = endpoints_->node_samples;
-  samples.clear();
-  if (endpoints_->node_reader.take_samples(samples) == 0) return;
-  std::lock_guard<std::mutex> lock(mutex_);
-  const double t = now_s();
-  for (const auto& s : samples) {
-    const std::string& id = s.data.node_id;
-    auto it = nodes_.find(id);
-    if (s.valid_data) {
-      if (it == nodes_.end()) {
-        NodeRecord r;
-        r.info = s.data;
-        r.changed_at_s = t;
-        nodes_.emplace(id, std::move(r));
-        continue;
-      }
-      NodeRecord& r = it->second;
-      const bool new_incarnation = r.info.software_version != s.data.software_version;
-      if (new_incarnation) {
-        if (r.state == NodeState::alive)
-          fail_jobs_of(id, "node " + id + " restarted (a new incarnation replaced it)");
-        ++r.incarnations;
-        r.engine_sample = 0;
-        r.said_goodbye = false;
-      }
-      if (new_incarnation || r.state != NodeState::alive) {
-        r.state = NodeState::alive;
-        r.reason.clear();
-        r.changed_at_s = t;
-      }
-      r.info = s.data;
-      continue;
-    }
-    if (it == nodes_.end() || it->second.state != NodeState::alive) continue;
-    NodeRecord& r = it->second;
-    if (s.instance_state == InstanceState::alive) continue;
-    // Cyclone reports a writer lost through its lease as disposed too (auto-dispose on
-    // unregister), so a clean stop is told apart by the node's goodbye status.
-    if (r.said_goodbye) {
-      r.state = NodeState::left;
-      r.reason = "node " + id + " left (clean shutdown, tips withdrawn)";
-    } else {
-      r.state = NodeState::lost;
-      r.reason = "node " + id + " lost: no sign of life within its liveliness lease (" +
-                 num(options_.qos.liveliness_lease_s) + " s)";
-    }
-    r.changed_at_s = t;
-    fail_jobs_of(id, r.reason);
-  }
-  ++version_;
-  changed_.notify_all();
-}
-
-void Orchestrator::take_status() {
-  auto& v = endpoints_->statuses;
-  v.clear();
-  if (endpoints_->status_reader.take_all(v) == 0) return;
-  std::lock_guard<std::mutex> lock(mutex_);
-  for (const auto& s : v) {
-    statuses_[{s.job_id, s.node_id}] = s;
-    auto nit = nodes_.find(s.node_id);
-    if (nit != nodes_.end() && s.job_id == kShutdownJobId && s.state == JobState::done)
-      nit->second.said_goodbye = true;
-    if (nit != nodes_.end() && nit->second.info.sample_rate_hz > 0.0)
-      nit->second.engine_sample = std::llround(s.engine_time_s * nit->second.info.sample_rate_hz);
-    auto jit = jobs_.find(s.job_id);
-    if (jit == jobs_.end()) continue;
-    for (auto& n : jit->second.nodes) {
-      if (n.node_id != s.node_id || n.finished()) continue;
-      const bool final = s.state == JobState::done || s.state == JobState::failed;
-      if (jit->second.kind == JobKind::scan && final && n.lines_received < s.items_done) {
-        n.holding_final = true;
-        n.held_final = s;
-        n.held_since_s = now_s();
-        continue;
-      }
-      apply_status(n, s);
-    }
-  }
-  ++version_;
-  changed_.notify_all();
-}
-
-void Orchestrator::apply_status(NodeJobRecord& n, const JobStatusMsg& s) {
-  const JobPhase p = phase_of(s.state);
-  if (phase_rank(p) < phase_rank(n.phase)) return;  // never step back
-  n.phase = p;
-  n.status = s;
-  n.reason = s.reason;
-}
-
-void Orchestrator::release_held_finals(bool force_old) {
-  const double t = now_s();
-  for (auto& [id, job] : jobs_)
-    for (auto& n : job.nodes) {
-      if (!n.holding_final || n.finished()) continue;
-      // Lines are reliable, so the count always catches up; the age limit only guards against
-      // a node that miscounted.
-      if (n.lines_received >= n.held_final.items_done || (force_old && t - n.held_since_s > 5.0)) {
-        n.holding_final = false;
-        apply_status(n, n.held_final);
-        ++version_;
-      }
-    }
-}
-
-void Orchestrator::take_lines() {
-  auto& v = endpoints_->lines;
-  v.clear();
-  if (endpoints_->line_reader.take_all(v) == 0) return;
-  std::lock_guard<std::mutex> lock(mutex_);
-  for (const auto& line : v) {
-    auto sj = scan_of_job_.find(line.job_id);
-    if (sj == scan_of_job_.end()) {
-      ++unexpected_lines_;
-      continue;
-    }
-    auto jit = jobs_.find(line.job_id);
-    if (jit != jobs_.end()) {
-      for (auto& n : jit->second.nodes) {
-        const auto& tips = n.tips.empty() ? nodes_[n.node_id].info.tip_ids : n.tips;
-        if (std::find(tips.begin(), tips.end(), line.tip_id) != tips.end()) ++n.lines_received;
-      }
-    }
-    auto st = scans_.find(sj->second);
-    if (st == scans_.end() || !st->second.assembler) {
-      ++unexpected_lines_;
-      continue;
-    }
-    st->second.assembler->add(line);
-  }
-  release_held_finals(false);
-  ++version_;
-  changed_.notify_all();
-}
-
-void Orchestrator::take_telemetry() {
-  auto& v = endpoints_->telemetry;
-  v.clear();
-  if (endpoints_->telemetry_reader.take_samples(v) == 0) return;
-  const std::int64_t now = wall_ns();
-  std::lock_guard<std::mutex> lock(mutex_);
-  for (auto& s : v) {
-    if (!s.valid_data) continue;
-    TelemetryStats& st = telemetry_stats_[s.data.node_id];
-    auto prev = telemetry_.find(s.data.node_id);
-    if (prev != telemetry_.end() && s.data.sequence_number > prev->second.sequence_number + 1)
-      st.sequence_gaps += s.data.sequence_number - prev->second.sequence_number - 1;
-    ++st.received;
-    const double lat = 1e-9 * static_cast<double>(now - s.source_time_ns);
-    st.latency_sum_s += lat;
-    st.latency_max_s = std::max(st.latency_max_s, lat);
-    telemetry_[s.data.node_id] = std::move(s.data);
-  }
-}
-
-void Orchestrator::resend_unanswered() {
-  std::vector<JobCommandMsg> again;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const double t = now_s();
-    for (auto& [id, job] : jobs_) {
-      for (auto& n : job.nodes) {
-        if (n.phase != JobPhase::sent) continue;
-        const std::string key = command_key(id, n.node_id);
-        if (t - last_send_s_[key] < options_.resend_s) continue;
-        auto c = commands_.find(key);
-        if (c == commands_.end()) continue;
-        again.push_back(c->second);
-        last_send_s_[key] = t;
-        ++n.sends;
-      }
-    }
-  }
-  for (const auto& c : again) send(c);
-}
 
 void Orchestrator::dispatch(const std::string& job_id, const std::vector<JobCommandMsg>& commands,
                             std::unique_lock<std::mutex>& lock) {
@@ -687,22 +384,6 @@ void Orchestrator::publish_raw(const JobCommandMsg& command) { send(command); }
 
 // --- scans -------------------------------------------------------------------------------------
 
-AssemblyCounts Orchestrator::scan_counts(const std::string& scan_job) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = scans_.find(scan_job);
-  if (it == scans_.end() || !it->second.assembler)
-    throw std::out_of_range("scan_counts: no tiles for job '" + scan_job + "'");
-  return it->second.assembler->counts();
-}
-
-std::vector<TileKey> Orchestrator::missing_tiles(const std::string& scan_job) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = scans_.find(scan_job);
-  if (it == scans_.end() || !it->second.assembler)
-    throw std::out_of_range("missing_tiles: no tiles for job '" + scan_job + "'");
-  return it->second.assembler->missing();
-}
-
 std::string Orchestrator::rescan_missing(const std::string& scan_job) {
   std::unique_lock<std::mutex> lock(mutex_);
   auto it = scans_.find(scan_job);
@@ -757,44 +438,6 @@ std::string Orchestrator::rescan_missing(const std::string& scan_job) {
   jobs_[job_id] = rec;
   dispatch(job_id, commands, lock);
   return job_id;
-}
-
-std::vector<stitch::Tile> Orchestrator::stitch_tiles(const std::string& scan_job) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = scans_.find(scan_job);
-  if (it == scans_.end() || !it->second.assembler)
-    throw std::out_of_range("stitch_tiles: no tiles for job '" + scan_job + "'");
-  return it->second.assembler->stitch_tiles();
-}
-
-std::optional<AssembledTile> Orchestrator::tile(const std::string& scan_job, std::int32_t tip_id,
-                                                int m) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = scans_.find(scan_job);
-  if (it == scans_.end() || !it->second.assembler) return std::nullopt;
-  const AssembledTile* t = it->second.assembler->find(tip_id, m);
-  if (t == nullptr) return std::nullopt;
-  return *t;
-}
-
-std::uint64_t Orchestrator::unexpected_lines() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return unexpected_lines_;
-}
-
-// --- telemetry ---------------------------------------------------------------------------------
-
-std::optional<TelemetryMsg> Orchestrator::telemetry(const std::string& node_id) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = telemetry_.find(node_id);
-  if (it == telemetry_.end()) return std::nullopt;
-  return it->second;
-}
-
-TelemetryStats Orchestrator::telemetry_stats(const std::string& node_id) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = telemetry_stats_.find(node_id);
-  return it == telemetry_stats_.end() ? TelemetryStats{} : it->second;
 }
 
 }  // namespace stmarray::dds
