@@ -7,16 +7,12 @@
 #include <map>
 #include <set>
 
+#include "core/dds/dds_util.hpp"
 #include "core/scan/raster_schedule.hpp"
 
 namespace stmarray::dds {
+using detail::num;
 namespace {
-
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
 
 [[noreturn]] void reject(const std::string& why) { throw JobRejected(why); }
 

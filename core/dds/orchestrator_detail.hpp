@@ -6,21 +6,11 @@
 #include <cstdio>
 #include <string>
 
+#include "core/dds/dds_util.hpp"
 #include "core/dds/endpoints.hpp"
 #include "core/dds/orchestrator.hpp"
 
 namespace stmarray::dds::detail {
-
-inline std::int64_t wall_ns() {
-  using namespace std::chrono;
-  return duration_cast<nanoseconds>(system_clock::now().time_since_epoch()).count();
-}
-
-inline std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
 
 inline std::string command_key(const std::string& job, const std::string& node) {
   return job + '\n' + node;

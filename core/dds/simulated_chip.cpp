@@ -4,19 +4,15 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "core/dds/dds_util.hpp"
 #include "multiplexer/channel_topology.hpp"
 #include "multiplexer/frequency_planner.hpp"
 #include "sim/si100_surface.hpp"
 #include "sim/surface.hpp"
 
 namespace stmarray::dds {
+using detail::num;
 namespace {
-
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
 
 void require(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument("SimulatedChipSpec." + what);

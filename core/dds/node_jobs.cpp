@@ -1,0 +1,347 @@
+// Node: executing one job on the engine thread (approach, switch-over, scan, parameters).
+// Construction, the command and engine threads and shutdown are in node.cpp.
+#include "core/dds/node.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "core/dds/node_detail.hpp"
+#include "core/dds/tile_subset_scan.hpp"
+#include "core/scan/scan_runner.hpp"
+
+namespace stmarray::dds {
+
+using detail::engaged;
+using detail::num;
+
+void Node::execute(const NodeJob& job, JobStatusMsg& status) {
+  auto& eng = chip_->engine();
+  const double fs = eng.sample_rate_hz();
+  status.progress = 0.0;
+  publish_status(status, JobState::running);
+  switch (job.kind) {
+    case JobKind::approach:
+      run_approach(job, std::get<ApproachJob>(job.params), status);
+      return;
+    case JobKind::switch_over:
+      run_switch_over(job, std::get<SwitchOverJob>(job.params), status);
+      return;
+    case JobKind::scan:
+      run_scan(job, std::get<ScanJob>(job.params), status);
+      return;
+    case JobKind::set_parameters:
+      run_set_parameters(job, std::get<SetParametersJob>(job.params), status);
+      return;
+    case JobKind::withdraw: {
+      for (int k : job.tips) eng.withdraw(k);
+      engine::RunControl ctl;
+      ctl.decimation = std::max<std::int64_t>(1, std::llround(fs * kProcedureBlockSeconds));
+      ctl.observer = telemetry_.get();
+      eng.run_seconds(std::get<WithdrawJob>(job.params).retract_s, ctl);
+      status.progress = 1.0;
+      publish_status(status, JobState::done);
+      return;
+    }
+    case JobKind::run: {
+      const auto& p = std::get<RunJob>(job.params);
+      std::int64_t samples = 0;
+      if (p.until_sample >= 0) {
+        if (p.until_sample < eng.sample()) {
+          publish_status(status, JobState::failed,
+                         "run: the engine is already at sample " + std::to_string(eng.sample()) +
+                             ", past until_sample " + std::to_string(p.until_sample));
+          return;
+        }
+        samples = p.until_sample - eng.sample();
+      } else {
+        samples = std::llround(p.duration_s * fs);
+      }
+      engine::RunControl ctl;
+      ctl.decimation = std::max<std::int64_t>(1, std::llround(fs * kProcedureBlockSeconds));
+      ctl.observer = telemetry_.get();
+      ctl.cancel = &cancel_;
+      ctl.progress = [&](double f) {
+        status.progress = f;
+        publish_status(status, JobState::progress);
+      };
+      const auto rr = eng.run(samples, ctl);
+      engine_sample_.store(eng.sample());
+      if (rr.cancelled) {
+        publish_status(status, JobState::failed, cancel_reason());
+      } else {
+        status.progress = 1.0;
+        publish_status(status, JobState::done);
+      }
+      return;
+    }
+    case JobKind::litho:
+      break;
+  }
+  publish_status(status, JobState::failed,
+                 std::string("job kind ") + to_string(job.kind) + " cannot run on this node");
+}
+
+void Node::run_approach(const NodeJob& job, const ApproachJob& p, JobStatusMsg& status) {
+  auto& eng = chip_->engine();
+  const double fs = eng.sample_rate_hz();
+  const double bias = p.bias_V != 0.0 ? p.bias_V : config_.chip.bias_V;
+  // Ranges were checked by parse_node_job; the engine fills in its own speed and coarse step.
+  // Should it still refuse a tip, the tips already started are withdrawn again.
+  std::vector<int> started;
+  for (int k : job.tips) {
+    loop::ApproachParams a;
+    a.setpoint_A = p.setpoint_A;
+    if (p.speed_nm_per_s > 0.0) a.speed_V_per_s = p.speed_nm_per_s / eng.z_gain_nm_per_V(k);
+    a.detect_fraction = p.detect_fraction;
+    a.coarse_step_nm = p.coarse_step_nm;
+    a.max_coarse_steps = p.max_coarse_steps;
+    try {
+      eng.begin_approach(k, p.setpoint_A, bias, a);
+      started.push_back(k);
+    } catch (const std::invalid_argument& e) {
+      for (int j : started) eng.withdraw(j);
+      publish_status(status, JobState::failed,
+                     "approach: tip " + std::to_string(limits_.first_tip + k) + ": " + e.what());
+      return;
+    }
+  }
+
+  status.items_total = static_cast<std::uint32_t>(job.tips.size());
+  engine::RunControl ctl;
+  ctl.decimation = std::max<std::int64_t>(1, std::llround(fs * kProcedureBlockSeconds));
+  ctl.observer = telemetry_.get();
+  ctl.cancel = &cancel_;
+  ctl.until_idle = p.duration_s == 0.0;
+  auto count_done = [&] {
+    std::uint32_t n = 0;
+    for (int k : job.tips) n += eng.loops().busy(k) ? 0 : 1;
+    return n;
+  };
+  ctl.progress = [&](double) {
+    status.items_done = count_done();
+    status.progress = status.items_total ? double(status.items_done) / status.items_total : 1.0;
+    publish_status(status, JobState::progress);
+  };
+  const double seconds = p.duration_s > 0.0 ? p.duration_s : p.timeout_s;
+  const auto rr = eng.run(std::llround(seconds * fs), ctl);
+  engine_sample_.store(eng.sample());
+  status.items_done = count_done();
+  if (rr.cancelled) {
+    status.progress = status.items_total ? double(status.items_done) / status.items_total : 1.0;
+    publish_status(status, JobState::failed, cancel_reason());
+    return;
+  }
+  std::string bad;
+  std::uint32_t failed = 0;
+  for (int k : job.tips) {
+    const auto m = eng.loops().mode(k);
+    if (engaged(m)) continue;
+    ++failed;
+    bad += (bad.empty() ? "" : "; ") + std::string("tip ") + std::to_string(limits_.first_tip + k) +
+           " " + loop::to_string(m) + "/" + loop::to_string(eng.loops().status(k));
+  }
+  status.tips_failed = failed;
+  status.progress = 1.0;
+  if (failed == 0) {
+    publish_status(status, JobState::done);
+  } else {
+    publish_status(status, JobState::failed,
+                   "approach: " + std::to_string(failed) + " of " +
+                       std::to_string(job.tips.size()) + " tips did not engage after " +
+                       num(static_cast<double>(rr.samples) / fs) + " s (" + bad + ")");
+  }
+}
+
+void Node::run_switch_over(const NodeJob& job, const SwitchOverJob& p, JobStatusMsg& status) {
+  auto& eng = chip_->engine();
+  const double fs = eng.sample_rate_hz();
+  std::vector<int> todo;
+  for (int k : job.tips) {
+    const auto m = eng.loops().mode(k);
+    if (m == loop::ZMode::constant_didz) continue;
+    if (m != loop::ZMode::constant_current) {
+      publish_status(status, JobState::failed,
+                     "switch_over: tip " + std::to_string(limits_.first_tip + k) + " is " +
+                         loop::to_string(m) +
+                         ": switch-over needs constant current (approach first)");
+      return;
+    }
+    todo.push_back(k);
+  }
+  loop::SwitchOverParams sp;
+  sp.settle_s = p.settle_s;
+  sp.average_s = p.average_s;
+  try {
+    sp.validate();
+  } catch (const std::invalid_argument& e) {
+    publish_status(status, JobState::failed, e.what());
+    return;
+  }
+  for (int k : todo) eng.begin_switch_over(k, sp);
+  status.items_total = static_cast<std::uint32_t>(job.tips.size());
+  engine::RunControl ctl;
+  ctl.decimation = std::max<std::int64_t>(1, std::llround(fs * kProcedureBlockSeconds));
+  ctl.observer = telemetry_.get();
+  ctl.cancel = &cancel_;
+  ctl.until_idle = true;
+  ctl.progress = [&](double f) {
+    status.progress = std::min(1.0, f * p.timeout_s / std::max(1e-9, p.settle_s + p.average_s));
+    publish_status(status, JobState::progress);
+  };
+  const auto rr = eng.run(std::llround(p.timeout_s * fs), ctl);
+  engine_sample_.store(eng.sample());
+  if (rr.cancelled) {
+    publish_status(status, JobState::failed, cancel_reason());
+    return;
+  }
+  std::uint32_t failed = 0;
+  std::string bad;
+  for (int k : job.tips) {
+    const auto m = eng.loops().mode(k);
+    if (m == loop::ZMode::constant_didz) continue;
+    ++failed;
+    bad += (bad.empty() ? "" : "; ") + std::string("tip ") + std::to_string(limits_.first_tip + k) +
+           " " + loop::to_string(m) + "/" + loop::to_string(eng.loops().status(k));
+  }
+  status.items_done = status.items_total - failed;
+  status.tips_failed = failed;
+  status.progress = 1.0;
+  if (failed == 0) {
+    publish_status(status, JobState::done);
+  } else {
+    publish_status(
+        status, JobState::failed,
+        "switch_over: " + std::to_string(failed) + " tips not in constant di/dz (" + bad + ")");
+  }
+}
+
+void Node::run_scan(const NodeJob& job, const ScanJob& p, JobStatusMsg& status) {
+  auto& eng = chip_->engine();
+  // Lines are volatile: make sure a reader (the orchestrator) is matched before the first one.
+  if (!endpoints_->line_writer.wait_for_subscriptions(1, 5.0)) {
+    publish_status(status, JobState::failed, "scan: no ScanLine reader matched within 5 s");
+    return;
+  }
+  const auto on_line = [&](const scan::ScanLineRecord& r) { publish_line(r, p.channels); };
+  const bool full = p.tiles.empty() || static_cast<int>(p.tiles.size()) == p.spec.n_tiles();
+  if (full) {
+    scan::ScanRunOptions opt;
+    opt.on_line = on_line;
+    opt.on_status = [&](const scan::ScanStatus& s) {
+      status.items_done = s.items_done;
+      status.items_total = s.items_total;
+      status.tips_failed = s.tips_failed;
+      status.progress = s.progress;
+      engine_sample_.store(eng.sample());
+      switch (s.state) {
+        case scan::JobState::progress:
+          publish_status(status, JobState::progress);
+          break;
+        case scan::JobState::done:
+          publish_status(status, JobState::done, s.reason);
+          break;
+        case scan::JobState::failed:
+        case scan::JobState::rejected:
+          publish_status(status, JobState::failed,
+                         s.reason == "cancelled" ? cancel_reason() : "scan: " + s.reason);
+          break;
+        case scan::JobState::accepted:
+        case scan::JobState::running:
+          break;  // already said
+      }
+    };
+    opt.cancel = &cancel_;
+    opt.blocks_per_pixel = p.blocks_per_pixel;
+    opt.truth = false;
+    opt.truth_heights = false;
+    opt.first_tip_id = limits_.first_tip;
+    opt.observer = telemetry_.get();
+    scan::ScanRunner runner(eng, chip_->geometry());
+    try {
+      runner.run(p.spec, opt);
+    } catch (const std::invalid_argument&) {
+      // Already reported through on_status (rejected -> failed with the reason).
+    }
+    return;
+  }
+  TileSubsetScanOptions opt;
+  opt.on_line = on_line;
+  opt.on_progress = [&](double f, std::uint32_t lines) {
+    status.progress = f;
+    status.items_done = lines;
+    engine_sample_.store(eng.sample());
+    publish_status(status, JobState::progress);
+  };
+  opt.cancel = &cancel_;
+  opt.observer = telemetry_.get();
+  opt.blocks_per_pixel = p.blocks_per_pixel;
+  opt.first_tip_id = limits_.first_tip;
+  const TileSubsetScanResult r = run_tile_subset(eng, chip_->geometry(), p.spec, p.tiles, opt);
+  engine_sample_.store(eng.sample());
+  status.items_done = r.lines;
+  status.items_total = r.items_total;
+  status.tips_failed = r.tips_failed;
+  if (r.cancelled) {
+    publish_status(status, JobState::failed, cancel_reason());
+  } else if (r.tips_failed >= job.tips.size()) {
+    publish_status(status, JobState::failed,
+                   "scan: no target tip delivered a fully valid scan (" +
+                       std::to_string(r.tips_failed) + " tips not tracking)");
+  } else {
+    status.progress = 1.0;
+    publish_status(status, JobState::done,
+                   r.tips_failed ? std::to_string(r.tips_failed) + " tips not tracking" : "");
+  }
+}
+
+void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, JobStatusMsg& status) {
+  auto& eng = chip_->engine();
+  const double fs = eng.sample_rate_hz();
+  // Compute and check every tip's new settings first; apply only if all are valid.
+  std::vector<loop::LoopGains> gains;
+  std::vector<mux::LockInParams> lock_ins;
+  for (int k : job.tips) {
+    loop::LoopGains g = eng.loops().gains(k);
+    mux::LockInParams li = eng.lock_ins().params(k);
+    for (const auto& kv : p.values) {
+      if (kv.key == "cc_ki_V_per_s") g.cc_ki_V_per_s = kv.value;
+      if (kv.key == "didz_ki_V_per_s") g.didz_ki_V_per_s = kv.value;
+      if (kv.key == "omega_c_rad_s") g.omega_c_rad_s = kv.value;
+      if (kv.key == "modulation_frequency_hz") li.frequency_hz = kv.value;
+    }
+    try {
+      g.validate();
+      li.validate(fs);
+    } catch (const std::invalid_argument& e) {
+      publish_status(status, JobState::failed,
+                     "set_parameters: tip " + std::to_string(limits_.first_tip + k) + ": " +
+                         e.what() + " (nothing changed)");
+      return;
+    }
+    gains.push_back(g);
+    lock_ins.push_back(li);
+  }
+  for (std::size_t i = 0; i < job.tips.size(); ++i) {
+    const int k = job.tips[i];
+    bool gains_changed = false;
+    for (const auto& kv : p.values) {
+      if (kv.key == "bias_V") eng.bank().set_bias_V(k, kv.value);
+      if (kv.key == "cc_setpoint_A") eng.loops().set_cc_setpoint_A(k, kv.value);
+      if (kv.key == "didz_setpoint_A") eng.loops().set_didz_setpoint_A(k, kv.value);
+      if (kv.key == "cc_ki_V_per_s" || kv.key == "didz_ki_V_per_s" || kv.key == "omega_c_rad_s")
+        gains_changed = true;
+      if (kv.key == "modulation_frequency_hz") eng.set_modulation(k, kv.value);
+      if (kv.key == "modulation_V") eng.set_modulation(k, eng.modulation_frequency_hz(k), kv.value);
+    }
+    if (gains_changed) eng.set_gains(k, gains[i]);
+  }
+  status.progress = 1.0;
+  status.items_done = status.items_total = static_cast<std::uint32_t>(job.tips.size());
+  publish_status(status, JobState::done);
+}
+
+// --- stop --------------------------------------------------------------------------------------
+
+}  // namespace stmarray::dds
