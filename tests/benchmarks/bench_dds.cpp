@@ -349,6 +349,7 @@ SyntheticResult run_synthetic(const SyntheticParams& p) {
 struct NodeResult {
   int tips = 0;
   bool ok = false;
+  bool telemetry_ok = false;
   std::string failure;
   double approach_s = 0, switch_s = 0, scan_wall_s = 0, scan_engine_s = 0;
   std::uint64_t lines_expected = 0, lines_added = 0, duplicates = 0;
@@ -438,7 +439,9 @@ NodeResult run_node(int tips, int pixels, int threads) {
   child.signal(SIGTERM);
   child.wait_exit(20.0);
   r.ok = r.failure.empty() && r.lines_added == r.lines_expected && r.duplicates == 0 &&
-         r.complete_tiles == r.total_tiles && r.telemetry_gaps == 0;
+         r.complete_tiles == r.total_tiles;
+  // Best-effort, as for the synthetic publisher: judged only in the full run.
+  r.telemetry_ok = r.telemetry_gaps == 0;
   return r;
 }
 
@@ -565,10 +568,11 @@ int main(int argc, char** argv) {
     std::fprintf(f, "  }\n}\n");
     std::fclose(f);
   }
-  if (!syn.telemetry_ok)
+  const bool telemetry_ok = syn.telemetry_ok && node.telemetry_ok;
+  if (!telemetry_ok)
     std::printf("note: best-effort telemetry lost samples%s\n",
                 smoke ? " (smoke run: reported, not failed)" : " (full run: fails)");
-  return syn.ok && node.ok && (smoke || syn.telemetry_ok) ? 0 : 1;
+  return syn.ok && node.ok && (smoke || telemetry_ok) ? 0 : 1;
 }
 
 #endif  // STMARRAY_DDS_AVAILABLE
