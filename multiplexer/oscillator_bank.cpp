@@ -42,6 +42,7 @@ OscillatorBank::OscillatorBank(Eigen::Index n, double sample_rate_hz) : n_(n), f
   f_hz_.assign(un, 0.0);
   phase0_.assign(un, 0.0);
   count_.assign(un, 0);
+  next_resync_.assign(un, resync_interval_);
   inc_q64_.assign(un, 0);
 }
 
@@ -79,6 +80,7 @@ void OscillatorBank::set_frequency(Eigen::Index k, double frequency_hz, double p
   rc_(k) = static_cast<double>(std::cos(w));
   rs_(k) = static_cast<double>(std::sin(w));
   count_[uk] = 0;
+  next_resync_[uk] = resync_interval_;
   resync(k);
 }
 
@@ -98,7 +100,7 @@ void OscillatorBank::set_resync_interval(std::uint32_t samples) {
         "OscillatorBank::set_resync_interval: samples = 0 is invalid; it must be >= 1");
   }
   resync_interval_ = samples;
-  since_resync_ = 0;
+  for (std::size_t k = 0; k < next_resync_.size(); ++k) next_resync_[k] = count_[k] + samples;
 }
 
 void OscillatorBank::resync(Eigen::Index k) noexcept {
@@ -109,17 +111,14 @@ void OscillatorBank::resync(Eigen::Index k) noexcept {
 }
 
 void OscillatorBank::reset() noexcept {
-  since_resync_ = 0;
   for (Eigen::Index k = 0; k < n_; ++k) {
     count_[static_cast<std::size_t>(k)] = 0;
+    next_resync_[static_cast<std::size_t>(k)] = resync_interval_;
     resync(k);
   }
 }
 
-void OscillatorBank::step() noexcept {
-  step(0, n_);
-  end_sample();
-}
+void OscillatorBank::step() noexcept { step(0, n_); }
 
 void OscillatorBank::step(Eigen::Index begin, Eigen::Index end) noexcept {
   double* __restrict c = c_.data();
@@ -133,13 +132,12 @@ void OscillatorBank::step(Eigen::Index begin, Eigen::Index end) noexcept {
     c[k] = cn * g;
     s[k] = sn * g;
   }
-  for (Eigen::Index k = begin; k < end; ++k) ++count_[static_cast<std::size_t>(k)];
-}
-
-void OscillatorBank::end_sample() noexcept {
-  if (++since_resync_ >= resync_interval_) {
-    since_resync_ = 0;
-    for (Eigen::Index k = 0; k < n_; ++k) resync(k);
+  std::uint64_t* __restrict count = count_.data();
+  std::uint64_t* __restrict next = next_resync_.data();
+  for (Eigen::Index k = begin; k < end; ++k) {
+    if (++count[k] != next[k]) continue;
+    next[k] += resync_interval_;
+    resync(k);
   }
 }
 

@@ -7,9 +7,10 @@
 // T = 1 / sample_rate_hz. Outputs: sin(), cos() (dimensionless, one per oscillator).
 //
 // No sin() per sample. Phase accuracy: the rotation constants are computed once in long double;
-// every resync_interval samples (default 2^16) the phasor is re-seeded exactly from an integer
-// sample counter (phase = phase0 + w T n evaluated with a wrapped integer n), so the phase error
-// stays bounded forever instead of random-walking.
+// every resync_interval samples (default 2^16) of its own counter an oscillator is re-seeded
+// exactly from that counter (phase = phase0 + w T n evaluated with a wrapped integer n), so the
+// phase error stays bounded forever instead of random-walking. The schedule is per oscillator,
+// so stepping one range of oscillators several samples ahead of another changes nothing.
 //
 // How "exact" is made exact: the frequency is held as a 64-bit phase increment per sample in
 // units of 2^-64 turn (a DDS tuning word, resolution fs / 2^64, ~5e-15 Hz at 100 kHz), so the
@@ -37,10 +38,8 @@ class OscillatorBank {
   double phase0_rad(Eigen::Index k) const;
   void reset() noexcept;  // every oscillator back to n = 0
   void step() noexcept;
-  // Threaded form: every thread advances its oscillators [begin, end), then one thread calls
-  // end_sample() once per sample (it owns the shared resync schedule).
+  // Oscillators [begin, end) only (threads and time blocks own disjoint ranges).
   void step(Eigen::Index begin, Eigen::Index end) noexcept;
-  void end_sample() noexcept;
   const Eigen::ArrayXd& sin() const noexcept { return s_; }
   const Eigen::ArrayXd& cos() const noexcept { return c_; }
   // The exact phase that sin()/cos() should represent now (from the counter), wrapped to
@@ -61,10 +60,10 @@ class OscillatorBank {
   Eigen::Index n_ = 0;
   double fs_ = 1.0;
   std::uint32_t resync_interval_ = 1u << 16;
-  std::uint32_t since_resync_ = 0;
   Eigen::ArrayXd c_, s_, rc_, rs_;  // phasor and per-sample rotation
   std::vector<double> f_hz_, phase0_;
   std::vector<std::uint64_t> count_;
+  std::vector<std::uint64_t> next_resync_;  // count_ value at which oscillator k re-seeds
   std::vector<std::uint64_t> inc_q64_;  // phase increment per sample, 2^-64 turn
 };
 

@@ -251,8 +251,8 @@ void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) 
 
 void SimulatedTipBank::step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
                             const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept {
-  step_shard(0, n_, 0, topology_.n_channels(), z_command_V, x_nm, y_nm, channel_V);
-  commit_sample();
+  step_shard(0, n_, 0, topology_.n_channels(), z_command_V, x_nm, y_nm, channel_V, 0);
+  commit_samples(1);
 }
 
 namespace {
@@ -290,11 +290,13 @@ inline double quantize(double v, double lsb, double half_codes) noexcept {
 
 void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index cb, Eigen::Index ce,
                                   const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
-                                  const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept {
+                                  const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V,
+                                  std::int64_t ahead) noexcept {
   const double fs = config_.sample_rate_hz;
-  const double t = static_cast<double>(sample_count_) / fs;
+  const std::int64_t now = sample_count_ + ahead;
+  const double t = static_cast<double>(now) / fs;
   const Eigen::Index m = te - tb;
-  const int r_cur = static_cast<int>(sample_count_ % 3), r_next = (r_cur + 1) % 3, r_prev = (r_cur + 2) % 3;
+  const int r_cur = static_cast<int>(now % 3), r_next = (r_cur + 1) % 3, r_prev = (r_cur + 2) % 3;
   const Eigen::ArrayXd& z_cur = z_ring_nm_[r_cur];
   const Eigen::ArrayXd& d_cur = drive_ring_V_[r_cur];
   const Eigen::ArrayXd& d_prev = drive_ring_V_[r_prev];
@@ -381,9 +383,9 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   }
 }
 
-void SimulatedTipBank::commit_sample() noexcept {
-  ++sample_count_;  // advances the crosstalk ring: [next] becomes [cur]
-  ++acc_samples_;
+void SimulatedTipBank::commit_samples(std::int64_t samples) noexcept {
+  sample_count_ += samples;  // advances the crosstalk ring: [next] becomes [cur]
+  acc_samples_ += samples;
 }
 
 void SimulatedTipBank::take_block_means(Eigen::ArrayXd& gap_nm, Eigen::ArrayXd& height_nm) {

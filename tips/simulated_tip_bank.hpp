@@ -94,10 +94,17 @@ class SimulatedTipBank final : public TipBank {
   void step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
             const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept override;
   bool supports_shards() const noexcept override { return true; }
+  // Neighbour crosstalk (mechanical, or capacitive from a neighbour's drive) reads other tips'
+  // committed state every sample; without it a tip depends only on its own channel.
+  bool supports_time_blocks() const noexcept override {
+    return config_.crosstalk.mechanical_coupling == 0.0 &&
+           config_.crosstalk.neighbour_capacitance_F == 0.0;
+  }
   void step_shard(Eigen::Index tip_begin, Eigen::Index tip_end, Eigen::Index channel_begin,
                   Eigen::Index channel_end, const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
-                  const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept override;
-  void commit_sample() noexcept override;
+                  const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V,
+                  std::int64_t ahead) noexcept override;
+  void commit_samples(std::int64_t samples) noexcept override;
   void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept override;
   void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out, Eigen::Index begin,
               Eigen::Index end) const noexcept override;

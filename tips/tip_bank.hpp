@@ -50,17 +50,22 @@ class TipBank {
   virtual void step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
                     const Eigen::ArrayXd& y_nm, Eigen::ArrayXd& channel_V) noexcept = 0;
   // Threaded stepping. The engine cuts the bank into shards of whole channels: contiguous tips
-  // [tip_begin, tip_end) whose channels are exactly [channel_begin, channel_end). One thread steps
-  // each shard for the same sample, then commit_sample() runs once on one thread. Anything a
-  // shard reads from other shards (crosstalk) must come from state committed at the previous
-  // sample, so results do not depend on how the bank is cut. A bank that cannot do this keeps
-  // supports_shards() false and is stepped through step() on one thread.
+  // [tip_begin, tip_end) whose channels are exactly [channel_begin, channel_end). Each shard is
+  // stepped for sample committed + ahead (ahead >= 0), then commit_samples(n) commits n samples
+  // at once, on one thread. Anything a shard reads from other shards (crosstalk) must come from
+  // state committed at the previous sample, so results do not depend on how the bank is cut.
+  // A bank that cannot do this keeps supports_shards() false and is stepped through step() on
+  // one thread.
   virtual bool supports_shards() const noexcept { return false; }
+  // Time blocks: when no shard reads anything of another (no neighbour crosstalk), the engine
+  // may step one shard through samples ahead = 0, 1, ..., n-1 before it steps the next, and
+  // commit the n samples together. A hardware bank, stepped by its ADC clock, never can.
+  virtual bool supports_time_blocks() const noexcept { return false; }
   virtual void step_shard(Eigen::Index tip_begin, Eigen::Index tip_end, Eigen::Index channel_begin,
                           Eigen::Index channel_end, const Eigen::ArrayXd& z_command_V,
                           const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
-                          Eigen::ArrayXd& channel_V) noexcept {}
-  virtual void commit_sample() noexcept {}
+                          Eigen::ArrayXd& channel_V, std::int64_t ahead) noexcept {}
+  virtual void commit_samples(std::int64_t samples) noexcept {}
 
   // Per-tip faults observed by the bank after the last step (BankFault values).
   virtual void faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out) const noexcept = 0;

@@ -34,8 +34,14 @@ void EngineConfig::validate(double fs) const {
     throw std::invalid_argument("engine: cc_crossover_hz must be > 0 Hz and didz_crossover_hz >= 0 (0 = auto)");
   if (threads < 1 || threads > 256)
     throw std::invalid_argument("engine: threads must be in [1, 256], got " + std::to_string(threads));
-  if (min_tips_per_thread < 1)
-    throw std::invalid_argument("engine: min_tips_per_thread must be >= 1");
+  if (min_tips_per_thread < 1 || min_tips_per_thread_sample_by_sample < 1)
+    throw std::invalid_argument(
+        "engine: min_tips_per_thread and min_tips_per_thread_sample_by_sample must be >= 1");
+  if (chunk_tips < 1)
+    throw std::invalid_argument("engine: chunk_tips must be >= 1, got " + std::to_string(chunk_tips));
+  if (max_block_samples < 1)
+    throw std::invalid_argument("engine: max_block_samples must be >= 1, got " +
+                                std::to_string(max_block_samples));
 }
 
 ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig& config)

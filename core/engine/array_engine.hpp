@@ -43,11 +43,25 @@ struct EngineConfig {
   // phase lag reaches 45 deg (40 Hz for the paper's 8th-order 300 Hz Butterworth).
   double didz_crossover_hz = 0.0;
   int threads = 1;
-  // A thread is only worth its per-sample hand-off with enough tips to step: besides the barrier
-  // (~0.3 us), every per-tip array costs a cross-core cache transfer where two threads' ranges
-  // meet. Measured on 2 cores (bench_engine): 2 threads run 256 tips at 0.65x and 1024 at 1.14x
-  // the speed of one, 4096 at 2.05x.
-  int min_tips_per_thread = 512;
+  // Time blocks (when the bank allows them, i.e. no neighbour crosstalk): each thread steps its
+  // tips in chunks of whole channels of about chunk_tips tips, every chunk through up to
+  // max_block_samples consecutive samples (never past a recorded block's end) before the next
+  // chunk. A chunk's state stays in the core's cache for the whole block, threads meet once per
+  // block instead of once per sample, and, with a thread's chunks taken in order, two threads
+  // work next to the tip where their ranges meet at opposite ends of a block, so the cache lines
+  // there (hardware prefetch pulls a few beyond the range) cross between cores once per block,
+  // not once per sample. With threads every shard gets at least 4 chunks of >= 32 tips for that
+  // reason. Results are bit-identical to sample-by-sample stepping: no tip reads another
+  // chunk's state. chunk_tips ~256 keeps a chunk's ~2 kB/tip of state in a 2 MB L2.
+  int chunk_tips = 256;
+  int max_block_samples = 1000;
+  // A thread is only worth its hand-off with enough tips to step. Measured on 2 cores
+  // (bench_engine, time blocks): 2 threads run 128 tips at 1.4x the speed of one, 64 at 1.1x.
+  int min_tips_per_thread = 64;
+  // The same without time blocks (neighbour crosstalk, or RunControl::sample_by_sample): then
+  // the hand-off and the cross-core traffic come every sample; 2 threads ran 256 tips at 0.65x
+  // and 1024 at 1.14x the speed of one.
+  int min_tips_per_thread_sample_by_sample = 512;
   void validate(double sample_rate_hz) const;
 };
 
@@ -60,9 +74,11 @@ class Observer {
   virtual void on_block(const class ArrayEngine& engine, std::int64_t sample) = 0;
 };
 
-// Lateral commands per sample (scanner frame, nm). Called once per sample for each thread's
-// contiguous tip range [begin, end); it must write x_nm[k], y_nm[k] for exactly those tips and
-// be safe to call concurrently for disjoint ranges (no shared mutable state).
+// Lateral commands per sample (scanner frame, nm). Called once per sample for every range of
+// whole channels the engine steps, [begin, end); it must write x_nm[k], y_nm[k] for exactly
+// those tips and be safe to call concurrently for disjoint ranges (no shared mutable state).
+// A range's samples come in order, but different ranges need not be at the same sample (time
+// blocks): positions must be a function of the sample and the tip only.
 class LateralTrajectory {
  public:
   virtual ~LateralTrajectory() = default;
@@ -74,10 +90,15 @@ struct RunControl {
   std::int64_t decimation = 100;          // samples per recorded block
   Observer* observer = nullptr;
   LateralTrajectory* trajectory = nullptr;
-  std::function<void(double fraction)> progress;  // called from the calling thread, ~20 times
+  // Called from the calling thread ~20 times, the last time when the run ends (1 unless it
+  // stopped early).
+  std::function<void(double fraction)> progress;
   const std::atomic<bool>* cancel = nullptr;       // checked every block
   // Stop early once no tip is approaching or switching over (for procedures).
   bool until_idle = false;
+  // Step every tip one sample at a time, as a hardware port must (no time blocks): for timing
+  // single samples. The results are the same either way.
+  bool sample_by_sample = false;
 };
 
 struct RunResult {
@@ -125,8 +146,9 @@ class ArrayEngine {
   void set_threads(int threads);
   int threads() const noexcept { return threads_; }
   // Threads a run actually uses: at most threads(), one per shard of whole channels, and only
-  // when each thread gets at least config().min_tips_per_thread tips.
-  int effective_threads() const;
+  // when each thread gets at least config().min_tips_per_thread tips (min_tips_per_thread_
+  // sample_by_sample when the run cannot use time blocks).
+  int effective_threads(bool sample_by_sample = false) const;
 
   // --- procedures (start them; run() advances them) ---
   // Per tip. On a shared channel detection is by the tip's own tone and the tip engages di/dz
@@ -197,8 +219,17 @@ class ArrayEngine {
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
   std::vector<Shard> make_shards(int threads) const;
-  void step_shard(const Shard& s, LateralTrajectory* trajectory) noexcept;
-  void commit_sample() noexcept;
+  // A shard cut into chunks of whole channels of about config().chunk_tips tips (the shard
+  // itself when its channels do not hold contiguous tip ranges).
+  std::vector<Shard> chunks_of(const Shard& shard, bool threaded) const;
+  bool time_blocks(bool sample_by_sample) const noexcept;
+  std::vector<Shard> run_shards(bool blocks) const;
+  // Sample sample() + ahead for the shard's tips.
+  void step_shard(const Shard& s, LateralTrajectory* trajectory, std::int64_t ahead) noexcept;
+  // Samples sample() .. sample() + samples - 1, chunk after chunk.
+  void step_block(const std::vector<Shard>& chunks, LateralTrajectory* trajectory,
+                  std::int64_t samples) noexcept;
+  void commit_samples(std::int64_t samples) noexcept;
   void check(Eigen::Index tip) const;
 
   std::shared_ptr<tips::TipBank> bank_;

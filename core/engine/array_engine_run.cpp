@@ -1,4 +1,5 @@
-// ArrayEngine: the per-sample stepping (threads, shards of whole channels, the sample loop).
+// ArrayEngine: the stepping (threads, shards and chunks of whole channels, time blocks, the
+// sample loop).
 // Configuration and procedures are in array_engine.cpp.
 #include "core/engine/array_engine.hpp"
 
@@ -47,20 +48,65 @@ std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
   return out;
 }
 
-int ArrayEngine::effective_threads() const {
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / config_.min_tips_per_thread));
-  const int want = std::min(threads_, by_size);
-  return static_cast<int>(make_shards(want).size());
+std::vector<ArrayEngine::Shard> ArrayEngine::chunks_of(const Shard& shard, bool threaded) const {
+  if (!bank_->supports_shards()) return {shard};
+  const mux::ChannelTopology& topo = bank_->topology();
+  Eigen::Index want = config_.chunk_tips;
+  if (threaded) want = std::min<Eigen::Index>(want, std::max<Eigen::Index>(32, (shard.t1 - shard.t0) / 4));
+  std::vector<Shard> out;
+  Eigen::Index c = shard.c0, t_next = shard.t0;
+  while (c < shard.c1) {
+    Shard ch{t_next, t_next, c, c};
+    Eigen::Index lo = n_, hi = -1, count = 0;
+    while (c < shard.c1 && count < want) {
+      for (int k : topo.tips_on(c)) {
+        lo = std::min<Eigen::Index>(lo, k);
+        hi = std::max<Eigen::Index>(hi, k);
+        ++count;
+      }
+      ++c;
+    }
+    if (count == 0) {  // only empty channels left: they join the last chunk
+      if (out.empty()) return {shard};
+      out.back().c1 = c;
+      continue;
+    }
+    if (lo != t_next || hi - lo + 1 != count) return {shard};
+    ch.t1 = hi + 1;
+    ch.c1 = c;
+    t_next = ch.t1;
+    out.push_back(ch);
+  }
+  if (out.empty() || t_next != shard.t1) return {shard};
+  return out;
 }
 
-void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noexcept {
+bool ArrayEngine::time_blocks(bool sample_by_sample) const noexcept {
+  return !sample_by_sample && bank_->supports_shards() && bank_->supports_time_blocks();
+}
+
+std::vector<ArrayEngine::Shard> ArrayEngine::run_shards(bool blocks) const {
+  const int per = blocks ? config_.min_tips_per_thread : config_.min_tips_per_thread_sample_by_sample;
+  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / per));
+  return make_shards(std::min(threads_, by_size));
+}
+
+int ArrayEngine::effective_threads(bool sample_by_sample) const {
+  return static_cast<int>(run_shards(time_blocks(sample_by_sample)).size());
+}
+
+void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
+                             std::int64_t ahead) noexcept {
   const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
-  if (trajectory) trajectory->positions(sample_, t0, t1, x_nm_, y_nm_);
+  if (trajectory) trajectory->positions(sample_ + ahead, t0, t1, x_nm_, y_nm_);
   const int* ch = channel_of_.data();
   stages::command(u_.data(), modulation_on_.data(), modulation_V_.data(), osc_.sin().data(),
                   u_cmd_.data(), t0, t1);
 
-  bank_->step_shard(t0, t1, c0, c1, u_cmd_, x_nm_, y_nm_, channel_V_);
+  if (bank_->supports_shards())
+    bank_->step_shard(t0, t1, c0, c1, u_cmd_, x_nm_, y_nm_, channel_V_, ahead);
+  else
+    bank_->step(u_cmd_, x_nm_, y_nm_, channel_V_);  // one shard, one sample at a time
 
   notch_V_.segment(c0, c1 - c0) = channel_V_.segment(c0, c1 - c0);
   notch_.step(notch_V_, c0, c1);
@@ -78,7 +124,7 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
                ln_current_A_.data(), ln_didz_A_.data(), t0, t1);
   bank_->faults(bank_fault_, t0, t1);
   loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
-              coarse_nm_, t0, t1);
+              coarse_nm_, t0, t1, ahead);
   for (Eigen::Index k = t0; k < t1; ++k) {
     if (coarse_nm_[k] != 0.0) bank_->coarse_step_nm(k, coarse_nm_[k]);
   }
@@ -98,11 +144,16 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory) noe
   }
 }
 
-void ArrayEngine::commit_sample() noexcept {
-  bank_->commit_sample();
-  osc_.end_sample();
-  loops_.end_sample();
-  ++sample_;
+void ArrayEngine::step_block(const std::vector<Shard>& chunks, LateralTrajectory* trajectory,
+                             std::int64_t samples) noexcept {
+  for (const Shard& c : chunks)
+    for (std::int64_t j = 0; j < samples; ++j) step_shard(c, trajectory, j);
+}
+
+void ArrayEngine::commit_samples(std::int64_t samples) noexcept {
+  if (bank_->supports_shards()) bank_->commit_samples(samples);
+  loops_.advance(samples);
+  sample_ += samples;
 }
 
 RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
@@ -112,18 +163,32 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
   std::int64_t in_block = 0;
   acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
-  const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / config_.min_tips_per_thread));
-  const std::vector<Shard> shards = make_shards(std::min(threads_, by_size));
+  // Time blocks need a bank whose tips read nothing of other chunks; otherwise (and when asked
+  // to) every tip steps one sample at a time.
+  const bool blocks = time_blocks(control.sample_by_sample);
+  const std::vector<Shard> shards = run_shards(blocks);
   const int n_workers = static_cast<int>(shards.size()) - 1;
+  const std::int64_t max_block = blocks ? config_.max_block_samples : 1;
+  std::vector<std::vector<Shard>> chunks;
+  for (const Shard& sh : shards)
+    chunks.push_back(blocks ? chunks_of(sh, n_workers > 0) : std::vector<Shard>{sh});
 
-  // Everything that is not per-tip work happens here, on the calling thread, between samples.
-  // Returns true when the run should stop after this sample.
-  std::int64_t done = 0;
-  auto between_samples = [&]() -> bool {
-    commit_sample();
-    ++done;
+  // The run advances in blocks of samples that never cross a recorded block's end, a progress
+  // report or the end of the run; everything between blocks (commit, recording, observer,
+  // progress, cancel) happens on the calling thread.
+  std::int64_t done = 0, next_progress = progress_every;
+  auto block_length = [&]() -> std::int64_t {
+    std::int64_t b = std::min(control.decimation - in_block, samples - done);
+    if (control.progress) b = std::min(b, next_progress - done);
+    return std::max<std::int64_t>(1, std::min(b, max_block));
+  };
+  // Returns true when the run should stop after this block.
+  auto between_blocks = [&](std::int64_t b) -> bool {
+    commit_samples(b);
+    done += b;
+    in_block += b;
     bool stop = false;
-    if (++in_block == control.decimation) {
+    if (in_block == control.decimation) {
       const double inv = 1.0 / static_cast<double>(in_block);
       blk_u_ = acc_u_ * inv; blk_i_ = acc_i_ * inv; blk_a_ = acc_a_ * inv; blk_e_ = acc_e_ * inv;
       blk_dc_ = acc_dc_ * inv;
@@ -143,37 +208,49 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
         }
       }
     }
-    if (control.progress && done % progress_every == 0)
+    const bool last = stop || done >= samples;
+    if (control.progress && (done >= next_progress || last)) {
       control.progress(static_cast<double>(done) / static_cast<double>(samples));
-    return stop || done >= samples;
+      while (next_progress <= done) next_progress += progress_every;
+    }
+    return last;
   };
 
   if (samples == 0) return result;
   if (control.observer) control.observer->on_run_start(*this);
+  std::int64_t b = block_length();
   if (n_workers == 0) {
     for (;;) {
-      step_shard(shards[0], control.trajectory);
-      if (between_samples()) break;
+      step_block(chunks[0], control.trajectory, b);
+      if (between_blocks(b)) break;
+      b = block_length();
     }
   } else {
     SampleBarrier barrier(n_workers);
     std::atomic<bool> stop{false};
+    // Written by the calling thread between blocks, before the barrier releases the workers.
+    std::int64_t shared_b = b;
     std::vector<std::thread> workers;
     workers.reserve(static_cast<std::size_t>(n_workers));
     for (int w = 1; w <= n_workers; ++w) {
       workers.emplace_back([&, w] {
         for (;;) {
-          step_shard(shards[static_cast<std::size_t>(w)], control.trajectory);
+          step_block(chunks[static_cast<std::size_t>(w)], control.trajectory, shared_b);
           barrier.worker_arrive_and_wait();
           if (stop.load(std::memory_order_acquire)) break;
         }
       });
     }
     for (;;) {
-      step_shard(shards[0], control.trajectory);
+      step_block(chunks[0], control.trajectory, b);
       barrier.master_wait_all();
-      const bool last = between_samples();
-      if (last) stop.store(true, std::memory_order_release);
+      const bool last = between_blocks(b);
+      if (last) {
+        stop.store(true, std::memory_order_release);
+      } else {
+        b = block_length();
+        shared_b = b;
+      }
       barrier.master_release();
       if (last) break;
     }

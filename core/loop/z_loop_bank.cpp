@@ -278,12 +278,13 @@ bool ZLoopBank::busy(Eigen::Index k) const noexcept {
   return m == ZMode::approaching || m == ZMode::switching_over;
 }
 
-void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept {
+void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event,
+                     std::int64_t now) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
   phase_[k] = 0;  // a trip retracts at once
   status_[k] = static_cast<std::uint8_t>(status);
   event_[k] = static_cast<std::uint8_t>(event);
-  event_sample_[k] = sample_;
+  event_sample_[k] = now;
   u_[k] = u_min_;
 }
 
@@ -299,7 +300,8 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
 void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
                      const MaskArray& channel_saturated, const MaskArray& bank_fault,
                      Eigen::ArrayXd& u_V, MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm,
-                     Eigen::Index begin, Eigen::Index end) noexcept {
+                     Eigen::Index begin, Eigen::Index end, std::int64_t ahead) noexcept {
+  const std::int64_t now = sample_ + ahead;
   if (step_steady_didz(ln_didz_A, channel_saturated, bank_fault, u_V, modulation_on,
                        coarse_request_nm, begin, end))
     return;
@@ -310,7 +312,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
     const ZMode m = static_cast<ZMode>(mode_[k]);
 
     if (bank_fault[k] && m != ZMode::withdrawn) {
-      trip(k, TipStatus::pull_in, LoopEvent::pull_in_withdrawn);
+      trip(k, TipStatus::pull_in, LoopEvent::pull_in_withdrawn, now);
       continue;
     }
 
@@ -325,13 +327,13 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
       if (!tone && channel_saturated[k]) crash = true;
       crash_count_[k] = crash ? crash_count_[k] + 1 : 0;
       if (crash_count_[k] >= crash_samples_[k]) {
-        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn);
+        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn, now);
         continue;
       }
       // A long-clipped channel blinds the lock-ins too.
       sat_count_[k] = channel_saturated[k] ? sat_count_[k] + 1 : 0;
       if (tone && sat_count_[k] >= kBlindSaturationSamples) {
-        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn);
+        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn, now);
         continue;
       }
     }
@@ -371,7 +373,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
             }
             status_[k] = static_cast<std::uint8_t>(TipStatus::tracking);
             event_[k] = static_cast<std::uint8_t>(LoopEvent::tunnelling_detected);
-            event_sample_[k] = sample_;
+            event_sample_[k] = now;
             crash_count_[k] = 0;
             active_[k] = 1;
           } else {
@@ -386,13 +388,13 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
           u_[k] = u_min_;
           if (--timer_[k] <= 0) {
             if (coarse_steps_[k] >= p.max_coarse_steps) {
-              trip(k, TipStatus::fault, LoopEvent::approach_failed);
+              trip(k, TipStatus::fault, LoopEvent::approach_failed, now);
               break;
             }
             coarse_request_nm[k] = p.coarse_step_nm;
             ++coarse_steps_[k];
             event_[k] = static_cast<std::uint8_t>(LoopEvent::coarse_step);
-            event_sample_[k] = sample_;
+            event_sample_[k] = now;
             phase_[k] = kPhaseCoarse;
             timer_[k] = samples_for(p.coarse_step_s, fs_);
           }
@@ -427,7 +429,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
             pi_.preset(k, u_[k], error_[k]);
             mode_[k] = static_cast<std::uint8_t>(ZMode::constant_didz);
             event_[k] = static_cast<std::uint8_t>(LoopEvent::switch_over_done);
-            event_sample_[k] = sample_;
+            event_sample_[k] = now;
             count_[k] = 0;
           }
         }

@@ -151,13 +151,15 @@ class ZLoopBank {
   void step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
             const MaskArray& channel_saturated, const MaskArray& bank_fault, Eigen::ArrayXd& u_V,
             MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm) noexcept;
-  // Threaded form: tips [begin, end) only, writing only those entries of the outputs; one
-  // thread then calls end_sample() once per sample.
+  // Threaded form: tips [begin, end) only, writing only those entries of the outputs. The
+  // sample stepped is sample() + ahead: a time block steps a range of tips through several
+  // samples before the next range; advance(n) then moves sample() past the n samples.
   void step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
             const MaskArray& channel_saturated, const MaskArray& bank_fault, Eigen::ArrayXd& u_V,
             MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm, Eigen::Index begin,
-            Eigen::Index end) noexcept;
+            Eigen::Index end, std::int64_t ahead = 0) noexcept;
   void end_sample() noexcept { ++sample_; }
+  void advance(std::int64_t samples) noexcept { sample_ += samples; }
 
   ZMode mode(Eigen::Index k) const noexcept { return static_cast<ZMode>(mode_[k]); }
   TipStatus status(Eigen::Index k) const noexcept { return static_cast<TipStatus>(status_[k]); }
@@ -175,7 +177,7 @@ class ZLoopBank {
   void check(Eigen::Index k) const;
   // A channel clipped this long blinds every lock-in on it: withdraw all its engaged tips.
   static constexpr int kBlindSaturationSamples = 50;
-  void trip(Eigen::Index k, TipStatus status, LoopEvent event) noexcept;
+  void trip(Eigen::Index k, TipStatus status, LoopEvent event, std::int64_t now) noexcept;
   // The common case of step() (every tip of the range in constant di/dz, nothing happening):
   // returns false, having written nothing, when the range needs the general step.
   bool step_steady_didz(const Eigen::ArrayXd& ln_didz_A, const MaskArray& channel_saturated,

@@ -243,6 +243,10 @@ void bind_engine(py::module_& m) {
       .def_readwrite("didz_crossover_hz", &EC::didz_crossover_hz)
       .def_readwrite("threads", &EC::threads)
       .def_readwrite("min_tips_per_thread", &EC::min_tips_per_thread)
+      .def_readwrite("min_tips_per_thread_sample_by_sample",
+                     &EC::min_tips_per_thread_sample_by_sample)
+      .def_readwrite("chunk_tips", &EC::chunk_tips)
+      .def_readwrite("max_block_samples", &EC::max_block_samples)
       .def_property(
           "notch_bandwidth_hz", [](const EC& c) { return c.notch.bandwidth_hz; },
           [](EC& c, double v) { c.notch.bandwidth_hz = v; })
@@ -261,7 +265,7 @@ void bind_engine(py::module_& m) {
       .def_property_readonly("time_s", &E::time_s)
       .def_property_readonly("sample", &E::sample)
       .def_property_readonly("threads", &E::threads)
-      .def("effective_threads", &E::effective_threads)
+      .def("effective_threads", &E::effective_threads, py::arg("sample_by_sample") = false)
       .def("set_threads", &E::set_threads, py::arg("threads"))
       .def("set_modulation", &E::set_modulation, py::arg("tip"), py::arg("frequency_hz"),
            py::arg("amplitude_V") = -1.0)

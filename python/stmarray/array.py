@@ -308,8 +308,10 @@ class Array:
         (True or a dict of spreads) seeds per-tip scale, rotation, offset, drift and creep from
         ``calibration_seed`` (default ``seed``), kept as ground truth in ``array.geometry``.
         threads: up to this many threads step the array, each owning whole channels, but only
-        while each gets at least ``min_tips_per_thread`` tips (default 512: below that the
-        hand-off costs more than the second core gives). Results do not depend on either.
+        while each gets at least ``min_tips_per_thread`` tips (default 64: below that the
+        hand-off costs more than the second core gives; with neighbour crosstalk, which steps
+        every tip one sample at a time, ``EngineConfig.min_tips_per_thread_sample_by_sample``,
+        512). Results do not depend on either.
         """
         n_tips = int(n_tips)
         if n_tips < 1:

@@ -13,7 +13,10 @@
 //              best of 5. Thread CPU time (CLOCK_THREAD_CPUTIME_ID) for single-threaded runs;
 //              wall time (CLOCK_MONOTONIC) and process CPU time for 2-thread runs. Sample
 //              counts are sized from a probe so each measurement takes ~0.4 s (naive ~0.4 s).
-//              A separate pass times every sample (wall) for the mean and worst per-sample time.
+//              The optimised engine runs as users run it: time blocks (chunks of tips stepped
+//              through up to a recorded block of samples each; bit-identical to stepping every
+//              tip one sample at a time). A separate pass steps sample by sample, as a hardware
+//              port must, and times every sample (wall) for the mean and worst per-sample time.
 //   reports    tip_samples_per_s (N x samples / time), naive_tip_samples_per_s, ratio_vs_naive,
 //              realtime_factor (simulated s per wall s at 100 kHz), per-sample mean/worst, table
 //              on stdout and --json FILE. For threads = 2: tip_samples_per_s is from wall time
@@ -237,6 +240,7 @@ CaseResult run_case(int n, bool shared, bool smoke, int reps, double target_s) {
     SampleTimer timer(static_cast<std::size_t>(m));
     engine::RunControl ctl;
     ctl.trajectory = &timer;
+    ctl.sample_by_sample = true;
     p.optimised->run(m, ctl);
     (threads == 1 ? r.opt1_ps : r.opt2_ps) = summarise(timer.samples_us());
   }

@@ -31,7 +31,7 @@ ArrayRig make(tips::SimulatedTipBankConfig cfg, int threads = 1) {
   r.bank = std::make_shared<tips::SimulatedTipBank>(cfg, surface);
   engine::EngineConfig ec;
   ec.threads = threads;
-  ec.min_tips_per_thread = 16;
+  ec.min_tips_per_thread = ec.min_tips_per_thread_sample_by_sample = 16;
   r.eng = std::make_unique<engine::ArrayEngine>(r.bank, ec);
   return r;
 }
