@@ -403,6 +403,15 @@ int main(int argc, char** argv) {
                  "  \"sample_rate_hz\": %s,\n  \"repetitions\": %d,\n  \"hardware_threads\": %u,\n",
                  num(fs).c_str(), reps, std::thread::hardware_concurrency());
     std::fprintf(f, "  \"surface\": \"flat\",\n  \"state\": \"constant di/dz on every tip\",\n");
+    {
+      const engine::EngineConfig ec;
+      std::fprintf(f,
+                   "  \"stepping\": \"time blocks\",\n  \"chunk_tips\": %d,\n  "
+                   "\"max_block_samples\": %d,\n  \"decimation\": %lld,\n  "
+                   "\"per_sample_timing\": \"sample by sample\",\n",
+                   ec.chunk_tips, ec.max_block_samples,
+                   static_cast<long long>(engine::RunControl{}.decimation));
+    }
     std::fprintf(f, "  \"elapsed_s\": %s,\n  \"all_steady\": %s,\n", num(elapsed).c_str(),
                  all_steady ? "true" : "false");
     std::fprintf(f, "  \"cases\": [\n");
