@@ -133,10 +133,17 @@ void OscillatorBank::step(Eigen::Index begin, Eigen::Index end) noexcept {
     s[k] = sn * g;
   }
   std::uint64_t* __restrict count = count_.data();
-  std::uint64_t* __restrict next = next_resync_.data();
+  const std::uint64_t* __restrict next = next_resync_.data();
+  // Count and test in SIMD lanes; re-seed (rare: once per resync_interval) on the scalar path.
+  std::uint64_t due = 0;
   for (Eigen::Index k = begin; k < end; ++k) {
-    if (++count[k] != next[k]) continue;
-    next[k] += resync_interval_;
+    ++count[k];
+    due |= count[k] == next[k] ? 1u : 0u;
+  }
+  if (due == 0) return;
+  for (Eigen::Index k = begin; k < end; ++k) {
+    if (count_[static_cast<std::size_t>(k)] != next_resync_[static_cast<std::size_t>(k)]) continue;
+    next_resync_[static_cast<std::size_t>(k)] += resync_interval_;
     resync(k);
   }
 }

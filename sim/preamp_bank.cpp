@@ -13,6 +13,35 @@ namespace stmarray::sim {
 
 namespace {
 constexpr std::uint64_t kDefaultSeedBase = 0x9EA3B0A7ULL;
+
+// The exact ZOH of the preamp over channels [b, e), with the input noise sig * n added where
+// sig > 0 (n null: no noise). Out of line over restrict pointers so it vectorises.
+[[gnu::noinline]] void preamp_range(const double* __restrict in, const double* __restrict n,
+                                    const double* __restrict sig, const double* __restrict p00,
+                                    const double* __restrict p01, const double* __restrict p10,
+                                    const double* __restrict p11, const double* __restrict g0,
+                                    const double* __restrict g1, double* __restrict s0,
+                                    double* __restrict s1, double* __restrict out, Eigen::Index b,
+                                    Eigen::Index e) noexcept {
+  if (n != nullptr) {
+    for (Eigen::Index c = b; c < e; ++c) {
+      const double x = in[c] == in[c] ? in[c] : 0.0;
+      const double i = sig[c] > 0.0 ? x + sig[c] * n[c] : x;
+      const double a = s0[c], bb = s1[c];
+      s0[c] = p00[c] * a + p01[c] * bb + g0[c] * i;
+      s1[c] = p10[c] * a + p11[c] * bb + g1[c] * i;
+      out[c] = s0[c];
+    }
+  } else {
+    for (Eigen::Index c = b; c < e; ++c) {
+      const double i = in[c] == in[c] ? in[c] : 0.0;
+      const double a = s0[c], bb = s1[c];
+      s0[c] = p00[c] * a + p01[c] * bb + g0[c] * i;
+      s1[c] = p10[c] * a + p11[c] * bb + g1[c] * i;
+      out[c] = s0[c];
+    }
+  }
+}
 std::string num(double x) { return std::to_string(x); }
 }  // namespace
 
@@ -50,10 +79,11 @@ PreampBank::PreampBank(Eigen::Index n_channels, double sample_rate_hz)
   params_.assign(static_cast<std::size_t>(n_channels), PreampParams{});
   for (auto* a : {&out_V_, &s0_, &s1_, &p00_, &p01_, &p10_, &p11_, &g0_, &g1_, &noise_sigma_A_})
     a->setZero(n_channels);
-  rng_.resize(static_cast<std::size_t>(n_channels));
+  rng_ = RngBank(n_channels);
+  noisy_.setZero(n_channels);
+  draw_.setZero(n_channels);
   for (Eigen::Index c = 0; c < n_channels; ++c) {
-    rng_[static_cast<std::size_t>(c)].seed(
-        derive_seed(kDefaultSeedBase, static_cast<std::uint64_t>(c)));
+    rng_.seed(c, derive_seed(kDefaultSeedBase, static_cast<std::uint64_t>(c)));
     configure(c, PreampParams{});
   }
 }
@@ -95,6 +125,7 @@ void PreampBank::configure(Eigen::Index channel, const PreampParams& p) {
   }
   noise_sigma_A_[c] =
       white_noise_sigma(p.input_noise_A_per_rtHz * p.input_noise_A_per_rtHz, sample_rate_hz_);
+  noisy_[c] = noise_sigma_A_[c] > 0.0 ? 1 : 0;
   s0_[c] = s1_[c] = out_V_[c] = 0.0;
 }
 
@@ -103,7 +134,7 @@ const PreampParams& PreampBank::params(Eigen::Index channel) const {
 }
 
 void PreampBank::set_seed(Eigen::Index channel, std::uint64_t seed) {
-  rng_[static_cast<std::size_t>(check(channel, "set_seed"))].seed(seed);
+  rng_.seed(check(channel, "set_seed"), seed);
 }
 
 void PreampBank::set_noise(bool enabled) noexcept { noise_enabled_ = enabled; }
@@ -129,30 +160,15 @@ void PreampBank::step(const Eigen::ArrayXd& current_A) noexcept { step(current_A
 
 void PreampBank::step(const Eigen::ArrayXd& current_A, Eigen::Index begin, Eigen::Index end) noexcept {
   assert(current_A.size() == out_V_.size());
-  const double* in = current_A.data();
-  double* s0 = s0_.data();
-  double* s1 = s1_.data();
-  double* out = out_V_.data();
-  const double *p00 = p00_.data(), *p01 = p01_.data(), *p10 = p10_.data(), *p11 = p11_.data();
-  const double *g0 = g0_.data(), *g1 = g1_.data(), *sig = noise_sigma_A_.data();
+  const double* noise = nullptr;
   if (noise_enabled_) {
-    for (Eigen::Index c = begin; c < end; ++c) {
-      double i = in[c] == in[c] ? in[c] : 0.0;
-      if (sig[c] > 0.0) i += sig[c] * rng_[static_cast<std::size_t>(c)].normal();
-      const double a = s0[c], b = s1[c];
-      s0[c] = p00[c] * a + p01[c] * b + g0[c] * i;
-      s1[c] = p10[c] * a + p11[c] * b + g1[c] * i;
-      out[c] = s0[c];
-    }
-  } else {
-    for (Eigen::Index c = begin; c < end; ++c) {
-      const double i = in[c] == in[c] ? in[c] : 0.0;
-      const double a = s0[c], b = s1[c];
-      s0[c] = p00[c] * a + p01[c] * b + g0[c] * i;
-      s1[c] = p10[c] * a + p11[c] * b + g1[c] * i;
-      out[c] = s0[c];
-    }
+    // Channels without noise draw nothing (their draw is 0 and adds nothing).
+    rng_.normal(draw_.data(), begin, end, noisy_.data());
+    noise = draw_.data();
   }
+  preamp_range(current_A.data(), noise, noise_sigma_A_.data(), p00_.data(), p01_.data(),
+               p10_.data(), p11_.data(), g0_.data(), g1_.data(), s0_.data(), s1_.data(),
+               out_V_.data(), begin, end);
 }
 
 std::complex<double> PreampBank::response_V_per_A(Eigen::Index channel, double frequency_hz) const {

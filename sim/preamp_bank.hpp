@@ -13,7 +13,8 @@
 // response_V_per_A() is the exact transfer function of that discrete model, e1^T (zI - Phi)^{-1}
 // Gamma at z = e^{jwT} (one-sample delay included; DC value R). At the default 100 kHz the
 // noise is 4 fA/rtHz * sqrt(50 kHz) = 0.894 pA rms per sample. A NaN input counts as 0 A.
-// Noise draws come from the channel's Rng (set_seed); none when disabled or the density is 0.
+// Noise draws come from the channel's stream (set_seed; the draws an Rng seeded the same way
+// gives); none when disabled or the density is 0.
 
 #include <Eigen/Core>
 #include <complex>
@@ -57,7 +58,9 @@ class PreampBank {
   Eigen::ArrayXd out_V_;
   Eigen::ArrayXd s0_, s1_;  // states
   Eigen::ArrayXd p00_, p01_, p10_, p11_, g0_, g1_, noise_sigma_A_;
-  std::vector<Rng> rng_;
+  RngBank rng_;                                     // one stream per channel
+  Eigen::Array<std::uint8_t, Eigen::Dynamic, 1> noisy_;  // noise_sigma_A_ > 0
+  Eigen::ArrayXd draw_;                              // scratch: this sample's draws
 };
 
 }  // namespace stmarray::sim

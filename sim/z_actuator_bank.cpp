@@ -88,6 +88,61 @@ void discretise(double w0, double Q, double k, double ke, double T, double tempe
   out[8] = l11 * w0;
 }
 
+
+// The piezotube pass over tips [b, e): exact ZOH of the linear resonator with the drive force
+// (and an extra force when f_in is not null). Out of line over restrict pointers so it
+// vectorises (inlined into step(), GCC 12 leaves it scalar); the same operations for every lane.
+[[gnu::noinline]] void zoh_range(const double* __restrict u_in, const double* __restrict f_in,
+                                 const double* __restrict kf, const double* __restrict p00,
+                                 const double* __restrict p01, const double* __restrict p10,
+                                 const double* __restrict p11, const double* __restrict g0,
+                                 const double* __restrict g1, double* __restrict z,
+                                 double* __restrict v, double max_drive_V, double max_force_N,
+                                 Eigen::Index b, Eigen::Index e) noexcept {
+  if (f_in != nullptr) {
+    for (Eigen::Index k = b; k < e; ++k) {
+      const double F = kf[k] * sanitize(u_in[k], max_drive_V) + sanitize(f_in[k], max_force_N);
+      const double zk = z[k], vk = v[k];
+      z[k] = p00[k] * zk + p01[k] * vk + g0[k] * F;
+      v[k] = p10[k] * zk + p11[k] * vk + g1[k] * F;
+    }
+  } else {
+    for (Eigen::Index k = b; k < e; ++k) {
+      const double F = kf[k] * sanitize(u_in[k], max_drive_V);
+      const double zk = z[k], vk = v[k];
+      z[k] = p00[k] * zk + p01[k] * vk + g0[k] * F;
+      v[k] = p10[k] * zk + p11[k] * vk + g1[k] * F;
+    }
+  }
+}
+
+// The mechanical stop, pull-in flags and the outputs in nm over tips [b, e) (restrict,
+// vectorises).
+[[gnu::noinline]] void stop_range(const double* __restrict stop, std::uint8_t* __restrict pulled,
+                                  double* __restrict z, double* __restrict v,
+                                  double* __restrict z_nm, double* __restrict v_nm, Eigen::Index b,
+                                  Eigen::Index e) noexcept {
+  for (Eigen::Index k = b; k < e; ++k) {
+    const bool hit = z[k] > stop[k];
+    pulled[k] = static_cast<std::uint8_t>(pulled[k] | (hit ? 1 : 0));
+    z[k] = hit ? stop[k] : z[k];
+    v[k] = hit ? 0.0 : v[k];
+    z_nm[k] = z[k] * kNmPerM;
+    v_nm[k] = v[k] * kNmPerM;
+  }
+}
+
+// Thermal kicks: z += l00 n0, v += l10 n0 + l11 n1 over tips [b, e) (restrict, vectorises).
+[[gnu::noinline]] void thermal_range(const double* __restrict l00, const double* __restrict l10,
+                                     const double* __restrict l11, const double* __restrict n0,
+                                     const double* __restrict n1, double* __restrict z,
+                                     double* __restrict v, Eigen::Index b, Eigen::Index e) noexcept {
+  for (Eigen::Index k = b; k < e; ++k) {
+    z[k] += l00[k] * n0[k];
+    v[k] += l10[k] * n0[k] + l11[k] * n1[k];
+  }
+}
+
 }  // namespace
 
 // --- parameters -----------------------------------------------------------------------------
@@ -389,21 +444,8 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& ex
   if (n_mems_ < n) {
     const double *p00 = p00_.data(), *p01 = p01_.data(), *p10 = p10_.data(), *p11 = p11_.data();
     const double *g0 = g0_.data(), *g1 = g1_.data(), *kf = force_gain_N_per_V_.data();
-    if (has_force) {
-      for (Eigen::Index k = begin; k < end; ++k) {
-        const double F = kf[k] * sanitize(u_in[k], kMaxDrive_V) + sanitize(f_in[k], kMaxForce_N);
-        const double zk = z[k], vk = v[k];
-        z[k] = p00[k] * zk + p01[k] * vk + g0[k] * F;
-        v[k] = p10[k] * zk + p11[k] * vk + g1[k] * F;
-      }
-    } else {
-      for (Eigen::Index k = begin; k < end; ++k) {
-        const double F = kf[k] * sanitize(u_in[k], kMaxDrive_V);
-        const double zk = z[k], vk = v[k];
-        z[k] = p00[k] * zk + p01[k] * vk + g0[k] * F;
-        v[k] = p10[k] * zk + p11[k] * vk + g1[k] * F;
-      }
-    }
+    zoh_range(u_in, has_force ? f_in : nullptr, kf, p00, p01, p10, p11, g0, g1, z, v, kMaxDrive_V,
+              kMaxForce_N, begin, end);
     if (thermal) {
       // Two draws per noisy piezotube, from its own stream (n0 then n1); a masked-out tip draws
       // nothing and its zero draws add nothing.
@@ -413,10 +455,7 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& ex
       double* n1 = n1_.data();
       rng_.normal(n0, begin, end, mask);
       rng_.normal(n1, begin, end, mask);
-      for (Eigen::Index k = begin; k < end; ++k) {
-        z[k] += l00[k] * n0[k];
-        v[k] += l10[k] * n0[k] + l11[k] * n1[k];
-      }
+      thermal_range(l00, l10, l11, n0, n1, z, v, begin, end);
     }
   }
 
@@ -456,18 +495,7 @@ void ZActuatorBank::step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& ex
   }
 
   // Pass 3 (contiguous): mechanical stop at g0/3 (+inf for piezotubes), flags, outputs in nm.
-  const double* stop = stop_m_.data();
-  std::uint8_t* pulled = pulled_in_.data();
-  double* z_nm = z_nm_.data();
-  double* v_nm = v_nm_per_s_.data();
-  for (Eigen::Index k = begin; k < end; ++k) {
-    const bool hit = z[k] > stop[k];
-    pulled[k] = static_cast<std::uint8_t>(pulled[k] | (hit ? 1 : 0));
-    z[k] = hit ? stop[k] : z[k];
-    v[k] = hit ? 0.0 : v[k];
-    z_nm[k] = z[k] * kNmPerM;
-    v_nm[k] = v[k] * kNmPerM;
-  }
+  stop_range(stop_m_.data(), pulled_in_.data(), z, v, z_nm_.data(), v_nm_per_s_.data(), begin, end);
 }
 
 // --- analysis -------------------------------------------------------------------------------
