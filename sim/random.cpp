@@ -185,15 +185,22 @@ void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,
       rej[k] = active[k] ? rej[k] : 0;
     }
   }
-  // Pass 3, scalar: the rest of Rng::normal for the draws that left their layer's core.
-  for (std::int64_t k = begin; k < end; ++k) {
-    if (!rej[k]) continue;
-    Rng r = stream(k);
-    out[k] = r.normal_rejected(uu[k]);
-    s0[k] = r.s_[0];
-    s1[k] = r.s_[1];
-    s2[k] = r.s_[2];
-    s3[k] = r.s_[3];
+  // Pass 3, scalar: the rest of Rng::normal for the draws that left their layer's core (~1.2 %),
+  // found by testing 8 streams at a time (~9 % of groups hold one).
+  for (std::int64_t g = begin; g < end; g += 8) {
+    const std::int64_t g_end = g + 8 < end ? g + 8 : end;
+    std::uint64_t any = 0;
+    for (std::int64_t k = g; k < g_end; ++k) any |= rej[k];
+    if (any == 0) continue;
+    for (std::int64_t k = g; k < g_end; ++k) {
+      if (!rej[k]) continue;
+      Rng r = stream(k);
+      out[k] = r.normal_rejected(uu[k]);
+      s0[k] = r.s_[0];
+      s1[k] = r.s_[1];
+      s2[k] = r.s_[2];
+      s3[k] = r.s_[3];
+    }
   }
 }
 
