@@ -6,8 +6,9 @@
 //   conductance_S(x, y)  junction prefactor sigma (i = sigma * V_b * exp(-2 kappa delta))
 //
 // Implementations are immutable while being sampled, except through explicit state changes
-// (lithography changes H occupancy between, never during, engine steps). sample_many() is
-// called once per engine sample with the lateral positions of all tips.
+// (lithography changes H occupancy between, never during, engine runs: tips in different
+// chunks of a time block are at different samples). The engine calls sample_range() per sample
+// for each range of tips it steps; sample_many() is the same for all tips.
 
 #include <Eigen/Core>
 

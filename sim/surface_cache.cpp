@@ -30,33 +30,51 @@ void Si100SurfaceCache::invalidate() noexcept {
 void Si100SurfaceCache::sample_many(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
                                     Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
                                     Eigen::ArrayXd& conductance_S) const noexcept {
+  sample_range(x_nm, y_nm, height_nm, barrier_eV, conductance_S, 0, x_nm.size());
+}
+
+void Si100SurfaceCache::sample_range(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                                     Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
+                                     Eigen::ArrayXd& conductance_S, Eigen::Index begin,
+                                     Eigen::Index end) const noexcept {
   const std::uint64_t generation = surface_.occupancy_generation();
-  const Eigen::Index n = x_nm.size();
   const auto n_cached = static_cast<Eigen::Index>(windows_.size());
-  for (Eigen::Index k = 0; k < n; ++k) {
+  std::uint64_t cached = 0, direct = 0, rebuilds = 0;
+  for (Eigen::Index k = begin; k < end; ++k) {
     const double x = x_nm[k], y = y_nm[k];
     SurfaceSample s;
     if (k < n_cached) {
       Si100Surface::Neighbourhood& w = windows_[static_cast<std::size_t>(k)];
       if (w.generation != generation || !w.contains(x, y)) {
         surface_.build_neighbourhood(x, y, params_.window_half_width_nm, w);
-        ++stats_.rebuilds;
+        ++rebuilds;
       }
       if (w.usable) {
         s = surface_.sample_in(w, x, y);
-        ++stats_.cached_samples;
+        ++cached;
       } else {
         s = surface_.sample(x, y);
-        ++stats_.direct_samples;
+        ++direct;
       }
     } else {
       s = surface_.sample(x, y);
-      ++stats_.direct_samples;
+      ++direct;
     }
     height_nm[k] = s.height_nm;
     barrier_eV[k] = s.barrier_eV;
     conductance_S[k] = s.conductance_S;
   }
+  stats_.cached.fetch_add(cached, std::memory_order_relaxed);
+  stats_.direct.fetch_add(direct, std::memory_order_relaxed);
+  stats_.rebuilds.fetch_add(rebuilds, std::memory_order_relaxed);
+}
+
+Si100SurfaceCache::Stats Si100SurfaceCache::stats() const noexcept {
+  Stats s;
+  s.cached_samples = stats_.cached.load(std::memory_order_relaxed);
+  s.direct_samples = stats_.direct.load(std::memory_order_relaxed);
+  s.rebuilds = stats_.rebuilds.load(std::memory_order_relaxed);
+  return s;
 }
 
 }  // namespace stmarray::sim

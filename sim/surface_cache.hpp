@@ -19,10 +19,12 @@
 // the tip dwells; and a bilinear grid fine enough for pm accuracy on a 0.384 nm lattice is
 // ~0.01 nm, i.e. 10^4 points per nm^2 per field.
 //
-// Not thread-safe: sample_many() mutates the windows (mutable state behind a const interface,
-// as the Surface contract requires). Use one cache per thread / per group of tips. sample()
-// is stateless and forwards to the surface.
+// sample_many() and sample_range() mutate the windows (mutable state behind a const interface,
+// as the Surface contract requires), tip k's window only: concurrent sample_range() calls on
+// disjoint tip ranges are safe (the statistics are atomic), anything else on one cache is not.
+// sample() is stateless and forwards to the surface.
 
+#include <atomic>
 #include <cstdint>
 #include <vector>
 
@@ -51,15 +53,23 @@ class Si100SurfaceCache final : public Surface {
                    Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
                    Eigen::ArrayXd& conductance_S) const noexcept override;
 
+  void sample_range(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                    Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
+                    Eigen::ArrayXd& conductance_S, Eigen::Index begin,
+                    Eigen::Index end) const noexcept override;
+
   void invalidate() noexcept;
-  const Stats& stats() const noexcept { return stats_; }
+  Stats stats() const noexcept;
   const Params& params() const noexcept { return params_; }
 
  private:
   const Si100Surface& surface_;
   Params params_;
   mutable std::vector<Si100Surface::Neighbourhood> windows_;
-  mutable Stats stats_;
+  struct AtomicStats {
+    std::atomic<std::uint64_t> cached{0}, direct{0}, rebuilds{0};
+  };
+  mutable AtomicStats stats_;
 };
 
 }  // namespace stmarray::sim

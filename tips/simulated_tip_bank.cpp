@@ -68,6 +68,7 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
                config.sample_rate_hz) {
   config_.validate();
   if (!surface_) throw std::invalid_argument(where("a surface is required"));
+  attach_surface();
   topology_ = config_.topology.n_tips() ? config_.topology : mux::ChannelTopology::dedicated(n_);
   channel_of_ = topology_.channel_of_tip();
 
@@ -247,6 +248,19 @@ void SimulatedTipBank::set_base_nm(Eigen::Index tip, double base_nm) { base_nm_[
 void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) {
   if (!surface) throw std::invalid_argument(where("a surface is required"));
   surface_ = std::move(surface);
+  attach_surface();
+}
+
+void SimulatedTipBank::attach_surface() {
+  surface_cache_.reset();
+  sampler_ = surface_.get();
+  const auto* si = dynamic_cast<const sim::Si100Surface*>(surface_.get());
+  if (si != nullptr && config_.surface_cache) {
+    sim::Si100SurfaceCache::Params p;
+    p.max_tips = static_cast<int>(n_);
+    surface_cache_ = std::make_unique<sim::Si100SurfaceCache>(*si, p);
+    sampler_ = surface_cache_.get();
+  }
 }
 
 void SimulatedTipBank::step(const Eigen::ArrayXd& z_command_V, const Eigen::ArrayXd& x_nm,
@@ -336,7 +350,7 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
       true_y_nm_[k] = origin_[k].y() + y_nm[k];
     }
   }
-  surface_->sample_range(true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, tb, te);
+  sampler_->sample_range(true_x_nm_, true_y_nm_, h_nm_, phi_eV_, sigma_S_, tb, te);
 
   // Junction.
   junction_range(actuators_.displacement_nm().data(), base_nm_.data(), h_nm_.data(), phi_eV_.data(),

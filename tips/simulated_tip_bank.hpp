@@ -22,6 +22,7 @@
 #include "sim/quantizer.hpp"
 #include "sim/random.hpp"
 #include "sim/surface.hpp"
+#include "sim/surface_cache.hpp"
 #include "sim/z_actuator_bank.hpp"
 #include "tips/tip_bank.hpp"
 
@@ -62,6 +63,9 @@ struct SimulatedTipBankConfig {
   bool preamp_noise = true;
   bool thermal_noise = true;
   bool quantization = true;
+  // A Si100Surface is sampled through a per-tip feature cache (sim/surface_cache.hpp): the same
+  // bits, about half the cost for scanning tips, ~4.4 kB per tip.
+  bool surface_cache = true;
   CrosstalkParams crosstalk;
   // Chip geometry: tip k sits at origin_nm[k] on the surface (scanner frame origin). Empty =
   // a grid of grid_cols columns at pitch_nm.
@@ -139,6 +143,9 @@ class SimulatedTipBank final : public TipBank {
   std::int64_t contact_samples(Eigen::Index tip) const { return contact_samples_[check(tip)]; }
   double time_s() const noexcept { return static_cast<double>(sample_count_) / config_.sample_rate_hz; }
   const sim::Surface& surface() const noexcept { return *surface_; }
+  // The per-tip feature cache in use (null unless the surface is a Si100Surface and
+  // config.surface_cache is on).
+  const sim::Si100SurfaceCache* surface_cache() const noexcept { return surface_cache_.get(); }
   // Replace the surface (between steps), e.g. to raise a step for a crash scenario.
   void set_surface(std::shared_ptr<const sim::Surface> surface);
   void set_base_nm(Eigen::Index tip, double base_nm);
@@ -152,6 +159,9 @@ class SimulatedTipBank final : public TipBank {
 
   SimulatedTipBankConfig config_;
   std::shared_ptr<const sim::Surface> surface_;
+  std::unique_ptr<sim::Si100SurfaceCache> surface_cache_;  // over surface_, when it is a Si100Surface
+  const sim::Surface* sampler_ = nullptr;                  // what step_shard samples: cache or surface
+  void attach_surface();
   Eigen::Index n_;
   mux::ChannelTopology topology_;
   sim::HvAmplifierBank hv_;

@@ -3,7 +3,8 @@
 // n_tips tips whose currents sum into n_channels current channels (preamps) as its topology
 // says. A hardware bank implements the same interface over real DACs and ADCs.
 //
-// Per sample (sample period T = 1 / sample_rate_hz), for all tips at once:
+// Per sample (sample period T = 1 / sample_rate_hz), for every tip (step(): all at once;
+// step_shard(): a shard's tips, possibly several samples ahead of other shards, see below):
 //
 //   z_command_V[k] (DAC volts, before the HV amplifier)  ┐
 //   x_nm[k], y_nm[k] (lateral command, scanner frame)     ├─► step() ─► channel_V[c] (ADC volts)

@@ -1,6 +1,6 @@
 #pragma once
-// The sample-synchronous array engine. Every sample period T = 1/fs (default 100 kHz) it steps,
-// for all tips at once (structure of arrays over tips):
+// The sample-synchronous array engine. Every sample period T = 1/fs (default 100 kHz) of
+// simulated time it steps every tip (structure of arrays over tips):
 //
 //   u_k + z_m,k sin(w_k t)  ──► tip bank (DAC, HV amp, actuator, junction, channel sums, preamp,
 //                               ADC) ──► channel_V[c]
@@ -10,6 +10,10 @@
 // Nothing per sample allocates, throws or blocks. Procedures (approach, switch-over) run inside
 // the loops' state machines; the API starts them and run() advances time. Threads, when asked
 // for, own whole current channels (contiguous tip ranges); results do not depend on their count.
+// Without neighbour crosstalk the engine computes in time blocks (EngineConfig::chunk_tips): a
+// chunk of whole channels through many samples, then the next chunk; every observer and every
+// recorded block still sees all tips at the same sample, and the bits are those of stepping all
+// tips sample by sample (RunControl::sample_by_sample, what a hardware bank needs).
 //
 // Units: u in V (DAC), currents in A, lock-in amplitudes in A (ADC volts / preamp DC gain),
 // calibrated di/dz in A/m, topography in nm (−u times the tip's DC z sensitivity).
@@ -50,9 +54,10 @@ struct EngineConfig {
   // block instead of once per sample, and, with a thread's chunks taken in order, two threads
   // work next to the tip where their ranges meet at opposite ends of a block, so the cache lines
   // there (hardware prefetch pulls a few beyond the range) cross between cores once per block,
-  // not once per sample. With threads every shard gets at least 4 chunks of >= 32 tips for that
-  // reason. Results are bit-identical to sample-by-sample stepping: no tip reads another
-  // chunk's state. chunk_tips ~256 keeps a chunk's ~2 kB/tip of state in a 2 MB L2.
+  // not once per sample. With threads, chunks are max(32, shard / 4) tips (at most chunk_tips)
+  // for that reason, so a shard of 128 tips or more has at least 4. Results are bit-identical
+  // to sample-by-sample stepping: no tip reads another chunk's state. chunk_tips ~256 keeps a
+  // chunk's ~2 kB/tip of state in a 2 MB L2.
   int chunk_tips = 256;
   int max_block_samples = 1000;
   // A thread is only worth its hand-off with enough tips to step. Measured on 2 cores
@@ -148,7 +153,11 @@ class ArrayEngine {
   // Threads a run actually uses: at most threads(), one per shard of whole channels, and only
   // when each thread gets at least config().min_tips_per_thread tips (min_tips_per_thread_
   // sample_by_sample when the run cannot use time blocks).
-  int effective_threads(bool sample_by_sample = false) const;
+  int effective_threads(bool sample_by_sample = false,
+                        std::int64_t decimation = RunControl{}.decimation) const;
+  // Time blocks shorter than this (a run recording every few samples) thread as if sample by
+  // sample: the hand-off comes nearly every sample.
+  static constexpr std::int64_t kMinThreadedBlock = 16;
 
   // --- procedures (start them; run() advances them) ---
   // Per tip. On a shared channel detection is by the tip's own tone and the tip engages di/dz
@@ -223,7 +232,8 @@ class ArrayEngine {
   // itself when its channels do not hold contiguous tip ranges).
   std::vector<Shard> chunks_of(const Shard& shard, bool threaded) const;
   bool time_blocks(bool sample_by_sample) const noexcept;
-  std::vector<Shard> run_shards(bool blocks) const;
+  bool long_blocks(bool blocks, std::int64_t decimation) const noexcept;
+  std::vector<Shard> run_shards(bool long_blocks) const;
   // Sample sample() + ahead for the shard's tips.
   void step_shard(const Shard& s, LateralTrajectory* trajectory, std::int64_t ahead) noexcept;
   // Samples sample() .. sample() + samples - 1, chunk after chunk.

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <exception>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -85,14 +86,19 @@ bool ArrayEngine::time_blocks(bool sample_by_sample) const noexcept {
   return !sample_by_sample && bank_->supports_shards() && bank_->supports_time_blocks();
 }
 
-std::vector<ArrayEngine::Shard> ArrayEngine::run_shards(bool blocks) const {
-  const int per = blocks ? config_.min_tips_per_thread : config_.min_tips_per_thread_sample_by_sample;
+std::vector<ArrayEngine::Shard> ArrayEngine::run_shards(bool long_blocks) const {
+  const int per =
+      long_blocks ? config_.min_tips_per_thread : config_.min_tips_per_thread_sample_by_sample;
   const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / per));
   return make_shards(std::min(threads_, by_size));
 }
 
-int ArrayEngine::effective_threads(bool sample_by_sample) const {
-  return static_cast<int>(run_shards(time_blocks(sample_by_sample)).size());
+bool ArrayEngine::long_blocks(bool blocks, std::int64_t decimation) const noexcept {
+  return blocks && std::min<std::int64_t>(decimation, config_.max_block_samples) >= kMinThreadedBlock;
+}
+
+int ArrayEngine::effective_threads(bool sample_by_sample, std::int64_t decimation) const {
+  return static_cast<int>(run_shards(long_blocks(time_blocks(sample_by_sample), decimation)).size());
 }
 
 void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
@@ -166,7 +172,9 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   // Time blocks need a bank whose tips read nothing of other chunks; otherwise (and when asked
   // to) every tip steps one sample at a time.
   const bool blocks = time_blocks(control.sample_by_sample);
-  const std::vector<Shard> shards = run_shards(blocks);
+  // Blocks shorter than kMinThreadedBlock hand off nearly every sample: thread as if sample by
+  // sample.
+  const std::vector<Shard> shards = run_shards(long_blocks(blocks, control.decimation));
   const int n_workers = static_cast<int>(shards.size()) - 1;
   const std::int64_t max_block = blocks ? config_.max_block_samples : 1;
   std::vector<std::vector<Shard>> chunks;
@@ -241,10 +249,19 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
         }
       });
     }
+    // The observer and the progress callback may throw (the run then ends there, its samples
+    // committed): release and join the workers before the exception leaves.
+    std::exception_ptr failure;
     for (;;) {
       step_block(chunks[0], control.trajectory, b);
       barrier.master_wait_all();
-      const bool last = between_blocks(b);
+      bool last = true;
+      try {
+        last = between_blocks(b);
+      } catch (...) {
+        failure = std::current_exception();
+        last = true;
+      }
       if (last) {
         stop.store(true, std::memory_order_release);
       } else {
@@ -255,6 +272,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
       if (last) break;
     }
     for (auto& t : workers) t.join();
+    if (failure) std::rethrow_exception(failure);
   }
   result.samples = done;
   return result;

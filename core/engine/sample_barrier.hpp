@@ -1,7 +1,8 @@
 #pragma once
-// Master/worker barrier for the threaded engine, once per sample: workers arrive and spin; the
-// master waits for all of them, runs the per-sample commit (and any block work) alone on the
-// calling thread, then releases the next sample. Spinning on plain loads keeps the hand-off
+// Master/worker barrier for the threaded engine, once per time block (once per sample when the
+// engine steps sample by sample): workers arrive and spin; the master waits for all of them,
+// runs the commit (and any recording, observer and progress work) alone on the calling thread,
+// then releases the next block. Spinning on plain loads keeps the hand-off
 // short; after a while it falls back to PAUSE and then to yield, so an oversubscribed machine
 // degrades instead of stalling.
 

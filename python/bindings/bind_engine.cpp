@@ -50,6 +50,7 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
                                                       t.size() == 4 ? t[2] : 0.0, t.size() == 4 ? t[3] : 0.0);
     ctl.trajectory = traj.get();
   }
+  py::object pending;  // an exception raised by the progress callback, re-raised after the run
   ctl.progress = [&](double fraction) {
     py::gil_scoped_acquire acquire;
     if (PyErr_CheckSignals() != 0) {
@@ -58,7 +59,15 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
       cancel = true;
       return;
     }
-    if (!progress.is_none()) progress(fraction);
+    if (progress.is_none() || cancel) return;
+    // Nothing may leave this callback as an exception: the run is in C++ without the GIL.
+    try {
+      progress(fraction);
+    } catch (py::error_already_set& e) {
+      if (e.matches(PyExc_KeyboardInterrupt)) interrupted = true;
+      pending = py::reinterpret_borrow<py::object>(e.value());
+      cancel = true;
+    }
   };
   engine::RunResult result;
   {
@@ -67,6 +76,10 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
   }
   if (interrupted) {
     PyErr_SetNone(PyExc_KeyboardInterrupt);
+    throw py::error_already_set();
+  }
+  if (pending) {
+    PyErr_SetObject(reinterpret_cast<PyObject*>(Py_TYPE(pending.ptr())), pending.ptr());
     throw py::error_already_set();
   }
   const auto n = static_cast<py::ssize_t>(eng.n_tips());
@@ -143,6 +156,7 @@ void bind_engine(py::module_& m) {
       .def_readwrite("preamp_noise", &BC::preamp_noise)
       .def_readwrite("thermal_noise", &BC::thermal_noise)
       .def_readwrite("quantization", &BC::quantization)
+      .def_readwrite("surface_cache", &BC::surface_cache)
       .def_readwrite("crosstalk", &BC::crosstalk)
       .def_readwrite("origin_nm", &BC::origin_nm)
       .def_readwrite("grid_cols", &BC::grid_cols)
@@ -265,7 +279,8 @@ void bind_engine(py::module_& m) {
       .def_property_readonly("time_s", &E::time_s)
       .def_property_readonly("sample", &E::sample)
       .def_property_readonly("threads", &E::threads)
-      .def("effective_threads", &E::effective_threads, py::arg("sample_by_sample") = false)
+      .def("effective_threads", &E::effective_threads, py::arg("sample_by_sample") = false,
+           py::arg("decimation") = engine::RunControl{}.decimation)
       .def("set_threads", &E::set_threads, py::arg("threads"))
       .def("set_modulation", &E::set_modulation, py::arg("tip"), py::arg("frequency_hz"),
            py::arg("amplitude_V") = -1.0)

@@ -292,6 +292,7 @@ class Array:
         didz_crossover_hz: float | None = None,
         threads: int = 1,
         min_tips_per_thread: int | None = None,
+        min_tips_per_thread_sample_by_sample: int | None = None,
         grid_cols: int | None = None,
         field_nm: float | None = None,
         calibration_errors: bool | dict = False,
@@ -309,9 +310,10 @@ class Array:
         ``calibration_seed`` (default ``seed``), kept as ground truth in ``array.geometry``.
         threads: up to this many threads step the array, each owning whole channels, but only
         while each gets at least ``min_tips_per_thread`` tips (default 64: below that the
-        hand-off costs more than the second core gives; with neighbour crosstalk, which steps
-        every tip one sample at a time, ``EngineConfig.min_tips_per_thread_sample_by_sample``,
-        512). Results do not depend on either.
+        hand-off costs more than the second core gives). With neighbour crosstalk, which
+        steps every tip one sample at a time, or when recording every < 16 samples, the
+        threshold is ``EngineConfig.min_tips_per_thread_sample_by_sample`` (512) instead;
+        ``min_tips_per_thread_sample_by_sample=`` sets it. Results do not depend on either.
         """
         n_tips = int(n_tips)
         if n_tips < 1:
@@ -382,6 +384,11 @@ class Array:
             if int(min_tips_per_thread) < 1:
                 raise ValueError(f"min_tips_per_thread must be >= 1, got {min_tips_per_thread}")
             ec.min_tips_per_thread = int(min_tips_per_thread)
+        if min_tips_per_thread_sample_by_sample is not None:
+            if int(min_tips_per_thread_sample_by_sample) < 1:
+                raise ValueError("min_tips_per_thread_sample_by_sample must be >= 1, got "
+                                 f"{min_tips_per_thread_sample_by_sample}")
+            ec.min_tips_per_thread_sample_by_sample = int(min_tips_per_thread_sample_by_sample)
         engine = _core.ArrayEngine(bank, ec)
         array = cls(engine, bank, surface)
         array.geometry = geometry

@@ -16,7 +16,9 @@
 //              The optimised engine runs as users run it: time blocks (chunks of tips stepped
 //              through up to a recorded block of samples each; bit-identical to stepping every
 //              tip one sample at a time). A separate pass steps sample by sample, as a hardware
-//              port must, and times every sample (wall) for the mean and worst per-sample time.
+//              port must, and times every sample (wall) for the mean and worst per-sample time
+//              (timed_threads: the threads that pass used; sample by sample, 2 threads need
+//              EngineConfig::min_tips_per_thread_sample_by_sample tips each).
 //   reports    tip_samples_per_s (N x samples / time), naive_tip_samples_per_s, ratio_vs_naive,
 //              realtime_factor (simulated s per wall s at 100 kHz), per-sample mean/worst, table
 //              on stdout and --json FILE. For threads = 2: tip_samples_per_s is from wall time
@@ -138,6 +140,7 @@ struct CaseResult {
   std::int64_t samples = 0, samples_2 = 0, naive_samples = 0;  // optimised 1 / 2 threads, naive
   Timing naive, opt1, opt2;
   int effective_threads_2 = 1;
+  int per_sample_threads_2 = 1;  // threads of the sample-by-sample timing pass at threads = 2
   PerSample naive_ps, opt1_ps, opt2_ps;
   bool steady = true;  // every tip of both engines tracking in constant di/dz throughout
   std::string note;
@@ -220,6 +223,7 @@ CaseResult run_case(int n, bool shared, bool smoke, int reps, double target_s) {
   }
   p.optimised->set_threads(2);
   r.effective_threads_2 = p.optimised->effective_threads();
+  r.per_sample_threads_2 = p.optimised->effective_threads(true);
 
   // Per-sample times (wall, one sample at a time).
   {
@@ -430,7 +434,7 @@ int main(int argc, char** argv) {
           "\"mean_sample_us\": %s, \"worst_sample_us\": %s, \"p99_sample_us\": %s, "
           "\"timed_mean_sample_us\": %s, \"naive_mean_sample_us\": %s, \"naive_worst_sample_us\": "
           "%s, "
-          "\"naive_p99_sample_us\": %s, \"steady\": %s}%s\n",
+          "\"naive_p99_sample_us\": %s, \"timed_threads\": %d, \"steady\": %s}%s\n",
           c.n_tips, c.shared ? "shared" : "dedicated", static_cast<long long>(c.n_channels),
           static_cast<long long>(c.tips_per_channel), e.threads,
           e.threads == 1 ? 1 : c.effective_threads_2, static_cast<long long>(e.samples),
@@ -442,7 +446,8 @@ int main(int argc, char** argv) {
           num(e.ps->p99_us).c_str(), num(e.ps->mean_us).c_str(),
           num(c.naive.thread_cpu / static_cast<double>(c.naive_samples) * 1e6).c_str(),
           num(c.naive_ps.worst_us).c_str(), num(c.naive_ps.p99_us).c_str(),
-          c.steady ? "true" : "false", i + 1 < es.size() ? "," : "");
+          e.threads == 1 ? 1 : c.per_sample_threads_2, c.steady ? "true" : "false",
+          i + 1 < es.size() ? "," : "");
     }
     std::fprintf(
         f,

@@ -6,8 +6,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <set>
+#include <tuple>
+#include <atomic>
 #include <vector>
 
 #include "core/engine/array_engine.hpp"
@@ -55,13 +58,29 @@ struct Outcome {
   std::int64_t samples = 0;
 };
 
-Outcome run_case(bool sample_by_sample, int threads, int chunk_tips, int max_block) {
+// Scenario 0: piezotubes, approach, soft withdraw and hold. Scenario 1: MEMS actuators with
+// lateral calibration errors and drift, approach and switch-over until idle, a run cancelled
+// from its progress callback, then long enough for every oscillator to re-seed (2^16 samples).
+Outcome run_case(bool sample_by_sample, int threads, int chunk_tips, int max_block,
+                 int scenario = 0) {
   tips::SimulatedTipBankConfig cfg;
   cfg.n_tips = 40;
   cfg.seed = 77;
   cfg.topology = uneven(cfg.n_tips);
   cfg.initial_gap_nm = 1.6;
   cfg.crosstalk.self_capacitance_F = 2e-15;  // a tip's own drive: allowed in time blocks
+  if (scenario == 1) {
+    cfg.actuator = sim::ZActuatorParams::mems();
+    for (Eigen::Index k = 0; k < cfg.n_tips; ++k) {
+      tips::LateralError e;
+      e.scale = 1e-3 * static_cast<double>(k % 3);
+      e.rotation_rad = 0.01;
+      e.offset_x_nm = 0.1 * static_cast<double>(k);
+      e.drift_x_nm_per_s = 0.05;
+      e.drift_y_nm_per_s = -0.03 * static_cast<double>(k % 2);
+      cfg.lateral_error.push_back(e);
+    }
+  }
   auto surface = std::make_shared<sim::CorrugatedSurface>(sim::CorrugatedSurface::Params{});
   auto bank = std::make_shared<tips::SimulatedTipBank>(cfg, surface);
   engine::EngineConfig ec;
@@ -71,7 +90,7 @@ Outcome run_case(bool sample_by_sample, int threads, int chunk_tips, int max_blo
   ec.max_block_samples = max_block;
   engine::ArrayEngine eng(bank, ec);
   for (Eigen::Index k = 0; k < cfg.n_tips; ++k) eng.set_modulation(k, 2000.0 + 750.0 * static_cast<double>(k % 4));
-  EXPECT_EQ(eng.effective_threads(sample_by_sample), threads);
+  EXPECT_EQ(eng.effective_threads(sample_by_sample, 73), threads);
   for (Eigen::Index k = 0; k < cfg.n_tips; ++k) eng.begin_approach(k, 0.5e-9, -2.5);
 
   Outcome out{engine::TraceRecorder(cfg.n_tips, 0), {}, {}, {}, {}, 0};
@@ -82,10 +101,31 @@ Outcome run_case(bool sample_by_sample, int threads, int chunk_tips, int max_blo
   ctl.decimation = 73;  // blocks end at odd places
   ctl.sample_by_sample = sample_by_sample;
   ctl.progress = [&](double f) { out.progress.push_back(f); };
-  out.samples += eng.run(30011, ctl).samples;
-  eng.withdraw(5);    // soft withdraw on a shared channel, then more running
-  eng.hold(17);
-  out.samples += eng.run(9001, ctl).samples;
+  if (scenario == 0) {
+    out.samples += eng.run(30011, ctl).samples;
+    eng.withdraw(5);  // soft withdraw on a shared channel, then more running
+    eng.hold(17);
+    out.samples += eng.run(9001, ctl).samples;
+  } else {
+    ctl.until_idle = true;
+    out.samples += eng.run(200000, ctl).samples;
+    for (Eigen::Index k = 0; k < cfg.n_tips; ++k)
+      if (eng.loops().mode(k) == loop::ZMode::constant_current) eng.begin_switch_over(k);
+    out.samples += eng.run(200000, ctl).samples;
+    ctl.until_idle = false;
+    std::atomic<bool> cancel{false};
+    ctl.cancel = &cancel;
+    ctl.progress = [&](double f) {
+      out.progress.push_back(f);
+      if (f > 0.4) cancel = true;
+    };
+    const engine::RunResult r = eng.run(20000, ctl);
+    EXPECT_TRUE(r.cancelled);
+    out.samples += r.samples;
+    ctl.cancel = nullptr;
+    ctl.progress = nullptr;
+    out.samples += eng.run(70000, ctl).samples;
+  }
   for (Eigen::Index k = 0; k < cfg.n_tips; ++k) {
     out.event_sample.push_back(eng.loops().event_sample(k));
     out.mode.push_back(static_cast<int>(eng.loops().mode(k)));
@@ -110,7 +150,10 @@ std::size_t differences(const Outcome& a, const Outcome& b) {
   cmp(a.rec.error, b.rec.error);
   cmp(a.rec.gap_nm, b.rec.gap_nm);
   cmp(a.rec.height_nm, b.rec.height_nm);
+  cmp(a.rec.didz_A_per_m, b.rec.didz_A_per_m);
+  cmp(a.rec.barrier_eV, b.rec.barrier_eV);
   d += a.rec.mode != b.rec.mode;
+  d += a.rec.status != b.rec.status;
   d += a.event_sample != b.event_sample;
   d += a.mode != b.mode;
   d += a.status != b.status;
@@ -147,6 +190,21 @@ TEST(TimeBlocks, SameBitsAsSampleBySampleForAnyChunkBlockAndThreadCount) {
   }
   // Sample by sample on two threads too.
   EXPECT_EQ(differences(ref, run_case(true, 2, 256, 1000)), 0u);
+}
+
+TEST(TimeBlocks, SameBitsWithMemsDriftSwitchOverIdleCancelAndResync) {
+  const Outcome ref = run_case(true, 1, 256, 1000, 1);
+  int didz = 0;
+  for (int m : ref.mode) didz += m == static_cast<int>(loop::ZMode::constant_didz);
+  std::printf("scenario 1: %lld samples, %d tips in di/dz\n", static_cast<long long>(ref.samples), didz);
+  EXPECT_GE(didz, 30) << "tips switched over to di/dz";
+  EXPECT_GT(ref.samples, 70000 + 65536 / 4) << "long enough for a re-seed";
+  for (const auto& [threads, chunk, block] : {std::tuple{1, 6, 1000}, std::tuple{2, 4, 41}}) {
+    const Outcome got = run_case(false, threads, chunk, block, 1);
+    EXPECT_EQ(differences(ref, got), 0u)
+        << "threads " << threads << ", chunk_tips " << chunk << ", max_block " << block;
+    EXPECT_EQ(got.progress, ref.progress);
+  }
 }
 
 TEST(TimeBlocks, ProgressIsMonotoneAndEndsAtOne) {

@@ -94,3 +94,25 @@ def test_bad_calls_raise_clear_errors():
         array.switch_to_didz()
     with pytest.raises(IndexError):
         array.approach(tips=[3])
+
+
+def test_an_exception_in_a_progress_callback_ends_the_run_and_is_raised():
+    # The engine runs without the GIL, on two threads here; the callback's exception must come
+    # back as itself after the run has stopped (not terminate the process).
+    array = sa.Array.simulated(n_tips=256, channels="shared", tips_per_channel=4, seed=2, threads=2)
+    assert array.engine.effective_threads() == 2
+    calls = []
+
+    def progress(fraction):
+        calls.append(fraction)
+        if fraction > 0.2:
+            raise RuntimeError("stop here")
+
+    t0 = array.engine.sample
+    with pytest.raises(RuntimeError, match="stop here"):
+        array.engine.run(20000, decimation=100, progress=progress)
+    stopped = array.engine.sample - t0
+    assert 0.2 * 20000 < stopped < 20000  # stopped at the next recorded block, not at the end
+    # The array is still usable.
+    array.engine.run(1000, decimation=100)
+    assert array.engine.sample - t0 == stopped + 1000
