@@ -46,7 +46,7 @@ Result run(bool cache) {
   cfg.seed = 5;
   cfg.topology = mux::ChannelTopology::shared(32, 4);
   cfg.initial_gap_nm = 1.6;
-  cfg.pitch_nm = 40.0;
+  cfg.pitch_nm = 37.0;  // not the 40 nm terrace width: tips at different distances from step edges
   cfg.surface_cache = cache;
   auto surface = std::make_shared<sim::Si100Surface>(sim::Si100Surface::Params{});
   auto bank = std::make_shared<tips::SimulatedTipBank>(cfg, surface);
@@ -80,7 +80,7 @@ TEST(SurfaceCacheInBank, ScanningTipsSeeTheSameBitsAsDirectSampling) {
               static_cast<unsigned long long>(cached.stats.direct_samples),
               static_cast<unsigned long long>(cached.stats.rebuilds));
   EXPECT_EQ(cached.stats.cached_samples + cached.stats.direct_samples, 32u * 60000u);
-  EXPECT_GT(cached.stats.cached_samples, 32u * 60000u / 10);
+  EXPECT_GT(cached.stats.cached_samples, 32u * 60000u / 2);
   EXPECT_GT(cached.stats.rebuilds, 32u * 4u);
   ASSERT_EQ(direct.rec.n_blocks(), cached.rec.n_blocks());
   ASSERT_GT(direct.rec.n_blocks(), 0u);
