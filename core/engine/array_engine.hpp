@@ -227,6 +227,8 @@ class ArrayEngine {
   };
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
+  // `whole` cut into runs of whole channels of >= per tips, at most max_pieces of them.
+  std::vector<Shard> cut(const Shard& whole, Eigen::Index per, int max_pieces) const;
   std::vector<Shard> make_shards(int threads) const;
   // A shard cut into chunks of whole channels of about config().chunk_tips tips (the shard
   // itself when its channels do not hold contiguous tip ranges).

@@ -5,8 +5,9 @@
 
 #include <algorithm>
 #include <atomic>
-#include <exception>
 #include <cmath>
+#include <exception>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -16,50 +17,20 @@
 
 namespace stmarray::engine {
 
-std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
-  // Cut the channel list into `threads` runs of roughly equal tip counts. A cut is valid only
-  // where the channels on each side hold contiguous, disjoint tip ranges; otherwise one shard.
+std::vector<ArrayEngine::Shard> ArrayEngine::cut(const Shard& whole, Eigen::Index per,
+                                                  int max_pieces) const {
+  // Walk the channels of `whole`, closing a piece once it holds >= per tips (the last allowed
+  // piece takes the rest; channels without tips join the piece before them). A cut is valid only
+  // where the channels on each side hold contiguous, disjoint tip ranges; otherwise `whole`.
+  if (max_pieces <= 1 || !bank_->supports_shards()) return {whole};
   const mux::ChannelTopology& topo = bank_->topology();
   std::vector<Shard> out;
-  if (threads > 1 && bank_->supports_shards()) {
-    const Eigen::Index per = (n_ + threads - 1) / threads;
-    Eigen::Index c = 0, t_next = 0;
-    bool ok = true;
-    while (c < n_channels_ && ok) {
-      Shard sh{t_next, t_next, c, c};
-      Eigen::Index lo = n_, hi = -1, count = 0;
-      while (c < n_channels_ && (count < per || static_cast<int>(out.size()) == threads - 1)) {
-        for (int k : topo.tips_on(c)) {
-          lo = std::min<Eigen::Index>(lo, k);
-          hi = std::max<Eigen::Index>(hi, k);
-          ++count;
-        }
-        ++c;
-      }
-      if (lo != t_next || hi - lo + 1 != count) ok = false;
-      sh.t1 = hi + 1;
-      sh.c1 = c;
-      t_next = sh.t1;
-      out.push_back(sh);
-    }
-    if (ok && t_next == n_) return out;
-    out.clear();
-  }
-  out.push_back(Shard{0, n_, 0, n_channels_});
-  return out;
-}
-
-std::vector<ArrayEngine::Shard> ArrayEngine::chunks_of(const Shard& shard, bool threaded) const {
-  if (!bank_->supports_shards()) return {shard};
-  const mux::ChannelTopology& topo = bank_->topology();
-  Eigen::Index want = config_.chunk_tips;
-  if (threaded) want = std::min<Eigen::Index>(want, std::max<Eigen::Index>(32, (shard.t1 - shard.t0) / 4));
-  std::vector<Shard> out;
-  Eigen::Index c = shard.c0, t_next = shard.t0;
-  while (c < shard.c1) {
-    Shard ch{t_next, t_next, c, c};
+  Eigen::Index c = whole.c0, t_next = whole.t0;
+  while (c < whole.c1) {
+    const bool last = static_cast<int>(out.size()) == max_pieces - 1;
+    Shard piece{t_next, t_next, c, c};
     Eigen::Index lo = n_, hi = -1, count = 0;
-    while (c < shard.c1 && count < want) {
+    while (c < whole.c1 && (count < per || last)) {
       for (int k : topo.tips_on(c)) {
         lo = std::min<Eigen::Index>(lo, k);
         hi = std::max<Eigen::Index>(hi, k);
@@ -67,19 +38,31 @@ std::vector<ArrayEngine::Shard> ArrayEngine::chunks_of(const Shard& shard, bool 
       }
       ++c;
     }
-    if (count == 0) {  // only empty channels left: they join the last chunk
-      if (out.empty()) return {shard};
+    if (count == 0) {
+      if (out.empty()) return {whole};
       out.back().c1 = c;
       continue;
     }
-    if (lo != t_next || hi - lo + 1 != count) return {shard};
-    ch.t1 = hi + 1;
-    ch.c1 = c;
-    t_next = ch.t1;
-    out.push_back(ch);
+    if (lo != t_next || hi - lo + 1 != count) return {whole};
+    piece.t1 = hi + 1;
+    piece.c1 = c;
+    t_next = piece.t1;
+    out.push_back(piece);
   }
-  if (out.empty() || t_next != shard.t1) return {shard};
+  if (out.empty() || t_next != whole.t1) return {whole};
   return out;
+}
+
+std::vector<ArrayEngine::Shard> ArrayEngine::make_shards(int threads) const {
+  // `threads` runs of whole channels with roughly equal tip counts.
+  const Eigen::Index per = (n_ + threads - 1) / std::max(threads, 1);
+  return cut(Shard{0, n_, 0, n_channels_}, per, threads);
+}
+
+std::vector<ArrayEngine::Shard> ArrayEngine::chunks_of(const Shard& shard, bool threaded) const {
+  Eigen::Index want = config_.chunk_tips;
+  if (threaded) want = std::min<Eigen::Index>(want, std::max<Eigen::Index>(32, (shard.t1 - shard.t0) / 4));
+  return cut(shard, want, std::numeric_limits<int>::max());
 }
 
 bool ArrayEngine::time_blocks(bool sample_by_sample) const noexcept {
