@@ -5,7 +5,9 @@
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
+#include <vector>
 
+#include "sim/random.hpp"
 #include "sim/units.hpp"
 #include "tests/sim/sim_test_util.hpp"
 
@@ -191,6 +193,42 @@ TEST(PreampBank, SeededNoiseIsDeterministic) {
   }
   EXPECT_EQ(a.output_V()[0], b.output_V()[0]);
   EXPECT_NE(a.output_V()[0], a.output_V()[1]);
+}
+
+// Channel c's noise is exactly the draws of an Rng seeded as set_seed(c, ...) says, one per
+// sample, and a channel whose noise density is 0 draws nothing: the noisy bank's output equals
+// a noiseless bank's fed the input plus sigma * Rng::normal().
+TEST(PreampBank, NoiseIsTheChannelsRngDrawsBitForBit) {
+  constexpr Eigen::Index n = 11;
+  PreampBank noisy(n, kFs), clean(n, kFs);
+  clean.set_noise(false);
+  PreampParams quiet;
+  quiet.input_noise_A_per_rtHz = 0.0;
+  noisy.configure(3, quiet);
+  clean.configure(3, quiet);
+  std::vector<Rng> ref;
+  for (Eigen::Index c = 0; c < n; ++c) {
+    noisy.set_seed(c, 1000 + static_cast<std::uint64_t>(c));
+    ref.emplace_back(1000 + static_cast<std::uint64_t>(c));
+  }
+  EXPECT_EQ(noisy.input_noise_sigma_A(3), 0.0);
+  Eigen::ArrayXd in(n), in_clean(n);
+  for (int t = 0; t < 3000; ++t) {
+    if (t == 2000) {  // channel 3 gets its noise back: its stream has not moved meanwhile
+      noisy.configure(3, PreampParams{});
+      clean.configure(3, PreampParams{});
+      ASSERT_GT(noisy.input_noise_sigma_A(3), 0.0);
+    }
+    for (Eigen::Index c = 0; c < n; ++c) {
+      in[c] = 1e-10 * std::sin(0.01 * t + static_cast<double>(c));
+      const double sig = noisy.input_noise_sigma_A(c);
+      in_clean[c] = sig > 0.0 ? in[c] + sig * ref[static_cast<std::size_t>(c)].normal() : in[c];
+    }
+    noisy.step(in);
+    clean.step(in_clean);
+    for (Eigen::Index c = 0; c < n; ++c)
+      ASSERT_EQ(noisy.output_V()[c], clean.output_V()[c]) << "channel " << c << ", sample " << t;
+  }
 }
 
 TEST(PreampBank, Validation) {
