@@ -3,6 +3,11 @@
 #include <bit>
 #include <cmath>
 
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+#include <immintrin.h>
+#define STMARRAY_RNG_AVX512 1
+#endif
+
 namespace stmarray::sim {
 
 namespace {
@@ -119,6 +124,56 @@ void xoshiro_step(std::uint64_t* __restrict s0, std::uint64_t* __restrict s1,
   }
 }
 
+#if defined(STMARRAY_RNG_AVX512)
+// Passes 1 and 2 fused for 8 streams per AVX-512 register: the xoshiro256++ step, the draw,
+// the ziggurat's common case and its core test without a round trip of the draw through memory;
+// the draw is kept (uu) only for the rare lanes that leave their layer's core, flagged by one
+// mask byte per group of 8 streams, at the group's first stream (disjoint ranges on other
+// threads never share a byte). The integer operations and the two double multiplications
+// (exact int64 -> double conversion, times 2^-53, times x[i]) are Rng::normal's, so every lane
+// gives the same bits as the scalar path. Streams [begin, begin + 8 * groups).
+template <bool kMasked>
+[[gnu::noinline]] void fused_draw_avx512(std::uint64_t* __restrict s0, std::uint64_t* __restrict s1,
+                                         std::uint64_t* __restrict s2, std::uint64_t* __restrict s3,
+                                         std::uint64_t* __restrict uu, double* __restrict out,
+                                         std::uint8_t* __restrict group_reject,
+                                         const std::uint8_t* __restrict active, std::int64_t begin,
+                                         std::int64_t groups) noexcept {
+  const detail::ZigguratTables& z = detail::kZiggurat;
+  const __m512i low8 = _mm512_set1_epi64(0xFF);
+  const __m512i sign_bit = _mm512_set1_epi64(0x100);
+  const __m512d two_m53 = _mm512_set1_pd(0x1.0p-53);
+  for (std::int64_t g = 0; g < groups; ++g) {
+    const std::int64_t k = begin + 8 * g;
+    __mmask8 on = 0xFF;
+    if constexpr (kMasked) {
+      const __m128i a8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(active + k));
+      on = _mm_test_epi8_mask(a8, a8);
+    }
+    const __m512i a = _mm512_loadu_si512(s0 + k), b = _mm512_loadu_si512(s1 + k);
+    const __m512i c = _mm512_loadu_si512(s2 + k), d = _mm512_loadu_si512(s3 + k);
+    const __m512i u = _mm512_add_epi64(_mm512_rol_epi64(_mm512_add_epi64(a, d), 23), a);
+    const __m512i c1 = _mm512_xor_si512(c, a);
+    const __m512i d1 = _mm512_xor_si512(d, b);
+    _mm512_mask_storeu_epi64(s0 + k, on, _mm512_xor_si512(a, d1));
+    _mm512_mask_storeu_epi64(s1 + k, on, _mm512_xor_si512(b, c1));
+    _mm512_mask_storeu_epi64(s2 + k, on, _mm512_xor_si512(c1, _mm512_slli_epi64(b, 17)));
+    _mm512_mask_storeu_epi64(s3 + k, on, _mm512_rol_epi64(d1, 45));
+    const __m512i i = _mm512_and_si512(u, low8);
+    const __m512d xi = _mm512_i64gather_pd(i, z.x, 8);
+    const __m512d xi1 = _mm512_i64gather_pd(i, z.x + 1, 8);
+    const __m512d x =
+        _mm512_mul_pd(_mm512_mul_pd(_mm512_cvtepi64_pd(_mm512_srli_epi64(u, 11)), two_m53), xi);
+    const __m512i sign = _mm512_slli_epi64(_mm512_and_si512(u, sign_bit), 55);
+    const __m512d v = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(x), sign));
+    _mm512_storeu_pd(out + k, _mm512_maskz_mov_pd(on, v));
+    const __mmask8 reject = static_cast<__mmask8>(~_mm512_cmp_pd_mask(x, xi1, _CMP_LT_OQ) & on);
+    group_reject[k] = reject;
+    if (reject) _mm512_mask_storeu_epi64(uu + k, reject, u);
+  }
+}
+#endif
+
 }  // namespace
 
 RngBank::RngBank(std::int64_t streams) {
@@ -129,6 +184,7 @@ RngBank::RngBank(std::int64_t streams) {
   s3_.assign(n, 0);
   u_.assign(n, 0);
   reject_.assign(n, 0);
+  group_reject_.assign(n, 0);
   for (std::int64_t k = 0; k < streams; ++k) seed(k, 0);
 }
 
@@ -165,6 +221,31 @@ double RngBank::normal(std::int64_t k) noexcept {
 void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,
                      const std::uint8_t* active) noexcept {
   double* __restrict out = out_;
+#if defined(STMARRAY_RNG_AVX512)
+  {
+    // Whole groups of 8 streams in AVX-512 registers; the rest below as before.
+    const std::int64_t groups = end > begin ? (end - begin) / 8 : 0;
+    if (groups > 0) {
+      std::uint8_t* gr = group_reject_.data();
+      if (active != nullptr)
+        fused_draw_avx512<true>(s0_.data(), s1_.data(), s2_.data(), s3_.data(), u_.data(), out,
+                                gr, active, begin, groups);
+      else
+        fused_draw_avx512<false>(s0_.data(), s1_.data(), s2_.data(), s3_.data(), u_.data(), out,
+                                 gr, nullptr, begin, groups);
+      for (std::int64_t g = 0; g < groups; ++g) {
+        unsigned bits = gr[begin + 8 * g];
+        while (bits != 0) {
+          const std::int64_t k = begin + 8 * g + std::countr_zero(bits);
+          bits &= bits - 1;
+          out[k] = finish_rejected(k, u_[static_cast<std::size_t>(k)]);
+        }
+      }
+      begin += 8 * groups;
+      if (begin >= end) return;
+    }
+  }
+#endif
   std::uint64_t* __restrict s0 = s0_.data();
   std::uint64_t* __restrict s1 = s1_.data();
   std::uint64_t* __restrict s2 = s2_.data();
@@ -192,16 +273,20 @@ void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,
     std::uint64_t any = 0;
     for (std::int64_t k = g; k < g_end; ++k) any |= rej[k];
     if (any == 0) continue;
-    for (std::int64_t k = g; k < g_end; ++k) {
-      if (!rej[k]) continue;
-      Rng r = stream(k);
-      out[k] = r.normal_rejected(uu[k]);
-      s0[k] = r.s_[0];
-      s1[k] = r.s_[1];
-      s2[k] = r.s_[2];
-      s3[k] = r.s_[3];
-    }
+    for (std::int64_t k = g; k < g_end; ++k)
+      if (rej[k]) out[k] = finish_rejected(k, uu[k]);
   }
+}
+
+double RngBank::finish_rejected(std::int64_t k, std::uint64_t u) noexcept {
+  Rng r = stream(k);
+  const double x = r.normal_rejected(u);
+  const auto i = static_cast<std::size_t>(k);
+  s0_[i] = r.s_[0];
+  s1_[i] = r.s_[1];
+  s2_[i] = r.s_[2];
+  s3_[i] = r.s_[3];
+  return x;
 }
 
 }  // namespace stmarray::sim

@@ -91,6 +91,9 @@ class RngBank {
   std::vector<std::uint64_t> s0_, s1_, s2_, s3_;
   std::vector<std::uint64_t> u_;       // scratch: the draw, per stream
   std::vector<std::uint64_t> reject_;  // scratch: the draw fell outside its layer's core
+  std::vector<std::uint8_t> group_reject_;  // scratch (AVX-512 path): those lanes, per group of 8
+  // The rest of Rng::normal for stream k, whose draw u left its layer's core.
+  double finish_rejected(std::int64_t k, std::uint64_t u) noexcept;
 };
 
 inline std::uint64_t Rng::next_u64() noexcept {
