@@ -32,12 +32,15 @@ struct Interval {
   double lo, hi;
 };
 
-// [band_lo, band_hi] without the open neighbourhoods of the actuator resonance around f and 2 f.
+// [band_lo, band_hi] without the open neighbourhoods of the actuator resonance around f (and,
+// with resonance_guard_2f, around 2 f).
 std::vector<Interval> allowed_intervals(const FrequencyPlanRequest& r) {
   std::vector<Interval> out{{r.band_lo_hz, r.band_hi_hz}};
   if (r.actuator_resonance_hz <= 0.0 || r.resonance_guard_hz <= 0.0) return out;
   const double fr = r.actuator_resonance_hz, g = r.resonance_guard_hz;
-  for (const Interval cut : {Interval{fr - g, fr + g}, Interval{0.5 * (fr - g), 0.5 * (fr + g)}}) {
+  std::vector<Interval> cuts{{fr - g, fr + g}};
+  if (r.resonance_guard_2f) cuts.push_back({0.5 * (fr - g), 0.5 * (fr + g)});
+  for (const Interval cut : cuts) {
     std::vector<Interval> next;
     for (const Interval& iv : out) {
       if (cut.hi <= iv.lo || cut.lo >= iv.hi) {
@@ -233,7 +236,7 @@ Found best_effort(const Context& c, int n) {
   const double fs = c.req.sample_rate_hz;
   const double band = c.req.band_hi_hz - c.req.band_lo_hz;
   const double b_max = n >= 2 ? band / (n - 1) : c.req.band_hi_hz;
-  const long m_lo = std::max(3L, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
+  const long m_lo = std::max(ToneSlotSearch::kMinSlots, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
   const long m_hi = std::min(4'000'000L, static_cast<long>(std::ceil(fs / (band / (16.0 * n)))));
   std::vector<long> sol;
   if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kImproveBudget, sol, 1)) return out;
@@ -261,7 +264,7 @@ long comb_auto(const Context& c, int n, bool improve, std::vector<long>& sol) {
   const double fs = c.req.sample_rate_hz;
   const double band = c.req.band_hi_hz - c.req.band_lo_hz;
   const double b_max = n >= 2 ? band / (n - 1) : c.req.band_hi_hz;
-  const long m_lo = std::max(3L, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
+  const long m_lo = std::max(ToneSlotSearch::kMinSlots, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
   long m_hi = c.d_search > 0.0 ? static_cast<long>(std::floor(fs / c.d_search)) : m_lo + 64L * n;
   m_hi = std::min(m_hi, 4'000'000L);
   if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kDecisionBudget, sol)) return 0;
@@ -555,7 +558,7 @@ std::string plan_violations(const std::vector<double>& frequencies_hz,
         s << "f" << k << " = " << f << " Hz is within " << r.resonance_guard_hz
           << " Hz of the actuator resonance " << r.actuator_resonance_hz << " Hz\n";
       }
-      if (std::abs(2.0 * f - r.actuator_resonance_hz) < r.resonance_guard_hz) {
+      if (r.resonance_guard_2f && std::abs(2.0 * f - r.actuator_resonance_hz) < r.resonance_guard_hz) {
         s << "2*f" << k << " = " << 2.0 * f << " Hz (electrostatic drive) is within "
           << r.resonance_guard_hz << " Hz of the actuator resonance " << r.actuator_resonance_hz
           << " Hz\n";
@@ -628,7 +631,7 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
     << ", " << request.band_hi_hz << "] Hz";
   if (request.actuator_resonance_hz > 0.0) {
     m << " clear of the actuator resonance " << request.actuator_resonance_hz << " Hz (+-"
-      << request.resonance_guard_hz << " Hz, for f and 2f)";
+      << request.resonance_guard_hz << (request.resonance_guard_2f ? " Hz, for f and 2f)" : " Hz)");
   }
   m << " with >= " << request.min_rejection_db << " dB rejection (" << kind_name(request.lpf_kind)
     << " LPF order " << request.lpf_order << " at " << request.lpf_cutoff_hz << " Hz, harmonics "

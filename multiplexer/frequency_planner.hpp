@@ -5,8 +5,9 @@
 //
 // Constraints on the tones f_1..f_N (N = tips_per_channel):
 //   band_lo_hz <= f <= band_hi_hz;
-//   |f - f_res| >= resonance_guard_hz and |2 f - f_res| >= resonance_guard_hz when an actuator
-//       resonance f_res is given (an electrostatic actuator pushes at 2 f, the V^2 law);
+//   |f - f_res| >= resonance_guard_hz when an actuator resonance f_res is given, and also
+//       |2 f - f_res| >= resonance_guard_hz with resonance_guard_2f (an electrostatic actuator
+//       pushes at 2 f, the V^2 law; a linear one, a piezotube, does not);
 //   D(F) >= offset_for_rejection(min_rejection_db), D the closest interferer to any tip's
 //       lock-in passband as InterferenceModel defines it (harmonics up to `harmonics`, two-tone
 //       products up to `intermod_order`, the mixer image, all folded by aliasing at fs).
@@ -56,6 +57,7 @@ struct FrequencyPlanRequest {
   double sample_rate_hz = 1e5;
   double actuator_resonance_hz = 0.0;  // 0 = none
   double resonance_guard_hz = 500.0;
+  bool resonance_guard_2f = true;  // also keep every 2 f clear (electrostatic drive)
   int intermod_order = 3;          // products m f_i +- n f_j with 2 <= m + n <= intermod_order
   double min_rejection_db = 60.0;
   bool periodic_comb = false;

@@ -10,7 +10,7 @@ ToneSlotSearch::ToneSlotSearch(long m, std::vector<long> candidates, int harmoni
                                int intermod_order)
     : m_(m), half_(m / 2), cands_(std::move(candidates)), harmonics_(harmonics) {
   std::ostringstream msg;
-  if (m < 4) {
+  if (m < kMinSlots) {
     msg << "ToneSlotSearch: m = " << m << " is invalid; the grid needs m >= 4 slots per fs";
   } else if (harmonics < 1) {
     msg << "ToneSlotSearch: harmonics = " << harmonics << " is invalid; it must be >= 1";

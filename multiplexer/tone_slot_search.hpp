@@ -21,8 +21,10 @@ namespace stmarray::mux {
 
 class ToneSlotSearch {
  public:
+  static constexpr long kMinSlots = 4;  // slots per fs: below this no tone sits inside (0, fs/2)
+                                        // with its own passband clear of DC and fs/2
   // candidates: slots in the order to try them (0 < s < m/2). Throws std::invalid_argument for
-  // m < 4, harmonics < 1, intermod_order < 0 or a candidate outside (0, m/2).
+  // m < kMinSlots, harmonics < 1, intermod_order < 0 or a candidate outside (0, m/2).
   ToneSlotSearch(long m, std::vector<long> candidates, int harmonics, int intermod_order);
 
   // n slots meeting threshold t_steps (>= 1) within `budget` candidate checks; false if none was

@@ -2,7 +2,18 @@
 // Physical constants and unit conversions shared by every room. SI unless the name says
 // otherwise; lengths at the tip are in nanometres (names end in _nm).
 
+#include <cstdio>
+#include <string>
+
 namespace stmarray {
+
+// A quantity for an error message: 6 significant digits, so that 2e-9 A reads "2e-09", not
+// std::to_string's "0.000000".
+inline std::string num_text(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
 
 inline constexpr double kPi = 3.14159265358979323846;
 inline constexpr double kTwoPi = 2.0 * kPi;

@@ -91,6 +91,9 @@ class TipBank {
   // drive V_dc + v sin(wt) also pushes at 2w (the V^2 law), so frequency plans keep every tone
   // and every 2f away from it.
   virtual double electrostatic_resonance_hz() const noexcept { return 0.0; }
+  // Mechanical resonance of the z actuator (Hz), 0 if unknown: frequency plans keep every tone
+  // away from it (a tone on it drives the tip, and any crosstalk, Q times harder).
+  virtual double actuator_resonance_hz() const noexcept { return electrostatic_resonance_hz(); }
   // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
 

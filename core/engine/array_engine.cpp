@@ -27,7 +27,7 @@ void EngineConfig::validate(double fs) const {
   notch.validate();
   if (!(modulation_amplitude_V >= 0.0 && modulation_amplitude_V <= kModulationHeadroom_V))
     throw std::invalid_argument("engine: modulation_amplitude_V must be in [0, 0.1] V, got " +
-                                std::to_string(modulation_amplitude_V));
+                                num_text(modulation_amplitude_V));
   if (!(nominal_barrier_eV > 0.0 && nominal_barrier_eV < 20.0))
     throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
   if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz >= 0.0))
@@ -149,20 +149,59 @@ void ArrayEngine::update_calibration(Eigen::Index k) {
   didz_scale_[k] = tip_mod_nm_[k] > 0 ? r / pre_f / (tip_mod_nm_[k] * 1e-9) : 0.0;
 }
 
+namespace {
+bool same_lock_in(const mux::LockInParams& a, const mux::LockInParams& b) {
+  return a.frequency_hz == b.frequency_hz && a.lpf_cutoff_hz == b.lpf_cutoff_hz &&
+         a.lpf_order == b.lpf_order && a.lpf_kind == b.lpf_kind && a.hpf_cutoff_hz == b.hpf_cutoff_hz;
+}
+}  // namespace
+
+void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
+  // Retuning restarts the tip's lock-in (its filters start from zero) and rebuilds the notches
+  // of its channel (their state restarts too). A loop fed by either would lose its signal for a
+  // lock-in settling time and drive its tip into the surface: the tip's own loop reads its
+  // lock-in in every mode but withdrawn and hold, and a channel mate in constant current (or
+  // switching over) reads the notched channel current.
+  const auto refuses = [&](Eigen::Index k, bool self) {
+    const loop::ZMode m = loops_.mode(k);
+    if (loops_.busy(k) || m == loop::ZMode::constant_current || m == loop::ZMode::switching_over)
+      return true;
+    return self && (m == loop::ZMode::constant_didz || m == loop::ZMode::approaching);
+  };
+  const auto say = [&](Eigen::Index k) {
+    std::string m = tip_msg(tip, std::string("cannot ") + what + " while ");
+    if (k == tip)
+      m += "it is " + std::string(loop::to_string(loops_.mode(tip))) +
+           ": that restarts its lock-in, and its loop would lose its feedback signal";
+    else
+      m += "tip " + std::to_string(k) + ", on the same current channel, is " +
+           loop::to_string(loops_.mode(k)) +
+           ": that restarts the channel's notch filters, which its loop reads";
+    return m + "; withdraw or hold the tip first";
+  };
+  if (refuses(tip, true)) throw std::logic_error(say(tip));
+  for (int k : bank_->topology().tips_on(channel_of_[tip]))
+    if (k != tip && refuses(k, false)) throw std::logic_error(say(k));
+}
+
 void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V) {
   check(tip);
+  // Setting what is already set changes nothing (and restarts nothing).
+  if (frequency_hz == frequency_hz_[tip] && (amplitude_V < 0.0 || amplitude_V == modulation_V_[tip]))
+    return;
   if (!(frequency_hz > 0.0 && frequency_hz < 0.5 * fs_))
     throw std::invalid_argument(tip_msg(tip, "modulation frequency must be in (0, fs/2) = (0, " +
-                                                 std::to_string(0.5 * fs_) + ") Hz, got " +
-                                                 std::to_string(frequency_hz)));
+                                                 num_text(0.5 * fs_) + ") Hz, got " +
+                                                 num_text(frequency_hz)));
   if (amplitude_V >= 0.0) {
     if (!(amplitude_V <= kModulationHeadroom_V))
       throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be at most " +
-                                                   std::to_string(kModulationHeadroom_V) +
+                                                   num_text(kModulationHeadroom_V) +
                                                    " V (the DAC headroom the loops keep), got " +
-                                                   std::to_string(amplitude_V)));
-    modulation_V_[tip] = amplitude_V;
+                                                   num_text(amplitude_V)));
   }
+  require_retunable(tip, "change its modulation");
+  if (amplitude_V >= 0.0) modulation_V_[tip] = amplitude_V;
   mux::LockInParams p = lock_in_.params(tip);
   p.frequency_hz = frequency_hz;
   lock_in_.configure(tip, p);
@@ -185,6 +224,8 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   check(tip);
   mux::LockInParams p = params;
   p.validate(fs_);
+  if (same_lock_in(p, lock_in_.params(tip))) return;
+  require_retunable(tip, "reconfigure its lock-in");
   lock_in_.configure(tip, p);
   osc_.set_frequency(tip, p.frequency_hz);
   frequency_hz_[tip] = p.frequency_hz;
@@ -201,8 +242,11 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
                                 " tips; plan for tips_per_channel = " +
                                 std::to_string(topo.max_tips_per_channel()));
   if (plan.sample_rate_hz > 0 && std::abs(plan.sample_rate_hz - fs_) > 1e-6 * fs_)
-    throw std::invalid_argument("frequency plan was made for " + std::to_string(plan.sample_rate_hz) +
-                                " Hz sampling, the engine runs at " + std::to_string(fs_) + " Hz");
+    throw std::invalid_argument("frequency plan was made for " + num_text(plan.sample_rate_hz) +
+                                " Hz sampling, the engine runs at " + num_text(fs_) + " Hz");
+  // Every tip's new lock-in, validated, and whether anything changes, before anything does.
+  std::vector<mux::LockInParams> next(static_cast<std::size_t>(n_));
+  bool changes = false;
   for (Eigen::Index c = 0; c < n_channels_; ++c) {
     const auto& tips_on = topo.tips_on(c);
     for (std::size_t j = 0; j < tips_on.size(); ++j) {
@@ -213,6 +257,29 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       p.lpf_order = plan.lpf_order;
       if (plan.lpf_cutoff_hz > 0) p.lpf_cutoff_hz = plan.lpf_cutoff_hz;
       p.validate(fs_);
+      changes = changes || !same_lock_in(p, lock_in_.params(k));
+      next[static_cast<std::size_t>(k)] = p;
+    }
+  }
+  if (!changes) {
+    min_tone_offset_hz_ = plan.min_offset_hz;
+    return;
+  }
+  // A plan also re-designs every loop's gains, so no tip may be using its loop.
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    const loop::ZMode m = loops_.mode(k);
+    if (m != loop::ZMode::withdrawn && m != loop::ZMode::hold)
+      throw std::logic_error(tip_msg(k, std::string("cannot apply a frequency plan while it is ") +
+                                            loop::to_string(m) +
+                                            ": the plan restarts every lock-in and notch and "
+                                            "re-designs the loop gains; withdraw or hold every tip "
+                                            "first"));
+  }
+  for (Eigen::Index c = 0; c < n_channels_; ++c) {
+    const auto& tips_on = topo.tips_on(c);
+    for (std::size_t j = 0; j < tips_on.size(); ++j) {
+      const Eigen::Index k = tips_on[j];
+      const mux::LockInParams& p = next[static_cast<std::size_t>(k)];
       const double a_nm = tip_mod_nm_[k];
       lock_in_.configure(k, p);
       osc_.set_frequency(k, p.frequency_hz);
@@ -232,7 +299,8 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request() const {
   mux::FrequencyPlanRequest r;
   r.tips_per_channel = static_cast<int>(bank_->topology().max_tips_per_channel());
   r.sample_rate_hz = fs_;
-  r.actuator_resonance_hz = bank_->electrostatic_resonance_hz();
+  r.actuator_resonance_hz = bank_->actuator_resonance_hz();
+  r.resonance_guard_2f = bank_->electrostatic_resonance_hz() > 0.0;  // only a V^2 drive pushes at 2f
   return r;
 }
 
@@ -287,7 +355,6 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
       loops_.mode(tip) == loop::ZMode::constant_didz)
     throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
                                             loop::to_string(loops_.mode(tip))));
-  bank_->set_bias_V(tip, bias_V);
   loop::ApproachParams p = params;
   p.setpoint_A = setpoint_A;
   if (channel_is_shared(tip)) {
@@ -310,6 +377,8 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
   if (p.coarse_step_nm <= 0.0)
     p.coarse_step_nm = 0.6 * (bank_->static_extension_nm(tip, bank_->z_command_max_V()) -
                               bank_->static_extension_nm(tip, bank_->z_command_min_V()));
+  p.validate();  // before anything changes: a refused approach leaves the tip as it was
+  bank_->set_bias_V(tip, bias_V);
   bank_->clear_fault(tip);
   loops_.clear_fault(tip);
   loops_.begin_approach(tip, p);
@@ -377,8 +446,8 @@ void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
   const double lo = bank_->z_command_min_V();
   const double hi = bank_->z_command_max_V();
   if (!(u_V >= lo && u_V <= hi))
-    throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + std::to_string(lo) + ", " +
-                                                 std::to_string(hi) + "] V, got " + std::to_string(u_V)));
+    throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + num_text(lo) + ", " +
+                                                 num_text(hi) + "] V, got " + num_text(u_V)));
   loops_.hold_at(tip, u_V, modulation_on);
 }
 

@@ -131,6 +131,11 @@ class ArrayEngine {
   // --- per-tip configuration (between runs; validated) ---
   // Sets the tip's modulation tone: oscillator, its lock-in's reference, and the notches on its
   // channel. amplitude_V < 0 keeps the present amplitude.
+  // Setting the present tone is a no-op. A change is refused (std::logic_error) while the tip
+  // is approaching, switching over, in constant current or constant di/dz, or while a tip on its
+  // channel is in constant current or switching over: it restarts the lock-in and the channel's
+  // notches, which those loops read. Withdraw or hold the tips first. Same for set_lock_in and
+  // (any tip not withdrawn or holding) apply_frequency_plan.
   void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
@@ -143,7 +148,8 @@ class ArrayEngine {
   // more tips than the plan has tones.
   void apply_frequency_plan(const mux::FrequencyPlan& plan);
   // The planning request that describes this array (tips per channel, sample rate, the
-  // electrostatic actuator's resonance when it has one); the caller fills band and LPF.
+  // actuator's resonance, with its 2f guarded too when the actuator is electrostatic); the caller
+  // fills band and LPF.
   mux::FrequencyPlanRequest frequency_plan_request() const;
   void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
   // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
@@ -227,6 +233,7 @@ class ArrayEngine {
   };
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
+  void require_retunable(Eigen::Index tip, const char* what) const;  // throws if retuning would hurt a loop
   // `whole` cut into runs of whole channels of >= per tips, at most max_pieces of them.
   std::vector<Shard> cut(const Shard& whole, Eigen::Index per, int max_pieces) const;
   std::vector<Shard> make_shards(int threads) const;

@@ -10,6 +10,8 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+
+#include "sim/units.hpp"
 #include <thread>
 
 #include "core/engine/engine_stages.hpp"
@@ -263,7 +265,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
 
 RunResult ArrayEngine::run_seconds(double seconds, const RunControl& control) {
   if (!(seconds >= 0.0) || !std::isfinite(seconds))
-    throw std::invalid_argument("run: seconds must be finite and >= 0, got " + std::to_string(seconds));
+    throw std::invalid_argument("run: seconds must be finite and >= 0, got " + num_text(seconds));
   return run(static_cast<std::int64_t>(std::llround(seconds * fs_)), control);
 }
 

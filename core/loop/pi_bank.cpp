@@ -4,14 +4,16 @@
 #include <stdexcept>
 #include <string>
 
+#include "sim/units.hpp"
+
 namespace stmarray::loop {
 
 void PiParams::validate() const {
   if (!(ki_V_per_s >= 0.0) || !std::isfinite(ki_V_per_s))
     throw std::invalid_argument("PI: ki_V_per_s must be finite and >= 0, got " +
-                                std::to_string(ki_V_per_s));
+                                num_text(ki_V_per_s));
   if (!(omega_c_rad_s > 0.0) || !std::isfinite(omega_c_rad_s))
-    throw std::invalid_argument("PI: omega_c_rad_s must be > 0, got " + std::to_string(omega_c_rad_s));
+    throw std::invalid_argument("PI: omega_c_rad_s must be > 0, got " + num_text(omega_c_rad_s));
   if (!(u_min_V < u_max_V))
     throw std::invalid_argument("PI: u_min_V must be below u_max_V");
 }

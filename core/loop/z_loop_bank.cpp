@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "sim/units.hpp"
+
 namespace stmarray::loop {
 
 namespace {
@@ -61,24 +63,24 @@ const char* to_string(LoopEvent e) noexcept {
 
 void LoopGains::validate() const {
   require(std::isfinite(cc_ki_V_per_s) && cc_ki_V_per_s > 0,
-          "gains: cc_ki_V_per_s must be > 0, got " + std::to_string(cc_ki_V_per_s));
+          "gains: cc_ki_V_per_s must be > 0, got " + num_text(cc_ki_V_per_s));
   require(std::isfinite(didz_ki_V_per_s) && didz_ki_V_per_s > 0,
-          "gains: didz_ki_V_per_s must be > 0, got " + std::to_string(didz_ki_V_per_s));
+          "gains: didz_ki_V_per_s must be > 0, got " + num_text(didz_ki_V_per_s));
   require(std::isfinite(omega_c_rad_s) && omega_c_rad_s > 0,
-          "gains: omega_c_rad_s must be > 0, got " + std::to_string(omega_c_rad_s));
+          "gains: omega_c_rad_s must be > 0, got " + num_text(omega_c_rad_s));
 }
 
 void ApproachParams::validate() const {
   require(std::isfinite(setpoint_A) && setpoint_A > 0 && setpoint_A < 1e-6,
-          "approach: setpoint_A must be in (0, 1 uA), got " + std::to_string(setpoint_A));
+          "approach: setpoint_A must be in (0, 1 uA), got " + num_text(setpoint_A));
   require(detection == Detection::current || (std::isfinite(didz_setpoint_A) && didz_setpoint_A > 0),
           "approach: tone detection needs didz_setpoint_A > 0");
   require(std::isfinite(speed_V_per_s) && speed_V_per_s > 0,
-          "approach: speed_V_per_s must be > 0, got " + std::to_string(speed_V_per_s));
+          "approach: speed_V_per_s must be > 0, got " + num_text(speed_V_per_s));
   require(detect_fraction > 0 && detect_fraction <= 1,
-          "approach: detect_fraction must be in (0, 1], got " + std::to_string(detect_fraction));
+          "approach: detect_fraction must be in (0, 1], got " + num_text(detect_fraction));
   require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
-          "approach: coarse_step_nm must be > 0, got " + std::to_string(coarse_step_nm));
+          "approach: coarse_step_nm must be > 0, got " + num_text(coarse_step_nm));
   require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
   require(retract_wait_s >= 0 && coarse_step_s >= 0, "approach: waits must be >= 0 s");
 }
@@ -158,14 +160,14 @@ SafetyParams ZLoopBank::safety(Eigen::Index k) const {
 void ZLoopBank::set_cc_setpoint_A(Eigen::Index k, double sp) {
   check(k);
   require(std::isfinite(sp) && sp > 0 && sp < 1e-6,
-          "constant-current set-point must be in (0, 1 uA), got " + std::to_string(sp));
+          "constant-current set-point must be in (0, 1 uA), got " + num_text(sp));
   ln_cc_sp_[k] = std::log(sp);
 }
 
 void ZLoopBank::set_didz_setpoint_A(Eigen::Index k, double sp) {
   check(k);
   require(std::isfinite(sp) && sp > 0 && sp < 1e-6,
-          "di/dz set-point (raw lock-in amplitude) must be in (0, 1 uA), got " + std::to_string(sp));
+          "di/dz set-point (raw lock-in amplitude) must be in (0, 1 uA), got " + num_text(sp));
   ln_dz_sp_[k] = std::log(sp);
 }
 

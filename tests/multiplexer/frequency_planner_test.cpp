@@ -11,6 +11,8 @@
 #include <cstdio>
 #include <numbers>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "multiplexer/interference_model.hpp"
 
@@ -236,6 +238,40 @@ TEST(FrequencyPlanner, ImpossibleRequestReportsASelfConsistentLargestCount) {
     EXPECT_GE(plan_frequencies(h).guaranteed_rejection_db, h.min_rejection_db);
     h.tips_per_channel = l + 1;
     EXPECT_THROW(plan_frequencies(h), InfeasiblePlan);
+  }
+}
+
+// One or two tones in a band reaching above fs/3 leave room for fewer than four comb slots per
+// fs; the planner must still plan them (or refuse cleanly), and a refusal's largest count must
+// then plan.
+TEST(FrequencyPlanner, FewTonesInABandReachingPastAThirdOfFsArePlanned) {
+  for (const auto& [n, lo, hi, fs] : std::vector<std::tuple<int, double, double, double>>{
+           {1, 2e3, 34e3, 1e5}, {1, 2e3, 45e3, 1e5}, {2, 2e3, 36e3, 1e5}, {2, 2e3, 40e3, 1e5},
+           {1, 2e3, 9e3, 2e4}, {2, 2e3, 9e3, 2e4}}) {
+    FrequencyPlanRequest r;
+    r.tips_per_channel = n;
+    r.band_lo_hz = lo;
+    r.band_hi_hz = hi;
+    r.sample_rate_hz = fs;
+    FrequencyPlan p;
+    ASSERT_NO_THROW(p = plan_frequencies(r)) << n << " tones in " << lo << "-" << hi << " Hz at " << fs;
+    ASSERT_EQ(p.frequencies_hz.size(), static_cast<std::size_t>(n));
+    for (double f : p.frequencies_hz) {
+      EXPECT_GE(f, lo);
+      EXPECT_LE(f, hi);
+    }
+    EXPECT_GE(p.guaranteed_rejection_db, r.min_rejection_db);
+  }
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 3;
+  r.band_lo_hz = 2e3;
+  r.band_hi_hz = 9e3;
+  r.sample_rate_hz = 2e4;
+  try {
+    plan_frequencies(r);
+  } catch (const InfeasiblePlan& e) {
+    r.tips_per_channel = e.largest_feasible_count();
+    EXPECT_NO_THROW(plan_frequencies(r)) << "the largest count that fits, " << r.tips_per_channel;
   }
 }
 

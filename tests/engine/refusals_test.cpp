@@ -1,0 +1,151 @@
+// Calls the engine refuses leave it as it was.
+//
+// Retuning (set_modulation, set_lock_in, apply_frequency_plan) restarts a tip's lock-in and its
+// channel's notches. It must never happen under a loop that reads them: a tip in constant di/dz
+// whose lock-in restarts sees its signal vanish and is driven into the surface. Setting what is
+// already set must change nothing at all.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+#include "core/engine/array_engine.hpp"
+#include "multiplexer/frequency_planner.hpp"
+#include "sim/surface.hpp"
+#include "tests/benchmarks/naive/paired_engines.hpp"
+
+namespace stmarray::engine {
+namespace {
+
+using naive::PairedEngines;
+using naive::PairedSetup;
+
+// `n` tips in closed-loop constant di/dz on a corrugated surface (tips_per_channel 1 or more).
+PairedEngines tracking(Eigen::Index n, Eigen::Index tips_per_channel) {
+  PairedSetup s;
+  s.n_tips = n;
+  s.tips_per_channel = tips_per_channel;
+  s.seed = 77;
+  PairedEngines p = naive::make_paired(
+      s, std::make_shared<sim::CorrugatedSurface>(sim::CorrugatedSurface::Params{}));
+  naive::engage_open_loop(p);
+  p.optimised->run(2000);
+  naive::close_loops(p);
+  p.optimised->run(3000);
+  return p;
+}
+
+Eigen::Index tracking_count(const ArrayEngine& e) {
+  Eigen::Index n = 0;
+  for (Eigen::Index k = 0; k < e.n_tips(); ++k) n += e.loops().mode(k) == loop::ZMode::constant_didz;
+  return n;
+}
+
+std::string message_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::logic_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Retune, SettingThePresentToneOnATrackingTipChangesNothing) {
+  PairedEngines a = tracking(4, 4), b = tracking(4, 4);
+  ASSERT_EQ(tracking_count(*a.optimised), 4);
+  for (Eigen::Index k = 0; k < 4; ++k) {
+    a.optimised->set_modulation(k, a.optimised->modulation_frequency_hz(k));
+    a.optimised->set_modulation(k, a.optimised->modulation_frequency_hz(k),
+                                a.optimised->modulation_amplitude_V(k));
+    a.optimised->set_lock_in(k, a.optimised->lock_ins().params(k));
+  }
+  a.optimised->run(20000);
+  b.optimised->run(20000);
+  EXPECT_EQ(tracking_count(*a.optimised), 4);
+  for (Eigen::Index k = 0; k < 4; ++k) {
+    EXPECT_EQ(a.optimised->loops().u_V()[k], b.optimised->loops().u_V()[k]) << "tip " << k;
+    EXPECT_EQ(a.bank->gap_nm()[k], b.bank->gap_nm()[k]) << "tip " << k;
+  }
+}
+
+TEST(Retune, ChangingTheToneOfATrackingTipIsRefusedAndChangesNothing) {
+  PairedEngines p = tracking(4, 4);
+  ArrayEngine& e = *p.optimised;
+  ASSERT_EQ(tracking_count(e), 4);
+  const double f0 = e.modulation_frequency_hz(2);
+  const std::string m = message_of([&] { e.set_modulation(2, f0 + 50.0); });
+  EXPECT_NE(m.find("tip 2"), std::string::npos) << m;
+  EXPECT_NE(m.find("withdraw or hold"), std::string::npos) << m;
+  EXPECT_EQ(e.modulation_frequency_hz(2), f0);
+  mux::LockInParams lp = e.lock_ins().params(1);
+  lp.lpf_cutoff_hz *= 0.9;
+  EXPECT_NE(message_of([&] { e.set_lock_in(1, lp); }), "");
+  e.run(20000);
+  EXPECT_EQ(tracking_count(e), 4);  // nothing was restarted under the loops
+
+  // A held tip may be retuned; its channel mates in di/dz keep tracking.
+  e.hold(2, true);
+  EXPECT_NO_THROW(e.set_modulation(2, f0 + 50.0));
+  EXPECT_EQ(e.modulation_frequency_hz(2), f0 + 50.0);
+  e.run(5000);
+  EXPECT_EQ(e.loops().mode(2), loop::ZMode::hold);
+  for (Eigen::Index k : {0, 1, 3}) EXPECT_EQ(e.loops().mode(k), loop::ZMode::constant_didz) << k;
+}
+
+TEST(Retune, AChannelMateInConstantCurrentBlocksARetuneOfAWithdrawnTip) {
+  PairedEngines p = tracking(2, 1);  // dedicated: channel mates do not exist
+  PairedEngines q = tracking(4, 4);
+  ArrayEngine& e = *q.optimised;
+  for (Eigen::Index k = 0; k < 4; ++k) e.withdraw(k);
+  e.run(200);
+  e.engage_constant_current(1, 0.5e-9);
+  const std::string m = message_of([&] { e.set_modulation(0, e.modulation_frequency_hz(0) + 30.0); });
+  EXPECT_NE(m.find("tip 1, on the same current channel"), std::string::npos) << m;
+  // On a dedicated channel a withdrawn tip retunes freely while its neighbour tracks.
+  p.optimised->withdraw(0);
+  EXPECT_NO_THROW(p.optimised->set_modulation(0, p.optimised->modulation_frequency_hz(0) + 30.0));
+  p.optimised->run(10000);
+  EXPECT_EQ(p.optimised->loops().mode(1), loop::ZMode::constant_didz);
+}
+
+TEST(Retune, AFrequencyPlanIsRefusedWhileAnyTipIsEngagedAndAppliedOnceAllAreWithdrawn) {
+  PairedEngines p = tracking(4, 4);
+  ArrayEngine& e = *p.optimised;
+  mux::FrequencyPlanRequest r = e.frequency_plan_request();
+  r.band_lo_hz = 5000.0;
+  r.band_hi_hz = 12000.0;
+  const mux::FrequencyPlan plan = mux::plan_frequencies(r);
+  e.withdraw(0);
+  e.withdraw(1);
+  const double f3 = e.modulation_frequency_hz(3);
+  const std::string m = message_of([&] { e.apply_frequency_plan(plan); });
+  EXPECT_NE(m.find("tip 2"), std::string::npos) << m;  // the first engaged tip
+  EXPECT_EQ(e.modulation_frequency_hz(3), f3);         // nothing applied
+  e.run(10000);
+  EXPECT_EQ(e.loops().mode(2), loop::ZMode::constant_didz);
+  EXPECT_EQ(e.loops().mode(3), loop::ZMode::constant_didz);
+  e.withdraw(2);
+  e.withdraw(3);
+  EXPECT_NO_THROW(e.apply_frequency_plan(plan));
+  for (Eigen::Index k = 0; k < 4; ++k)
+    EXPECT_EQ(e.modulation_frequency_hz(k), plan.frequencies_hz[static_cast<std::size_t>(k)]);
+}
+
+TEST(Refusals, ARefusedApproachLeavesTheBiasAsItWas) {
+  PairedEngines p = tracking(2, 1);
+  ArrayEngine& e = *p.optimised;
+  e.withdraw(0);
+  const double bias = p.bank->bias_V(0);
+  loop::ApproachParams bad;
+  bad.detect_fraction = 5.0;  // out of range
+  EXPECT_THROW(e.begin_approach(0, 0.5e-9, bias + 1.0, bad), std::invalid_argument);
+  EXPECT_EQ(p.bank->bias_V(0), bias);
+  EXPECT_EQ(e.loops().mode(0), loop::ZMode::withdrawn);
+}
+
+}  // namespace
+}  // namespace stmarray::engine
