@@ -105,6 +105,16 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
   return out;
 }
 
+// The ZLoopBank and LockInBank accessors are unchecked (noexcept, per-sample code); every
+// binding that passes a tip index straight to them checks it here first.
+Eigen::Index tip_index(const engine::ArrayEngine& e, Eigen::Index k) {
+  if (k < 0 || k >= e.n_tips())
+    throw py::index_error("tip " + std::to_string(k) + " is out of range: this engine has " +
+                          std::to_string(e.n_tips()) + " tips (0.." +
+                          std::to_string(e.n_tips() - 1) + ")");
+  return k;
+}
+
 }  // namespace
 
 void bind_engine(py::module_& m) {
@@ -287,11 +297,11 @@ void bind_engine(py::module_& m) {
       .def("modulation_frequency_hz", &E::modulation_frequency_hz, py::arg("tip"))
       .def("modulation_amplitude_V", &E::modulation_amplitude_V, py::arg("tip"))
       .def("set_lock_in", &E::set_lock_in, py::arg("tip"), py::arg("params"))
-      .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(k); }, py::arg("tip"))
+      .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(tip_index(e, k)); }, py::arg("tip"))
       .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"))
       .def("apply_frequency_plan", &E::apply_frequency_plan, py::arg("plan"))
       .def("frequency_plan_request", &E::frequency_plan_request)
-      .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(k); }, py::arg("tip"))
+      .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(tip_index(e, k)); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
       .def("begin_approach", &E::begin_approach, py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"),
            py::arg("params") = loop::ApproachParams{})
@@ -306,25 +316,25 @@ void bind_engine(py::module_& m) {
       .def("channel_is_shared", &E::channel_is_shared, py::arg("tip"))
       .def("set_lateral_nm", &E::set_lateral_nm, py::arg("tip"), py::arg("x_nm"), py::arg("y_nm"))
       .def("z_gain_nm_per_V", &E::z_gain_nm_per_V, py::arg("tip"))
-      .def("mode", [](const E& e, Eigen::Index k) { return e.loops().mode(k); }, py::arg("tip"))
-      .def("status", [](const E& e, Eigen::Index k) { return e.loops().status(k); }, py::arg("tip"))
-      .def("last_event", [](const E& e, Eigen::Index k) { return e.loops().last_event(k); }, py::arg("tip"))
+      .def("mode", [](const E& e, Eigen::Index k) { return e.loops().mode(tip_index(e, k)); }, py::arg("tip"))
+      .def("status", [](const E& e, Eigen::Index k) { return e.loops().status(tip_index(e, k)); }, py::arg("tip"))
+      .def("last_event", [](const E& e, Eigen::Index k) { return e.loops().last_event(tip_index(e, k)); }, py::arg("tip"))
       .def("event_time_s",
-           [](const E& e, Eigen::Index k) { return static_cast<double>(e.loops().event_sample(k)) / e.sample_rate_hz(); },
+           [](const E& e, Eigen::Index k) { return static_cast<double>(e.loops().event_sample(tip_index(e, k))) / e.sample_rate_hz(); },
            py::arg("tip"))
-      .def("coarse_steps_taken", [](const E& e, Eigen::Index k) { return e.loops().coarse_steps_taken(k); },
+      .def("coarse_steps_taken", [](const E& e, Eigen::Index k) { return e.loops().coarse_steps_taken(tip_index(e, k)); },
            py::arg("tip"))
-      .def("cc_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().cc_setpoint_A(k); }, py::arg("tip"))
-      .def("didz_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().didz_setpoint_A(k); },
+      .def("cc_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().cc_setpoint_A(tip_index(e, k)); }, py::arg("tip"))
+      .def("didz_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().didz_setpoint_A(tip_index(e, k)); },
            py::arg("tip"))
-      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_cc_setpoint_A(k, v); },
+      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_cc_setpoint_A(tip_index(e, k), v); },
            py::arg("tip"), py::arg("setpoint_A"))
-      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_didz_setpoint_A(k, v); },
+      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_didz_setpoint_A(tip_index(e, k), v); },
            py::arg("tip"), py::arg("setpoint_A"))
-      .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(k, p); },
+      .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(tip_index(e, k), p); },
            py::arg("tip"), py::arg("params"))
-      .def("safety", [](const E& e, Eigen::Index k) { return e.loops().safety(k); }, py::arg("tip"))
-      .def("busy", [](const E& e, Eigen::Index k) { return e.loops().busy(k); }, py::arg("tip"))
+      .def("safety", [](const E& e, Eigen::Index k) { return e.loops().safety(tip_index(e, k)); }, py::arg("tip"))
+      .def("busy", [](const E& e, Eigen::Index k) { return e.loops().busy(tip_index(e, k)); }, py::arg("tip"))
       .def("u_V", [](const E& e) { return e.loops().u_V(); })
       .def_property_readonly("bank", [](E& e) { return &e.bank(); }, py::return_value_policy::reference_internal)
       .def("run", &run_engine, py::arg("samples"), py::arg("decimation") = 100,

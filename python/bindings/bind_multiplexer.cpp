@@ -18,13 +18,16 @@ namespace py = pybind11;
 
 namespace stmarray::python {
 
-namespace {
-
-mux::LowpassKind parse_kind(const std::string& kind) {
+mux::LowpassKind parse_lowpass_kind(const std::string& kind) {
   if (kind == "butterworth") return mux::LowpassKind::butterworth;
   if (kind == "rc_cascade") return mux::LowpassKind::rc_cascade;
   throw std::invalid_argument("lpf_kind must be 'butterworth' or 'rc_cascade', got '" + kind + "'");
 }
+std::string lowpass_kind_name(mux::LowpassKind kind) {
+  return kind == mux::LowpassKind::rc_cascade ? "rc_cascade" : "butterworth";
+}
+
+namespace {
 
 // A single-channel notch bank for offline filtering.
 class PyNotchBank {
@@ -86,7 +89,7 @@ void bind_multiplexer(py::module_& m) {
              p.lpf_cutoff_hz = fc;
              p.lpf_order = order;
              p.hpf_cutoff_hz = hpf;
-             p.lpf_kind = parse_kind(kind);
+             p.lpf_kind = parse_lowpass_kind(kind);
              return std::make_unique<mux::LockIn>(fs, p);
            }),
            py::arg("sample_rate_hz") = 1e5, py::arg("frequency_hz") = 2000.0,
@@ -124,7 +127,7 @@ void bind_multiplexer(py::module_& m) {
 
   m.def("lowpass_response",
         [](const std::string& kind, int order, double fc, double fs, double f) {
-          return mux::cascade_response(mux::design_lowpass(parse_kind(kind), order, fc, fs), f, fs);
+          return mux::cascade_response(mux::design_lowpass(parse_lowpass_kind(kind), order, fc, fs), f, fs);
         },
         py::arg("kind"), py::arg("order"), py::arg("cutoff_hz"), py::arg("sample_rate_hz"),
         py::arg("frequency_hz"), "Complex response of a designed lock-in low-pass at frequency_hz.");

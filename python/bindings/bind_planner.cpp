@@ -19,10 +19,14 @@ void bind_planner(py::module_& m) {
       .def_readwrite("band_hi_hz", &R::band_hi_hz)
       .def_readwrite("lpf_order", &R::lpf_order)
       .def_readwrite("lpf_cutoff_hz", &R::lpf_cutoff_hz)
+      .def_property(
+          "lpf_kind", [](const R& r) { return lowpass_kind_name(r.lpf_kind); },
+          [](R& r, const std::string& k) { r.lpf_kind = parse_lowpass_kind(k); })
       .def_readwrite("harmonics", &R::harmonics)
       .def_readwrite("sample_rate_hz", &R::sample_rate_hz)
       .def_readwrite("actuator_resonance_hz", &R::actuator_resonance_hz)
       .def_readwrite("resonance_guard_hz", &R::resonance_guard_hz)
+      .def_readwrite("resonance_guard_2f", &R::resonance_guard_2f)
       .def_readwrite("intermod_order", &R::intermod_order)
       .def_readwrite("min_rejection_db", &R::min_rejection_db)
       .def_readwrite("periodic_comb", &R::periodic_comb)

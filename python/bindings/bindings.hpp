@@ -3,11 +3,18 @@
 
 #include <pybind11/pybind11.h>
 
+#include <string>
 #include <vector>
 
 #include <pybind11/numpy.h>
 
+#include "multiplexer/biquad.hpp"
+
 namespace stmarray::python {
+
+// Lock-in LPF kinds by their Python names, "butterworth" and "rc_cascade" (bind_multiplexer.cpp).
+mux::LowpassKind parse_lowpass_kind(const std::string& kind);
+std::string lowpass_kind_name(mux::LowpassKind kind);
 
 void bind_errors(pybind11::module_& m);
 void bind_multiplexer(pybind11::module_& m);

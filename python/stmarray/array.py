@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+import numbers
+from typing import Iterable
 
 import numpy as np
 
@@ -12,239 +12,27 @@ from . import _core
 from .progress import ProgressBar
 from . import scan as _scan
 from .surfaces import Surface
-
-_RECORD_FIELDS = (
-    "topography_nm",
-    "current_A",
-    "didz_raw_A",
-    "didz_A_per_m",
-    "barrier_eV",
-    "u_V",
-    "error",
-    "mode",
-    "status",
-    "gap_nm",
-    "height_nm",
+from ._args import (
+    _INT32_MAX,
+    _INT32_MIN,
+    _INT64_MAX,
+    _PIECE_BYTES,
+    _UINT64_MAX,
+    _divisor_at_most,
+    _flag,
+    _fmt_bytes,
+    _fmt_s,
+    _int,
+    _physical_memory_bytes,
+    _point,
+    _positive,
+    _progress,
+    _real,
 )
+from .records import ApproachReport, Record, SwitchOverReport
+from .tips import TipView, _TipList
 
-
-@dataclass
-class Record:
-    """Time series of one run: ``time_s`` has shape (samples,), every channel (n_tips, samples).
-
-    Each sample is the mean over ``decimation`` engine samples (mode and status: the value at the
-    end of the block). ``gap_nm`` and ``height_nm`` are simulation truth (None on hardware).
-    """
-
-    time_s: np.ndarray
-    topography_nm: np.ndarray
-    current_A: np.ndarray
-    didz_raw_A: np.ndarray
-    didz_A_per_m: np.ndarray
-    barrier_eV: np.ndarray
-    u_V: np.ndarray
-    error: np.ndarray
-    mode: np.ndarray
-    status: np.ndarray
-    gap_nm: np.ndarray | None = None
-    height_nm: np.ndarray | None = None
-    decimation: int = 1
-    cancelled: bool = False
-
-    @property
-    def n_tips(self) -> int:
-        return int(self.topography_nm.shape[0])
-
-    @property
-    def ln_didz(self) -> np.ndarray:
-        """Natural log of the raw lock-in amplitude (the quantity the di/dz loop holds)."""
-        with np.errstate(divide="ignore"):
-            return np.log(self.didz_raw_A)
-
-    def mode_names(self, tip: int = 0) -> list[str]:
-        return [_core.ZMode(int(v)).name for v in self.mode[tip]]
-
-    def concat(self, other: "Record") -> "Record":
-        """Join two consecutive records along time."""
-        kw = {}
-        for name in _RECORD_FIELDS:
-            a, b = getattr(self, name), getattr(other, name)
-            kw[name] = None if a is None or b is None else np.concatenate([a, b], axis=1)
-        return Record(time_s=np.concatenate([self.time_s, other.time_s]), decimation=self.decimation,
-                      cancelled=self.cancelled or other.cancelled, **kw)
-
-    def save_npz(self, path: str) -> None:
-        arrays = {n: getattr(self, n) for n in _RECORD_FIELDS if getattr(self, n) is not None}
-        np.savez_compressed(path, time_s=self.time_s, **arrays)
-
-    @classmethod
-    def _from_core(cls, d: dict, decimation: int) -> "Record":
-        kw = {}
-        for name in _RECORD_FIELDS:
-            v = d.get(name)
-            kw[name] = None if v is None else np.asarray(v).T  # (blocks, tips) -> (tips, blocks)
-        return cls(time_s=np.asarray(d["time_s"]), decimation=decimation,
-                   cancelled=bool(d["cancelled"]), **kw)
-
-    def __repr__(self) -> str:
-        span = (self.time_s[0], self.time_s[-1]) if len(self.time_s) else (0.0, 0.0)
-        return (f"Record(n_tips={self.n_tips}, samples={len(self.time_s)}, "
-                f"t={span[0]:.4f}..{span[1]:.4f} s, decimation={self.decimation})")
-
-
-@dataclass
-class ApproachReport:
-    """Outcome of :meth:`Array.approach` per tip."""
-
-    tips: list[int]
-    engaged: list[bool]
-    mode: list[str]
-    status: list[str]
-    coarse_steps: list[int]
-    detected_at_s: list[float]
-    duration_s: float
-
-    @property
-    def ok(self) -> bool:
-        return all(self.engaged)
-
-    def __repr__(self) -> str:
-        n_ok = sum(self.engaged)
-        return (f"ApproachReport({n_ok}/{len(self.tips)} tips engaged, "
-                f"coarse steps {self.coarse_steps}, {self.duration_s:.3f} s simulated)")
-
-
-@dataclass
-class SwitchOverReport:
-    """Outcome of :meth:`Array.switch_to_didz`: the di/dz set-points taken (raw lock-in, A)."""
-
-    tips: list[int]
-    didz_setpoint_A: list[float]
-    switched: list[bool]
-    duration_s: float
-    record: Record | None = field(default=None, repr=False)
-
-    def __repr__(self) -> str:
-        sp = ", ".join(f"{v * 1e9:.4f}" for v in self.didz_setpoint_A)
-        return (f"SwitchOverReport({sum(self.switched)}/{len(self.tips)} switched, set-points "
-                f"[{sp}] nA, {self.duration_s:.3f} s)")
-
-
-class TipView:
-    """Per-tip access: ``array.tips[k]``."""
-
-    def __init__(self, array: "Array", index: int) -> None:
-        self._array = array
-        self._k = index
-
-    @property
-    def index(self) -> int:
-        return self._k
-
-    @property
-    def mode(self) -> str:
-        return self._array.engine.mode(self._k).name
-
-    @property
-    def status(self) -> str:
-        return self._array.engine.status(self._k).name
-
-    @property
-    def last_event(self) -> str:
-        return self._array.engine.last_event(self._k).name
-
-    @property
-    def setpoint_A(self) -> float:
-        """Constant-current set-point (A)."""
-        return self._array.engine.cc_setpoint_A(self._k)
-
-    @setpoint_A.setter
-    def setpoint_A(self, value: float) -> None:
-        self._array.engine.set_cc_setpoint_A(self._k, float(value))
-
-    @property
-    def didz_setpoint_A(self) -> float:
-        """di/dz set-point as raw lock-in amplitude (A)."""
-        return self._array.engine.didz_setpoint_A(self._k)
-
-    @didz_setpoint_A.setter
-    def didz_setpoint_A(self, value: float) -> None:
-        self._array.engine.set_didz_setpoint_A(self._k, float(value))
-
-    @property
-    def gains(self):
-        return self._array.engine.gains(self._k)
-
-    @gains.setter
-    def gains(self, value) -> None:
-        self._array.engine.set_gains(self._k, value)
-
-    def set_gains(self, *, cc_ki_V_per_s: float | None = None, didz_ki_V_per_s: float | None = None,
-                  omega_c_rad_s: float | None = None) -> None:
-        g = self.gains
-        if cc_ki_V_per_s is not None:
-            g.cc_ki_V_per_s = float(cc_ki_V_per_s)
-        if didz_ki_V_per_s is not None:
-            g.didz_ki_V_per_s = float(didz_ki_V_per_s)
-        if omega_c_rad_s is not None:
-            g.omega_c_rad_s = float(omega_c_rad_s)
-        self.gains = g
-
-    @property
-    def frequency_hz(self) -> float:
-        return self._array.engine.modulation_frequency_hz(self._k)
-
-    @frequency_hz.setter
-    def frequency_hz(self, value: float) -> None:
-        self._array.engine.set_modulation(self._k, float(value))
-
-    @property
-    def modulation_V(self) -> float:
-        return self._array.engine.modulation_amplitude_V(self._k)
-
-    @property
-    def modulation_nm(self) -> float:
-        """Modulation amplitude at the tip (nm), from the bank's calibration."""
-        return self._array.engine.tip_modulation_nm(self._k)
-
-    @property
-    def channel(self) -> int:
-        return self._array.bank.topology.channel_of_tip[self._k]
-
-    def withdraw(self) -> None:
-        self._array.engine.withdraw(self._k)
-
-    def hold(self) -> None:
-        self._array.engine.hold(self._k)
-
-    def __repr__(self) -> str:
-        return (f"Tip({self._k}: mode={self.mode}, status={self.status}, "
-                f"f={self.frequency_hz:.1f} Hz, channel={self.channel})")
-
-
-class _TipList(Sequence):
-    def __init__(self, array: "Array") -> None:
-        self._array = array
-
-    def __len__(self) -> int:
-        return self._array.n_tips
-
-    def __getitem__(self, k):
-        if isinstance(k, slice):
-            return [TipView(self._array, i) for i in range(*k.indices(len(self)))]
-        k = int(k)
-        if k < 0:
-            k += len(self)
-        if not 0 <= k < len(self):
-            raise IndexError(f"tip index {k} out of range for an array of {len(self)} tips")
-        return TipView(self._array, k)
-
-
-def _positive(name: str, value: float) -> float:
-    v = float(value)
-    if not (v > 0 and math.isfinite(v)):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
+__all__ = ["Array", "ApproachReport", "Record", "SwitchOverReport", "TipView"]
 
 
 class Array:
@@ -301,9 +89,15 @@ class Array:
         """A simulated array with the paper's defaults (PHYSICS.md).
 
         actuator: "piezotube" (4 kHz, Q 15) or "mems" (25 kHz, Q 100, electrostatic).
-        channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp).
-        preamp_gain_V_per_A: default 1 V/nA [paper]; on a shared channel of more than 8 tips the
-        default is scaled down (4 V / (k x 1 nA)) so k tips at ~0.5 nA stay well inside the ADC.
+        channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp;
+        the last channel takes the rest, so tips_per_channel >= n_tips gives one channel of all
+        n_tips tips).
+        preamp_gain_V_per_A: default 1 V/nA [paper]; when the largest channel actually built
+        holds k > 8 tips the default is scaled down (4 V / (k x 1 nA)) so k tips at ~0.5 nA stay
+        well inside the ADC (k is min(tips_per_channel, n_tips), not tips_per_channel itself).
+        Integer parameters (n_tips, seed, tips_per_channel, lpf_order, ...) take ints or whole
+        floats, flags (noise, quantization) True or False; anything else raises TypeError or
+        ValueError naming the parameter.
         Chip geometry (see :func:`stmarray.scan.chip_geometry`): tips on a grid of ``grid_cols``
         columns ``pitch_nm`` apart, each scanner reaching ``field_nm``; ``calibration_errors``
         (True or a dict of spreads) seeds per-tip scale, rotation, offset, drift and creep from
@@ -315,16 +109,28 @@ class Array:
         threshold is ``EngineConfig.min_tips_per_thread_sample_by_sample`` (512) instead;
         ``min_tips_per_thread_sample_by_sample=`` sets it. Results do not depend on either.
         """
-        n_tips = int(n_tips)
-        if n_tips < 1:
-            raise ValueError(f"n_tips must be >= 1, got {n_tips}")
+        n_tips = _int("n_tips", n_tips, lo=1, hi=_INT32_MAX)
+        first_tip_id = _int("first_tip_id", first_tip_id, lo=0, hi=_INT32_MAX - n_tips)
+        seed = _int("seed", seed, lo=0, hi=_UINT64_MAX)
+        if calibration_seed is not None:
+            calibration_seed = _int("calibration_seed", calibration_seed, lo=0, hi=_UINT64_MAX)
+        if grid_cols is not None:
+            grid_cols = _int("grid_cols", grid_cols, lo=1, hi=_INT32_MAX)
+        if field_nm is not None:
+            field_nm = _positive("field_nm", field_nm)
+        pitch_nm = _real("pitch_nm", pitch_nm)
+        noise = _flag("noise", noise)
+        quantization = _flag("quantization", quantization)
+        if isinstance(calibration_errors, np.bool_):
+            calibration_errors = bool(calibration_errors)
+        if not (calibration_errors is None or isinstance(calibration_errors, (bool, dict))):
+            raise TypeError("calibration_errors must be True, False or a dict of CalibrationErrorSpread "
+                            f"fields, got {type(calibration_errors).__name__} {calibration_errors!r}")
         cfg = _core.SimulatedTipBankConfig()
         cfg.n_tips = n_tips
         cfg.sample_rate_hz = _positive("sample_rate_hz", sample_rate_hz)
-        if int(seed) < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
-        cfg.seed = int(seed)
-        cfg.first_tip_id = int(first_tip_id)
+        cfg.seed = seed
+        cfg.first_tip_id = first_tip_id
         if actuator == "piezotube":
             cfg.actuator = _core.ZActuatorParams.piezotube()
         elif actuator == "mems":
@@ -332,36 +138,36 @@ class Array:
         else:
             raise ValueError(f"actuator must be 'piezotube' or 'mems', got {actuator!r}")
         if channels == "dedicated":
-            if tips_per_channel not in (1, None):
+            if tips_per_channel is not None and _int("tips_per_channel", tips_per_channel) != 1:
                 raise ValueError("tips_per_channel applies to channels='shared' only")
             cfg.topology = _core.ChannelTopology.dedicated(n_tips)
         elif channels == "shared":
-            k = int(tips_per_channel)
-            if k < 1:
-                raise ValueError(f"tips_per_channel must be >= 1, got {tips_per_channel}")
+            k = _int("tips_per_channel", tips_per_channel, lo=1, hi=_INT32_MAX)
             cfg.topology = _core.ChannelTopology.shared(n_tips, k)
         else:
             raise ValueError(f"channels must be 'dedicated' or 'shared', got {channels!r}")
-        k_ch = int(tips_per_channel) if channels == "shared" else 1
+        # The default gain follows the largest channel actually built (shared(n, m): tips
+        # [m c, m c + m) on channel c): tips_per_channel > n_tips gives one channel of n_tips tips.
+        k_ch = min(k, n_tips) if channels == "shared" else 1
         pre = _core.PreampParams()
         if preamp_gain_V_per_A is not None:
             pre.gain_V_per_A = _positive("preamp_gain_V_per_A", preamp_gain_V_per_A)
         elif k_ch > 8:
             pre.gain_V_per_A = 4.0 / (k_ch * 1e-9)
         cfg.preamp = pre
-        cfg.bias_V = float(bias_V)
+        cfg.bias_V = _real("bias_V", bias_V)
         cfg.initial_gap_nm = _positive("initial_gap_nm", initial_gap_nm)
-        cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = bool(noise)
-        cfg.quantization = bool(quantization)
-        cfg.pitch_nm = float(pitch_nm)
+        cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = noise
+        cfg.quantization = quantization
+        cfg.pitch_nm = pitch_nm
         geometry = _scan.chip_geometry(n_tips=n_tips, pitch_nm=pitch_nm, grid_cols=grid_cols, field_nm=field_nm,
                                        calibration_errors=calibration_errors, first_tip_id=first_tip_id,
                                        seed=seed if calibration_seed is None else calibration_seed)
         geometry.apply_to(cfg)
         xt = _core.CrosstalkParams()
-        xt.mechanical_coupling = float(mechanical_coupling)
-        xt.self_capacitance_F = float(self_capacitance_F)
-        xt.neighbour_capacitance_F = float(neighbour_capacitance_F)
+        xt.mechanical_coupling = _real("mechanical_coupling", mechanical_coupling)
+        xt.self_capacitance_F = _real("self_capacitance_F", self_capacitance_F)
+        xt.neighbour_capacitance_F = _real("neighbour_capacitance_F", neighbour_capacitance_F)
         cfg.crosstalk = xt
         if surface is None:
             surface = Surface.corrugated()
@@ -371,24 +177,21 @@ class Array:
         li = _core.LockInParams()
         li.frequency_hz = _positive("frequency_hz", frequency_hz)
         li.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
-        li.lpf_order = int(lpf_order)
-        li.hpf_cutoff_hz = float(hpf_cutoff_hz)
+        li.lpf_order = _int("lpf_order", lpf_order, lo=_INT32_MIN, hi=_INT32_MAX)
+        li.hpf_cutoff_hz = _real("hpf_cutoff_hz", hpf_cutoff_hz)
         ec.lock_in = li
-        ec.modulation_amplitude_V = float(modulation_V)
+        ec.modulation_amplitude_V = _real("modulation_V", modulation_V)
         if cc_crossover_hz is not None:
             ec.cc_crossover_hz = _positive("cc_crossover_hz", cc_crossover_hz)
         if didz_crossover_hz is not None:
             ec.didz_crossover_hz = _positive("didz_crossover_hz", didz_crossover_hz)
-        ec.threads = int(threads)
+        ec.threads = _int("threads", threads, lo=1, hi=256)
         if min_tips_per_thread is not None:
-            if int(min_tips_per_thread) < 1:
-                raise ValueError(f"min_tips_per_thread must be >= 1, got {min_tips_per_thread}")
-            ec.min_tips_per_thread = int(min_tips_per_thread)
+            ec.min_tips_per_thread = _int("min_tips_per_thread", min_tips_per_thread, lo=1, hi=_INT32_MAX)
         if min_tips_per_thread_sample_by_sample is not None:
-            if int(min_tips_per_thread_sample_by_sample) < 1:
-                raise ValueError("min_tips_per_thread_sample_by_sample must be >= 1, got "
-                                 f"{min_tips_per_thread_sample_by_sample}")
-            ec.min_tips_per_thread_sample_by_sample = int(min_tips_per_thread_sample_by_sample)
+            ec.min_tips_per_thread_sample_by_sample = _int(
+                "min_tips_per_thread_sample_by_sample", min_tips_per_thread_sample_by_sample,
+                lo=1, hi=_INT32_MAX)
         engine = _core.ArrayEngine(bank, ec)
         array = cls(engine, bank, surface)
         array.geometry = geometry
@@ -433,45 +236,165 @@ class Array:
     def sample_rate_hz(self) -> float:
         return self.engine.sample_rate_hz
 
-    def _tips(self, tips: Iterable[int] | int | None) -> list[int]:
+    def _tips(self, tips) -> list[int]:
+        """``tips=``: None (every tip), a tip index, a :class:`TipView` of this array, or an
+        iterable of those (e.g. ``array.tips[:4]``). Indices are 0..n_tips-1: negative indices are
+        refused here (``array.tips[-1].index`` names the last tip), as are repeats."""
+        n = self.n_tips
         if tips is None:
-            return list(range(self.n_tips))
-        if isinstance(tips, (int, np.integer)):
-            tips = [int(tips)]
-        out = [int(t) for t in tips]
-        for t in out:
-            if not 0 <= t < self.n_tips:
-                raise IndexError(f"tip {t} does not exist (array has {self.n_tips} tips)")
+            return list(range(n))
+        if isinstance(tips, (numbers.Integral, TipView)):
+            items = [tips]
+        elif isinstance(tips, (str, bytes)) or not isinstance(tips, Iterable):
+            raise TypeError(f"tips must be a tip index or an iterable of tip indices, got "
+                            f"{type(tips).__name__} {tips!r}")
+        else:
+            items = list(tips)
+        out: list[int] = []
+        seen: set[int] = set()
+        for t in items:
+            if isinstance(t, TipView):
+                if t._array is not self:
+                    raise ValueError(f"tips: {t!r} is a tip of another array")
+                k = t.index
+            elif isinstance(t, (bool, np.bool_)) or not isinstance(t, numbers.Integral):
+                raise TypeError(f"tips must hold integer tip indices (or TipViews), got "
+                                f"{type(t).__name__} {t!r}")
+            else:
+                k = int(t)
+            if k < 0:
+                raise IndexError(f"tip {k} does not exist: tips= takes indices 0..{n - 1} (no negative "
+                                 "indices; array.tips[-1].index is the last tip)")
+            if k >= n:
+                raise IndexError(f"tip {k} does not exist (array has {n} tips)")
+            if k in seen:
+                raise ValueError(f"tips lists tip {k} more than once")
+            seen.add(k)
+            out.append(k)
         return out
 
-    def _run(self, seconds: float, *, decimation: int, progress, label: str, until_idle: bool = False,
-             truth: bool = True, line_scan=None) -> Record:
-        seconds = float(seconds)
-        if not (seconds >= 0 and math.isfinite(seconds)):
-            raise ValueError(f"seconds must be finite and >= 0, got {seconds!r}")
-        samples = int(round(seconds * self.sample_rate_hz))
+    def _record_bytes_per_block(self, truth: bool) -> int:
+        # TraceRecorder: time_s, 7 float64 channels and 2 uint8 per tip, 2 more float64 with truth.
+        return 8 + self.n_tips * (7 * 8 + 2 + (2 * 8 if truth else 0))
+
+    def _samples(self, seconds, decimation: int, *, name: str = "seconds", whole_blocks: bool = True,
+                 truth: bool = True, check_memory: bool = True) -> int:
+        """Engine samples for a run of ``seconds`` that records every ``decimation`` samples.
+
+        The engine records whole blocks only. ``whole_blocks`` (a run): refuse a duration that is
+        not a whole number of blocks, naming the durations and decimation that would work.
+        Otherwise (a procedure's timeout, an upper bound) round it up to whole blocks.
+        ``check_memory``: refuse a run whose record would not fit in memory. Nothing runs here.
+        """
+        s = _real(name, seconds, finite=False)
+        if not (s >= 0 and math.isfinite(s)):
+            raise ValueError(f"{name} must be finite and >= 0, got {seconds!r}")
+        fs = self.sample_rate_hz
+        exact = s * fs
+        if exact > _INT64_MAX:
+            raise ValueError(f"{name}={seconds!r} is {exact:.3g} samples at {fs:g} Hz, more than a run "
+                             "can count (2**63 - 1): run in shorter pieces")
+        tol = 1e-6 + 1e-12 * exact
+        d = int(decimation)
+        if whole_blocks:
+            n = round(exact)
+            integral = abs(exact - n) <= tol
+            if not integral or n % d:
+                raise ValueError(self._partial_block_message(name, seconds, exact, n if integral else None, d))
+        else:
+            n = max(0, math.ceil(exact - tol))
+            n = -(-n // d) * d
+            if n > _INT64_MAX:
+                raise ValueError(f"{name}={seconds!r} rounded up to whole recorded blocks of {d} samples is "
+                                 "more samples than a run can count (2**63 - 1)")
+        blocks = n // d
+        need, have = blocks * self._record_bytes_per_block(truth), _physical_memory_bytes()
+        if check_memory and need > have:
+            raise ValueError(
+                f"{name}={seconds!r} would record {blocks} blocks x {self.n_tips} tips: the record needs "
+                f"about {_fmt_bytes(need)}, more than this machine's {_fmt_bytes(have)} of memory. Run in "
+                "shorter pieces (Record.concat joins them) or record less often (a larger decimation "
+                "or a lower record_rate_hz)")
+        return n
+
+    def _partial_block_message(self, name: str, seconds, exact: float, n: int | None, d: int) -> str:
+        fs = self.sample_rate_hz
+        lo = math.floor(exact / d + 1e-9)
+        options = []
+        for b in (lo, lo + 1):
+            if b > 0:
+                options.append(f"{_fmt_s(b * d / fs)} ({b} block{'s' if b != 1 else ''})")
+        block = f"{d} sample{'s' if d != 1 else ''} ({_fmt_s(d / fs)}, decimation={d})"
+        if n is None:
+            msg = (f"{name}={seconds!r} is {exact:.6g} samples at {fs:g} Hz: a run is a whole number of "
+                   f"samples, and of recorded blocks of {block}. Run for {' or '.join(options)}")
+        else:
+            msg = (f"{name}={seconds!r} is {n} samples at {fs:g} Hz, not a whole number of recorded blocks "
+                   f"of {block}: the partial block would be dropped from the record. Run for "
+                   f"{' or '.join(options)}")
+        if n is not None and n > 0:
+            c = _divisor_at_most(n, d)
+            msg += (f", or record every {c} samples (decimation={c}, {fs / c:.6g} Hz) to run "
+                    f"{_fmt_s(n / fs)} exactly")
+        return msg + "."
+
+    def _run(self, samples: int, *, decimation: int, progress, label: str, until_idle: bool = False,
+             truth: bool = True, line_scan=None, keep: bool = True) -> Record | None:
+        """Run ``samples`` (from :meth:`_samples`: whole blocks of ``decimation``).
+
+        A procedure (``until_idle``, no line scan) runs in pieces of whole blocks whose records
+        hold at most ~64 MB, and stops after the first piece that ends with no tip busy (the
+        engine checks at every block, so the result is the same as one run); its records are
+        joined (``keep``) or dropped (returns None), so a long timeout needs no record memory.
+        """
         bar = ProgressBar(label, enabled=progress)
+        piece = samples
+        if until_idle and line_scan is None:
+            piece = max(1, _PIECE_BYTES // self._record_bytes_per_block(truth)) * decimation
+        rec = None
+        done = 0
         try:
-            d = self.engine.run(samples, decimation=int(decimation), progress=bar, truth=truth,
-                                until_idle=until_idle, line_scan=line_scan)
+            while True:
+                n = min(piece, samples - done)
+                if n == samples:
+                    cb = bar
+                else:
+                    def cb(f, base=done, n=n):
+                        bar((base + f * n) / samples)
+                d = self.engine.run(n, decimation=decimation, progress=cb, truth=truth,
+                                    until_idle=until_idle, line_scan=line_scan)
+                done += int(d["samples"])
+                if keep:
+                    part = Record._from_core(d, decimation)
+                    rec = part if rec is None else rec.concat(part)
+                if n == 0 or done >= samples or d["idle"] or d["cancelled"]:
+                    break
         except KeyboardInterrupt:
             self.withdraw()
-            self.engine.run(int(0.005 * self.sample_rate_hz), decimation=int(decimation))
+            n = max(1, int(0.005 * self.sample_rate_hz))
+            self.engine.run(n, decimation=n)  # let the tips retract; nothing here is kept
             raise
         finally:
             bar.close()
-        return Record._from_core(d, int(decimation))
+        return rec
 
     def _decimation(self, record_rate_hz: float | None, decimation: int | None) -> int:
+        if decimation is not None and record_rate_hz is not None:
+            raise ValueError(f"give record_rate_hz or decimation, not both (got record_rate_hz={record_rate_hz!r}, "
+                             f"decimation={decimation!r}; decimation = sample_rate_hz / record_rate_hz)")
         if decimation is not None:
-            d = int(decimation)
-        elif record_rate_hz is not None:
-            d = int(round(self.sample_rate_hz / _positive("record_rate_hz", record_rate_hz)))
-        else:
-            d = 100
-        if d < 1:
-            raise ValueError(f"decimation must be >= 1, got {d}")
-        return d
+            return _int("decimation", decimation, lo=1, hi=_INT64_MAX)
+        if record_rate_hz is not None:
+            r = _positive("record_rate_hz", record_rate_hz)
+            fs = self.sample_rate_hz
+            if r > fs:
+                raise ValueError(f"record_rate_hz={record_rate_hz!r} is above the sample rate ({fs:g} Hz): "
+                                 "a record sample is the mean of at least one engine sample")
+            d = round(fs / r)
+            if d > _INT64_MAX:
+                raise ValueError(f"record_rate_hz={record_rate_hz!r} is too low (decimation {d} > 2**63 - 1)")
+            return max(1, d)
+        return 100
 
     # ------------------------------------------------------------------ multiplexer
     def plan_frequencies(
@@ -480,6 +403,7 @@ class Array:
         band_hz: tuple[float, float] = (2e3, 9e3),
         lpf_cutoff_hz: float = 300.0,
         lpf_order: int = 8,
+        lpf_kind: str = "butterworth",
         harmonics: int = 5,
         intermod_order: int = 3,
         min_rejection_db: float = 60.0,
@@ -492,29 +416,40 @@ class Array:
 
         No harmonic (up to ``harmonics``), no intermodulation product up to ``intermod_order``
         and no alias of any tone on a channel falls inside another tip's lock-in passband by
-        less than ``min_rejection_db``. An electrostatic (MEMS) actuator also keeps every tone and
-        every 2f at least ``resonance_guard_hz`` from its resonance. Raises
+        less than ``min_rejection_db``. Every tone stays at least ``resonance_guard_hz`` from the
+        actuator's resonance (a piezotube's too: a tone on it drives the tip, and any mechanical
+        crosstalk, Q times harder), and with an electrostatic (MEMS) actuator, which also pushes
+        at 2f, every 2f as well. ``lpf_kind`` is "butterworth" or "rc_cascade". Raises
         :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` when the
         request cannot fit. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
         the loop bandwidth and scan speed the LPF allows) and, with ``apply``, configures the
-        oscillators, lock-ins, notches and loop gains accordingly.
+        oscillators, lock-ins, notches and loop gains accordingly. ``array.frequency_plan`` is the
+        plan last applied (None before any): ``apply=False`` only computes a plan and changes
+        nothing on the array.
         """
-        lo, hi = (float(band_hz[0]), float(band_hz[1]))
+        band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
+        if band is None or len(band) != 2:
+            raise ValueError(f"band_hz must be two frequencies (lo_hz, hi_hz), got {band_hz!r}")
+        lo, hi = _positive("band_hz[0]", band[0]), _positive("band_hz[1]", band[1])
+        apply = _flag("apply", apply)
         req = self.engine.frequency_plan_request()
         req.band_lo_hz, req.band_hi_hz = lo, hi
         req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
-        req.lpf_order = int(lpf_order)
-        req.harmonics = int(harmonics)
-        req.intermod_order = int(intermod_order)
-        req.min_rejection_db = float(min_rejection_db)
-        req.periodic_comb = bool(periodic_comb)
+        req.lpf_order = _int("lpf_order", lpf_order, lo=_INT32_MIN, hi=_INT32_MAX)
+        if not isinstance(lpf_kind, str):
+            raise TypeError(f"lpf_kind must be 'butterworth' or 'rc_cascade', got {lpf_kind!r}")
+        req.lpf_kind = lpf_kind
+        req.harmonics = _int("harmonics", harmonics, lo=_INT32_MIN, hi=_INT32_MAX)
+        req.intermod_order = _int("intermod_order", intermod_order, lo=_INT32_MIN, hi=_INT32_MAX)
+        req.min_rejection_db = _real("min_rejection_db", min_rejection_db)
+        req.periodic_comb = _flag("periodic_comb", periodic_comb)
         if comb_base_hz is not None:
             req.comb_base_hz = _positive("comb_base_hz", comb_base_hz)
-        req.resonance_guard_hz = float(resonance_guard_hz)
+        req.resonance_guard_hz = _real("resonance_guard_hz", resonance_guard_hz)
         plan = _core.plan_frequencies(req)
         if apply:
             self.engine.apply_frequency_plan(plan)
-        self.frequency_plan = plan
+            self.frequency_plan = plan
         return plan
 
     # ------------------------------------------------------------------ procedures
@@ -536,24 +471,71 @@ class Array:
 
         Coarse steps and fine extension alternate as in the paper. On a shared channel each tip
         detects tunnelling from its own tone and engages di/dz feedback at the amplitude predicted
-        for ``setpoint_A``. Raises RuntimeError (strict) if any tip did not engage.
+        for ``setpoint_A``.
+
+        Every argument and every tip is checked before any tip moves: a tip that is engaged or
+        busy (only withdrawn or held tips can approach) raises RuntimeError and no tip starts.
+        ``timeout_s`` (rounded up to whole blocks of 1000 samples) bounds the approach; tips still
+        approaching when it runs out are withdrawn (fully retracted), so nothing keeps moving
+        unattended. With ``strict`` (default) a tip that did not engage (timed out, or failed,
+        e.g. after ``max_coarse_steps``) raises RuntimeError naming it and its state, with the
+        :class:`ApproachReport` as the exception's ``report``; with ``strict=False`` the report is
+        returned (``report.timed_out`` marks the tips withdrawn on the timeout).
         """
         setpoint_A = _positive("setpoint_A", setpoint_A)
+        if not setpoint_A < 1e-6:
+            raise ValueError(f"setpoint_A must be below 1 uA, got {setpoint_A!r}")
+        bias_V = _real("bias_V", bias_V)
         idx = self._tips(tips)
-        t0 = self.time_s
+        progress = _progress(progress)
+        strict = _flag("strict", strict)
+        speed = None if speed_nm_per_s is None else _positive("speed_nm_per_s", speed_nm_per_s)
+        detect_fraction = _real("detect_fraction", detect_fraction)
+        if not 0 < detect_fraction <= 1:
+            raise ValueError(f"detect_fraction must be in (0, 1], got {detect_fraction!r}")
+        coarse = None if coarse_step_nm is None else _positive("coarse_step_nm", coarse_step_nm)
+        max_coarse_steps = _int("max_coarse_steps", max_coarse_steps, lo=0, hi=_INT32_MAX)
+        _positive("timeout_s", timeout_s)
+        dec = 1000
+        samples = self._samples(timeout_s, dec, name="timeout_s", whole_blocks=False, truth=False,
+                                check_memory=False)
+        for k in idx:
+            m = self.engine.mode(k)
+            if m not in (_core.ZMode.withdrawn, _core.ZMode.hold):
+                raise RuntimeError(f"tip {k} is {m.name}: approach needs a withdrawn tip (withdraw it first "
+                                   "or leave it out of tips=); no tip was started")
+            if self.engine.channel_is_shared(k) and not self.engine.tip_modulation_nm(k) > 0:
+                raise ValueError(f"tip {k} is on a shared channel without a modulation amplitude: it detects "
+                                 "tunnelling from its own tone, so it needs modulation_V > 0; no tip was started")
+        params = []
         for k in idx:
             p = _core.ApproachParams()
-            if speed_nm_per_s is not None:
-                p.speed_V_per_s = _positive("speed_nm_per_s", speed_nm_per_s) / self.engine.z_gain_nm_per_V(k)
-            p.detect_fraction = float(detect_fraction)
-            if coarse_step_nm is not None:
-                p.coarse_step_nm = _positive("coarse_step_nm", coarse_step_nm)
-            p.max_coarse_steps = int(max_coarse_steps)
-            self.engine.begin_approach(k, setpoint_A, float(bias_V), p)
-        self._run(_positive("timeout_s", timeout_s), decimation=1000, progress=progress,
-                  label="approach", until_idle=True, truth=False)
-        # Let the engaged loops settle onto the set-point.
-        self._run(0.05, decimation=1000, progress=False, label="settle", truth=False)
+            if speed is not None:
+                p.speed_V_per_s = speed / self.engine.z_gain_nm_per_V(k)
+            p.detect_fraction = detect_fraction
+            if coarse is not None:
+                p.coarse_step_nm = coarse
+            p.max_coarse_steps = max_coarse_steps
+            params.append(p)
+        started: list[int] = []
+        try:
+            for k, p in zip(idx, params):
+                self.engine.begin_approach(k, setpoint_A, bias_V, p)
+                started.append(k)
+        except BaseException:
+            for k in started:  # all or nothing: the tips already started go back to withdrawn
+                self.engine.withdraw(k)
+            raise
+        t0 = self.time_s
+        self._run(samples, decimation=dec, progress=progress, label="approach", until_idle=True, truth=False,
+                  keep=False)
+        timed_out = [self.engine.mode(k) == _core.ZMode.approaching for k in idx]
+        for k, late in zip(idx, timed_out):
+            if late:  # do not leave it extending (and coarse stepping) through later runs
+                self.engine.withdraw(k)
+        # Let the engaged loops settle onto the set-point (and withdrawn tips retract).
+        self._run(self._samples(0.05, dec, name="settle_s", whole_blocks=False, truth=False, check_memory=False),
+                  decimation=dec, progress=False, label="settle", truth=False, keep=False)
         engaged = [self.engine.mode(k) in (_core.ZMode.constant_current, _core.ZMode.constant_didz)
                    for k in idx]
         report = ApproachReport(
@@ -564,12 +546,35 @@ class Array:
             coarse_steps=[self.engine.coarse_steps_taken(k) for k in idx],
             detected_at_s=[self.engine.event_time_s(k) if e else math.nan for k, e in zip(idx, engaged)],
             duration_s=self.time_s - t0,
+            timed_out=timed_out,
         )
         if strict and not report.ok:
-            bad = [f"tip {k}: {m}/{s}" for k, m, s, e in
-                   zip(idx, report.mode, report.status, engaged) if not e]
-            raise RuntimeError("approach did not engage every tip: " + "; ".join(bad))
+            bad = []
+            for k, m, st, e, late in zip(idx, report.mode, report.status, engaged, timed_out):
+                if e:
+                    continue
+                if late:
+                    bad.append(f"tip {k}: still approaching when timeout_s={timeout_s!r} ran out, withdrawn")
+                else:
+                    bad.append(f"tip {k}: {m}/{st} (last event {self.engine.last_event(k).name})")
+            msg = "approach did not engage every tip: " + "; ".join(bad)
+            if any(timed_out):
+                msg += (". Timed-out tips are withdrawn (fully retracted, mode withdrawn); approach them "
+                        "again with a longer timeout_s")
+            err = RuntimeError(msg)
+            err.report = report
+            raise err
         return report
+
+    def _back_to_constant_current(self, k: int) -> str:
+        """Leave an unfinished switch-over: constant current at the tip's set-point (what it was
+        in before), or withdrawn where constant current is refused (a shared channel)."""
+        try:
+            self.engine.engage_constant_current(k, self.engine.cc_setpoint_A(k))
+            return "returned to constant current"
+        except (RuntimeError, ValueError):
+            self.engine.withdraw(k)
+            return "withdrawn (constant current is refused on its shared channel)"
 
     def switch_to_didz(
         self,
@@ -582,39 +587,103 @@ class Array:
         record_rate_hz: float | None = 1000.0,
         line_length_nm: float | None = None,
         line_speed_nm_per_s: float | None = None,
+        strict: bool = True,
     ) -> SwitchOverReport:
         """Switch tips from constant current to constant di/dz (the paper's procedure).
 
         Modulation on, wait ``settle_s`` for the lock-in, average ln(A) over ``average_s``, take it
         as the di/dz set-point and swap controllers without a bump. Tips already in di/dz mode
         are left alone.
+
+        Everything is checked before any tip starts: a tip in neither constant current nor di/dz
+        raises RuntimeError, and a ``timeout_s`` shorter than ``settle_s + average_s`` (the
+        switch-over itself) raises ValueError. ``timeout_s`` is rounded up to whole recorded
+        blocks. A tip still switching over when it runs out goes back to constant current at its
+        set-point (its state before the call; withdrawn where a shared channel refuses constant
+        current); a tip withdrawn during the switch-over (e.g. a crash) stays withdrawn. With
+        ``strict`` (default) any tip that did not switch raises RuntimeError naming it, with the
+        :class:`SwitchOverReport` as the exception's ``report``; with ``strict=False`` the report
+        is returned, with NaN set-points for the tips that did not switch.
         """
         idx = self._tips(tips)
-        todo = [k for k in idx if self.engine.mode(k) == _core.ZMode.constant_current]
+        progress = _progress(progress)
+        strict = _flag("strict", strict)
+        settle_s = _real("settle_s", settle_s)
+        if settle_s < 0:
+            raise ValueError(f"settle_s must be >= 0, got {settle_s!r}")
+        average_s = _positive("average_s", average_s)
+        _positive("timeout_s", timeout_s)
+        dec = self._decimation(record_rate_hz, None)
+        line = None
+        if line_length_nm is not None or line_speed_nm_per_s is not None:
+            if line_length_nm is None or line_speed_nm_per_s is None:
+                raise ValueError("give both line_length_nm and line_speed_nm_per_s for a line scan")
+            length = _real("line_length_nm", line_length_nm)
+            if length < 0:
+                raise ValueError(f"line_length_nm must be >= 0, got {line_length_nm!r}")
+            line = (length, _positive("line_speed_nm_per_s", line_speed_nm_per_s))
         for k in idx:
             m = self.engine.mode(k)
             if m not in (_core.ZMode.constant_current, _core.ZMode.constant_didz):
                 raise RuntimeError(f"tip {k} is {m.name}: switch-over needs constant current "
                                    "(approach first)")
-        p = _core.SwitchOverParams()
-        p.settle_s = float(settle_s)
-        p.average_s = _positive("average_s", average_s)
+        todo = [k for k in idx if self.engine.mode(k) == _core.ZMode.constant_current]
         for k in todo:
-            self.engine.begin_switch_over(k, p)
+            if not self.engine.tip_modulation_nm(k) > 0:
+                raise ValueError(f"tip {k} has no modulation amplitude: switch-over needs modulation_V > 0")
+        fs = self.sample_rate_hz
+        need = max(1, round(settle_s * fs)) + max(1, round(average_s * fs))
+        if todo and float(timeout_s) * fs < need - 1e-6:
+            raise ValueError(f"timeout_s={timeout_s!r} is shorter than the switch-over itself (settle_s + "
+                             f"average_s = {_fmt_s(need / fs)}): pass timeout_s >= {need / fs:.9g}")
+        # Without a line scan the run goes in pieces and stops once idle: only a line scan's run
+        # (one piece) must fit its whole timeout's record in memory.
+        samples = self._samples(timeout_s, dec, name="timeout_s", whole_blocks=False,
+                                check_memory=line is not None)
+        p = _core.SwitchOverParams()
+        p.settle_s = settle_s
+        p.average_s = average_s
+        started: list[int] = []
+        try:
+            for k in todo:
+                self.engine.begin_switch_over(k, p)
+                started.append(k)
+        except BaseException:
+            for k in started:  # all or nothing
+                self._back_to_constant_current(k)
+            raise
         t0 = self.time_s
-        line = None
-        if line_length_nm is not None:
-            line = (float(line_length_nm), _positive("line_speed_nm_per_s", line_speed_nm_per_s))
-        rec = self._run(_positive("timeout_s", timeout_s), decimation=self._decimation(record_rate_hz, None),
-                        progress=progress, label="switch-over", until_idle=True, line_scan=line)
+        rec = self._run(samples, decimation=dec, progress=progress, label="switch-over", until_idle=True,
+                        line_scan=line)
+        timed_out, fate = [], {}
+        for k in idx:
+            late = self.engine.mode(k) == _core.ZMode.switching_over
+            if late:
+                fate[k] = self._back_to_constant_current(k)
+            timed_out.append(late)
         switched = [self.engine.mode(k) == _core.ZMode.constant_didz for k in idx]
-        return SwitchOverReport(
+        report = SwitchOverReport(
             tips=idx,
-            didz_setpoint_A=[self.engine.didz_setpoint_A(k) for k in idx],
+            didz_setpoint_A=[self.engine.didz_setpoint_A(k) if sw else math.nan for k, sw in zip(idx, switched)],
             switched=switched,
             duration_s=self.time_s - t0,
             record=rec,
+            timed_out=timed_out,
         )
+        if strict and not report.ok:
+            bad = []
+            for k, sw, late in zip(idx, switched, timed_out):
+                if sw:
+                    continue
+                if late:
+                    bad.append(f"tip {k}: still switching over when timeout_s={timeout_s!r} ran out, {fate[k]}")
+                else:
+                    bad.append(f"tip {k}: {self.engine.mode(k).name}/{self.engine.status(k).name} during the "
+                               f"switch-over (last event {self.engine.last_event(k).name})")
+            err = RuntimeError("switch-over did not complete for every tip: " + "; ".join(bad))
+            err.report = report
+            raise err
+        return report
 
     def run(
         self,
@@ -625,21 +694,37 @@ class Array:
         progress: bool | None = None,
         line_length_nm: float | None = None,
         line_speed_nm_per_s: float | None = None,
-        line_origin_nm: tuple[float, float] = (0.0, 0.0),
+        line_origin_nm: tuple[float, float] | None = None,
     ) -> Record:
         """Advance every tip by ``seconds``; returns a :class:`Record` of block means.
 
+        Each record sample is the mean of a block of ``decimation`` engine samples (default 100:
+        1 kHz at 100 kHz), or of ``sample_rate_hz / record_rate_hz`` rounded to a whole number
+        (give one of the two, not both). ``seconds`` must be a whole number of blocks, so every
+        simulated sample is in the record and consecutive records join without gaps; any other
+        duration raises ValueError (before anything runs) naming the nearest durations and the
+        decimation that would work. So does a run whose record would not fit in memory.
+
         With ``line_length_nm`` and ``line_speed_nm_per_s`` every tip scans that line back and
-        forth along x (trace and retrace) from ``line_origin_nm`` while the loops run.
+        forth along x (trace and retrace) from ``line_origin_nm`` (x, y in nm; default (0, 0))
+        while the loops run.
         """
         d = self._decimation(record_rate_hz, decimation)
+        progress = _progress(progress)
         line = None
         if line_length_nm is not None or line_speed_nm_per_s is not None:
             if line_length_nm is None or line_speed_nm_per_s is None:
                 raise ValueError("give both line_length_nm and line_speed_nm_per_s for a line scan")
-            line = (float(line_length_nm), _positive("line_speed_nm_per_s", line_speed_nm_per_s),
-                    float(line_origin_nm[0]), float(line_origin_nm[1]))
-        return self._run(seconds, decimation=d, progress=progress, label="run", line_scan=line)
+            length = _real("line_length_nm", line_length_nm)
+            if length < 0:
+                raise ValueError(f"line_length_nm must be >= 0, got {line_length_nm!r}")
+            x0, y0 = _point("line_origin_nm", (0.0, 0.0) if line_origin_nm is None else line_origin_nm)
+            line = (length, _positive("line_speed_nm_per_s", line_speed_nm_per_s), x0, y0)
+        elif line_origin_nm is not None:
+            raise ValueError("line_origin_nm applies to a line scan: give line_length_nm and "
+                             "line_speed_nm_per_s too")
+        samples = self._samples(seconds, d)
+        return self._run(samples, decimation=d, progress=progress, label="run", line_scan=line)
 
     # ------------------------------------------------------------------ scanning (core/scan)
     def scan(
@@ -681,6 +766,24 @@ class Array:
         ``check_tracking=False`` runs it anyway; ``feature_ln_slope_per_nm`` gives the steepest
         rise of ln(signal) per nm by hand (for surfaces the check cannot sample).
         """
+        # Types here; ranges are the job's own check (spec.validate, with the reason).
+        pixels = _int("pixels", pixels, lo=_INT32_MIN, hi=_INT32_MAX)
+        if lines is not None:
+            lines = _int("lines", lines, lo=_INT32_MIN, hi=_INT32_MAX)
+        if isinstance(tiles_per_tip, numbers.Real):
+            tiles_per_tip = (_int("tiles_per_tip", tiles_per_tip, lo=_INT32_MIN, hi=_INT32_MAX), 1)
+        else:
+            tpt = None if isinstance(tiles_per_tip, (str, bytes)) or not isinstance(tiles_per_tip, Iterable) \
+                else list(tiles_per_tip)
+            if tpt is None or len(tpt) != 2:
+                raise ValueError(f"tiles_per_tip must be an int or (x, y) tiles, got {tiles_per_tip!r}")
+            tiles_per_tip = (_int("tiles_per_tip[0]", tpt[0], lo=_INT32_MIN, hi=_INT32_MAX),
+                             _int("tiles_per_tip[1]", tpt[1], lo=_INT32_MIN, hi=_INT32_MAX))
+        progress = _progress(progress)
+        truth = _flag("truth", truth)
+        check_tracking = _flag("check_tracking", check_tracking)
+        if tips is not None:
+            tips = self._tips(tips)
         return _scan.run_scan(self, tile_nm=tile_nm, pixels=pixels, lines=lines, speed_nm_per_s=speed_nm_per_s,
                               overlap=overlap, tiles_per_tip=tiles_per_tip, progress=progress, tips=tips,
                               on_line=on_line, truth=truth, job_id=job_id, line_settle_s=line_settle_s,

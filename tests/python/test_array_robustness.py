@@ -1,0 +1,336 @@
+"""Robustness of the Array API: refused calls say what was wrong and leave the array as it was;
+no argument is silently coerced; procedures that do not finish leave their tips in a safe state.
+
+Small arrays, short runs, seeded: the whole file runs in a few seconds."""
+
+import math
+
+import numpy as np
+import pytest
+
+import stmarray as sa
+
+
+def _engaged_pair():
+    array = sa.Array.simulated(n_tips=2, seed=1)
+    array.approach(progress=False)
+    assert [t.mode for t in array.tips] == ["constant_current"] * 2
+    return array
+
+
+# 1 ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "seconds, kwargs, expect",
+    [
+        (0.0005, {}, ["50 samples", "blocks of 100 samples", "0.001 s (1 block)", "decimation=50"]),
+        (0.00155, {}, ["155 samples", "0.001 s (1 block) or 0.002 s (2 blocks)", "decimation=31"]),
+        (0.001, dict(decimation=2**62), ["100 samples", "decimation=100"]),
+        (0.000015, dict(decimation=1), ["1.5 samples", "whole number of samples"]),
+    ],
+)
+def test_run_refuses_a_duration_that_is_not_whole_recorded_blocks(seconds, kwargs, expect):
+    array = sa.Array.simulated(n_tips=2, seed=1)
+    with pytest.raises(ValueError, match="recorded blocks") as err:
+        array.run(seconds, **kwargs)
+    for text in expect:
+        assert text in str(err.value)
+    assert array.time_s == 0.0  # nothing ran
+
+
+def test_consecutive_whole_block_runs_join_without_gaps_and_timeouts_round_up():
+    array = sa.Array.simulated(n_tips=2, seed=1)
+    rec = array.run(0.002).concat(array.run(0.003)).concat(array.run(0.0015, decimation=50))
+    assert rec.current_A.shape == (2, 5 + 3)
+    assert np.allclose(np.diff(rec.time_s[:5]), 1e-3)
+    assert array.time_s == pytest.approx(rec.time_s[-1])
+    # A procedure's timeout is an upper bound: rounded up to whole blocks, never refused.
+    report = array.approach(timeout_s=0.0155, progress=False, strict=False)
+    assert report.timed_out == [True, True]
+
+
+# 2 ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "origin, exc, match",
+    [
+        ((math.nan, 0.0), ValueError, "finite"),
+        ((0.0, math.inf), ValueError, "finite"),
+        ((1.0,), ValueError, "two numbers"),
+        ("ab", TypeError, "two numbers"),
+    ],
+)
+def test_line_origin_must_be_two_finite_numbers(origin, exc, match):
+    array = sa.Array.simulated(n_tips=1, seed=1)
+    with pytest.raises(exc, match=match):
+        array.run(0.001, line_length_nm=1.0, line_speed_nm_per_s=10.0, line_origin_nm=origin)
+    assert array.time_s == 0.0
+    array.run(0.001)
+    assert np.all(np.isfinite(array.bank.true_x_nm))
+    with pytest.raises(ValueError, match="line scan"):
+        array.run(0.001, line_origin_nm=(1.0, 2.0))  # an origin without a line is a mistake
+    array.run(0.001, line_length_nm=1.0, line_speed_nm_per_s=10.0, line_origin_nm=(1.0, 2.0))
+    assert np.all(np.isfinite(array.bank.true_x_nm))
+
+
+# 3 ------------------------------------------------------------------------------------------
+def test_approach_checks_every_tip_before_starting_any():
+    array = sa.Array.simulated(n_tips=2, seed=1)
+    array.approach(tips=[1], progress=False)
+    t = array.time_s
+    with pytest.raises(RuntimeError, match="tip 1 is constant_current.*no tip was started"):
+        array.approach(tips=[0, 1], progress=False)
+    assert array.tips[0].mode == "withdrawn"
+    assert array.tips[1].mode == "constant_current"
+    assert array.time_s == t
+
+
+def test_approach_timeout_withdraws_the_unfinished_tips_strict_or_not():
+    array = sa.Array.simulated(n_tips=1, seed=1)
+    with pytest.raises(RuntimeError, match="timeout_s=0.01 ran out, withdrawn") as err:
+        array.approach(timeout_s=0.01, progress=False)
+    assert err.value.report.timed_out == [True]
+    assert array.tips[0].mode == "withdrawn"
+    rec = array.run(0.01)  # nothing keeps moving it
+    assert np.all(rec.mode == int(sa.ZMode.withdrawn))
+    assert np.ptp(rec.u_V) == 0.0
+
+    report = array.approach(timeout_s=0.01, progress=False, strict=False)
+    assert not report.ok and report.timed_out == [True]
+    assert report.mode == ["withdrawn"] and array.tips[0].mode == "withdrawn"
+    assert "timed out" in repr(report)
+
+
+def test_a_long_procedure_timeout_needs_no_record_memory():
+    # The timeout is an upper bound: the approach runs in pieces and stops once engaged, instead
+    # of reserving a record for the whole timeout up front (std::bad_alloc before).
+    array = sa.Array.simulated(n_tips=1, seed=1)
+    report = array.approach(timeout_s=1e9, progress=False)
+    assert report.ok and report.duration_s < 3.0
+    switch = array.switch_to_didz(timeout_s=1e9, progress=False)
+    assert switch.switched == [True] and switch.record.time_s.shape == (600,)
+
+
+# 4 ------------------------------------------------------------------------------------------
+def test_switch_over_timeout_shorter_than_the_procedure_is_refused_before_anything_runs():
+    array = _engaged_pair()
+    t = array.time_s
+    with pytest.raises(ValueError, match=r"settle_s \+ average_s = 0.6 s"):
+        array.switch_to_didz(timeout_s=0.01, progress=False)
+    assert [tip.mode for tip in array.tips] == ["constant_current"] * 2
+    assert array.time_s == t
+
+
+def test_switch_over_cut_short_returns_tips_to_constant_current_and_reports_nan(monkeypatch):
+    array = _engaged_pair()
+    # Cut the run short (as a timeout would): only 0.1 s of the 0.6 s switch-over runs.
+    real = array._samples
+    monkeypatch.setattr(array, "_samples", lambda *a, **k: min(real(*a, **k), 10000))
+    with pytest.raises(RuntimeError, match="still switching over.*returned to constant current") as err:
+        array.switch_to_didz(progress=False)
+    assert err.value.report.timed_out == [True, True]
+    assert [tip.mode for tip in array.tips] == ["constant_current"] * 2
+    report = array.switch_to_didz(progress=False, strict=False)
+    assert report.switched == [False, False]
+    assert all(math.isnan(v) for v in report.didz_setpoint_A)
+    rec = array.run(0.02)  # the loops still hold the current
+    assert np.all(rec.mode == int(sa.ZMode.constant_current))
+
+
+def test_switch_over_a_tip_lost_during_the_procedure_raises_or_gets_nan():
+    array = _engaged_pair()
+    array.tips[1].setpoint_A = 0.5e-11  # the present current is 100x too high: a crash
+    with pytest.raises(RuntimeError, match="tip 1: withdrawn/tip_crash") as err:
+        array.switch_to_didz(settle_s=0.1, average_s=0.05, progress=False)
+    assert err.value.report.switched == [True, False]
+    assert math.isnan(err.value.report.didz_setpoint_A[1])
+    assert array.tips[0].mode == "constant_didz"
+    assert array.tips[1].mode == "withdrawn"
+
+    other = _engaged_pair()
+    other.tips[1].setpoint_A = 0.5e-11
+    report = other.switch_to_didz(settle_s=0.1, average_s=0.05, progress=False, strict=False)
+    assert report.switched == [True, False]
+    assert report.didz_setpoint_A[0] == pytest.approx(0.165e-9, rel=0.05)
+    assert math.isnan(report.didz_setpoint_A[1])
+
+
+# 5 ------------------------------------------------------------------------------------------
+def test_an_unapplied_frequency_plan_does_not_become_the_arrays_plan():
+    array = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
+    tones = [t.frequency_hz for t in array.tips]
+    plan = array.plan_frequencies(apply=False)
+    assert array.frequency_plan is None
+    assert [t.frequency_hz for t in array.tips] == tones
+    assert list(plan.frequencies_hz) != tones
+    applied = array.plan_frequencies()
+    assert array.frequency_plan is applied
+    assert [t.frequency_hz for t in array.tips] == pytest.approx(list(applied.frequencies_hz))
+    array.plan_frequencies(apply=False, band_hz=(2.5e3, 9e3))
+    assert array.frequency_plan is applied
+
+
+# 6 ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "n_tips, tips_per_channel, gain_V_per_A",
+    [(4, 9, 1e9), (3, 300, 1e9), (8, 8, 1e9), (20, 300, 4.0 / 20e-9), (20, 10, 4.0 / 10e-9)],
+)
+def test_default_preamp_gain_follows_the_largest_channel_actually_built(n_tips, tips_per_channel, gain_V_per_A):
+    array = sa.Array.simulated(n_tips=n_tips, channels="shared", tips_per_channel=tips_per_channel)
+    assert array.bank.config.preamp.gain_V_per_A == pytest.approx(gain_V_per_A)
+
+
+# 7 ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        (dict(n_tips=2.7), ValueError, "n_tips"),
+        (dict(n_tips="3"), TypeError, "n_tips"),
+        (dict(n_tips=True), TypeError, "n_tips"),
+        (dict(n_tips=10**20), ValueError, r"n_tips must be in \[1, "),
+        (dict(seed=2**64), ValueError, r"seed must be in \[0, 18446744073709551615\]"),
+        (dict(seed=1.5), ValueError, "seed"),
+        (dict(lpf_order=2.9), ValueError, "lpf_order"),
+        (dict(noise="no"), TypeError, "noise must be True or False"),
+        (dict(quantization=1), TypeError, "quantization"),
+        (dict(first_tip_id=-1), ValueError, "first_tip_id"),
+        (dict(channels="shared", tips_per_channel=2.5), ValueError, "tips_per_channel"),
+        (dict(bias_V=True), TypeError, "bias_V"),
+        (dict(threads="2"), TypeError, "threads"),
+        (dict(calibration_errors="yes"), TypeError, "calibration_errors"),
+    ],
+)
+def test_construction_arguments_are_not_coerced(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        sa.Array.simulated(**kwargs)
+
+
+def test_integer_like_arguments_that_are_whole_are_accepted():
+    array = sa.Array.simulated(n_tips=np.int64(2), seed=np.uint64(3), lpf_order=8.0, noise=np.bool_(False))
+    assert array.n_tips == 2
+    assert array.tips[np.int32(1)].index == 1
+    assert array.run(0.001, decimation=np.int64(50)).time_s.shape == (2,)
+
+
+def test_call_arguments_are_not_coerced():
+    array = sa.Array.simulated(n_tips=3, seed=1)
+    with pytest.raises(TypeError, match="tip indices"):
+        array.tips[1.9]
+    with pytest.raises(TypeError, match="tip indices"):
+        array.tips["2"]
+    with pytest.raises(TypeError, match="tips must hold integer"):
+        array.withdraw(tips=[1.0])
+    with pytest.raises(ValueError, match="decimation"):
+        array.run(0.001, decimation=1.5)
+    with pytest.raises(TypeError, match="seconds"):
+        array.run(True)
+    with pytest.raises(TypeError, match="frequency_hz"):
+        array.tips[0].frequency_hz = True
+    with pytest.raises(TypeError, match="progress"):
+        array.run(0.001, progress="no")
+    with pytest.raises(TypeError, match="strict"):
+        array.approach(strict="no", progress=False)
+    with pytest.raises(TypeError, match="apply"):
+        array.plan_frequencies(apply=0)
+    with pytest.raises(ValueError, match=r"memory"):
+        array.run(1e12)
+    with pytest.raises(ValueError, match=r"2\*\*63"):
+        array.run(1e15)
+    assert array.time_s == 0.0
+    assert array.tips[0].frequency_hz == pytest.approx(2000.0)
+    assert [t.mode for t in array.tips] == ["withdrawn"] * 3
+
+
+# 8 ------------------------------------------------------------------------------------------
+def test_record_rate_and_decimation_together_are_refused():
+    array = sa.Array.simulated(n_tips=1, seed=1)
+    with pytest.raises(ValueError, match="record_rate_hz or decimation, not both"):
+        array.run(0.01, record_rate_hz=1000, decimation=10)
+    with pytest.raises(ValueError, match="above the sample rate"):
+        array.run(0.01, record_rate_hz=1e6)
+    assert array.time_s == 0.0
+    assert array.run(0.01, record_rate_hz=2000).time_s.shape == (20,)
+
+
+# 9 ------------------------------------------------------------------------------------------
+def test_tip_views_compare_equal_and_index_like_a_python_sequence():
+    array = sa.Array.simulated(n_tips=4, seed=1)
+    tips = array.tips
+    assert tips[2] == tips[2] and tips[2] != tips[1]
+    assert tips.index(tips[2]) == 2
+    assert tips[0] in tips
+    assert len({tips[1], tips[1], tips[3]}) == 2
+    assert tips[-1] == tips[3] and tips[-1].index == 3
+    assert tips[-4] == tips[0]
+    with pytest.raises(IndexError, match="tip index -5"):
+        tips[-5]
+    other = sa.Array.simulated(n_tips=4, seed=1)
+    assert other.tips[0] != tips[0] and other.tips[0] not in tips
+    # tips= takes indices 0..n-1 and views of this array; negatives and repeats are refused.
+    array.withdraw(tips=tips[1:3])
+    with pytest.raises(IndexError, match="no negative"):
+        array.withdraw(tips=[-1])
+    with pytest.raises(ValueError, match="more than once"):
+        array.withdraw(tips=[0, 0])
+    with pytest.raises(ValueError, match="another array"):
+        array.withdraw(tips=[other.tips[0]])
+
+
+# 10 -----------------------------------------------------------------------------------------
+def test_barrier_is_nan_on_shared_channels_as_the_record_documents():
+    doc = sa.Record.__doc__
+    assert "barrier_eV" in doc and "NaN" in doc and "shared channel" in doc
+    array = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, seed=3, initial_gap_nm=2.0)
+    array.plan_frequencies()
+    array.approach(progress=False)
+    rec = array.run(0.02)
+    assert np.all(rec.mode == int(sa.ZMode.constant_didz))
+    assert np.all(np.isnan(rec.barrier_eV))
+    assert np.all(np.isfinite(rec.didz_raw_A))
+
+
+# Engine-side refusals, as Python sees them -----------------------------------------------------
+@pytest.mark.parametrize("name", ["mode", "status", "last_event", "event_time_s", "coarse_steps_taken",
+                                  "busy", "gains", "lock_in_params", "cc_setpoint_A", "safety"])
+@pytest.mark.parametrize("tip", [2, -1, 10**10])
+def test_engine_accessors_refuse_a_tip_out_of_range(name, tip):
+    array = sa.Array.simulated(n_tips=2, seed=1)
+    with pytest.raises(IndexError, match=f"tip {tip} is out of range: this engine has 2 tips"):
+        getattr(array.engine, name)(tip)
+
+
+def test_retuning_a_tip_in_didz_is_refused_and_setting_its_present_tone_is_a_no_op():
+    array = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=3,
+                               initial_gap_nm=20)
+    array.plan_frequencies()
+    array.approach(progress=False)
+    array.switch_to_didz(progress=False)
+    array.run(0.02)
+    f = [t.frequency_hz for t in array.tips]
+    array.tips[0].frequency_hz = f[0]  # the present tone: nothing restarts
+    with pytest.raises(RuntimeError, match="tip 1: cannot change its modulation while it is constant_didz"):
+        array.tips[1].frequency_hz = f[1] + 100.0
+    with pytest.raises(RuntimeError, match="cannot apply a frequency plan"):
+        array.plan_frequencies(band_hz=(3e3, 12e3))
+    plan = array.frequency_plan
+    assert [t.frequency_hz for t in array.tips] == f
+    array.run(0.1)
+    assert [t.mode for t in array.tips] == ["constant_didz"] * 4  # nothing was restarted
+    assert array.frequency_plan is plan
+    array.tips[1].hold()
+    array.tips[1].frequency_hz = f[1] + 100.0  # a held tip may be retuned
+    assert array.tips[1].frequency_hz == f[1] + 100.0
+
+
+def test_frequency_plans_keep_tones_off_the_piezotube_resonance():
+    array = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
+    req = array.engine.frequency_plan_request()
+    assert req.actuator_resonance_hz == pytest.approx(4000.0)
+    assert req.resonance_guard_2f is False  # a piezotube is linear: nothing pushes at 2f
+    plan = array.plan_frequencies()
+    assert all(abs(f - 4000.0) >= 500.0 for f in plan.frequencies_hz), plan.frequencies_hz
+    mems = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, actuator="mems", seed=1)
+    r = mems.engine.frequency_plan_request()
+    assert r.resonance_guard_2f is True and r.actuator_resonance_hz > 0
+    rc = array.plan_frequencies(lpf_kind="rc_cascade", lpf_cutoff_hz=100.0, apply=False)
+    assert "RC cascade" in rc.describe()
+    with pytest.raises(ValueError, match="lpf_kind must be"):
+        array.plan_frequencies(lpf_kind="bessel", apply=False)
