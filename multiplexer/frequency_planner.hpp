@@ -1,7 +1,8 @@
 #pragma once
 // Frequency plan for the tips that share one current channel (frequency-division multiplexing).
-// The same set of tones is used on every channel: tip slot j of each channel gets
-// frequencies_hz[j].
+// The same set of tones is used on every channel, one tone per tip of a channel (the engine
+// chooses which tip takes which tone, so that grid neighbours on different channels differ:
+// ArrayEngine::apply_frequency_plan).
 //
 // Constraints on the tones f_1..f_N (N = tips_per_channel):
 //   band_lo_hz <= f <= band_hi_hz;
@@ -67,7 +68,7 @@ struct FrequencyPlanRequest {
 };
 
 struct FrequencyPlan {
-  std::vector<double> frequencies_hz;  // ascending; slot j of every channel
+  std::vector<double> frequencies_hz;  // ascending; each channel uses every tone once
   double guaranteed_rejection_db = 0.0;
   double required_rejection_db = 0.0;
   double min_offset_hz = 0.0;          // closest interferer to any passband (D)

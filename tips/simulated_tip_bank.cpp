@@ -193,6 +193,11 @@ double SimulatedTipBank::z_sensitivity_nm_per_V(Eigen::Index tip, double u) cons
   return (cal_ext_nm_[i + 1] - cal_ext_nm_[i]) / cal_du_;
 }
 
+std::vector<int> SimulatedTipBank::neighbours(Eigen::Index tip) const {
+  if (tip < 0 || tip >= n_) return {};
+  return {neighbour_index_.begin() + neighbour_start_[tip], neighbour_index_.begin() + neighbour_start_[tip + 1]};
+}
+
 void SimulatedTipBank::build_neighbours() {
   // 4-connected grid neighbours by global tip id, restricted to tips hosted by this bank.
   const int cols = config_.grid_cols;

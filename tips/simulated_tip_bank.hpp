@@ -122,6 +122,7 @@ class SimulatedTipBank final : public TipBank {
     return config_.actuator.kind == sim::ActuatorKind::mems ? config_.actuator.resonance_hz : 0.0;
   }
   double actuator_resonance_hz() const noexcept override { return config_.actuator.resonance_hz; }
+  std::vector<int> neighbours(Eigen::Index tip) const override;  // 4-connected grid neighbours
   double static_extension_nm(Eigen::Index tip, double z_command_V) const override;
   double z_sensitivity_nm_per_V(Eigen::Index tip, double z_command_V) const override;
 

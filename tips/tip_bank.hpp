@@ -18,6 +18,7 @@
 #include <complex>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "multiplexer/channel_topology.hpp"
 
@@ -94,6 +95,10 @@ class TipBank {
   // Mechanical resonance of the z actuator (Hz), 0 if unknown: frequency plans keep every tone
   // away from it (a tone on it drives the tip, and any crosstalk, Q times harder).
   virtual double actuator_resonance_hz() const noexcept { return electrostatic_resonance_hz(); }
+  // Tips (indices into this bank) whose actuators sit next to this tip's on the chip, so that
+  // mechanical crosstalk between them is possible; empty if unknown. Frequency plans give them
+  // different tones.
+  virtual std::vector<int> neighbours(Eigen::Index tip) const { return {}; }
   // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
 

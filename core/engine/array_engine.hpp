@@ -140,17 +140,25 @@ class ArrayEngine {
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
-  // Apply a frequency plan: slot j of every channel gets plan.frequencies_hz[j]; every lock-in
+  // Apply a frequency plan. Every channel's tips get distinct tones of the plan. An actuator's
+  // motion reaches its grid neighbours' junctions (TipBank::neighbours), and so their channels:
+  // when the plan has a tone set for every colour of the channel adjacency (K >= colours x tips
+  // per channel, frequency_plan_request(true)), adjacent channels get disjoint sets; otherwise
+  // slot j of channel c gets tone (j + r_c) mod K, r_c chosen channel by channel so that as few
+  // neighbours as possible share a tone (with no neighbours, slot j gets tone j); every lock-in
   // gets the plan's LPF (kind, order, cutoff); loop gains are re-designed for that LPF. Each
   // tip's modulation voltage is rescaled so its modulation amplitude at the tip (nm) stays what
   // it was: the actuator's response differs between tones (a piezotube resonates at 4 kHz), and
   // set-points of tips on different tones should mean the same gap. Throws if a channel holds
   // more tips than the plan has tones.
   void apply_frequency_plan(const mux::FrequencyPlan& plan);
-  // The planning request that describes this array (tips per channel, sample rate, the
+  // The planning request that describes this array (tips per channel, at least 2 when tips have
+  // neighbours so that neighbours can differ; sample rate; the
   // actuator's resonance, with its 2f guarded too when the actuator is electrostatic); the caller
   // fills band and LPF.
-  mux::FrequencyPlanRequest frequency_plan_request() const;
+  // With disjoint_neighbour_channels, enough tones that channels holding grid neighbours get
+  // disjoint tone sets (colours x tips per channel; see apply_frequency_plan).
+  mux::FrequencyPlanRequest frequency_plan_request(bool disjoint_neighbour_channels = false) const;
   void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
   // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
   loop::LoopGains designed_gains(Eigen::Index tip) const;
@@ -233,7 +241,9 @@ class ArrayEngine {
   };
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
-  void require_retunable(Eigen::Index tip, const char* what) const;  // throws if retuning would hurt a loop
+  void require_retunable(Eigen::Index tip, const char* what) const;
+  std::vector<int> plan_tones(std::size_t n_tones) const;  // per tip: its tone's index in a plan
+  std::vector<int> channel_colours(int& n_colours) const;  // adjacent channels differ  // throws if retuning would hurt a loop
   // `whole` cut into runs of whole channels of >= per tips, at most max_pieces of them.
   std::vector<Shard> cut(const Shard& whole, Eigen::Index per, int max_pieces) const;
   std::vector<Shard> make_shards(int threads) const;

@@ -300,7 +300,8 @@ void bind_engine(py::module_& m) {
       .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(tip_index(e, k)); }, py::arg("tip"))
       .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"))
       .def("apply_frequency_plan", &E::apply_frequency_plan, py::arg("plan"))
-      .def("frequency_plan_request", &E::frequency_plan_request)
+      .def("frequency_plan_request", &E::frequency_plan_request,
+           py::arg("disjoint_neighbour_channels") = false)
       .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(tip_index(e, k)); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
       .def("begin_approach", &E::begin_approach, py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"),

@@ -410,9 +410,20 @@ class Array:
         periodic_comb: bool = False,
         comb_base_hz: float | None = None,
         resonance_guard_hz: float = 500.0,
+        disjoint_neighbour_channels: bool = False,
         apply: bool = True,
     ):
-        """Assign every tip a modulation frequency (slot j of each channel gets tone j).
+        """Assign every tip a modulation frequency: the tips of a channel get distinct tones.
+
+        An actuator's motion reaches its grid neighbours' junctions (mechanical crosstalk), so its
+        tone appears on their channels too. By default every channel uses the same tones, rotated
+        so that grid neighbours on different channels get different ones; a neighbour's leak then
+        still meets its tone at some other tip of that channel. ``disjoint_neighbour_channels``
+        plans a tone set per colour of the channel adjacency (about twice the tones for channels
+        along grid rows) so that adjacent channels share no tone and a leak is rejected like any
+        other interferer. The guaranteed rejection is for interferers off a tip's tone; a
+        neighbour on the tip's own channel still returns the tip's own tone through its junction,
+        at zero offset, by about the coupling.
 
         No harmonic (up to ``harmonics``), no intermodulation product up to ``intermod_order``
         and no alias of any tone on a channel falls inside another tip's lock-in passband by
@@ -432,7 +443,8 @@ class Array:
             raise ValueError(f"band_hz must be two frequencies (lo_hz, hi_hz), got {band_hz!r}")
         lo, hi = _positive("band_hz[0]", band[0]), _positive("band_hz[1]", band[1])
         apply = _flag("apply", apply)
-        req = self.engine.frequency_plan_request()
+        req = self.engine.frequency_plan_request(
+            _flag("disjoint_neighbour_channels", disjoint_neighbour_channels))
         req.band_lo_hz, req.band_hi_hz = lo, hi
         req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
         req.lpf_order = _int("lpf_order", lpf_order, lo=_INT32_MIN, hi=_INT32_MAX)

@@ -63,3 +63,38 @@ def test_threads_give_identical_records():
         assert array.engine.effective_threads() == threads
     np.testing.assert_array_equal(out[0].topography_nm, out[1].topography_nm)
     np.testing.assert_array_equal(out[0].didz_raw_A, out[1].didz_raw_A)
+
+
+def _leak_after_removing_a_tone(disjoint):
+    """8 tips on 2 channels along the rows of a 4-column grid, mechanical coupling 5e-3, loops
+    held at fixed gaps: relative change of every tip's lock-in amplitude when tip 4's tone goes."""
+    array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=4, noise=False,
+                               quantization=False, initial_gap_nm=3.0, mechanical_coupling=5e-3,
+                               grid_cols=4, seed=2)
+    plan = array.plan_frequencies(band_hz=(2e3, 20e3), disjoint_neighbour_channels=disjoint)
+    report = array.approach(progress=False)
+    assert all(report.engaged)
+    for k in range(8):
+        array.engine.hold(k, True)  # fixed gap, modulation on
+    a0 = array.run(0.1).didz_raw_A[:, -20:].mean(axis=1)
+    array.engine.hold(4, False)  # tip 4's tone off
+    a1 = array.run(0.12).didz_raw_A[:, -20:].mean(axis=1)
+    return plan, (a1 - a0) / a0
+
+
+def test_mechanical_crosstalk_is_kept_off_other_channels_by_disjoint_tone_sets():
+    plan_r, rotated = _leak_after_removing_a_tone(False)
+    plan_d, disjoint = _leak_after_removing_a_tone(True)
+    assert len(plan_r.frequencies_hz) == 4 and len(plan_d.frequencies_hz) == 8
+    print(f"[measured] tip 4's tone removed, coupling 5e-3: other channel (tips 0-3) max |dA/A| "
+          f"rotated {np.abs(rotated[:4]).max():.2e}, disjoint {np.abs(disjoint[:4]).max():.2e}; "
+          f"same channel (5-7) rotated {np.abs(rotated[5:]).max():.2e}, "
+          f"disjoint {np.abs(disjoint[5:]).max():.2e}; tip 4 keeps {1 + rotated[4]:.1e} / "
+          f"{1 + disjoint[4]:.1e} of its amplitude")
+    # Disjoint sets: a leak reaches the other channel only at tones nobody there demodulates.
+    assert np.abs(disjoint[:4]).max() < 1e-5
+    assert abs(1 + disjoint[4]) < 1e-5  # nothing else left at tip 4's tone
+    # Shared (rotated) sets: the leak meets its tone on the other channel at some tip.
+    assert np.abs(rotated[:4]).max() > 10 * np.abs(disjoint[:4]).max()
+    # A same-channel neighbour returns tips' own tones through its junction: about the coupling.
+    assert np.abs(disjoint[5:]).max() < 5e-3
