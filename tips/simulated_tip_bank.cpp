@@ -198,22 +198,35 @@ std::vector<int> SimulatedTipBank::neighbours(Eigen::Index tip) const {
   return {neighbour_index_.begin() + neighbour_start_[tip], neighbour_index_.begin() + neighbour_start_[tip + 1]};
 }
 
-void SimulatedTipBank::build_neighbours() {
-  // 4-connected grid neighbours by global tip id, restricted to tips hosted by this bank.
-  const int cols = config_.grid_cols;
-  neighbour_start_.assign(n_ + 1, 0);
-  neighbour_index_.clear();
-  for (Eigen::Index k = 0; k < n_; ++k) {
-    const Eigen::Index g = k + config_.first_tip_id;
+mux::Neighbours grid_neighbours(Eigen::Index first, Eigen::Index count, int cols) {
+  mux::Neighbours out(static_cast<std::size_t>(count > 0 ? count : 0));
+  if (cols < 1) return out;
+  for (Eigen::Index k = 0; k < count; ++k) {
+    const Eigen::Index g = k + first;
     const Eigen::Index r = g / cols, c = g % cols;
     const Eigen::Index cand[4][2] = {{r - 1, c}, {r + 1, c}, {r, c - 1}, {r, c + 1}};
     for (const auto& rc : cand) {
       if (rc[0] < 0 || rc[1] < 0 || rc[1] >= cols) continue;
-      const Eigen::Index gj = rc[0] * cols + rc[1];
-      const Eigen::Index j = gj - config_.first_tip_id;
-      if (j < 0 || j >= n_) continue;
-      neighbour_index_.push_back(static_cast<int>(j));
+      const Eigen::Index j = rc[0] * cols + rc[1] - first;
+      if (j < 0 || j >= count) continue;
+      out[static_cast<std::size_t>(k)].push_back(static_cast<int>(j));
     }
+  }
+  return out;
+}
+
+double default_preamp_gain_V_per_A(Eigen::Index tips_on_channel) {
+  const sim::PreampParams paper;
+  return tips_on_channel > 8 ? 4.0 / (static_cast<double>(tips_on_channel) * 1e-9) : paper.gain_V_per_A;
+}
+
+void SimulatedTipBank::build_neighbours() {
+  // Restricted to tips hosted by this bank, as compressed rows.
+  const mux::Neighbours nb = grid_neighbours(config_.first_tip_id, n_, config_.grid_cols);
+  neighbour_start_.assign(n_ + 1, 0);
+  neighbour_index_.clear();
+  for (Eigen::Index k = 0; k < n_; ++k) {
+    for (int j : nb[static_cast<std::size_t>(k)]) neighbour_index_.push_back(j);
     neighbour_start_[k + 1] = static_cast<int>(neighbour_index_.size());
   }
 }

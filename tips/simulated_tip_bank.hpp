@@ -18,6 +18,7 @@
 
 #include "multiplexer/channel_topology.hpp"
 #include "sim/hv_amplifier_bank.hpp"
+#include "multiplexer/tone_dealing.hpp"
 #include "sim/preamp_bank.hpp"
 #include "sim/quantizer.hpp"
 #include "sim/random.hpp"
@@ -76,6 +77,15 @@ struct SimulatedTipBankConfig {
 
   void validate() const;
 };
+
+// 4-connected grid neighbours of the tips [first, first + count) of a chip with `cols` columns
+// (global tip id g at row g / cols, column g % cols), as indices into that range; neighbours
+// outside the range are left out.
+mux::Neighbours grid_neighbours(Eigen::Index first, Eigen::Index count, int cols);
+
+// Default preamp gain for a channel of k tips: 1 V/nA [paper] up to 8 tips; above that
+// 4 V / (k x 1 nA), so k tips near the 0.5 nA set-point sum to ~2 V of a 10 V ADC.
+double default_preamp_gain_V_per_A(Eigen::Index tips_on_channel);
 
 class SimulatedTipBank final : public TipBank {
  public:

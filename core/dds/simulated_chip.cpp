@@ -7,6 +7,7 @@
 #include "core/dds/dds_util.hpp"
 #include "multiplexer/channel_topology.hpp"
 #include "multiplexer/frequency_planner.hpp"
+#include "multiplexer/tone_dealing.hpp"
 #include "sim/si100_surface.hpp"
 #include "sim/surface.hpp"
 
@@ -128,6 +129,7 @@ tips::SimulatedTipBankConfig SimulatedChipSpec::bank_config(const scan::ChipGeom
   cfg.topology = channels == ChipChannels::shared
                      ? mux::ChannelTopology::shared(count, tips_per_channel)
                      : mux::ChannelTopology::dedicated(count);
+  cfg.preamp.gain_V_per_A = tips::default_preamp_gain_V_per_A(cfg.topology.max_tips_per_channel());
   cfg.bias_V = bias_V;
   cfg.initial_gap_nm = initial_gap_nm;
   cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = noise;
@@ -145,10 +147,23 @@ std::shared_ptr<const sim::Surface> SimulatedChipSpec::make_surface() const {
   return std::make_shared<sim::CorrugatedSurface>(sim::CorrugatedSurface::Params{});
 }
 
+mux::ChannelTopology SimulatedChipSpec::chip_topology() const {
+  return channels == ChipChannels::shared ? mux::ChannelTopology::shared(n_tips_total, tips_per_channel)
+                                          : mux::ChannelTopology::dedicated(n_tips_total);
+}
+
 std::vector<double> SimulatedChipSpec::tone_plan_hz() const {
   if (channels != ChipChannels::shared || tips_per_channel == 1) return {lock_in.frequency_hz};
+  const sim::ZActuatorParams act = actuator == ChipActuator::mems ? sim::ZActuatorParams::mems()
+                                                                  : sim::ZActuatorParams::piezotube();
   mux::FrequencyPlanRequest req;
-  req.tips_per_channel = tips_per_channel;
+  // As ArrayEngine::frequency_plan_request, for the whole chip: tones to deal around neighbours,
+  // clear of the actuator's resonance (and its 2f for an electrostatic one).
+  req.tips_per_channel = mux::tones_needed(chip_topology(),
+                                           tips::grid_neighbours(0, n_tips_total, grid_cols_resolved()),
+                                           false);
+  req.actuator_resonance_hz = act.resonance_hz;
+  req.resonance_guard_2f = actuator == ChipActuator::mems;
   req.band_lo_hz = band_lo_hz;
   req.band_hi_hz = band_hi_hz;
   req.lpf_order = lock_in.lpf_order;
@@ -171,10 +186,12 @@ SimulatedChip::SimulatedChip(const SimulatedChipSpec& spec, int first, int count
   engine_ = std::make_unique<engine::ArrayEngine>(bank_, ec);
   const std::vector<double> tones = spec_.tone_plan_hz();
   if (tones.size() > 1) {
-    for (int k = 0; k < count; ++k) {
-      const int slot = (first + k) % spec_.tips_per_channel;
-      engine_->set_modulation(k, tones[static_cast<std::size_t>(slot)]);
-    }
+    // Dealt over the whole chip (every node deals the same), as ArrayEngine deals a plan.
+    const std::vector<int> tone = mux::deal_tones(
+        spec_.chip_topology(), tips::grid_neighbours(0, spec_.n_tips_total, spec_.grid_cols_resolved()),
+        static_cast<int>(tones.size()));
+    for (int k = 0; k < count; ++k)
+      engine_->set_modulation(k, tones[static_cast<std::size_t>(tone[static_cast<std::size_t>(first + k)])]);
   }
 }
 

@@ -14,9 +14,11 @@
 // those tips of a whole-array chip as long as crosstalk is off (it is: the spec has none) and the
 // engines run the same samples. Shared channels must not straddle chips: first and count must be
 // multiples of tips_per_channel (except for a last, shorter channel at the end of the array).
-// Tones: dedicated channels use lock_in.frequency_hz for every tip; on shared channels slot j of
-// every channel (global tip id g, j = g mod tips_per_channel) gets tone j of one frequency plan
-// (multiplexer/frequency_planner.hpp) over [band_lo_hz, band_hi_hz], the same on every chip.
+// Tones: dedicated channels use lock_in.frequency_hz for every tip; shared channels take the
+// tones of one frequency plan (multiplexer/frequency_planner.hpp) over [band_lo_hz, band_hi_hz],
+// clear of the actuator's resonance, dealt over the whole chip's grid (mux::deal_tones: grid
+// neighbours on different channels get different tones), the same on every chip. A channel of
+// more than 8 tips gets the default gain scaled down (tips::default_preamp_gain_V_per_A).
 //
 // Units: nm, Hz, V, A as named. Not a hot path; validate() throws std::invalid_argument naming
 // the field, its value and the valid range.
@@ -81,8 +83,9 @@ struct SimulatedChipSpec {
   tips::SimulatedTipBankConfig bank_config(const scan::ChipGeometry& geometry, int first,
                                            int count) const;
   std::shared_ptr<const sim::Surface> make_surface() const;
-  // Tone of a tip by global id (see the header); shared channels plan once per call.
+  // The plan's tones (see the header); shared channels plan once per call.
   std::vector<double> tone_plan_hz() const;
+  mux::ChannelTopology chip_topology() const;  // every tip of the chip
 };
 
 class SimulatedChip {

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "multiplexer/tone_dealing.hpp"
 #include "sim/units.hpp"
 
 namespace stmarray::engine {
@@ -245,7 +246,8 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
     throw std::invalid_argument("frequency plan was made for " + num_text(plan.sample_rate_hz) +
                                 " Hz sampling, the engine runs at " + num_text(fs_) + " Hz");
   // Every tip's new lock-in, validated, and whether anything changes, before anything does.
-  const std::vector<int> tone = plan_tones(plan.frequencies_hz.size());
+  const std::vector<int> tone =
+      mux::deal_tones(topo, neighbour_lists(), static_cast<int>(plan.frequencies_hz.size()));
   std::vector<mux::LockInParams> next(static_cast<std::size_t>(n_));
   bool changes = false;
   for (Eigen::Index c = 0; c < n_channels_; ++c) {
@@ -296,88 +298,15 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
   min_tone_offset_hz_ = plan.min_offset_hz;
 }
 
-std::vector<int> ArrayEngine::channel_colours(int& n_colours) const {
-  // Channels are adjacent when a tip of one is a grid neighbour of a tip of the other; greedy
-  // colouring in channel order, each channel the smallest colour no adjacent channel has yet.
-  const mux::ChannelTopology& topo = bank_->topology();
-  std::vector<int> colour(static_cast<std::size_t>(n_channels_), -1);
-  n_colours = 1;
-  for (Eigen::Index c = 0; c < n_channels_; ++c) {
-    std::vector<bool> taken(static_cast<std::size_t>(n_channels_) + 1, false);
-    for (int k : topo.tips_on(c))
-      for (int q : bank_->neighbours(k)) {
-        const int d = channel_of_[q];
-        if (d != c && colour[static_cast<std::size_t>(d)] >= 0) taken[static_cast<std::size_t>(colour[static_cast<std::size_t>(d)])] = true;
-      }
-    int col = 0;
-    while (taken[static_cast<std::size_t>(col)]) ++col;
-    colour[static_cast<std::size_t>(c)] = col;
-    n_colours = std::max(n_colours, col + 1);
-  }
-  return colour;
-}
-
-std::vector<int> ArrayEngine::plan_tones(std::size_t n_tones) const {
-  // A tip's actuator also moves its grid neighbours (mechanical crosstalk), which puts its tone
-  // on their junctions and so on their channels. Two ways to keep that leak off other tips'
-  // lock-ins, by what the plan allows:
-  //  - disjoint: the plan has a tone set per channel colour (K >= colours x tips per channel):
-  //    adjacent channels share no tone, so a leak reaches another channel only at a tone no tip
-  //    there demodulates. Colour s takes tones s, s + C, s + 2C, ... (interleaved over the band).
-  //  - rotated: every channel uses the same K tones, slot j taking (j + r_c) mod K, r_c chosen
-  //    channel by channel for the fewest grid neighbours already assigned the same tone (the
-  //    smallest such r_c; with no neighbours slot j takes tone j). A neighbour's leak then still
-  //    meets its tone on its own channel at some other tip.
-  // Tones are distinct on a channel either way.
-  const mux::ChannelTopology& topo = bank_->topology();
-  const auto K = static_cast<int>(n_tones);
-  int n_colours = 1;
-  const std::vector<int> colour = channel_colours(n_colours);
-  const auto per = static_cast<int>(topo.max_tips_per_channel());
-  std::vector<int> tone(static_cast<std::size_t>(n_), -1);
-  if (n_colours > 1 && K >= n_colours * per) {
-    for (Eigen::Index c = 0; c < n_channels_; ++c) {
-      const auto& tips_on = topo.tips_on(c);
-      for (std::size_t j = 0; j < tips_on.size(); ++j)
-        tone[static_cast<std::size_t>(tips_on[j])] =
-            colour[static_cast<std::size_t>(c)] + n_colours * static_cast<int>(j);
-    }
-    return tone;
-  }
-  for (Eigen::Index c = 0; c < n_channels_; ++c) {
-    const auto& tips_on = topo.tips_on(c);
-    int best_r = 0, best_clash = -1;
-    for (int r = 0; r < K && best_clash != 0; ++r) {
-      int clash = 0;
-      for (std::size_t j = 0; j < tips_on.size(); ++j) {
-        const int t = static_cast<int>((j + static_cast<std::size_t>(r)) % n_tones);
-        for (int q : bank_->neighbours(tips_on[j])) clash += tone[static_cast<std::size_t>(q)] == t;
-      }
-      if (best_clash < 0 || clash < best_clash) {
-        best_clash = clash;
-        best_r = r;
-      }
-    }
-    for (std::size_t j = 0; j < tips_on.size(); ++j)
-      tone[static_cast<std::size_t>(tips_on[j])] =
-          static_cast<int>((j + static_cast<std::size_t>(best_r)) % n_tones);
-  }
-  return tone;
+mux::Neighbours ArrayEngine::neighbour_lists() const {
+  mux::Neighbours nb(static_cast<std::size_t>(n_));
+  for (Eigen::Index k = 0; k < n_; ++k) nb[static_cast<std::size_t>(k)] = bank_->neighbours(k);
+  return nb;
 }
 
 mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neighbour_channels) const {
   mux::FrequencyPlanRequest r;
-  r.tips_per_channel = static_cast<int>(bank_->topology().max_tips_per_channel());
-  // One tone per channel cannot give neighbours different tones: plan at least two.
-  bool neighbours = false;
-  for (Eigen::Index k = 0; k < n_ && !neighbours; ++k) neighbours = !bank_->neighbours(k).empty();
-  if (neighbours) r.tips_per_channel = std::max(r.tips_per_channel, 2);
-  if (disjoint_neighbour_channels) {
-    int n_colours = 1;
-    channel_colours(n_colours);
-    r.tips_per_channel = std::max(r.tips_per_channel,
-                                  n_colours * static_cast<int>(bank_->topology().max_tips_per_channel()));
-  }
+  r.tips_per_channel = mux::tones_needed(bank_->topology(), neighbour_lists(), disjoint_neighbour_channels);
   r.sample_rate_hz = fs_;
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();
   r.resonance_guard_2f = bank_->electrostatic_resonance_hz() > 0.0;  // only a V^2 drive pushes at 2f
@@ -552,7 +481,9 @@ void ArrayEngine::set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm) {
 
 double ArrayEngine::barrier_eV(Eigen::Index tip, double raw_A, double current_A) const noexcept {
   const int c = channel_of_[tip];
-  if (bank_->topology().tips_on(c).size() > 1 || !(tip_mod_nm_[tip] > 0))
+  // Without the tip's modulation on (withdrawn, constant current, hold without it) the lock-in
+  // reads noise, not a first harmonic: no barrier.
+  if (bank_->topology().tips_on(c).size() > 1 || !(tip_mod_nm_[tip] > 0) || !modulation_on_[tip])
     return std::numeric_limits<double>::quiet_NaN();
   const double pre_f = std::abs(bank_->current_response_V_per_A(c, frequency_hz_[tip]));
   const double h1 = raw_A / inv_gain_V_per_A_[c] / pre_f;  // first-harmonic current amplitude (A)

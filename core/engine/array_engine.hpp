@@ -31,6 +31,7 @@
 #include "multiplexer/lock_in_bank.hpp"
 #include "multiplexer/notch_bank.hpp"
 #include "multiplexer/oscillator_bank.hpp"
+#include "multiplexer/tone_dealing.hpp"
 #include "tips/tip_bank.hpp"
 
 namespace stmarray::engine {
@@ -140,12 +141,11 @@ class ArrayEngine {
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
-  // Apply a frequency plan. Every channel's tips get distinct tones of the plan. An actuator's
-  // motion reaches its grid neighbours' junctions (TipBank::neighbours), and so their channels:
-  // when the plan has a tone set for every colour of the channel adjacency (K >= colours x tips
-  // per channel, frequency_plan_request(true)), adjacent channels get disjoint sets; otherwise
-  // slot j of channel c gets tone (j + r_c) mod K, r_c chosen channel by channel so that as few
-  // neighbours as possible share a tone (with no neighbours, slot j gets tone j); every lock-in
+  // Apply a frequency plan. Every channel's tips get distinct tones of the plan, dealt by
+  // mux::deal_tones over TipBank::neighbours (an actuator's motion reaches its grid neighbours'
+  // junctions, and so their channels): adjacent channels get disjoint tone sets when the plan
+  // has enough tones (frequency_plan_request(true)), else grid neighbours on different channels
+  // get different tones (with no neighbours, slot j gets tone j); every lock-in
   // gets the plan's LPF (kind, order, cutoff); loop gains are re-designed for that LPF. Each
   // tip's modulation voltage is rescaled so its modulation amplitude at the tip (nm) stays what
   // it was: the actuator's response differs between tones (a piezotube resonates at 4 kHz), and
@@ -221,7 +221,8 @@ class ArrayEngine {
   }
   double didz_A_per_m(Eigen::Index tip, double raw_A) const noexcept { return raw_A * didz_scale_[tip]; }
   // Barrier height (eV) from the first harmonic and the DC current by exact Bessel inversion;
-  // NaN on a shared channel (the DC current is the sum of several tips).
+  // NaN on a shared channel (the DC current is the sum of several tips) and while the tip's
+  // modulation is off (withdrawn, constant current, hold without it: the lock-in reads noise).
   double barrier_eV(Eigen::Index tip, double raw_A, double current_A) const noexcept;
   // The largest z sensitivity over the command range (nm/V): gains and approach speeds are
   // designed for it, so a nonlinear (MEMS) actuator is never driven faster than intended.
@@ -242,8 +243,7 @@ class ArrayEngine {
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
   void require_retunable(Eigen::Index tip, const char* what) const;
-  std::vector<int> plan_tones(std::size_t n_tones) const;  // per tip: its tone's index in a plan
-  std::vector<int> channel_colours(int& n_colours) const;  // adjacent channels differ  // throws if retuning would hurt a loop
+  mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip  // throws if retuning would hurt a loop
   // `whole` cut into runs of whole channels of >= per tips, at most max_pieces of them.
   std::vector<Shard> cut(const Shard& whole, Eigen::Index per, int max_pieces) const;
   std::vector<Shard> make_shards(int threads) const;

@@ -147,6 +147,8 @@ void bind_engine(py::module_& m) {
       .def_readwrite("drift_x_nm_per_s", &LE::drift_x_nm_per_s)
       .def_readwrite("drift_y_nm_per_s", &LE::drift_y_nm_per_s);
 
+  m.def("default_preamp_gain_V_per_A", &tips::default_preamp_gain_V_per_A, py::arg("tips_on_channel"),
+        "1 V/nA up to 8 tips on a channel; above, 4 V / (k x 1 nA).");
   using BC = tips::SimulatedTipBankConfig;
   py::class_<BC>(m, "SimulatedTipBankConfig")
       .def(py::init<>())

@@ -152,8 +152,8 @@ class Array:
         pre = _core.PreampParams()
         if preamp_gain_V_per_A is not None:
             pre.gain_V_per_A = _positive("preamp_gain_V_per_A", preamp_gain_V_per_A)
-        elif k_ch > 8:
-            pre.gain_V_per_A = 4.0 / (k_ch * 1e-9)
+        else:
+            pre.gain_V_per_A = _core.default_preamp_gain_V_per_A(k_ch)
         cfg.preamp = pre
         cfg.bias_V = _real("bias_V", bias_V)
         cfg.initial_gap_nm = _positive("initial_gap_nm", initial_gap_nm)

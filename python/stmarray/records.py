@@ -35,8 +35,8 @@ class Record:
     (lock-in) current to its DC current. It is NaN for every tip on a shared channel (a channel
     carrying more than one tip): the DC current there is the sum of all its tips' currents, so no
     single tip's ratio can be formed. It is also NaN without a modulation amplitude or DC current,
-    and it means something only while the tip's modulation is on (switch-over, constant di/dz);
-    in constant current or withdrawn the lock-in reads only noise and the value is meaningless.
+    and for a block that ends with the tip's modulation off (withdrawn, constant current, held
+    without modulation), when the lock-in reads only noise.
     """
 
     time_s: np.ndarray

@@ -334,3 +334,15 @@ def test_frequency_plans_keep_tones_off_the_piezotube_resonance():
     assert "RC cascade" in rc.describe()
     with pytest.raises(ValueError, match="lpf_kind must be"):
         array.plan_frequencies(lpf_kind="bessel", apply=False)
+
+
+def test_barrier_is_nan_while_the_modulation_is_off_and_finite_in_didz():
+    array = sa.Array.simulated(n_tips=1, seed=3, initial_gap_nm=2.0)
+    array.approach(progress=False)  # constant current: modulation off
+    rec = array.run(0.02)
+    assert np.all(rec.mode == int(sa.ZMode.constant_current))
+    assert np.all(np.isnan(rec.barrier_eV))
+    array.switch_to_didz(progress=False)
+    rec = array.run(0.05)
+    assert np.all(rec.mode == int(sa.ZMode.constant_didz))
+    assert np.all(np.isfinite(rec.barrier_eV)) and 0.5 < np.median(rec.barrier_eV) < 8.0
