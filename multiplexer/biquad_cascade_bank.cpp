@@ -148,18 +148,30 @@ void BiquadCascadeBank::settle_lane(Eigen::Index lane, double constant_input) no
 
 void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept { step(inout, 0, lanes_); }
 
+namespace {
+// One block of kBlock lanes as a GCC/Clang vector (one AVX-512 register of doubles): loads and
+// stores are whole-register moves, so the compiler neither splits them into halves nor sends
+// the cascade's running x through the stack (which Eigen's fixed-size arrays did, with a
+// store-forwarding stall at every call).
+using Lanes = double __attribute__((vector_size(8 * BiquadCascadeBank::kBlock)));
+inline Lanes load(const double* p) noexcept {
+  Lanes v;
+  __builtin_memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store(double* p, Lanes v) noexcept { __builtin_memcpy(p, &v, sizeof v); }
+}  // namespace
+
 template <int G>
 void BiquadCascadeBank::step_blocks(double* io, Eigen::Index block) noexcept {
-  // G consecutive blocks' whole cascades as fixed-size Eigen arrays (SIMD packets), x kept in
-  // registers; G independent chains hide the per-section latency (y feeds the next section).
-  // Element-wise the arithmetic is exactly step_lanes' (no contraction into FMA).
-  using Vec = Eigen::Array<double, kBlock, 1>;
-  using CMap = Eigen::Map<const Vec>;
-  using MMap = Eigen::Map<Vec>;
+  // G consecutive blocks' whole cascades in registers, x kept there between sections; G
+  // independent chains hide the per-section latency (y feeds the next section). Element-wise
+  // the arithmetic is exactly step_lanes' (same operations in the same order, no contraction
+  // into FMA), so a lane gives the same bits here as in a scalar remainder.
   constexpr Eigen::Index W = kBlock;
   const Eigen::Index stride = static_cast<Eigen::Index>(max_sections_) * W;  // between blocks
-  Vec x[G];
-  for (int g = 0; g < G; ++g) x[g] = CMap(io + (block + g) * W);
+  Lanes x[G];
+  for (int g = 0; g < G; ++g) x[g] = load(io + (block + g) * W);
   double* s1 = s1_.data() + block * stride;
   double* s2 = s2_.data() + block * stride;
   const double* c = coef_.data() + block * stride * kCoefs;
@@ -170,27 +182,26 @@ void BiquadCascadeBank::step_blocks(double* io, Eigen::Index block) noexcept {
     if (uniform[s]) {
       const double b0 = uc[kB0], b1 = uc[kB1], b2 = uc[kB2], a1 = uc[kA1], a2 = uc[kA2];
       for (int g = 0; g < G; ++g) {
-        MMap S1(s1 + g * stride), S2(s2 + g * stride);
-        const Vec y = b0 * x[g] + S1;
-        S1 = b1 * x[g] - a1 * y + S2;
-        S2 = b2 * x[g] - a2 * y;
+        double* p1 = s1 + g * stride;
+        double* p2 = s2 + g * stride;
+        const Lanes y = b0 * x[g] + load(p1);
+        store(p1, b1 * x[g] - a1 * y + load(p2));
+        store(p2, b2 * x[g] - a2 * y);
         x[g] = y;
       }
     } else {
       for (int g = 0; g < G; ++g) {
-        MMap S1(s1 + g * stride), S2(s2 + g * stride);
+        double* p1 = s1 + g * stride;
+        double* p2 = s2 + g * stride;
         const double* cg = c + g * stride * kCoefs;
-        const Vec y = CMap(cg + kB0 * W) * x[g] + S1;
-        S1 = CMap(cg + kB1 * W) * x[g] - CMap(cg + kA1 * W) * y + S2;
-        S2 = CMap(cg + kB2 * W) * x[g] - CMap(cg + kA2 * W) * y;
+        const Lanes y = load(cg + kB0 * W) * x[g] + load(p1);
+        store(p1, load(cg + kB1 * W) * x[g] - load(cg + kA1 * W) * y + load(p2));
+        store(p2, load(cg + kB2 * W) * x[g] - load(cg + kA2 * W) * y);
         x[g] = y;
       }
     }
   }
-  for (int g = 0; g < G; ++g) {
-    MMap out(io + (block + g) * W);
-    out = x[g];
-  }
+  for (int g = 0; g < G; ++g) store(io + (block + g) * W, x[g]);
 }
 
 void BiquadCascadeBank::step_lanes(double* io, Eigen::Index begin, Eigen::Index end) noexcept {

@@ -71,6 +71,16 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   attach_surface();
   topology_ = config_.topology.n_tips() ? config_.topology : mux::ChannelTopology::dedicated(n_);
   channel_of_ = topology_.channel_of_tip();
+  // Channels that are consecutive runs of tips, in order, are summed run by run (a register
+  // accumulator per channel, not a scatter through memory); the additions are the same.
+  channel_first_.assign(static_cast<std::size_t>(topology_.n_channels()) + 1, 0);
+  channels_in_runs_ = true;
+  for (Eigen::Index c = 0; c < topology_.n_channels(); ++c) {
+    const std::vector<int>& on = topology_.tips_on(c);
+    const int first = channel_first_[static_cast<std::size_t>(c)];
+    for (std::size_t j = 0; j < on.size(); ++j) channels_in_runs_ = channels_in_runs_ && on[j] == first + static_cast<int>(j);
+    channel_first_[static_cast<std::size_t>(c) + 1] = first + static_cast<int>(on.size());
+  }
 
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   bias_V_ = Eigen::ArrayXd::Constant(n_, config_.bias_V);
@@ -403,8 +413,17 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   }
 
   // Channel sums, preamps, ADC (this shard's channels hold exactly this shard's tips).
-  channel_current_A_.segment(cb, ce - cb).setZero();
-  for (Eigen::Index k = tb; k < te; ++k) channel_current_A_[channel_of_[k]] += node_current_A_[k];
+  if (channels_in_runs_) {
+    for (Eigen::Index c = cb; c < ce; ++c) {
+      double sum = 0.0;
+      for (int k = channel_first_[static_cast<std::size_t>(c)]; k < channel_first_[static_cast<std::size_t>(c) + 1]; ++k)
+        sum += node_current_A_[k];
+      channel_current_A_[c] = sum;
+    }
+  } else {
+    channel_current_A_.segment(cb, ce - cb).setZero();
+    for (Eigen::Index k = tb; k < te; ++k) channel_current_A_[channel_of_[k]] += node_current_A_[k];
+  }
   preamps_.step(channel_current_A_, cb, ce);
   const Eigen::ArrayXd& out = preamps_.output_V();
   if (config_.quantization) {

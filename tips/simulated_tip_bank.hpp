@@ -184,6 +184,8 @@ class SimulatedTipBank final : public TipBank {
   std::vector<Eigen::Vector2d> origin_;
   std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
   std::vector<int> channel_of_;
+  std::vector<int> channel_first_;  // channel c holds tips [first[c], first[c + 1]) ...
+  bool channels_in_runs_ = false;   // ... when every channel is such a run
   Eigen::ArrayXd bias_V_, base_nm_, dac_V_, extra_force_N_;
   // Crosstalk sources other shards may read, in a ring of three samples indexed by
   // sample_count_ % 3: [cur] = state at the start of this sample (read), [prev] = one sample
