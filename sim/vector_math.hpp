@@ -21,6 +21,15 @@
 #include <bit>
 #include <cstdint>
 
+// On a GCC build for AVX-512, kernels whose cost is vexp/vlog/sqrt arithmetic (a long serial
+// polynomial per lane) ask for whole 512-bit registers: GCC otherwise prefers 256-bit vectors on
+// these targets, which halves the lanes per instruction. Same operations per lane, same bits.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
+#define STMARRAY_WIDE_SIMD __attribute__((target("prefer-vector-width=512")))
+#else
+#define STMARRAY_WIDE_SIMD
+#endif
+
 namespace stmarray::sim {
 
 inline double vexp(double x) noexcept {

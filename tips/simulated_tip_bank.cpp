@@ -310,7 +310,7 @@ inline double quantize(double v, double lsb, double half_codes) noexcept {
 // Gap, junction current and the gap statistics for tips [b, e). Out of line and branch-free over
 // restrict pointers, so the loop and its exponential vectorise (inlined into step_shard, GCC 12
 // does not vectorise it).
-[[gnu::noinline]] void junction_range(const double* __restrict z, const double* __restrict base,
+[[gnu::noinline]] STMARRAY_WIDE_SIMD void junction_range(const double* __restrict z, const double* __restrict base,
                                       const double* __restrict h, const double* __restrict phi,
                                       const double* __restrict sigma, const double* __restrict bias,
                                       double* __restrict gap, double* __restrict acc_gap,

@@ -14,7 +14,7 @@ constexpr double kLn2 = 0.69314718055994530942;
   for (long k = t0; k < t1; ++k) u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * sin[k] : 0.0);
 }
 
-[[gnu::noinline]] void channel_stage(const double* __restrict channel_V,
+[[gnu::noinline]] STMARRAY_WIDE_SIMD void channel_stage(const double* __restrict channel_V,
                                      const double* __restrict notch_V,
                                      const double* __restrict inv_gain, double rail_V,
                                      std::uint8_t* __restrict chan_sat,
@@ -39,7 +39,7 @@ constexpr double kLn2 = 0.69314718055994530942;
   }
 }
 
-[[gnu::noinline]] void logs(const double* __restrict x, const double* __restrict y,
+[[gnu::noinline]] STMARRAY_WIDE_SIMD void logs(const double* __restrict x, const double* __restrict y,
                             const double* __restrict ln_channel, const double* __restrict ln_gain,
                             const int* __restrict ch, double* __restrict ln_current,
                             double* __restrict ln_didz, long t0, long t1) noexcept {
@@ -53,7 +53,7 @@ constexpr double kLn2 = 0.69314718055994530942;
   }
 }
 
-[[gnu::noinline]] void accumulate(const double* __restrict notch_V,
+[[gnu::noinline]] STMARRAY_WIDE_SIMD void accumulate(const double* __restrict notch_V,
                                   const double* __restrict inv_gain, const double* __restrict x,
                                   const double* __restrict y, const int* __restrict ch,
                                   double* __restrict acc_i, double* __restrict acc_a,
