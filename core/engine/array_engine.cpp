@@ -185,6 +185,31 @@ void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
     if (k != tip && refuses(k, false)) throw std::logic_error(say(k));
 }
 
+void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p) const {
+  // Only the tones separate the tips of a shared channel: a mate's tone inside this tip's
+  // lock-in passband (or this tone inside the mate's) would be read as di/dz. Refuse a tone
+  // closer to a mate's than the LPFs reject by kMinSeparationDb.
+  constexpr double kMinSeparationDb = 20.0;
+  const auto rejection_db = [&](const mux::LockInParams& q, double offset_hz) {
+    const double g = std::abs(mux::cascade_response(
+        mux::design_lowpass(q.lpf_kind, q.lpf_order, q.lpf_cutoff_hz, fs_), offset_hz, fs_));
+    return g > 0 ? -20.0 * std::log10(g) : 400.0;
+  };
+  for (int j : bank_->topology().tips_on(channel_of_[tip])) {
+    if (j == tip) continue;
+    const double offset = std::abs(p.frequency_hz - frequency_hz_[j]);
+    const double r = std::min(rejection_db(p, offset), rejection_db(lock_in_.params(j), offset));
+    if (r < kMinSeparationDb)
+      throw std::invalid_argument(tip_msg(
+          tip, "a tone at " + num_text(p.frequency_hz) + " Hz is " + num_text(offset) +
+                   " Hz from tip " + std::to_string(j) + "'s " + num_text(frequency_hz_[j]) +
+                   " Hz on the same current channel, where the lock-in LPFs reject it by only " +
+                   num_text(r) + " dB (at least " + num_text(kMinSeparationDb) +
+                   " dB needed): the two tips could not be told apart; retune (plan_frequencies) "
+                   "before engaging it"));
+  }
+}
+
 void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V) {
   check(tip);
   // Setting what is already set changes nothing (and restarts nothing).
@@ -201,10 +226,10 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                                                    " V (the DAC headroom the loops keep), got " +
                                                    num_text(amplitude_V)));
   }
-  require_retunable(tip, "change its modulation");
-  if (amplitude_V >= 0.0) modulation_V_[tip] = amplitude_V;
   mux::LockInParams p = lock_in_.params(tip);
   p.frequency_hz = frequency_hz;
+  require_retunable(tip, "change its modulation");
+  if (amplitude_V >= 0.0) modulation_V_[tip] = amplitude_V;
   lock_in_.configure(tip, p);
   osc_.set_frequency(tip, frequency_hz);
   frequency_hz_[tip] = frequency_hz;
@@ -367,6 +392,7 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
   loop::ApproachParams p = params;
   p.setpoint_A = setpoint_A;
   if (channel_is_shared(tip)) {
+    require_separable(tip, lock_in_.params(tip));
     if (!(tip_mod_nm_[tip] > 0))
       throw std::invalid_argument(tip_msg(tip, "a shared channel needs a modulation amplitude > 0 "
                                                "to detect tunnelling from the tip's own tone"));
@@ -407,6 +433,7 @@ void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverPara
   check(tip);
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "switch-over needs a modulation amplitude > 0"));
+  if (channel_is_shared(tip)) require_separable(tip, lock_in_.params(tip));
   loops_.begin_switch_over(tip, params);
 }
 
@@ -464,6 +491,7 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
   check(tip);
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a modulation amplitude > 0"));
+  if (channel_is_shared(tip)) require_separable(tip, lock_in_.params(tip));
   if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
     throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
                                         "with modulation on until the lock-in settles first"));

@@ -136,7 +136,9 @@ class ArrayEngine {
   // is approaching, switching over, in constant current or constant di/dz, or while a tip on its
   // channel is in constant current or switching over: it restarts the lock-in and the channel's
   // notches, which those loops read. Withdraw or hold the tips first. Same for set_lock_in and
-  // (any tip not withdrawn or holding) apply_frequency_plan.
+  // (any tip not withdrawn or holding) apply_frequency_plan. On a shared channel, approach,
+  // switch-over and engage_didz refuse a tip whose tone is closer to a channel mate's than the
+  // lock-in LPFs reject by 20 dB (std::invalid_argument): the two could not be told apart.
   void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
@@ -242,7 +244,8 @@ class ArrayEngine {
   };
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
-  void require_retunable(Eigen::Index tip, const char* what) const;
+  void require_retunable(Eigen::Index tip, const char* what) const;  // throws if retuning hurts a loop
+  void require_separable(Eigen::Index tip, const mux::LockInParams& p) const;  // throws on a colliding tone
   mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip  // throws if retuning would hurt a loop
   // `whole` cut into runs of whole channels of >= per tips, at most max_pieces of them.
   std::vector<Shard> cut(const Shard& whole, Eigen::Index per, int max_pieces) const;

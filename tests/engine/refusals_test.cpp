@@ -147,5 +147,25 @@ TEST(Refusals, ARefusedApproachLeavesTheBiasAsItWas) {
   EXPECT_EQ(e.loops().mode(0), loop::ZMode::withdrawn);
 }
 
+TEST(Refusals, ATipWhoseToneAChannelMateAlsoUsesIsNotEngaged) {
+  PairedEngines p = tracking(4, 4);
+  ArrayEngine& e = *p.optimised;
+  for (Eigen::Index k = 0; k < 4; ++k) e.withdraw(k);
+  e.run(200);
+  // Tone 1 onto tip 0's (while configuring, transient collisions are allowed) ...
+  ASSERT_NO_THROW(e.set_modulation(1, e.modulation_frequency_hz(0)));
+  // ... but nothing may engage tip 1, nor tip 0, while they collide.
+  const std::string m = message_of([&] { e.begin_approach(1, 0.5e-9, -2.5); });
+  EXPECT_NE(m.find("tip 1: a tone at 2000 Hz is 0 Hz from tip 0's 2000 Hz"), std::string::npos) << m;
+  EXPECT_EQ(e.loops().mode(1), loop::ZMode::withdrawn);
+  EXPECT_NE(message_of([&] { e.begin_approach(0, 0.5e-9, -2.5); }), "");
+  EXPECT_NE(message_of([&] { e.begin_switch_over(0); }), "");
+  // 30 Hz apart is still inside a 300 Hz LPF's passband; 700 Hz is well outside.
+  e.set_modulation(1, 2030.0);
+  EXPECT_NE(message_of([&] { e.begin_approach(1, 0.5e-9, -2.5); }), "");
+  e.set_modulation(1, 2700.0);
+  EXPECT_NO_THROW(e.begin_approach(1, 0.5e-9, -2.5));
+}
+
 }  // namespace
 }  // namespace stmarray::engine
