@@ -43,6 +43,7 @@ const char* to_string(TipStatus s) noexcept {
     case TipStatus::pull_in: return "pull_in";
     case TipStatus::fault: return "fault";
     case TipStatus::approaching: return "approaching";
+    case TipStatus::channel_blinded: return "channel_blinded";
   }
   return "unknown";
 }
@@ -57,6 +58,7 @@ const char* to_string(LoopEvent e) noexcept {
     case LoopEvent::crash_withdrawn: return "crash_withdrawn";
     case LoopEvent::pull_in_withdrawn: return "pull_in_withdrawn";
     case LoopEvent::withdrawn: return "withdrawn";
+    case LoopEvent::blinded_withdrawn: return "blinded_withdrawn";
   }
   return "unknown";
 }
@@ -106,7 +108,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   switch_.assign(n, SwitchOverParams{});
   crash_margin_ = Eigen::ArrayXd::Constant(n, SafetyParams{}.crash_ln_margin);
   crash_samples_ = Eigen::ArrayXi::Constant(n, SafetyParams{}.crash_samples);
-  mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = MaskArray::Zero(n);
+  mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = shares_channel_ = MaskArray::Zero(n);
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
   error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
@@ -251,7 +253,8 @@ void ZLoopBank::withdraw(Eigen::Index k) noexcept { withdraw(k, 0.0, 0.0); }
 void ZLoopBank::withdraw(Eigen::Index k, double soft_travel_V, double soft_time_s) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
   const auto s = static_cast<TipStatus>(status_[k]);
-  if (s != TipStatus::tip_crash && s != TipStatus::pull_in && s != TipStatus::fault)
+  if (s != TipStatus::tip_crash && s != TipStatus::pull_in && s != TipStatus::fault &&
+      s != TipStatus::channel_blinded)
     status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
   const std::int64_t n = samples_for(soft_time_s, fs_);
   if (soft_travel_V > 0.0 && n > 0 && u_[k] > u_min_) {
@@ -269,6 +272,11 @@ void ZLoopBank::withdraw(Eigen::Index k, double soft_travel_V, double soft_time_
   }
   event_[k] = static_cast<std::uint8_t>(LoopEvent::withdrawn);
   event_sample_[k] = sample_;
+}
+
+void ZLoopBank::set_shares_channel(Eigen::Index k, bool shared) {
+  check(k);
+  shares_channel_[k] = shared ? 1 : 0;
 }
 
 void ZLoopBank::clear_fault(Eigen::Index k) noexcept {
@@ -335,7 +343,8 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
       // A long-clipped channel blinds the lock-ins too.
       sat_count_[k] = channel_saturated[k] ? sat_count_[k] + 1 : 0;
       if (tone && sat_count_[k] >= kBlindSaturationSamples) {
-        trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn, now);
+        trip(k, shares_channel_[k] ? TipStatus::channel_blinded : TipStatus::tip_crash,
+             LoopEvent::blinded_withdrawn, now);
         continue;
       }
     }

@@ -56,6 +56,7 @@ enum class TipStatus : std::uint8_t {
   pull_in = 4,    // withdrawn after an actuator pull-in
   fault = 5,      // withdrawn after a procedure failed (e.g. approach found no surface)
   approaching = 6,
+  channel_blinded = 7,  // withdrawn because its shared preamp stayed clipped (a mate crashed)
 };
 
 enum class Detection : std::uint8_t { current = 0, tone = 1 };
@@ -70,6 +71,7 @@ enum class LoopEvent : std::uint8_t {
   crash_withdrawn,
   pull_in_withdrawn,
   withdrawn,
+  blinded_withdrawn,  // the channel clipped long enough to blind this tip's lock-in
 };
 
 const char* to_string(ZMode mode) noexcept;
@@ -120,6 +122,10 @@ class ZLoopBank {
   const LoopGains& gains(Eigen::Index k) const { return gains_.at(k); }
   void set_safety(Eigen::Index k, const SafetyParams& p);
   SafetyParams safety(Eigen::Index k) const;
+  // The tip shares its current channel with others: when the channel clips for long enough, the
+  // tip is withdrawn as channel_blinded (a mate's current may have caused it) rather than as a
+  // crash of its own. Default: not shared.
+  void set_shares_channel(Eigen::Index k, bool shared);
   void set_cc_setpoint_A(Eigen::Index k, double setpoint_A);
   void set_didz_setpoint_A(Eigen::Index k, double setpoint_A);
   double cc_setpoint_A(Eigen::Index k) const;
@@ -194,7 +200,7 @@ class ZLoopBank {
   std::vector<SwitchOverParams> switch_;
   Eigen::ArrayXd crash_margin_;   // per tip: SafetyParams::crash_ln_margin
   Eigen::ArrayXi crash_samples_;  // per tip: SafetyParams::crash_samples
-  MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_;
+  MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_, shares_channel_;
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
       soft_travel_;
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;

@@ -219,6 +219,7 @@ void bind_engine(py::module_& m) {
       .value("tip_crash", loop::TipStatus::tip_crash)
       .value("pull_in", loop::TipStatus::pull_in)
       .value("fault", loop::TipStatus::fault)
+      .value("channel_blinded", loop::TipStatus::channel_blinded)
       .value("approaching", loop::TipStatus::approaching);
   py::enum_<loop::LoopEvent>(m, "LoopEvent")
       .value("none", loop::LoopEvent::none)
@@ -227,6 +228,7 @@ void bind_engine(py::module_& m) {
       .value("approach_failed", loop::LoopEvent::approach_failed)
       .value("switch_over_done", loop::LoopEvent::switch_over_done)
       .value("crash_withdrawn", loop::LoopEvent::crash_withdrawn)
+      .value("blinded_withdrawn", loop::LoopEvent::blinded_withdrawn)
       .value("pull_in_withdrawn", loop::LoopEvent::pull_in_withdrawn)
       .value("withdrawn", loop::LoopEvent::withdrawn);
   py::enum_<loop::Detection>(m, "Detection")

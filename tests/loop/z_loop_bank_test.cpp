@@ -180,8 +180,33 @@ TEST(ZLoopBank, SteadyDidzPathMatchesTheGeneralStepBitForBit) {
   EXPECT_EQ(steps_compared, 60000);
   EXPECT_GT(saturated_samples, 1000);  // the clamped branch of the PI was exercised
   EXPECT_EQ(a.status(3), TipStatus::tip_crash);
-  EXPECT_EQ(a.status(5), TipStatus::tip_crash);  // blinded by the saturation streak
+  EXPECT_EQ(a.status(5), TipStatus::tip_crash);  // blinded by its own channel's saturation streak
+  EXPECT_EQ(a.last_event(5), LoopEvent::blinded_withdrawn);
   EXPECT_EQ(a.mode(0), ZMode::constant_didz);
+}
+
+// A clipped channel blinds the lock-ins of every tip on it: a tip alone on its channel caused it
+// (a crash); a tip sharing the channel may only be a bystander of a mate's crash.
+TEST(ZLoopBank, ABlindedTipOnASharedChannelIsNotReportedAsCrashed) {
+  ZLoopBank loops(2, kFs, -10, 10);
+  loops.set_shares_channel(0, true);
+  Eigen::ArrayXd ln_i = Eigen::ArrayXd::Constant(2, std::log(0.5e-9)), ln_a = ln_i;
+  Eigen::ArrayXd u(2), coarse(2);
+  MaskArray sat = MaskArray::Ones(2), fault = MaskArray::Zero(2), mod(2);
+  for (int k = 0; k < 2; ++k) {
+    loops.set_didz_setpoint_A(k, 0.5e-9);
+    loops.engage_didz(k, std::log(0.5e-9));
+  }
+  for (int n = 0; n < 60; ++n) loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  EXPECT_EQ(loops.mode(0), ZMode::withdrawn);
+  EXPECT_EQ(loops.mode(1), ZMode::withdrawn);
+  EXPECT_EQ(loops.status(0), TipStatus::channel_blinded);
+  EXPECT_EQ(loops.status(1), TipStatus::tip_crash);
+  EXPECT_EQ(loops.last_event(0), LoopEvent::blinded_withdrawn);
+  EXPECT_EQ(loops.last_event(1), LoopEvent::blinded_withdrawn);
+  EXPECT_STREQ(to_string(TipStatus::channel_blinded), "channel_blinded");
+  loops.withdraw(0);  // a later withdraw keeps the reason
+  EXPECT_EQ(loops.status(0), TipStatus::channel_blinded);
 }
 
 TEST(ZLoopBank, ValidatesSettings) {
