@@ -99,6 +99,10 @@ class TipBank {
   // mechanical crosstalk between them is possible; empty if unknown. Frequency plans give them
   // different tones.
   virtual std::vector<int> neighbours(Eigen::Index tip) const { return {}; }
+  // Mechanical coupling between neighbouring actuators (extension of a neighbour per extension
+  // of this tip, dimensionless), 0 if none or unknown: withdrawals are then rate-limited so that
+  // a retracting tip does not throw its neighbours off their surfaces.
+  virtual double mechanical_coupling() const noexcept { return 0.0; }
   // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
 

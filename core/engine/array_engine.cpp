@@ -116,6 +116,20 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
     loops_.set_gains(k, designed_gains(k));
     configure_matched_lpf(k);
   }
+  // With mechanical coupling c, a tip retracting by d moves its neighbours by c d. A trip steps
+  // back by what moves them kNeighbourStep_nm (already far out of tunnelling at c <= 1e-2), then
+  // every withdrawal ramps at the speed that moves them at what their di/dz loops follow within
+  // kNeighbourStep_nm (velocity constant ~ 2 pi f_c): no cascade of crashes along the chip.
+  const double c = bank_->mechanical_coupling();
+  if (c > 0.0) {
+    constexpr double kNeighbourStep_nm = 0.02;
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      const double fc = config_.didz_crossover_hz > 0 ? config_.didz_crossover_hz : 40.0;
+      const double speed_nm_per_s = kTwoPi * fc * kNeighbourStep_nm / c;
+      const double g = z_gain_nm_per_V_[k];
+      if (g > 0) loops_.set_retraction(k, kNeighbourStep_nm / c / g, speed_nm_per_s / g);
+    }
+  }
 }
 
 void ArrayEngine::configure_matched_lpf(Eigen::Index k) {

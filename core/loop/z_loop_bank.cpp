@@ -12,6 +12,7 @@ namespace stmarray::loop {
 namespace {
 constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2;
 constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
+constexpr std::uint8_t kPhaseRamp = 2;  // withdrawn: rate-limited retraction (1: soft phase)
 
 void require(bool ok, const std::string& message) {
   if (!ok) throw std::invalid_argument(message);
@@ -110,7 +111,8 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   crash_samples_ = Eigen::ArrayXi::Constant(n, SafetyParams{}.crash_samples);
   mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = shares_channel_ = MaskArray::Zero(n);
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
-  error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = Eigen::ArrayXd::Zero(n);
+  error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = retract_fast_V_ = retract_step_V_ =
+      Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
   ln_dz_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.165e-9));
   timer_ = event_sample_ = count_ = Eigen::Array<std::int64_t, Eigen::Dynamic, 1>::Zero(n);
@@ -266,12 +268,23 @@ void ZLoopBank::withdraw(Eigen::Index k, double soft_travel_V, double soft_time_
     timer_[k] = n;
     count_[k] = n;  // total length of the soft phase
     phase_[k] = 1;
+  } else if (retract_step_V_[k] > 0.0 && u_[k] > u_min_) {
+    phase_[k] = kPhaseRamp;  // rate-limited from where the tip is
   } else {
     phase_[k] = 0;
     u_[k] = u_min_;
   }
   event_[k] = static_cast<std::uint8_t>(LoopEvent::withdrawn);
   event_sample_[k] = sample_;
+}
+
+void ZLoopBank::set_retraction(Eigen::Index k, double fast_V, double rate_V_per_s) {
+  check(k);
+  if (!(fast_V >= 0.0 && std::isfinite(fast_V)) || !(rate_V_per_s >= 0.0 && std::isfinite(rate_V_per_s)))
+    throw std::invalid_argument("retraction: fast_V and rate_V_per_s must be finite and >= 0, got " +
+                                num_text(fast_V) + " and " + num_text(rate_V_per_s));
+  retract_fast_V_[k] = fast_V;
+  retract_step_V_[k] = rate_V_per_s / fs_;
 }
 
 void ZLoopBank::set_shares_channel(Eigen::Index k, bool shared) {
@@ -291,11 +304,17 @@ bool ZLoopBank::busy(Eigen::Index k) const noexcept {
 void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event,
                      std::int64_t now) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
-  phase_[k] = 0;  // a trip retracts at once
   status_[k] = static_cast<std::uint8_t>(status);
   event_[k] = static_cast<std::uint8_t>(event);
   event_sample_[k] = now;
-  u_[k] = u_min_;
+  if (retract_step_V_[k] > 0.0) {
+    // Out of tunnelling at once, the rest of the way at the rate the neighbours can follow.
+    u_[k] = std::max(u_min_, u_[k] - retract_fast_V_[k]);
+    phase_[k] = u_[k] > u_min_ ? kPhaseRamp : 0;
+  } else {
+    phase_[k] = 0;  // a trip retracts at once
+    u_[k] = u_min_;
+  }
 }
 
 void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
@@ -357,6 +376,11 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
           --timer_[k];
           const double s = 1.0 - static_cast<double>(timer_[k]) / static_cast<double>(count_[k]);
           u_[k] = std::max(u_min_, soft_u0_[k] - soft_travel_[k] * 0.5 * (1.0 - std::cos(kPiD * s)));
+        } else if (retract_step_V_[k] > 0.0 && (phase_[k] == 1 || phase_[k] == kPhaseRamp) &&
+                   u_[k] > u_min_) {
+          // Rate-limited retraction (set_retraction): a straight ramp down to u_min.
+          phase_[k] = kPhaseRamp;
+          u_[k] = std::max(u_min_, u_[k] - retract_step_V_[k]);
         } else {
           phase_[k] = 0;
           u_[k] = u_min_;

@@ -126,6 +126,11 @@ class ZLoopBank {
   // tip is withdrawn as channel_blinded (a mate's current may have caused it) rather than as a
   // crash of its own. Default: not shared.
   void set_shares_channel(Eigen::Index k, bool shared);
+  // How a withdrawal retracts the tip when its actuator moves its neighbours (mechanical
+  // crosstalk): a trip first steps back by fast_V (out of tunnelling), then every withdrawal
+  // ramps to full retraction at rate_V_per_s instead of jumping there, so that neighbours feel
+  // a small step and a slow ramp their loops follow. rate_V_per_s = 0 (default): jump at once.
+  void set_retraction(Eigen::Index k, double fast_V, double rate_V_per_s);
   void set_cc_setpoint_A(Eigen::Index k, double setpoint_A);
   void set_didz_setpoint_A(Eigen::Index k, double setpoint_A);
   double cc_setpoint_A(Eigen::Index k) const;
@@ -143,9 +148,10 @@ class ZLoopBank {
   void hold(Eigen::Index k, bool modulation_on) noexcept;
   // Hold at a given controller output (clamped to the limits): a fixed gap chosen by u.
   void hold_at(Eigen::Index k, double u_V, bool modulation_on) noexcept;
-  void withdraw(Eigen::Index k) noexcept;  // operator withdraw: status idle, at once
+  void withdraw(Eigen::Index k) noexcept;  // operator withdraw: status idle, at once (or ramped:
+                                           // set_retraction)
   // Soft withdraw: u follows a raised cosine down by soft_travel_V over soft_time_s, then jumps
-  // to full retraction. On a shared preamp an abrupt loss of one tip's current is a broadband
+  // (or ramps, set_retraction) to full retraction. On a shared preamp an abrupt loss of one tip's current is a broadband
   // step every other lock-in sees; a smooth one stays inside the low-pass's stop band.
   void withdraw(Eigen::Index k, double soft_travel_V, double soft_time_s) noexcept;
   void clear_fault(Eigen::Index k) noexcept;  // after a crash/pull-in, back to idle
@@ -202,7 +208,7 @@ class ZLoopBank {
   Eigen::ArrayXi crash_samples_;  // per tip: SafetyParams::crash_samples
   MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_, shares_channel_;
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
-      soft_travel_;
+      soft_travel_, retract_fast_V_, retract_step_V_;  // retract_step_V_: per sample, 0 = jump
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
   std::int64_t sample_ = 0;

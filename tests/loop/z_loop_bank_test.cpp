@@ -209,6 +209,44 @@ TEST(ZLoopBank, ABlindedTipOnASharedChannelIsNotReportedAsCrashed) {
   EXPECT_EQ(loops.status(0), TipStatus::channel_blinded);
 }
 
+// With set_retraction a trip steps back by fast_V and then ramps to u_min at the given rate (so
+// mechanically coupled neighbours are not thrown off); an operator withdraw ramps from where
+// the tip is. Without it both jump to u_min at once.
+TEST(ZLoopBank, RateLimitedRetractionStepsThenRamps) {
+  ZLoopBank loops(3, kFs, -10, 10);
+  loops.set_retraction(0, 0.5, 100.0);  // 0.5 V at once, then 100 V/s = 1 mV per sample
+  loops.set_retraction(1, 0.5, 100.0);
+  Eigen::ArrayXd ln_i = Eigen::ArrayXd::Constant(3, std::log(0.5e-9)), ln_a = ln_i;
+  Eigen::ArrayXd u(3), coarse(3);
+  MaskArray sat = MaskArray::Zero(3), fault = MaskArray::Zero(3), mod(3);
+  for (int k = 0; k < 3; ++k) loops.hold_at(k, 2.0, false);
+  for (int k = 0; k < 3; ++k) loops.engage_didz(k, std::log(0.5e-9));
+  loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  const double u0 = u[0];
+  ASSERT_NEAR(u0, 2.0, 0.01);
+  // Tips 0 and 2 crash (di/dz far over the set-point for the crash samples); tip 1 is withdrawn.
+  ln_a[0] = ln_a[2] = std::log(0.5e-9) + 10.0;
+  loops.withdraw(1);
+  int n = 0;
+  while (loops.mode(0) != ZMode::withdrawn && n < 100) {
+    loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+    ++n;
+  }
+  ASSERT_EQ(loops.mode(0), ZMode::withdrawn);
+  EXPECT_EQ(loops.status(0), TipStatus::tip_crash);
+  EXPECT_NEAR(u[0], u0 - 0.5, 0.02);  // the fast step (plus at most a few PI samples)
+  EXPECT_EQ(u[2], -10.0);              // no retraction set: at once
+  const double after_trip = u[0];
+  for (int i = 0; i < 1000; ++i) loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  EXPECT_NEAR(u[0], after_trip - 1.0, 1e-9);  // 1000 samples x 1 mV
+  EXPECT_GT(u[1], -10.0);
+  EXPECT_LT(u[1], u0 - 0.9);
+  for (int i = 0; i < 20000; ++i) loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  EXPECT_EQ(u[0], -10.0);
+  EXPECT_EQ(u[1], -10.0);
+  EXPECT_THROW(loops.set_retraction(0, -1.0, 1.0), std::invalid_argument);
+}
+
 TEST(ZLoopBank, ValidatesSettings) {
   ZLoopBank loops(1, kFs, -10, 10);
   EXPECT_THROW(loops.set_cc_setpoint_A(0, -1e-9), std::invalid_argument);

@@ -98,3 +98,27 @@ def test_mechanical_crosstalk_is_kept_off_other_channels_by_disjoint_tone_sets()
     assert np.abs(rotated[:4]).max() > 10 * np.abs(disjoint[:4]).max()
     # A same-channel neighbour returns tips' own tones through its junction: about the coupling.
     assert np.abs(disjoint[5:]).max() < 5e-3
+
+
+@pytest.mark.parametrize("how", ["crash", "withdraw"])
+def test_a_crash_or_withdrawal_does_not_throw_mechanically_coupled_neighbours_off(how):
+    # Coupling 1e-2, the top of PHYSICS.md's range: a tip jumping back by its whole range would
+    # move its neighbours ~4.6 nm at once, and every one of them crashed. Retraction is now a
+    # small step and a ramp their loops follow.
+    array = sa.Array.simulated(n_tips=6, seed=5, initial_gap_nm=3.0, grid_cols=3,
+                               mechanical_coupling=1e-2)
+    array.plan_frequencies()
+    array.approach(progress=False)
+    array.switch_to_didz(progress=False, settle_s=0.1, average_s=0.05)
+    before = array.run(0.01)
+    if how == "crash":
+        array.tips[4].didz_setpoint_A *= 50
+    else:
+        array.engine.withdraw(4)
+    rec = array.run(0.3)
+    assert array.tips[4].mode == "withdrawn"
+    others = [k for k in range(6) if k != 4]
+    assert [array.tips[k].mode for k in others] == ["constant_didz"] * 5
+    assert np.nanmin(rec.gap_nm[others]) > np.nanmin(before.gap_nm[others]) - 0.1
+    assert rec.u_V[4, -1] == pytest.approx(-9.9)  # fully retracted (the bank's z command minimum)
+    assert rec.u_V[4, -1] < before.u_V[4, -1] - 0.3
