@@ -160,6 +160,20 @@ void ArrayEngine::update_calibration(Eigen::Index k) {
     gmax = std::max(gmax, bank_->z_sensitivity_nm_per_V(k, lo + (hi - lo) * i / 32.0));
   z_gain_nm_per_V_[k] = gmax;
   tip_mod_nm_[k] = modulation_V_[k] * std::abs(bank_->z_response_nm_per_V(k, f));
+  if (bank_->electrostatic_resonance_hz() > 0.0) {
+    // The response above is at the present operating point (u_[k]); an electrostatic
+    // actuator's nm per V changes along the range (the V^2 law), so the modulation voltage is
+    // scaled by g(u_now) / g(u) wherever the loop holds the tip (capped by the DAC headroom).
+    constexpr int P = stages::kModScalePoints;
+    if (mod_scale_.empty()) mod_scale_.assign(static_cast<std::size_t>(n_) * P, 1.0);
+    const double g_now = bank_->z_sensitivity_nm_per_V(k, u_[k]);
+    const double cap = modulation_V_[k] > 0 ? kModulationHeadroom_V / modulation_V_[k] : 1.0;
+    for (int i = 0; i < P; ++i) {
+      const double g = bank_->z_sensitivity_nm_per_V(k, lo + (hi - lo) * i / (P - 1.0));
+      mod_scale_[static_cast<std::size_t>(k) * P + static_cast<std::size_t>(i)] =
+          g > 0 && g_now > 0 ? std::min(g_now / g, cap) : 1.0;
+    }
+  }
   const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[k], f));
   const double r = 1.0 / inv_gain_V_per_A_[channel_of_[k]];
   // raw (A) * R -> ADC volts; / |G_pre(f)| -> first-harmonic current (A); / a (m) -> A/m
@@ -424,6 +438,19 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
     if (p.detection == loop::Detection::tone)
       speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
     p.speed_V_per_s = speed_nm_per_s / gain;
+    if (bank_->electrostatic_resonance_hz() > 0.0) {
+      // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed
+      // in V that is right at its most sensitive end it would crawl near full retraction (70x
+      // slower). Ramp at the same nm/s everywhere instead (capped at 100x the base speed).
+      const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
+      constexpr int kPoints = 33;
+      p.speed_profile_V_per_s.resize(kPoints);
+      for (int i = 0; i < kPoints; ++i) {
+        const double g = bank_->z_sensitivity_nm_per_V(tip, lo + (hi - lo) * i / (kPoints - 1.0));
+        p.speed_profile_V_per_s[static_cast<std::size_t>(i)] =
+            g > gain / 100.0 ? speed_nm_per_s / g : 100.0 * p.speed_V_per_s;
+      }
+    }
   }
   if (p.coarse_step_nm <= 0.0)
     p.coarse_step_nm = 0.6 * (bank_->static_extension_nm(tip, bank_->z_command_max_V()) -

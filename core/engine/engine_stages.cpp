@@ -14,6 +14,22 @@ constexpr double kLn2 = 0.69314718055994530942;
   for (long k = t0; k < t1; ++k) u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * sin[k] : 0.0);
 }
 
+void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
+                    const double* sin, const double* scale, double u_lo, double u_hi,
+                    double* u_cmd, long t0, long t1) noexcept {
+  constexpr int P = kModScalePoints;
+  const double to_x = (P - 1) / (u_hi - u_lo);
+  for (long k = t0; k < t1; ++k) {
+    double x = (u[k] - u_lo) * to_x;
+    x = x < 0.0 ? 0.0 : (x > P - 1 ? P - 1 : x);
+    const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
+    const double f = x - i;
+    const double* row = scale + static_cast<long>(P) * k;
+    const double s = row[i] * (1.0 - f) + row[i + 1] * f;
+    u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * s * sin[k] : 0.0);
+  }
+}
+
 [[gnu::noinline]] STMARRAY_WIDE_SIMD void channel_stage(const double* __restrict channel_V,
                                      const double* __restrict notch_V,
                                      const double* __restrict inv_gain, double rail_V,

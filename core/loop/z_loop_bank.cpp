@@ -80,6 +80,11 @@ void ApproachParams::validate() const {
           "approach: tone detection needs didz_setpoint_A > 0");
   require(std::isfinite(speed_V_per_s) && speed_V_per_s > 0,
           "approach: speed_V_per_s must be > 0, got " + num_text(speed_V_per_s));
+  require(speed_profile_V_per_s.empty() || speed_profile_V_per_s.size() >= 2,
+          "approach: speed_profile_V_per_s needs at least 2 points (or none), got " +
+              std::to_string(speed_profile_V_per_s.size()));
+  for (double v : speed_profile_V_per_s)
+    require(std::isfinite(v) && v > 0, "approach: every speed_profile_V_per_s entry must be > 0, got " + num_text(v));
   require(detect_fraction > 0 && detect_fraction <= 1,
           "approach: detect_fraction must be in (0, 1], got " + num_text(detect_fraction));
   require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
@@ -412,7 +417,15 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
             crash_count_[k] = 0;
             active_[k] = 1;
           } else {
-            u_[k] += p.speed_V_per_s * T;
+            double v = p.speed_V_per_s;
+            if (!p.speed_profile_V_per_s.empty()) {
+              const auto last = static_cast<double>(p.speed_profile_V_per_s.size() - 1);
+              const double x = std::clamp((u_[k] - u_min_) / (u_max_ - u_min_), 0.0, 1.0) * last;
+              const auto i = std::min(static_cast<std::size_t>(x), p.speed_profile_V_per_s.size() - 2);
+              const double f = x - static_cast<double>(i);
+              v = p.speed_profile_V_per_s[i] * (1.0 - f) + p.speed_profile_V_per_s[i + 1] * f;
+            }
+            u_[k] += v * T;
             if (u_[k] >= u_max_) {
               u_[k] = u_min_;
               phase_[k] = kPhaseRetract;

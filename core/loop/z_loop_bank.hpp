@@ -90,6 +90,9 @@ struct ApproachParams {
   double didz_setpoint_A = 0.0;       // tone detection: expected raw lock-in amplitude at contact
   Detection detection = Detection::current;
   double speed_V_per_s = 0.0;         // fine-extension ramp of u; 0 = engine chooses
+  // Optional: the ramp speed at n points evenly over [u_min, u_max] (linear in between), for an
+  // actuator whose nm per V varies along its range (electrostatic); empty = speed_V_per_s.
+  std::vector<double> speed_profile_V_per_s;
   double detect_fraction = 0.25;      // detection threshold relative to the set-point
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
   int max_coarse_steps = 40;

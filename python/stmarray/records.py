@@ -31,6 +31,10 @@ class Record:
     end of the block); :meth:`Array.run` only runs whole blocks, so no sample is left out.
     ``gap_nm`` and ``height_nm`` are simulation truth (None on hardware).
 
+    ``current_A`` is the tip's channel current (notch-filtered, A): on a shared channel every
+    tip on it shows the same value, the sum of all their currents, since only the tones separate
+    the tips (their di/dz is per tip).
+
     ``barrier_eV`` is the apparent barrier height from the ratio of the tip's first-harmonic
     (lock-in) current to its DC current. It is NaN for every tip on a shared channel (a channel
     carrying more than one tip): the DC current there is the sum of all its tips' currents, so no

@@ -122,3 +122,21 @@ def test_a_crash_or_withdrawal_does_not_throw_mechanically_coupled_neighbours_of
     assert np.nanmin(rec.gap_nm[others]) > np.nanmin(before.gap_nm[others]) - 0.1
     assert rec.u_V[4, -1] == pytest.approx(-9.9)  # fully retracted (the bank's z command minimum)
     assert rec.u_V[4, -1] < before.u_V[4, -1] - 0.3
+
+
+def test_mems_tips_on_a_shared_channel_approach_and_hold_their_set_point_current():
+    # An electrostatic actuator's nm per V grows along its range: the approach ramps at a
+    # constant nm/s (it used to crawl near full retraction and time out), and the modulation is
+    # scaled along the range so the di/dz set-point predicted at full retraction holds where the
+    # loop ends up (the tips held ~1/4 of the requested current).
+    array = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, actuator="mems",
+                               noise=False, seed=1)
+    array.plan_frequencies()
+    report = array.approach(setpoint_A=0.5e-9, progress=False)
+    assert all(report.engaged) and report.duration_s < 60.0
+    rec = array.run(0.1)
+    assert [t.mode for t in array.tips] == ["constant_didz"] * 2
+    per_tip = -rec.current_A[0, -20:].mean() / 2  # the channel carries both tips' currents
+    assert per_tip == pytest.approx(0.5e-9, rel=0.1)
+    dedicated = sa.Array.simulated(n_tips=1, actuator="mems", noise=False, seed=1)
+    assert dedicated.approach(progress=False).duration_s < 5.0
