@@ -207,14 +207,18 @@ Rng RngBank::stream(std::int64_t k) const noexcept {
   return r;
 }
 
-double RngBank::normal(std::int64_t k) noexcept {
-  Rng r = stream(k);
-  const double x = r.normal();
+void RngBank::store(std::int64_t k, const Rng& r) noexcept {
   const auto i = static_cast<std::size_t>(k);
   s0_[i] = r.s_[0];
   s1_[i] = r.s_[1];
   s2_[i] = r.s_[2];
   s3_[i] = r.s_[3];
+}
+
+double RngBank::normal(std::int64_t k) noexcept {
+  Rng r = stream(k);
+  const double x = r.normal();
+  store(k, r);
   return x;
 }
 
@@ -281,11 +285,7 @@ void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,
 double RngBank::finish_rejected(std::int64_t k, std::uint64_t u) noexcept {
   Rng r = stream(k);
   const double x = r.normal_rejected(u);
-  const auto i = static_cast<std::size_t>(k);
-  s0_[i] = r.s_[0];
-  s1_[i] = r.s_[1];
-  s2_[i] = r.s_[2];
-  s3_[i] = r.s_[3];
+  store(k, r);
   return x;
 }
 

@@ -94,6 +94,7 @@ class RngBank {
   std::vector<std::uint8_t> group_reject_;  // scratch (AVX-512 path): those lanes, per group of 8
   // The rest of Rng::normal for stream k, whose draw u left its layer's core.
   double finish_rejected(std::int64_t k, std::uint64_t u) noexcept;
+  void store(std::int64_t k, const Rng& r) noexcept;  // stream k's state := r's
 };
 
 inline std::uint64_t Rng::next_u64() noexcept {

@@ -77,6 +77,18 @@ def _point(name: str, value) -> tuple[float, float]:
     return (_real(f"{name}[0]", v[0]), _real(f"{name}[1]", v[1]))
 
 
+def _line_args(line_length_nm, line_speed_nm_per_s) -> tuple[float, float] | None:
+    """A line scan's (length_nm >= 0, speed_nm_per_s > 0), both or neither; None for neither."""
+    if line_length_nm is None and line_speed_nm_per_s is None:
+        return None
+    if line_length_nm is None or line_speed_nm_per_s is None:
+        raise ValueError("give both line_length_nm and line_speed_nm_per_s for a line scan")
+    length = _real("line_length_nm", line_length_nm)
+    if length < 0:
+        raise ValueError(f"line_length_nm must be >= 0, got {line_length_nm!r}")
+    return (length, _positive("line_speed_nm_per_s", line_speed_nm_per_s))
+
+
 def _fmt_s(seconds: float) -> str:
     return f"{seconds:.9g} s"
 

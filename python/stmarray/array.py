@@ -23,6 +23,7 @@ from ._args import (
     _fmt_bytes,
     _fmt_s,
     _int,
+    _line_args,
     _physical_memory_bytes,
     _point,
     _positive,
@@ -626,14 +627,7 @@ class Array:
         average_s = _positive("average_s", average_s)
         _positive("timeout_s", timeout_s)
         dec = self._decimation(record_rate_hz, None)
-        line = None
-        if line_length_nm is not None or line_speed_nm_per_s is not None:
-            if line_length_nm is None or line_speed_nm_per_s is None:
-                raise ValueError("give both line_length_nm and line_speed_nm_per_s for a line scan")
-            length = _real("line_length_nm", line_length_nm)
-            if length < 0:
-                raise ValueError(f"line_length_nm must be >= 0, got {line_length_nm!r}")
-            line = (length, _positive("line_speed_nm_per_s", line_speed_nm_per_s))
+        line = _line_args(line_length_nm, line_speed_nm_per_s)
         for k in idx:
             m = self.engine.mode(k)
             if m not in (_core.ZMode.constant_current, _core.ZMode.constant_didz):
@@ -723,15 +717,10 @@ class Array:
         """
         d = self._decimation(record_rate_hz, decimation)
         progress = _progress(progress)
-        line = None
-        if line_length_nm is not None or line_speed_nm_per_s is not None:
-            if line_length_nm is None or line_speed_nm_per_s is None:
-                raise ValueError("give both line_length_nm and line_speed_nm_per_s for a line scan")
-            length = _real("line_length_nm", line_length_nm)
-            if length < 0:
-                raise ValueError(f"line_length_nm must be >= 0, got {line_length_nm!r}")
+        line = _line_args(line_length_nm, line_speed_nm_per_s)
+        if line is not None:
             x0, y0 = _point("line_origin_nm", (0.0, 0.0) if line_origin_nm is None else line_origin_nm)
-            line = (length, _positive("line_speed_nm_per_s", line_speed_nm_per_s), x0, y0)
+            line = line + (x0, y0)
         elif line_origin_nm is not None:
             raise ValueError("line_origin_nm applies to a line scan: give line_length_nm and "
                              "line_speed_nm_per_s too")
