@@ -14,6 +14,9 @@ LineScanTrajectory::LineScanTrajectory(double fs, std::int64_t start, double len
     throw std::invalid_argument("line scan: length_nm must be finite and >= 0, got " + std::to_string(length_nm));
   if (!(speed_nm_per_s > 0) || !std::isfinite(speed_nm_per_s))
     throw std::invalid_argument("line scan: speed_nm_per_s must be > 0, got " + std::to_string(speed_nm_per_s));
+  if (!std::isfinite(x0_nm) || !std::isfinite(y0_nm))
+    throw std::invalid_argument("line scan: the origin must be finite, got (" + std::to_string(x0_nm) +
+                                ", " + std::to_string(y0_nm) + ") nm");
 }
 
 double LineScanTrajectory::x_at(std::int64_t sample) const noexcept {

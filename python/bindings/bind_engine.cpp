@@ -9,7 +9,10 @@
 
 #include <Python.h>
 
+#include <unistd.h>
+
 #include <atomic>
+#include <cstdio>
 #include <memory>
 
 #include "core/engine/array_engine.hpp"
@@ -32,6 +35,22 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
   if (decimation < 1) throw std::invalid_argument("decimation must be >= 1, got " + std::to_string(decimation));
   if (samples < 0) throw std::invalid_argument("samples must be >= 0");
   const std::int64_t blocks = samples / decimation;
+  {
+    // The record is reserved up front: say so plainly when it cannot fit.
+    const double per_cell = 7 * sizeof(double) + 2 + (truth ? 2 * sizeof(double) : 0);
+    const double need = static_cast<double>(blocks) * static_cast<double>(eng.n_tips()) * per_cell;
+    const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
+    const double have = pages > 0 && page > 0 ? static_cast<double>(pages) * static_cast<double>(page) : 0.0;
+    if (have > 0 && need > 0.8 * have) {
+      char m[256];
+      std::snprintf(m, sizeof m,
+                    "recording %lld blocks of %lld tips needs %.3g GB, more than this machine's "
+                    "%.3g GB: record less often (a larger decimation) or run in pieces",
+                    static_cast<long long>(blocks), static_cast<long long>(eng.n_tips()), need / 1e9,
+                    have / 1e9);
+      throw std::invalid_argument(m);
+    }
+  }
   engine::TraceRecorder rec(eng.n_tips(), blocks, truth);
   std::atomic<bool> cancel{false};
   bool interrupted = false;

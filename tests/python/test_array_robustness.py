@@ -346,3 +346,12 @@ def test_barrier_is_nan_while_the_modulation_is_off_and_finite_in_didz():
     rec = array.run(0.05)
     assert np.all(rec.mode == int(sa.ZMode.constant_didz))
     assert np.all(np.isfinite(rec.barrier_eV)) and 0.5 < np.median(rec.barrier_eV) < 8.0
+
+
+def test_the_engine_binding_refuses_a_record_that_cannot_fit_and_a_non_finite_line_origin():
+    array = sa.Array.simulated(n_tips=2, seed=1)
+    with pytest.raises(ValueError, match="record less often"):
+        array.engine.run(10**15, 1)
+    with pytest.raises(ValueError, match="origin must be finite"):
+        array.engine.run(100, 100, line_scan=(1.0, 10.0, math.nan, 0.0))
+    assert array.time_s == 0.0
