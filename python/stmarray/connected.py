@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 import os
 
 import numpy as np
@@ -30,6 +31,7 @@ import numpy as np
 from . import _core
 from .progress import ProgressBar
 from .scan import ScanChannels, ScanResult, ScanTile
+from ._args import _INT32_MAX, _UINT64_MAX, _flag, _int, _positive, _real
 
 __all__ = ["ConnectedArray", "JobFailed"]
 
@@ -59,9 +61,9 @@ class ConnectedArray:
 
     def __init__(self, orchestrator, *, domain_id: int, tag: str, nodes=(), lease_s: float = 1.0) -> None:
         self.orchestrator = orchestrator
-        self.domain_id = int(domain_id)
+        self.domain_id = _int("domain_id", domain_id)
         self.tag = tag
-        self.lease_s = float(lease_s)
+        self.lease_s = _positive("lease_s", lease_s)
         self._local_nodes = list(nodes)
 
     # ------------------------------------------------------------------ construction
@@ -70,10 +72,10 @@ class ConnectedArray:
                 lease_s: float = 1.0) -> "ConnectedArray":
         """Join ``domain_id`` (loopback only) and wait for ``nodes`` (a count, or node ids)."""
         dds = _dds()
-        domain_id = int(domain_id)
+        domain_id = _int("domain_id", domain_id)
         if not 0 <= domain_id <= 230:
             raise ValueError(f"domain_id must be in [0, 230], got {domain_id}")
-        orc = dds.Orchestrator(domain_id, tag, lease_s=float(lease_s))
+        orc = dds.Orchestrator(domain_id, tag, lease_s=_positive("lease_s", lease_s))
         arr = cls(orc, domain_id=domain_id, tag=tag, lease_s=lease_s)
         if nodes is not None:
             arr.wait_for_nodes(nodes, timeout_s=timeout_s)
@@ -88,7 +90,7 @@ class ConnectedArray:
                    lease_s: float = 1.0) -> "ConnectedArray":
         """A simulated array split over ``nodes`` in-process nodes (contiguous tip ranges)."""
         dds = _dds()
-        n_tips, nodes = int(n_tips), int(nodes)
+        n_tips, nodes = _int("n_tips", n_tips, lo=1, hi=65536), _int("nodes", nodes)
         if n_tips < 1 or not 1 <= nodes <= n_tips:
             raise ValueError(f"need n_tips >= 1 and 1 <= nodes <= n_tips, got {n_tips} tips, {nodes} nodes")
         if domain_id is None:
@@ -97,18 +99,18 @@ class ConnectedArray:
             tag = f"stmarray-py-{os.getpid()}-{next(_counter)}"
         spec = dds.SimulatedChipSpec()
         spec.n_tips_total = n_tips
-        spec.seed = int(seed)
+        spec.seed = _int("seed", seed, lo=0, hi=_UINT64_MAX)
         spec.actuator = actuator
         spec.channels = channels
-        spec.tips_per_channel = int(tips_per_channel)
+        spec.tips_per_channel = _int("tips_per_channel", tips_per_channel, lo=1, hi=65536)
         spec.surface = surface
-        spec.surface_seed = int(surface_seed)
-        spec.pitch_nm = float(pitch_nm)
-        spec.field_nm = float(field_nm)
-        spec.grid_cols = int(grid_cols)
-        spec.initial_gap_nm = float(initial_gap_nm)
-        spec.bias_V = float(bias_V)
-        spec.noise = bool(noise)
+        spec.surface_seed = _int("surface_seed", surface_seed, lo=0, hi=_UINT64_MAX)
+        spec.pitch_nm = _real("pitch_nm", pitch_nm)
+        spec.field_nm = _real("field_nm", field_nm)
+        spec.grid_cols = _int("grid_cols", grid_cols, lo=0, hi=65536)
+        spec.initial_gap_nm = _real("initial_gap_nm", initial_gap_nm)
+        spec.bias_V = _real("bias_V", bias_V)
+        spec.noise = _flag("noise", noise)
         spec.validate()
         bounds = [round(i * n_tips / nodes) for i in range(nodes + 1)]
         started = []
@@ -187,9 +189,9 @@ class ConnectedArray:
     def _tips(self, tips) -> list[int]:
         if tips is None:
             return []
-        if isinstance(tips, (int, np.integer)):
-            tips = [int(tips)]
-        return [int(t) for t in tips]
+        if isinstance(tips, (numbers.Integral, float)) and not isinstance(tips, (bool, np.bool_)):
+            tips = [tips]
+        return [_int("tips", t, lo=0, hi=_INT32_MAX) for t in tips]
 
     def _wait(self, job_id: str, label: str, timeout_s: float, progress, strict: bool = True) -> dict:
         bar = ProgressBar(label, enabled=progress)
@@ -236,7 +238,7 @@ class ConnectedArray:
 
     def run(self, seconds: float, *, progress: bool | None = None) -> dict:
         """Advance every node's engine by ``seconds`` (loops keep running)."""
-        seconds = float(seconds)
+        seconds = _real("seconds", seconds)
         if not (seconds >= 0 and math.isfinite(seconds)):
             raise ValueError(f"seconds must be finite and >= 0, got {seconds!r}")
         return self._run("run", "run", {"duration_s": seconds}, timeout_s=3600.0, progress=progress)

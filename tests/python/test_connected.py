@@ -84,3 +84,15 @@ def test_cli_node_driven_through_array_connect():
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_in_process_arguments_are_not_coerced():
+    for kwargs, exc, match in [
+        (dict(n_tips=2.5), ValueError, "n_tips"),
+        (dict(n_tips=2, seed="1"), TypeError, "seed"),
+        (dict(n_tips=2, noise="no"), TypeError, "noise"),
+        (dict(n_tips=2, tips_per_channel=True), TypeError, "tips_per_channel"),
+        (dict(n_tips=2, bias_V=True), TypeError, "bias_V"),
+    ]:
+        with pytest.raises(exc, match=match):
+            sa.Array.simulated_nodes(**kwargs)
