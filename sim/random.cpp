@@ -3,7 +3,7 @@
 #include <bit>
 #include <cmath>
 
-#if defined(__AVX512F__) && defined(__AVX512DQ__)
+#if defined(__AVX512F__) && defined(__AVX512DQ__) && defined(__AVX512BW__) && defined(__AVX512VL__)
 #include <immintrin.h>
 #define STMARRAY_RNG_AVX512 1
 #endif

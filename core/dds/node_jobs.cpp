@@ -311,31 +311,67 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
       if (kv.key == "omega_c_rad_s") g.omega_c_rad_s = kv.value;
       if (kv.key == "modulation_frequency_hz") li.frequency_hz = kv.value;
     }
+    std::string refused;
     try {
       g.validate();
       li.validate(fs);
+      if (li.frequency_hz != eng.modulation_frequency_hz(k)) refused = eng.retune_refusal(k);
     } catch (const std::invalid_argument& e) {
+      refused = e.what();
+    }
+    if (!refused.empty()) {
       publish_status(status, JobState::failed,
                      "set_parameters: tip " + std::to_string(limits_.first_tip + k) + ": " +
-                         e.what() + " (nothing changed)");
+                         refused + " (nothing changed)");
       return;
     }
     gains.push_back(g);
     lock_ins.push_back(li);
   }
-  for (std::size_t i = 0; i < job.tips.size(); ++i) {
-    const int k = job.tips[i];
-    bool gains_changed = false;
-    for (const auto& kv : p.values) {
-      if (kv.key == "bias_V") eng.bank().set_bias_V(k, kv.value);
-      if (kv.key == "cc_setpoint_A") eng.loops().set_cc_setpoint_A(k, kv.value);
-      if (kv.key == "didz_setpoint_A") eng.loops().set_didz_setpoint_A(k, kv.value);
-      if (kv.key == "cc_ki_V_per_s" || kv.key == "didz_ki_V_per_s" || kv.key == "omega_c_rad_s")
-        gains_changed = true;
-      if (kv.key == "modulation_frequency_hz") eng.set_modulation(k, kv.value);
-      if (kv.key == "modulation_V") eng.set_modulation(k, eng.modulation_frequency_hz(k), kv.value);
+  // Apply; a value a setter still refuses (a bias or set-point out of range) puts back what was
+  // applied, so the job changes all or nothing.
+  struct Before {
+    int k;
+    double bias_V, cc_sp_A, didz_sp_A, f_hz, mod_V;
+    loop::LoopGains gains;
+  };
+  std::vector<Before> before;
+  try {
+    for (std::size_t i = 0; i < job.tips.size(); ++i) {
+      const int k = job.tips[i];
+      before.push_back({k, eng.bank().bias_V(k), eng.loops().cc_setpoint_A(k),
+                        eng.loops().didz_setpoint_A(k), eng.modulation_frequency_hz(k),
+                        eng.modulation_amplitude_V(k), eng.loops().gains(k)});
+      bool gains_changed = false;
+      for (const auto& kv : p.values) {
+        if (kv.key == "bias_V") eng.bank().set_bias_V(k, kv.value);
+        if (kv.key == "cc_setpoint_A") eng.loops().set_cc_setpoint_A(k, kv.value);
+        if (kv.key == "didz_setpoint_A") eng.loops().set_didz_setpoint_A(k, kv.value);
+        if (kv.key == "cc_ki_V_per_s" || kv.key == "didz_ki_V_per_s" || kv.key == "omega_c_rad_s")
+          gains_changed = true;
+        if (kv.key == "modulation_frequency_hz") eng.set_modulation(k, kv.value);
+        if (kv.key == "modulation_V") eng.set_modulation(k, eng.modulation_frequency_hz(k), kv.value);
+      }
+      if (gains_changed) eng.set_gains(k, gains[i]);
     }
-    if (gains_changed) eng.set_gains(k, gains[i]);
+  } catch (const std::exception& e) {
+    const auto restore = [](auto&& set) {
+      try {
+        set();
+      } catch (const std::exception&) {  // a value that was in place is valid; never expected
+      }
+    };
+    for (auto b = before.rbegin(); b != before.rend(); ++b) {
+      restore([&] { eng.bank().set_bias_V(b->k, b->bias_V); });
+      restore([&] { eng.loops().set_cc_setpoint_A(b->k, b->cc_sp_A); });
+      restore([&] { eng.loops().set_didz_setpoint_A(b->k, b->didz_sp_A); });
+      restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
+      restore([&] { eng.set_gains(b->k, b->gains); });
+    }
+    publish_status(status, JobState::failed,
+                   "set_parameters: tip " + std::to_string(limits_.first_tip + before.back().k) + ": " +
+                       e.what() + " (nothing changed)");
+    return;
   }
   status.progress = 1.0;
   status.items_done = status.items_total = static_cast<std::uint32_t>(job.tips.size());

@@ -129,7 +129,8 @@ tips::SimulatedTipBankConfig SimulatedChipSpec::bank_config(const scan::ChipGeom
   cfg.topology = channels == ChipChannels::shared
                      ? mux::ChannelTopology::shared(count, tips_per_channel)
                      : mux::ChannelTopology::dedicated(count);
-  cfg.preamp.gain_V_per_A = tips::default_preamp_gain_V_per_A(cfg.topology.max_tips_per_channel());
+  // The whole chip's largest channel, so every split of the chip over nodes gives the same gains.
+  cfg.preamp.gain_V_per_A = tips::default_preamp_gain_V_per_A(chip_topology().max_tips_per_channel());
   cfg.bias_V = bias_V;
   cfg.initial_gap_nm = initial_gap_nm;
   cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = noise;

@@ -120,14 +120,18 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   // back by what moves them kNeighbourStep_nm (already far out of tunnelling at c <= 1e-2), then
   // every withdrawal ramps at the speed that moves them at what their di/dz loops follow within
   // kNeighbourStep_nm (velocity constant ~ 2 pi f_c): no cascade of crashes along the chip.
+  // The step is at least kOutOfTunnelling_nm (the current falls by e^-14 or more), whatever the
+  // coupling: getting the crashed tip out comes first.
   const double c = bank_->mechanical_coupling();
   if (c > 0.0) {
-    constexpr double kNeighbourStep_nm = 0.02;
+    constexpr double kNeighbourStep_nm = 0.02, kOutOfTunnelling_nm = 1.0;
     for (Eigen::Index k = 0; k < n_; ++k) {
       const double fc = config_.didz_crossover_hz > 0 ? config_.didz_crossover_hz : 40.0;
       const double speed_nm_per_s = kTwoPi * fc * kNeighbourStep_nm / c;
       const double g = z_gain_nm_per_V_[k];
-      if (g > 0) loops_.set_retraction(k, kNeighbourStep_nm / c / g, speed_nm_per_s / g);
+      if (g > 0)
+        loops_.set_retraction(k, std::max(kNeighbourStep_nm / c, kOutOfTunnelling_nm) / g,
+                              speed_nm_per_s / g);
     }
   }
 }
@@ -188,6 +192,11 @@ bool same_lock_in(const mux::LockInParams& a, const mux::LockInParams& b) {
 }  // namespace
 
 void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
+  const std::string why = retune_refusal(tip, what);
+  if (!why.empty()) throw std::logic_error(why);
+}
+
+std::string ArrayEngine::retune_refusal(Eigen::Index tip, const char* what) const {
   // Retuning restarts the tip's lock-in (its filters start from zero) and rebuilds the notches
   // of its channel (their state restarts too). A loop fed by either would lose its signal for a
   // lock-in settling time and drive its tip into the surface: the tip's own loop reads its
@@ -210,9 +219,10 @@ void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
            ": that restarts the channel's notch filters, which its loop reads";
     return m + "; withdraw or hold the tip first";
   };
-  if (refuses(tip, true)) throw std::logic_error(say(tip));
+  if (refuses(tip, true)) return say(tip);
   for (int k : bank_->topology().tips_on(channel_of_[tip]))
-    if (k != tip && refuses(k, false)) throw std::logic_error(say(k));
+    if (k != tip && refuses(k, false)) return say(k);
+  return {};
 }
 
 void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p) const {
@@ -249,17 +259,22 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
     throw std::invalid_argument(tip_msg(tip, "modulation frequency must be in (0, fs/2) = (0, " +
                                                  num_text(0.5 * fs_) + ") Hz, got " +
                                                  num_text(frequency_hz)));
-  if (amplitude_V >= 0.0) {
-    if (!(amplitude_V <= kModulationHeadroom_V))
-      throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be at most " +
-                                                   num_text(kModulationHeadroom_V) +
-                                                   " V (the DAC headroom the loops keep), got " +
-                                                   num_text(amplitude_V)));
+  const bool keep_amplitude = amplitude_V < 0.0;
+  if (!keep_amplitude && !(amplitude_V <= kModulationHeadroom_V))  // NaN too
+    throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
+                                                 num_text(kModulationHeadroom_V) +
+                                                 "] V (the DAC headroom the loops keep; < 0 keeps "
+                                                 "the present one), got " + num_text(amplitude_V)));
+  if (frequency_hz == frequency_hz_[tip]) {
+    // Only the amplitude: nothing to restart (the lock-in and notches keep the same tone).
+    modulation_V_[tip] = amplitude_V;
+    update_calibration(tip);
+    return;
   }
   mux::LockInParams p = lock_in_.params(tip);
   p.frequency_hz = frequency_hz;
   require_retunable(tip, "change its modulation");
-  if (amplitude_V >= 0.0) modulation_V_[tip] = amplitude_V;
+  if (!keep_amplitude) modulation_V_[tip] = amplitude_V;
   lock_in_.configure(tip, p);
   osc_.set_frequency(tip, frequency_hz);
   frequency_hz_[tip] = frequency_hz;
@@ -419,6 +434,10 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
       loops_.mode(tip) == loop::ZMode::constant_didz)
     throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
                                             loop::to_string(loops_.mode(tip))));
+  if (loops_.retracting(tip))
+    throw std::logic_error(tip_msg(tip, "it is still retracting (rate-limited, so that its "
+                                        "mechanically coupled neighbours can follow); approach "
+                                        "once it is fully retracted"));
   loop::ApproachParams p = params;
   p.setpoint_A = setpoint_A;
   if (channel_is_shared(tip)) {

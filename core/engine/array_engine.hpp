@@ -132,7 +132,8 @@ class ArrayEngine {
   // --- per-tip configuration (between runs; validated) ---
   // Sets the tip's modulation tone: oscillator, its lock-in's reference, and the notches on its
   // channel. amplitude_V < 0 keeps the present amplitude.
-  // Setting the present tone is a no-op. A change is refused (std::logic_error) while the tip
+  // Setting the present tone is a no-op, and a new amplitude alone restarts nothing. A new tone
+  // is refused (std::logic_error) while the tip
   // is approaching, switching over, in constant current or constant di/dz, or while a tip on its
   // channel is in constant current or switching over: it restarts the lock-in and the channel's
   // notches, which those loops read. Withdraw or hold the tips first. Same for set_lock_in and
@@ -140,6 +141,9 @@ class ArrayEngine {
   // switch-over and engage_didz refuse a tip whose tone is closer to a channel mate's than the
   // lock-in LPFs reject by 20 dB (std::invalid_argument): the two could not be told apart.
   void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
+  // Why changing the tip's tone would be refused now ("" if it would not): for callers that
+  // check a batch of changes before applying any. `what` names the change in the message.
+  std::string retune_refusal(Eigen::Index tip, const char* what = "change its modulation") const;
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);

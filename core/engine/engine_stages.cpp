@@ -21,7 +21,7 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
   const double to_x = (P - 1) / (u_hi - u_lo);
   for (long k = t0; k < t1; ++k) {
     double x = (u[k] - u_lo) * to_x;
-    x = x < 0.0 ? 0.0 : (x > P - 1 ? P - 1 : x);
+    x = x > 0.0 ? (x < P - 1 ? x : P - 1) : 0.0;  // NaN -> 0: never an index out of the row
     const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
     const double f = x - i;
     const double* row = scale + static_cast<long>(P) * k;

@@ -301,6 +301,12 @@ void ZLoopBank::clear_fault(Eigen::Index k) noexcept {
   if (mode(k) == ZMode::withdrawn) status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
 }
 
+bool ZLoopBank::retracting(Eigen::Index k) const noexcept {
+  // The ramp, or a soft phase that will end in one; a soft phase alone may be cut short.
+  return mode(k) == ZMode::withdrawn && u_[k] > u_min_ && retract_step_V_[k] > 0.0 &&
+         (phase_[k] == kPhaseRamp || phase_[k] == 1);
+}
+
 bool ZLoopBank::busy(Eigen::Index k) const noexcept {
   const ZMode m = mode(k);
   return m == ZMode::approaching || m == ZMode::switching_over;
@@ -312,8 +318,9 @@ void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event,
   status_[k] = static_cast<std::uint8_t>(status);
   event_[k] = static_cast<std::uint8_t>(event);
   event_sample_[k] = now;
-  if (retract_step_V_[k] > 0.0) {
-    // Out of tunnelling at once, the rest of the way at the rate the neighbours can follow.
+  if (retract_step_V_[k] > 0.0 && status != TipStatus::pull_in) {
+    // Out of tunnelling at once, the rest of the way at the rate the neighbours can follow (a
+    // pulled-in electrostatic actuator must be released at once).
     u_[k] = std::max(u_min_, u_[k] - retract_fast_V_[k]);
     phase_[k] = u_[k] > u_min_ ? kPhaseRamp : 0;
   } else {
@@ -427,24 +434,30 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
             }
             u_[k] += v * T;
             if (u_[k] >= u_max_) {
-              u_[k] = u_min_;
+              // Nothing found: back to full retraction (ramped where the actuators are coupled,
+              // so engaged neighbours can follow) before the coarse step.
+              u_[k] = retract_step_V_[k] > 0.0 ? u_max_ : u_min_;
               phase_[k] = kPhaseRetract;
               timer_[k] = samples_for(p.retract_wait_s, fs_);
             }
           }
         } else if (phase_[k] == kPhaseRetract) {
-          u_[k] = u_min_;
-          if (--timer_[k] <= 0) {
-            if (coarse_steps_[k] >= p.max_coarse_steps) {
-              trip(k, TipStatus::fault, LoopEvent::approach_failed, now);
-              break;
+          if (retract_step_V_[k] > 0.0 && u_[k] > u_min_) {
+            u_[k] = std::max(u_min_, u_[k] - retract_step_V_[k]);  // the wait starts at u_min
+          } else {
+            u_[k] = u_min_;
+            if (--timer_[k] <= 0) {
+              if (coarse_steps_[k] >= p.max_coarse_steps) {
+                trip(k, TipStatus::fault, LoopEvent::approach_failed, now);
+                break;
+              }
+              coarse_request_nm[k] = p.coarse_step_nm;
+              ++coarse_steps_[k];
+              event_[k] = static_cast<std::uint8_t>(LoopEvent::coarse_step);
+              event_sample_[k] = now;
+              phase_[k] = kPhaseCoarse;
+              timer_[k] = samples_for(p.coarse_step_s, fs_);
             }
-            coarse_request_nm[k] = p.coarse_step_nm;
-            ++coarse_steps_[k];
-            event_[k] = static_cast<std::uint8_t>(LoopEvent::coarse_step);
-            event_sample_[k] = now;
-            phase_[k] = kPhaseCoarse;
-            timer_[k] = samples_for(p.coarse_step_s, fs_);
           }
         } else {  // coarse step in progress
           u_[k] = u_min_;

@@ -186,6 +186,8 @@ class ZLoopBank {
   const Eigen::ArrayXd& error() const noexcept { return error_; }
   const Eigen::ArrayXd& u_V() const noexcept { return u_; }
   bool busy(Eigen::Index k) const noexcept;  // approaching or switching over
+  // Withdrawn but still on its rate-limited way back (set_retraction).
+  bool retracting(Eigen::Index k) const noexcept;
   std::int64_t sample() const noexcept { return sample_; }
 
  private:

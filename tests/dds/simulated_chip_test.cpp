@@ -63,5 +63,15 @@ TEST(SimulatedChip, ChannelsOfMoreThanEightTipsGetAScaledPreampGain) {
   EXPECT_DOUBLE_EQ(small.bank().config().preamp.gain_V_per_A, 1e9);
 }
 
+TEST(SimulatedChip, EverySplitOfAChipGivesItsTipsTheSameGains) {
+  // Channels of 12 and a last one of 6: a node holding only the 6 must not get another gain.
+  SimulatedChipSpec spec = shared_chip(30, 12, 6);
+  spec.band_hi_hz = 45000.0;
+  spec.lock_in.lpf_cutoff_hz = 60.0;
+  const SimulatedChip whole(spec, 0, 30), tail(spec, 24, 6);
+  EXPECT_DOUBLE_EQ(tail.bank().config().preamp.gain_V_per_A, whole.bank().config().preamp.gain_V_per_A);
+  EXPECT_DOUBLE_EQ(whole.bank().config().preamp.gain_V_per_A, 4.0 / (12 * 1e-9));
+}
+
 }  // namespace
 }  // namespace stmarray::dds

@@ -135,6 +135,18 @@ TEST(Retune, AFrequencyPlanIsRefusedWhileAnyTipIsEngagedAndAppliedOnceAllAreWith
     EXPECT_EQ(e.modulation_frequency_hz(k), plan.frequencies_hz[static_cast<std::size_t>(k)]);
 }
 
+TEST(Retune, ANewAmplitudeAloneRestartsNothingAndANaNAmplitudeIsRefused) {
+  PairedEngines p = tracking(4, 4);
+  ArrayEngine& e = *p.optimised;
+  const double f = e.modulation_frequency_hz(1), a = e.modulation_amplitude_V(1);
+  EXPECT_NO_THROW(e.set_modulation(1, f, 0.9 * a));  // tracking in di/dz: allowed
+  EXPECT_EQ(e.modulation_amplitude_V(1), 0.9 * a);
+  EXPECT_THROW(e.set_modulation(1, f, std::nan("")), std::invalid_argument);
+  EXPECT_EQ(e.modulation_amplitude_V(1), 0.9 * a);
+  e.run(20000);
+  EXPECT_EQ(tracking_count(e), 4);
+}
+
 TEST(Refusals, ARefusedApproachLeavesTheBiasAsItWas) {
   PairedEngines p = tracking(2, 1);
   ArrayEngine& e = *p.optimised;

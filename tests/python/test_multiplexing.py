@@ -140,3 +140,18 @@ def test_mems_tips_on_a_shared_channel_approach_and_hold_their_set_point_current
     assert per_tip == pytest.approx(0.5e-9, rel=0.1)
     dedicated = sa.Array.simulated(n_tips=1, actuator="mems", noise=False, seed=1)
     assert dedicated.approach(progress=False).duration_s < 5.0
+
+
+def test_an_approach_waits_for_a_rate_limited_retraction_to_finish():
+    array = sa.Array.simulated(n_tips=6, seed=5, initial_gap_nm=3.0, grid_cols=3,
+                               mechanical_coupling=1e-2)
+    array.plan_frequencies()
+    array.approach(progress=False)
+    array.tips[4].withdraw()
+    array.run(0.001)
+    with pytest.raises(RuntimeError, match="still retracting"):
+        array.approach(tips=[4], progress=False)
+    assert array.tips[4].mode == "withdrawn"
+    array.run(2.0)  # ~0.5 um/s at this coupling: fully back
+    report = array.approach(tips=[4], progress=False)
+    assert report.engaged == [True]
