@@ -489,8 +489,9 @@ class Array:
         Every argument and every tip is checked before any tip moves: a tip that is engaged or
         busy (only withdrawn or held tips can approach) raises RuntimeError and no tip starts.
         ``timeout_s`` (rounded up to whole blocks of 1000 samples) bounds the approach; tips still
-        approaching when it runs out are withdrawn (fully retracted), so nothing keeps moving
-        unattended. With ``strict`` (default) a tip that did not engage (timed out, or failed,
+        approaching when it runs out are withdrawn (retracted at once, or, where actuators are
+        mechanically coupled, along a ramp their neighbours can follow), so nothing keeps
+        approaching unattended. With ``strict`` (default) a tip that did not engage (timed out, or failed,
         e.g. after ``max_coarse_steps``) raises RuntimeError naming it and its state, with the
         :class:`ApproachReport` as the exception's ``report``; with ``strict=False`` the report is
         returned (``report.timed_out`` marks the tips withdrawn on the timeout).
@@ -572,8 +573,8 @@ class Array:
                     bad.append(f"tip {k}: {m}/{st} (last event {self.engine.last_event(k).name})")
             msg = "approach did not engage every tip: " + "; ".join(bad)
             if any(timed_out):
-                msg += (". Timed-out tips are withdrawn (fully retracted, mode withdrawn); approach them "
-                        "again with a longer timeout_s")
+                msg += (". Timed-out tips are withdrawn (mode withdrawn); approach them again with a "
+                        "longer timeout_s once they are fully retracted")
             err = RuntimeError(msg)
             err.report = report
             raise err
