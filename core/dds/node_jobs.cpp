@@ -311,25 +311,20 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
       if (kv.key == "omega_c_rad_s") g.omega_c_rad_s = kv.value;
       if (kv.key == "modulation_frequency_hz") li.frequency_hz = kv.value;
     }
-    std::string refused;
     try {
       g.validate();
       li.validate(fs);
-      if (li.frequency_hz != eng.modulation_frequency_hz(k)) refused = eng.retune_refusal(k);
     } catch (const std::invalid_argument& e) {
-      refused = e.what();
-    }
-    if (!refused.empty()) {
       publish_status(status, JobState::failed,
                      "set_parameters: tip " + std::to_string(limits_.first_tip + k) + ": " +
-                         refused + " (nothing changed)");
+                         e.what() + " (nothing changed)");
       return;
     }
     gains.push_back(g);
     lock_ins.push_back(li);
   }
-  // Apply; a value a setter still refuses (a bias or set-point out of range) puts back what was
-  // applied, so the job changes all or nothing.
+  // Apply; a change a setter still refuses (a bias out of range, a retune under an engaged loop)
+  // puts back what was applied, so the job changes all or nothing.
   struct Before {
     int k;
     double bias_V, cc_sp_A, didz_sp_A, f_hz, mod_V;

@@ -156,13 +156,20 @@ void ArrayEngine::refresh_notches(int channel) {
   notch_.set_tones(channel, tones);
 }
 
+std::vector<double> ArrayEngine::sensitivity_grid(Eigen::Index k) const {
+  // The grid of stages::command_scaled's table, also the approach's speed profile.
+  constexpr int P = stages::kModScalePoints;
+  const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
+  std::vector<double> g(P);
+  for (int i = 0; i < P; ++i)
+    g[static_cast<std::size_t>(i)] = bank_->z_sensitivity_nm_per_V(k, lo + (hi - lo) * i / (P - 1.0));
+  return g;
+}
+
 void ArrayEngine::update_calibration(Eigen::Index k) {
   const double f = frequency_hz_[k];
-  double gmax = 0.0;
-  const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
-  for (int i = 0; i <= 32; ++i)
-    gmax = std::max(gmax, bank_->z_sensitivity_nm_per_V(k, lo + (hi - lo) * i / 32.0));
-  z_gain_nm_per_V_[k] = gmax;
+  const std::vector<double> g = sensitivity_grid(k);
+  z_gain_nm_per_V_[k] = *std::max_element(g.begin(), g.end());
   tip_mod_nm_[k] = modulation_V_[k] * std::abs(bank_->z_response_nm_per_V(k, f));
   if (bank_->electrostatic_resonance_hz() > 0.0) {
     // The response above is at the present operating point (u_[k]); an electrostatic
@@ -172,11 +179,9 @@ void ArrayEngine::update_calibration(Eigen::Index k) {
     if (mod_scale_.empty()) mod_scale_.assign(static_cast<std::size_t>(n_) * P, 1.0);
     const double g_now = bank_->z_sensitivity_nm_per_V(k, u_[k]);
     const double cap = modulation_V_[k] > 0 ? kModulationHeadroom_V / modulation_V_[k] : 1.0;
-    for (int i = 0; i < P; ++i) {
-      const double g = bank_->z_sensitivity_nm_per_V(k, lo + (hi - lo) * i / (P - 1.0));
-      mod_scale_[static_cast<std::size_t>(k) * P + static_cast<std::size_t>(i)] =
-          g > 0 && g_now > 0 ? std::min(g_now / g, cap) : 1.0;
-    }
+    for (std::size_t i = 0; i < g.size(); ++i)
+      mod_scale_[static_cast<std::size_t>(k) * P + i] =
+          g[i] > 0 && g_now > 0 ? std::min(g_now / g[i], cap) : 1.0;
   }
   const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[k], f));
   const double r = 1.0 / inv_gain_V_per_A_[channel_of_[k]];
@@ -192,11 +197,6 @@ bool same_lock_in(const mux::LockInParams& a, const mux::LockInParams& b) {
 }  // namespace
 
 void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
-  const std::string why = retune_refusal(tip, what);
-  if (!why.empty()) throw std::logic_error(why);
-}
-
-std::string ArrayEngine::retune_refusal(Eigen::Index tip, const char* what) const {
   // Retuning restarts the tip's lock-in (its filters start from zero) and rebuilds the notches
   // of its channel (their state restarts too). A loop fed by either would lose its signal for a
   // lock-in settling time and drive its tip into the surface: the tip's own loop reads its
@@ -219,10 +219,9 @@ std::string ArrayEngine::retune_refusal(Eigen::Index tip, const char* what) cons
            ": that restarts the channel's notch filters, which its loop reads";
     return m + "; withdraw or hold the tip first";
   };
-  if (refuses(tip, true)) return say(tip);
+  if (refuses(tip, true)) throw std::logic_error(say(tip));
   for (int k : bank_->topology().tips_on(channel_of_[tip]))
-    if (k != tip && refuses(k, false)) return say(k);
-  return {};
+    if (k != tip && refuses(k, false)) throw std::logic_error(say(k));
 }
 
 void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p) const {
@@ -461,14 +460,9 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
       // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed
       // in V that is right at its most sensitive end it would crawl near full retraction (70x
       // slower). Ramp at the same nm/s everywhere instead (capped at 100x the base speed).
-      const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
-      constexpr int kPoints = 33;
-      p.speed_profile_V_per_s.resize(kPoints);
-      for (int i = 0; i < kPoints; ++i) {
-        const double g = bank_->z_sensitivity_nm_per_V(tip, lo + (hi - lo) * i / (kPoints - 1.0));
-        p.speed_profile_V_per_s[static_cast<std::size_t>(i)] =
-            g > gain / 100.0 ? speed_nm_per_s / g : 100.0 * p.speed_V_per_s;
-      }
+      p.speed_profile_V_per_s = sensitivity_grid(tip);
+      for (double& v : p.speed_profile_V_per_s)
+        v = v > gain / 100.0 ? speed_nm_per_s / v : 100.0 * p.speed_V_per_s;
     }
   }
   if (p.coarse_step_nm <= 0.0)
@@ -495,7 +489,7 @@ void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverPara
   check(tip);
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "switch-over needs a modulation amplitude > 0"));
-  if (channel_is_shared(tip)) require_separable(tip, lock_in_.params(tip));
+  require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
   loops_.begin_switch_over(tip, params);
 }
 
@@ -553,7 +547,7 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
   check(tip);
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a modulation amplitude > 0"));
-  if (channel_is_shared(tip)) require_separable(tip, lock_in_.params(tip));
+  require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
   if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
     throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
                                         "with modulation on until the lock-in settles first"));

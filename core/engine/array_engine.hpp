@@ -141,9 +141,6 @@ class ArrayEngine {
   // switch-over and engage_didz refuse a tip whose tone is closer to a channel mate's than the
   // lock-in LPFs reject by 20 dB (std::invalid_argument): the two could not be told apart.
   void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
-  // Why changing the tip's tone would be refused now ("" if it would not): for callers that
-  // check a batch of changes before applying any. `what` names the change in the message.
-  std::string retune_refusal(Eigen::Index tip, const char* what = "change its modulation") const;
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
@@ -250,7 +247,9 @@ class ArrayEngine {
   void refresh_notches(int channel);
   void require_retunable(Eigen::Index tip, const char* what) const;  // throws if retuning hurts a loop
   void require_separable(Eigen::Index tip, const mux::LockInParams& p) const;  // throws on a colliding tone
-  mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip  // throws if retuning would hurt a loop
+  mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip
+  // z_sensitivity_nm_per_V at stages::kModScalePoints points evenly over the command range.
+  std::vector<double> sensitivity_grid(Eigen::Index k) const;  // throws if retuning would hurt a loop
   // `whole` cut into runs of whole channels of >= per tips, at most max_pieces of them.
   std::vector<Shard> cut(const Shard& whole, Eigen::Index per, int max_pieces) const;
   std::vector<Shard> make_shards(int threads) const;

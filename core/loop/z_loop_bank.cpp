@@ -12,7 +12,7 @@ namespace stmarray::loop {
 namespace {
 constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2;
 constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
-constexpr std::uint8_t kPhaseRamp = 2;  // withdrawn: rate-limited retraction (1: soft phase)
+constexpr std::uint8_t kPhaseSoft = 1, kPhaseRamp = 2;  // withdrawn: soft phase, rate-limited ramp
 
 void require(bool ok, const std::string& message) {
   if (!ok) throw std::invalid_argument(message);
@@ -272,7 +272,7 @@ void ZLoopBank::withdraw(Eigen::Index k, double soft_travel_V, double soft_time_
     hold_mod_[k] = modulation_[k];
     timer_[k] = n;
     count_[k] = n;  // total length of the soft phase
-    phase_[k] = 1;
+    phase_[k] = kPhaseSoft;
   } else if (retract_step_V_[k] > 0.0 && u_[k] > u_min_) {
     phase_[k] = kPhaseRamp;  // rate-limited from where the tip is
   } else {
@@ -304,7 +304,7 @@ void ZLoopBank::clear_fault(Eigen::Index k) noexcept {
 bool ZLoopBank::retracting(Eigen::Index k) const noexcept {
   // The ramp, or a soft phase that will end in one; a soft phase alone may be cut short.
   return mode(k) == ZMode::withdrawn && u_[k] > u_min_ && retract_step_V_[k] > 0.0 &&
-         (phase_[k] == kPhaseRamp || phase_[k] == 1);
+         (phase_[k] == kPhaseRamp || phase_[k] == kPhaseSoft);
 }
 
 bool ZLoopBank::busy(Eigen::Index k) const noexcept {
@@ -382,13 +382,13 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
 
     switch (m) {
       case ZMode::withdrawn:
-        if (phase_[k] == 1 && timer_[k] > 0) {
+        if (phase_[k] == kPhaseSoft && timer_[k] > 0) {
           // Soft retraction: raised-cosine in u over the first soft_travel (continuous slope at
           // both ends), then the jump to full retraction once the tip no longer tunnels.
           --timer_[k];
           const double s = 1.0 - static_cast<double>(timer_[k]) / static_cast<double>(count_[k]);
           u_[k] = std::max(u_min_, soft_u0_[k] - soft_travel_[k] * 0.5 * (1.0 - std::cos(kPiD * s)));
-        } else if (retract_step_V_[k] > 0.0 && (phase_[k] == 1 || phase_[k] == kPhaseRamp) &&
+        } else if (retract_step_V_[k] > 0.0 && (phase_[k] == kPhaseSoft || phase_[k] == kPhaseRamp) &&
                    u_[k] > u_min_) {
           // Rate-limited retraction (set_retraction): a straight ramp down to u_min.
           phase_[k] = kPhaseRamp;
@@ -518,7 +518,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
       status_[k] = static_cast<std::uint8_t>(pi_.saturated(k) ? TipStatus::saturated : TipStatus::tracking);
     }
     const bool tone_approach = m == ZMode::approaching && approach_[k].detection == Detection::tone;
-    const bool held_on = (m == ZMode::hold || (m == ZMode::withdrawn && phase_[k] == 1)) && hold_mod_[k];
+    const bool held_on = (m == ZMode::hold || (m == ZMode::withdrawn && phase_[k] == kPhaseSoft)) && hold_mod_[k];
     modulation_[k] =
         (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach || held_on) ? 1 : 0;
   }

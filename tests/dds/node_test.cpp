@@ -249,6 +249,23 @@ TEST(Node, MalformedCommandsAreRejectedWithAReasonAndChangeNothing) {
   EXPECT_EQ(after.sample, before.sample);
 }
 
+// A set_parameters job whose retune the engine refuses (the tips hold constant current) fails
+// with nothing applied: the bias applied before the refusal is put back.
+TEST(Node, ARefusedRetuneInSetParametersChangesNothing) {
+  Rig rig(0, 2);
+  auto& orc = *rig.orchestrator;
+  ASSERT_TRUE(orc.wait_for_nodes(1, 10.0));
+  ASSERT_EQ(orc.run(approach_request(), 60.0).phase(), JobPhase::done);
+  const ChipState before = snapshot(*rig.node);
+  auto r = orc.run(set_parameters_request({{"bias_V", -1.0}, {"modulation_frequency_hz", 2500.0}}), 10.0);
+  EXPECT_EQ(r.phase(), JobPhase::failed) << r.reason();
+  EXPECT_NE(r.reason().find("cannot change its modulation"), std::string::npos) << r.reason();
+  const ChipState after = snapshot(*rig.node);
+  EXPECT_EQ(after.bias_V, before.bias_V);
+  EXPECT_EQ(after.frequency_hz, before.frequency_hz);
+  EXPECT_EQ(after.modes, before.modes);
+}
+
 TEST(Node, OrchestratorRefusesTipsNoNodeHosts) {
   Rig rig(0, 2);
   auto& orc = *rig.orchestrator;
