@@ -222,9 +222,12 @@ void Node::handle_command(const JobCommandMsg& command) {
   try {
     job = parse_node_job(command, limits_);
   } catch (const JobRejected& e) {
+    {
+      // Counted before the answer goes out: whoever has the answer sees the count.
+      std::lock_guard<std::mutex> lock(counters_mutex_);
+      ++counters_.jobs_rejected;
+    }
     publish_status(status, JobState::rejected, e.what());
-    std::lock_guard<std::mutex> lock(counters_mutex_);
-    ++counters_.jobs_rejected;
     return;
   }
   if (job.kind == JobKind::scan) {
@@ -234,11 +237,11 @@ void Node::handle_command(const JobCommandMsg& command) {
     status.items_total = static_cast<std::uint32_t>(
         job.tips.size() * tiles * static_cast<std::size_t>(p.spec.lines_per_tile()) * 2);
   }
-  publish_status(status, JobState::accepted);
   {
     std::lock_guard<std::mutex> lock(counters_mutex_);
     ++counters_.jobs_accepted;
   }
+  publish_status(status, JobState::accepted);
   std::deque<Queued> dropped;
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
@@ -256,9 +259,11 @@ void Node::handle_command(const JobCommandMsg& command) {
   }
   for (auto& q : dropped) {
     q.status.progress = 0.0;
+    {
+      std::lock_guard<std::mutex> lock(counters_mutex_);
+      ++counters_.jobs_failed;
+    }
     publish_status(q.status, JobState::failed, "cancelled by withdraw job " + command.job_id);
-    std::lock_guard<std::mutex> lock(counters_mutex_);
-    ++counters_.jobs_failed;
   }
   queue_cv_.notify_one();
 }
