@@ -258,6 +258,7 @@ std::string SimulatedTipBank::describe() const {
 
 void SimulatedTipBank::set_bias_V(Eigen::Index tip, double bias_V) {
   check(tip);
+  require_idle("SimulatedTipBank::set_bias_V");
   if (!std::isfinite(bias_V) || std::abs(bias_V) > 20.0)
     throw std::invalid_argument(where("bias_V must be finite and within +-20 V, got ") +
                                 std::to_string(bias_V));
@@ -271,9 +272,16 @@ void SimulatedTipBank::coarse_step_nm(Eigen::Index tip, double step_nm) {
   base_nm_[tip] -= step_nm;
 }
 
-void SimulatedTipBank::set_base_nm(Eigen::Index tip, double base_nm) { base_nm_[check(tip)] = base_nm; }
+void SimulatedTipBank::set_base_nm(Eigen::Index tip, double base_nm) {
+  check(tip);
+  require_idle("SimulatedTipBank::set_base_nm");
+  if (!std::isfinite(base_nm))
+    throw std::invalid_argument(where("base_nm must be finite, got ") + num_text(base_nm));
+  base_nm_[tip] = base_nm;
+}
 
 void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) {
+  require_idle("SimulatedTipBank::set_surface");
   if (!surface) throw std::invalid_argument(where("a surface is required"));
   surface_ = std::move(surface);
   attach_surface();

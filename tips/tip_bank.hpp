@@ -15,6 +15,7 @@
 // Slow settings (bias, coarse positioner) are changed between steps, never inside one.
 
 #include <Eigen/Core>
+#include <atomic>
 #include <complex>
 #include <cstdint>
 #include <string>
@@ -107,6 +108,20 @@ class TipBank {
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
 
   Eigen::Index n_channels() const noexcept { return topology().n_channels(); }
+
+  // True while an engine steps this bank, except inside the run's callbacks (observer, progress),
+  // where the run stands between samples. A configuration call made meanwhile from another
+  // thread would race the step: a bank's own setters refuse it with require_idle. The engine
+  // sets it (ArrayEngine::run).
+  void set_stepping(bool on) noexcept { stepping_.store(on, std::memory_order_release); }
+  bool stepping() const noexcept { return stepping_.load(std::memory_order_acquire); }
+
+ protected:
+  // Throws std::logic_error naming `what` while stepping().
+  void require_idle(const char* what) const;
+
+ private:
+  std::atomic<bool> stepping_{false};
 };
 
 }  // namespace stmarray::tips

@@ -87,9 +87,10 @@ void Node::run_approach(const NodeJob& job, const ApproachJob& p, JobStatusMsg& 
   auto& eng = chip_->engine();
   const double fs = eng.sample_rate_hz();
   const double bias = p.bias_V != 0.0 ? p.bias_V : config_.chip.bias_V;
-  // Ranges were checked by parse_node_job; the engine fills in its own speed and coarse step.
-  // Should it still refuse a tip, the tips already started are withdrawn again.
-  std::vector<int> started;
+  // Ranges were checked by parse_node_job; the engine fills in its own speed and coarse step,
+  // and checks every tip before it starts any (a refusal leaves every tip as it was).
+  std::vector<Eigen::Index> tips;
+  std::vector<loop::ApproachParams> params;
   for (int k : job.tips) {
     loop::ApproachParams a;
     a.setpoint_A = p.setpoint_A;
@@ -97,15 +98,16 @@ void Node::run_approach(const NodeJob& job, const ApproachJob& p, JobStatusMsg& 
     a.detect_fraction = p.detect_fraction;
     a.coarse_step_nm = p.coarse_step_nm;
     a.max_coarse_steps = p.max_coarse_steps;
-    try {
-      eng.begin_approach(k, p.setpoint_A, bias, a);
-      started.push_back(k);
-    } catch (const std::invalid_argument& e) {
-      for (int j : started) eng.withdraw(j);
-      publish_status(status, JobState::failed,
-                     "approach: tip " + std::to_string(limits_.first_tip + k) + ": " + e.what());
-      return;
-    }
+    tips.push_back(k);
+    params.push_back(a);
+  }
+  try {
+    eng.begin_approach(tips, p.setpoint_A, bias, params);
+  } catch (const std::exception& e) {  // invalid_argument (settings) or logic_error (tip state)
+    publish_status(status, JobState::failed,
+                   "approach: " + std::string(e.what()) + " (tips numbered on this node: global tip = " +
+                       std::to_string(limits_.first_tip) + " + node tip)");
+    return;
   }
 
   status.items_total = static_cast<std::uint32_t>(job.tips.size());

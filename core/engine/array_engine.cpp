@@ -150,6 +150,23 @@ void ArrayEngine::check(Eigen::Index tip) const {
                             std::to_string(n_) + ")");
 }
 
+void ArrayEngine::require_idle(const char* what) const {
+  if (stepping())
+    throw std::logic_error(std::string("ArrayEngine::") + what +
+                           ": a run is stepping this engine in another thread; call it from the "
+                           "run's progress callback or observer, or after the run returns");
+}
+
+void ArrayEngine::check_idle(Eigen::Index tip, const char* what) const {
+  check(tip);
+  require_idle(what);
+}
+
+void ArrayEngine::set_stepping(bool on) noexcept {
+  stepping_.store(on, std::memory_order_release);
+  bank_->set_stepping(on);
+}
+
 void ArrayEngine::refresh_notches(int channel) {
   std::vector<double> tones;
   for (int k : bank_->topology().tips_on(channel)) tones.push_back(frequency_hz_[k]);
@@ -232,25 +249,44 @@ void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p
   const auto rejection_db = [&](const mux::LockInParams& q, double offset_hz) {
     const double g = std::abs(mux::cascade_response(
         mux::design_lowpass(q.lpf_kind, q.lpf_order, q.lpf_cutoff_hz, fs_), offset_hz, fs_));
-    return g > 0 ? -20.0 * std::log10(g) : 400.0;
+    return g > 0 ? std::max(0.0, -20.0 * std::log10(g)) : 400.0;
   };
   for (int j : bank_->topology().tips_on(channel_of_[tip])) {
     if (j == tip) continue;
     const double offset = std::abs(p.frequency_hz - frequency_hz_[j]);
     const double r = std::min(rejection_db(p, offset), rejection_db(lock_in_.params(j), offset));
-    if (r < kMinSeparationDb)
-      throw std::invalid_argument(tip_msg(
-          tip, "a tone at " + num_text(p.frequency_hz) + " Hz is " + num_text(offset) +
-                   " Hz from tip " + std::to_string(j) + "'s " + num_text(frequency_hz_[j]) +
-                   " Hz on the same current channel, where the lock-in LPFs reject it by only " +
-                   num_text(r) + " dB (at least " + num_text(kMinSeparationDb) +
-                   " dB needed): the two tips could not be told apart; retune (plan_frequencies) "
-                   "before engaging it"));
+    if (r < kMinSeparationDb) {
+      const std::string where =
+          offset == 0.0 ? "is tip " + std::to_string(j) + "'s tone too, on the same current channel"
+                        : "is " + num_text(offset) + " Hz from tip " + std::to_string(j) + "'s " +
+                              num_text(frequency_hz_[j]) +
+                              " Hz on the same current channel, where the lock-in LPFs reject it by only " +
+                              num_text(r) + " dB (at least " + num_text(kMinSeparationDb) + " dB needed)";
+      throw std::invalid_argument(tip_msg(tip, "a tone at " + num_text(p.frequency_hz) + " Hz " + where +
+                                                   ": the two tips could not be told apart; retune "
+                                                   "(plan_frequencies) before engaging it"));
+    }
+  }
+}
+
+void ArrayEngine::require_no_constant_current_mate(Eigen::Index tip, const char* what) const {
+  // A constant-current loop on a shared channel reads the channel's whole DC current: a second
+  // tip tunnelling there would move it off its gap.
+  for (int j : bank_->topology().tips_on(channel_of_[tip])) {
+    if (j == tip) continue;
+    const loop::ZMode m = loops_.mode(j);
+    if (m == loop::ZMode::constant_current || m == loop::ZMode::switching_over)
+      throw std::logic_error(tip_msg(
+          tip, std::string("cannot ") + what + ": tip " + std::to_string(j) +
+                   ", on the same current channel, is " + loop::to_string(m) +
+                   ", which reads the channel's whole DC current; a second tip tunnelling there "
+                   "would move it off its gap. Withdraw tip " + std::to_string(j) +
+                   " or finish its switch-over to di/dz first"));
   }
 }
 
 void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V) {
-  check(tip);
+  check_idle(tip, "set_modulation");
   // Setting what is already set changes nothing (and restarts nothing).
   if (frequency_hz == frequency_hz_[tip] && (amplitude_V < 0.0 || amplitude_V == modulation_V_[tip]))
     return;
@@ -291,7 +327,7 @@ double ArrayEngine::modulation_amplitude_V(Eigen::Index tip) const {
 }
 
 void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params) {
-  check(tip);
+  check_idle(tip, "set_lock_in");
   mux::LockInParams p = params;
   p.validate(fs_);
   if (same_lock_in(p, lock_in_.params(tip))) return;
@@ -305,6 +341,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
 }
 
 void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
+  require_idle("apply_frequency_plan");
   const mux::ChannelTopology& topo = bank_->topology();
   if (static_cast<Eigen::Index>(plan.frequencies_hz.size()) < topo.max_tips_per_channel())
     throw std::invalid_argument("frequency plan has " + std::to_string(plan.frequencies_hz.size()) +
@@ -383,7 +420,7 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
 }
 
 void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
-  check(tip);
+  check_idle(tip, "set_gains");
   loops_.set_gains(tip, gains);
 }
 
@@ -403,6 +440,7 @@ loop::LoopGains ArrayEngine::designed_gains(Eigen::Index tip) const {
 }
 
 void ArrayEngine::set_threads(int threads) {
+  require_idle("set_threads");
   if (threads < 1 || threads > 256)
     throw std::invalid_argument("threads must be in [1, 256], got " + std::to_string(threads));
   threads_ = threads;
@@ -426,9 +464,11 @@ double ArrayEngine::predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) co
   return setpoint_A * bessel_ratio(x) * pre_f * inv_gain_V_per_A_[channel_of_[tip]];
 }
 
-void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
-                                 const loop::ApproachParams& params) {
-  check(tip);
+loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                                                   const loop::ApproachParams& params) {
+  check_idle(tip, "begin_approach");
+  if (!std::isfinite(bias_V))
+    throw std::invalid_argument(tip_msg(tip, "approach: bias_V must be finite, got " + num_text(bias_V)));
   if (loops_.busy(tip) || loops_.mode(tip) == loop::ZMode::constant_current ||
       loops_.mode(tip) == loop::ZMode::constant_didz)
     throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
@@ -437,6 +477,7 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
     throw std::logic_error(tip_msg(tip, "it is still retracting (rate-limited, so that its "
                                         "mechanically coupled neighbours can follow); approach "
                                         "once it is fully retracted"));
+  require_no_constant_current_mate(tip, "approach");
   loop::ApproachParams p = params;
   p.setpoint_A = setpoint_A;
   if (channel_is_shared(tip)) {
@@ -468,11 +509,53 @@ void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bia
   if (p.coarse_step_nm <= 0.0)
     p.coarse_step_nm = 0.6 * (bank_->static_extension_nm(tip, bank_->z_command_max_V()) -
                               bank_->static_extension_nm(tip, bank_->z_command_min_V()));
-  p.validate();  // before anything changes: a refused approach leaves the tip as it was
-  bank_->set_bias_V(tip, bias_V);
+  p.validate();
+  return p;
+}
+
+void ArrayEngine::start_approach(Eigen::Index tip, const loop::ApproachParams& p) {
   bank_->clear_fault(tip);
   loops_.clear_fault(tip);
   loops_.begin_approach(tip, p);
+}
+
+void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                                 const loop::ApproachParams& params) {
+  const loop::ApproachParams p = prepare_approach(tip, setpoint_A, bias_V, params);
+  bank_->set_bias_V(tip, bias_V);  // the last check: a refused approach leaves the tip as it was
+  start_approach(tip, p);
+}
+
+void ArrayEngine::begin_approach(const std::vector<Eigen::Index>& tips, double setpoint_A, double bias_V,
+                                 const std::vector<loop::ApproachParams>& params) {
+  if (params.size() != 1 && params.size() != tips.size())
+    throw std::invalid_argument("begin_approach: give one ApproachParams for all tips or one per tip (" +
+                                std::to_string(tips.size()) + " tips, " + std::to_string(params.size()) +
+                                " params)");
+  std::vector<bool> seen(static_cast<std::size_t>(n_), false);
+  std::vector<loop::ApproachParams> ready;
+  ready.reserve(tips.size());
+  for (std::size_t i = 0; i < tips.size(); ++i) {
+    const Eigen::Index k = tips[i];
+    check(k);
+    if (seen[static_cast<std::size_t>(k)])
+      throw std::invalid_argument("begin_approach: tip " + std::to_string(k) + " is listed twice");
+    seen[static_cast<std::size_t>(k)] = true;
+    ready.push_back(prepare_approach(k, setpoint_A, bias_V, params[params.size() == 1 ? 0 : i]));
+  }
+  // Every tip passed: set the biases (put back as they were if the bank refuses one), then start.
+  std::vector<double> before;
+  before.reserve(tips.size());
+  try {
+    for (Eigen::Index k : tips) {
+      before.push_back(bank_->bias_V(k));
+      bank_->set_bias_V(k, bias_V);
+    }
+  } catch (...) {
+    for (std::size_t i = 0; i < before.size(); ++i) bank_->set_bias_V(tips[i], before[i]);
+    throw;
+  }
+  for (std::size_t i = 0; i < tips.size(); ++i) start_approach(tips[i], ready[i]);
 }
 
 double ArrayEngine::lpf_settle_time_s(Eigen::Index tip) {
@@ -486,7 +569,7 @@ double ArrayEngine::lpf_settle_time_s(Eigen::Index tip) {
 }
 
 void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params) {
-  check(tip);
+  check_idle(tip, "begin_switch_over");
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "switch-over needs a modulation amplitude > 0"));
   require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
@@ -494,7 +577,12 @@ void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverPara
 }
 
 void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
-  check(tip);
+  check_idle(tip, "engage_constant_current");
+  const loop::ZMode own = loops_.mode(tip);
+  if (own == loop::ZMode::withdrawn || own == loop::ZMode::approaching)
+    throw std::logic_error(tip_msg(tip, std::string("constant current engages a tip that is tunnelling "
+                                                    "(held, or in a loop); it is ") +
+                                            loop::to_string(own) + ": approach it first"));
   if (channel_is_shared(tip)) {
     for (int j : bank_->topology().tips_on(channel_of_[tip])) {
       if (j == tip) continue;
@@ -504,14 +592,24 @@ void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
             tip_msg(tip, "constant-current mode is refused on a shared channel while another tip "
                          "on it is engaged (tip " + std::to_string(j) + " is " + loop::to_string(m) +
                          "): the DC current is the sum of all its tips; use constant di/dz"));
+      if (loops_.u_V()[j] > bank_->z_command_min_V())
+        throw std::logic_error(
+            tip_msg(tip, "constant-current mode is refused on a shared channel while another tip on "
+                         "it is still retracting (tip " + std::to_string(j) +
+                         "): its current is still on the channel; engage once it is fully retracted"));
     }
   }
+  if (std::isfinite(setpoint_A) && setpoint_A > 0.0 && !(ln_current_A_[tip] > std::log(0.01 * setpoint_A)))
+    throw std::logic_error(tip_msg(tip, "constant current engages a tip that is tunnelling; its current (" +
+                                            num_text(std::exp(ln_current_A_[tip])) +
+                                            " A) is below 1 % of the set-point " + num_text(setpoint_A) +
+                                            " A: approach it first"));
   loops_.set_cc_setpoint_A(tip, setpoint_A);
   loops_.engage_constant_current(tip, ln_current_A_[tip]);
 }
 
 void ArrayEngine::withdraw(Eigen::Index tip) {
-  check(tip);
+  check_idle(tip, "withdraw");
   if (channel_is_shared(tip)) {
     // Retract the first 1.5 nm (the current falls by ~e^-22) along a raised cosine, slowly
     // against the closest tone spacing: a tone whose amplitude changes in time T spreads over
@@ -524,30 +622,36 @@ void ArrayEngine::withdraw(Eigen::Index tip) {
 }
 
 void ArrayEngine::hold(Eigen::Index tip) {
-  check(tip);
+  check_idle(tip, "hold");
   loops_.hold(tip);
 }
 
 void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
-  check(tip);
+  check_idle(tip, "hold");
   loops_.hold(tip, modulation_on);
 }
 
 void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
-  check(tip);
+  check_idle(tip, "hold_at");
   const double lo = bank_->z_command_min_V();
   const double hi = bank_->z_command_max_V();
   if (!(u_V >= lo && u_V <= hi))
     throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + num_text(lo) + ", " +
                                                  num_text(hi) + "] V, got " + num_text(u_V)));
+  require_no_constant_current_mate(tip, "hold_at");
   loops_.hold_at(tip, u_V, modulation_on);
 }
 
 void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
-  check(tip);
+  check_idle(tip, "engage_didz");
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a modulation amplitude > 0"));
   require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
+  require_no_constant_current_mate(tip, "engage di/dz");
+  if (!modulation_on_[tip])
+    throw std::logic_error(tip_msg(tip, "di/dz feedback needs a lock-in reading, and the tip's modulation "
+                                        "is off (its lock-in reads only noise): hold it with modulation on "
+                                        "(hold(tip, true)) until the lock-in settles first"));
   if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
     throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
                                         "with modulation on until the lock-in settles first"));
@@ -556,7 +660,7 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
 }
 
 void ArrayEngine::set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm) {
-  check(tip);
+  check_idle(tip, "set_lateral_nm");
   if (!std::isfinite(x_nm) || !std::isfinite(y_nm))
     throw std::invalid_argument(tip_msg(tip, "lateral position must be finite"));
   x_nm_[tip] = x_nm;

@@ -152,8 +152,10 @@ class ArrayEngine {
   // gets the plan's LPF (kind, order, cutoff); loop gains are re-designed for that LPF. Each
   // tip's modulation voltage is rescaled so its modulation amplitude at the tip (nm) stays what
   // it was: the actuator's response differs between tones (a piezotube resonates at 4 kHz), and
-  // set-points of tips on different tones should mean the same gap. Throws if a channel holds
-  // more tips than the plan has tones.
+  // set-points of tips on different tones should mean the same gap. The voltage is capped at
+  // the DAC headroom (0.1 V): where a tone needs more (far above a piezotube's resonance) the
+  // modulation at the tip falls short, as tip_modulation_nm then says (Python warns). Throws if
+  // a channel holds more tips than the plan has tones.
   void apply_frequency_plan(const mux::FrequencyPlan& plan);
   // The planning request that describes this array (tips per channel, at least 2 when tips have
   // neighbours so that neighbours can differ; sample rate; the
@@ -182,7 +184,14 @@ class ArrayEngine {
   // tips that share a preamp).
   void begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
                       const loop::ApproachParams& params = {});
+  // All or nothing: every tip is checked (and every bias) before any tip changes; params holds
+  // one ApproachParams for all tips or one per tip. A refusal leaves every tip as it was.
+  void begin_approach(const std::vector<Eigen::Index>& tips, double setpoint_A, double bias_V,
+                      const std::vector<loop::ApproachParams>& params);
   void begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params = {});
+  // From a tunnelling tip (held, or in another loop; its current at least 1 % of setpoint_A). On a
+  // shared channel only while every mate is withdrawn and fully retracted; approach, hold_at and
+  // engage_didz then refuse the mates while it lasts.
   void engage_constant_current(Eigen::Index tip, double setpoint_A);
   // Operator withdraw. On a shared channel the first 1.5 nm are retracted smoothly (30 ms) so the
   // other tips on the preamp see no current step; on a dedicated channel at once.
@@ -204,7 +213,13 @@ class ArrayEngine {
   // Lateral command held between samples (when no trajectory is given).
   void set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm);
 
+  // One run at a time: run() refuses (std::logic_error) while another is in progress, whether in
+  // another thread or called from the run's own observer or progress callback. While a run
+  // steps, the setters and procedures above (and the bank's own setters) refuse calls from other
+  // threads; the run's callbacks may make them, between samples.
   RunResult run(std::int64_t samples, const RunControl& control = {});
+  bool running() const noexcept { return in_run_.load(std::memory_order_acquire); }
+  bool stepping() const noexcept { return stepping_.load(std::memory_order_acquire); }
   RunResult run_seconds(double seconds, const RunControl& control = {});
 
   // --- block means of the last recorded block (valid inside Observer::on_block) ---
@@ -247,6 +262,13 @@ class ArrayEngine {
   void refresh_notches(int channel);
   void require_retunable(Eigen::Index tip, const char* what) const;  // throws if retuning hurts a loop
   void require_separable(Eigen::Index tip, const mux::LockInParams& p) const;  // throws on a colliding tone
+  // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
+  // current or switching over from it: a second tip tunnelling on the channel would corrupt it.
+  void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;
+  // Every check of an approach, and its parameters completed; changes nothing (but caches).
+  loop::ApproachParams prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                                        const loop::ApproachParams& params);
+  void start_approach(Eigen::Index tip, const loop::ApproachParams& p);
   mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip
   // z_sensitivity_nm_per_V at stages::kModScalePoints points evenly over the command range.
   std::vector<double> sensitivity_grid(Eigen::Index k) const;  // throws if retuning would hurt a loop
@@ -266,6 +288,15 @@ class ArrayEngine {
                   std::int64_t samples) noexcept;
   void commit_samples(std::int64_t samples) noexcept;
   void check(Eigen::Index tip) const;
+  // check(tip), and refuses (std::logic_error naming `what`) while a run steps this engine in
+  // another thread: every setter and procedure starts with it.
+  void check_idle(Eigen::Index tip, const char* what) const;
+  void require_idle(const char* what) const;
+  // Run state: in_run_ for the whole of run() (a second run, from another thread or from the
+  // run's own callback, is refused); stepping_ while samples advance, i.e. outside the run's
+  // callbacks (observer, progress), which may reconfigure tips between samples.
+  std::atomic<bool> in_run_{false}, stepping_{false};
+  void set_stepping(bool on) noexcept;
 
   std::shared_ptr<tips::TipBank> bank_;
   EngineConfig config_;

@@ -193,6 +193,7 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   check(k);
   p.validate();
   approach_[k] = p;
+  error_[k] = 0.0;
   ln_cc_sp_[k] = std::log(p.setpoint_A);
   if (p.detection == Detection::tone) ln_dz_sp_[k] = std::log(p.didz_setpoint_A);
   mode_[k] = static_cast<std::uint8_t>(ZMode::approaching);
@@ -201,7 +202,11 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   coarse_steps_[k] = 0;
   crash_count_[k] = 0;
   count_[k] = 0;
-  if (u_[k] > u_min_) u_[k] = u_min_;  // always start a fine sweep from full retraction
+  // A fine sweep starts from full retraction, except where actuators are mechanically coupled
+  // (rate-limited retraction): a held tip jumping back there would throw its neighbours off
+  // their surfaces, so it sweeps on from where it is held. Nothing lies between: a surface closer
+  // than that would already be touching it, and is detected at once.
+  if (u_[k] > u_min_ && retract_step_V_[k] <= 0.0) u_[k] = u_min_;
 }
 
 void ZLoopBank::begin_switch_over(Eigen::Index k, const SwitchOverParams& p) {
@@ -239,6 +244,7 @@ void ZLoopBank::engage_didz(Eigen::Index k, double ln_didz_now) {
 }
 
 void ZLoopBank::hold(Eigen::Index k) noexcept {
+  error_[k] = 0.0;  // no loop, no error (the record would keep the last one)
   hold_u_[k] = u_[k];
   hold_mod_[k] = modulation_[k];
   mode_[k] = static_cast<std::uint8_t>(ZMode::hold);
@@ -259,6 +265,7 @@ void ZLoopBank::withdraw(Eigen::Index k) noexcept { withdraw(k, 0.0, 0.0); }
 
 void ZLoopBank::withdraw(Eigen::Index k, double soft_travel_V, double soft_time_s) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
+  error_[k] = 0.0;
   const auto s = static_cast<TipStatus>(status_[k]);
   if (s != TipStatus::tip_crash && s != TipStatus::pull_in && s != TipStatus::fault &&
       s != TipStatus::channel_blinded)
@@ -315,6 +322,7 @@ bool ZLoopBank::busy(Eigen::Index k) const noexcept {
 void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event,
                      std::int64_t now) noexcept {
   mode_[k] = static_cast<std::uint8_t>(ZMode::withdrawn);
+  error_[k] = 0.0;
   status_[k] = static_cast<std::uint8_t>(status);
   event_[k] = static_cast<std::uint8_t>(event);
   event_sample_[k] = now;

@@ -183,6 +183,7 @@ class ZLoopBank {
   int coarse_steps_taken(Eigen::Index k) const noexcept { return coarse_steps_[k]; }
   const MaskArray& modes() const noexcept { return mode_; }
   const MaskArray& statuses() const noexcept { return status_; }
+  // The loop error of the last sample: 0 for a tip in no loop (withdrawn, held, approaching).
   const Eigen::ArrayXd& error() const noexcept { return error_; }
   const Eigen::ArrayXd& u_V() const noexcept { return u_; }
   bool busy(Eigen::Index k) const noexcept;  // approaching or switching over

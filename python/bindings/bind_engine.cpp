@@ -14,6 +14,7 @@
 #include <atomic>
 #include <cstdio>
 #include <memory>
+#include <optional>
 
 #include "core/engine/array_engine.hpp"
 #include "core/engine/trace_recorder.hpp"
@@ -131,6 +132,16 @@ Eigen::Index tip_index(const engine::ArrayEngine& e, Eigen::Index k) {
     throw py::index_error("tip " + std::to_string(k) + " is out of range: this engine has " +
                           std::to_string(e.n_tips()) + " tips (0.." +
                           std::to_string(e.n_tips() - 1) + ")");
+  return k;
+}
+
+// A tip index for a setter that goes straight to the loops: checked, and refused while a run
+// steps the engine in another thread (the engine's own setters check that themselves).
+Eigen::Index idle_tip(const engine::ArrayEngine& e, Eigen::Index k, const char* what) {
+  tip_index(e, k);
+  if (e.stepping())
+    throw std::logic_error(std::string(what) + ": a run is stepping this engine in another thread; call "
+                           "it from the run's progress callback, or after the run returns");
   return k;
 }
 
@@ -327,13 +338,25 @@ void bind_engine(py::module_& m) {
            py::arg("disjoint_neighbour_channels") = false)
       .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(tip_index(e, k)); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
-      .def("begin_approach", &E::begin_approach, py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"),
-           py::arg("params") = loop::ApproachParams{})
+      .def("begin_approach",
+           py::overload_cast<Eigen::Index, double, double, const loop::ApproachParams&>(&E::begin_approach),
+           py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"), py::arg("params") = loop::ApproachParams{})
+      .def("begin_approach",
+           py::overload_cast<const std::vector<Eigen::Index>&, double, double,
+                             const std::vector<loop::ApproachParams>&>(&E::begin_approach),
+           py::arg("tips"), py::arg("setpoint_A"), py::arg("bias_V"), py::arg("params"),
+           "All or nothing: every tip and bias is checked before any tip changes.")
       .def("begin_switch_over", &E::begin_switch_over, py::arg("tip"),
            py::arg("params") = loop::SwitchOverParams{})
       .def("engage_constant_current", &E::engage_constant_current, py::arg("tip"), py::arg("setpoint_A"))
       .def("withdraw", &E::withdraw, py::arg("tip"))
-      .def("hold", py::overload_cast<Eigen::Index, bool>(&E::hold), py::arg("tip"), py::arg("modulation_on") = false)
+      // modulation_on None keeps the modulation as it is (a held di/dz tip's lock-in keeps reading).
+      .def("hold",
+           [](E& e, Eigen::Index k, std::optional<bool> modulation_on) {
+             if (modulation_on) e.hold(k, *modulation_on);
+             else e.hold(k);
+           },
+           py::arg("tip"), py::arg("modulation_on") = py::none())
       .def("engage_didz", &E::engage_didz, py::arg("tip"), py::arg("setpoint_A"))
       .def("predicted_didz_raw_A", &E::predicted_didz_raw_A, py::arg("tip"), py::arg("setpoint_A"))
       .def("tip_modulation_nm", &E::tip_modulation_nm, py::arg("tip"))
@@ -351,15 +374,18 @@ void bind_engine(py::module_& m) {
       .def("cc_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().cc_setpoint_A(tip_index(e, k)); }, py::arg("tip"))
       .def("didz_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().didz_setpoint_A(tip_index(e, k)); },
            py::arg("tip"))
-      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_cc_setpoint_A(tip_index(e, k), v); },
+      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_cc_setpoint_A(idle_tip(e, k, "set_cc_setpoint_A"), v); },
            py::arg("tip"), py::arg("setpoint_A"))
-      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_didz_setpoint_A(tip_index(e, k), v); },
+      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_didz_setpoint_A(idle_tip(e, k, "set_didz_setpoint_A"), v); },
            py::arg("tip"), py::arg("setpoint_A"))
-      .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(tip_index(e, k), p); },
+      .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(idle_tip(e, k, "set_safety"), p); },
            py::arg("tip"), py::arg("params"))
       .def("safety", [](const E& e, Eigen::Index k) { return e.loops().safety(tip_index(e, k)); }, py::arg("tip"))
       .def("busy", [](const E& e, Eigen::Index k) { return e.loops().busy(tip_index(e, k)); }, py::arg("tip"))
       .def("u_V", [](const E& e) { return e.loops().u_V(); })
+      .def("running", &E::running, "A run is in progress (in any thread).")
+      .def("stepping", &E::stepping,
+           "A run is advancing samples (not in one of its callbacks): setters from other threads are refused.")
       .def_property_readonly("bank", [](E& e) { return &e.bank(); }, py::return_value_policy::reference_internal)
       .def("run", &run_engine, py::arg("samples"), py::arg("decimation") = 100,
            py::arg("progress") = py::none(), py::arg("truth") = true, py::arg("until_idle") = false,

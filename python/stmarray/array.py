@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from typing import Iterable
 
 import numpy as np
@@ -295,7 +296,10 @@ class Array:
         if exact > _INT64_MAX:
             raise ValueError(f"{name}={seconds!r} is {exact:.3g} samples at {fs:g} Hz, more than a run "
                              "can count (2**63 - 1): run in shorter pieces")
-        tol = 1e-6 + 1e-12 * exact
+        # A float32 (or other narrow) duration counts as the whole number of samples it rounds to
+        # at its own precision: np.float32(0.01) is 0.0099999998 s.
+        eps = float(np.finfo(seconds.dtype).eps) if isinstance(seconds, np.floating) else 2.2e-16
+        tol = 1e-6 + max(1e-12, 4 * eps) * exact
         d = int(decimation)
         if whole_blocks:
             n = round(exact)
@@ -367,6 +371,11 @@ class Array:
                 done += int(d["samples"])
                 if keep:
                     part = Record._from_core(d, decimation)
+                    if truth and part.gap_nm is None and part.time_s.size == 0 and self.surface is not None:
+                        # No block recorded, so no truth came back: empty, like the other channels,
+                        # so that concat keeps the truth of what follows.
+                        part.gap_nm = np.zeros((self.n_tips, 0))
+                        part.height_nm = np.zeros((self.n_tips, 0))
                     rec = part if rec is None else rec.concat(part)
                 if n == 0 or done >= samples or d["idle"] or d["cancelled"]:
                     break
@@ -435,7 +444,9 @@ class Array:
         :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` when the
         request cannot fit. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
         the loop bandwidth and scan speed the LPF allows) and, with ``apply``, configures the
-        oscillators, lock-ins, notches and loop gains accordingly. ``array.frequency_plan`` is the
+        oscillators, lock-ins, notches and loop gains accordingly; each tip's modulation voltage is rescaled
+        so its modulation at the tip stays what it was, up to the 0.1 V the DAC leaves for it (a
+        UserWarning names tips whose tones need more). ``array.frequency_plan`` is the
         plan last applied (None before any): ``apply=False`` only computes a plan and changes
         nothing on the array.
         """
@@ -461,8 +472,20 @@ class Array:
         req.resonance_guard_hz = _real("resonance_guard_hz", resonance_guard_hz)
         plan = _core.plan_frequencies(req)
         if apply:
+            before = [self.engine.tip_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
             self.frequency_plan = plan
+            short = [k for k in range(self.n_tips)
+                     if self.engine.tip_modulation_nm(k) < before[k] * (1 - 1e-6)]
+            if short:
+                worst = min(short, key=lambda k: self.engine.tip_modulation_nm(k) / before[k])
+                warnings.warn(
+                    f"{len(short)} tip(s) lost modulation amplitude with this plan (e.g. tip {worst}: "
+                    f"{self.engine.tip_modulation_nm(worst) * 1e3:.3g} pm at the tip instead of "
+                    f"{before[worst] * 1e3:.3g} pm, at {self.engine.modulation_frequency_hz(worst):.6g} Hz): "
+                    "their tones need more than the 0.1 V the DAC leaves for the modulation, the actuator "
+                    "responding less there. Their di/dz set-points follow the smaller modulation; a band "
+                    "closer to the actuator's resonance (but clear of its guard) keeps it", stacklevel=2)
         return plan
 
     # ------------------------------------------------------------------ procedures
@@ -531,15 +554,8 @@ class Array:
                 p.coarse_step_nm = coarse
             p.max_coarse_steps = max_coarse_steps
             params.append(p)
-        started: list[int] = []
-        try:
-            for k, p in zip(idx, params):
-                self.engine.begin_approach(k, setpoint_A, bias_V, p)
-                started.append(k)
-        except BaseException:
-            for k in started:  # all or nothing: the tips already started go back to withdrawn
-                self.engine.withdraw(k)
-            raise
+        # All or nothing: the engine checks every tip (and the bias) before it starts any.
+        self.engine.begin_approach(idx, setpoint_A, bias_V, params)
         t0 = self.time_s
         self._run(samples, decimation=dec, progress=progress, label="approach", until_idle=True, truth=False,
                   keep=False)

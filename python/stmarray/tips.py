@@ -107,9 +107,13 @@ class TipView:
         return self._array.bank.topology.channel_of_tip[self._k]
 
     def withdraw(self) -> None:
+        """Retract to full retraction (on a shared channel through a soft ramp, so its mates see
+        no current step)."""
         self._array.engine.withdraw(self._k)
 
     def hold(self) -> None:
+        """Hold z where it is, out of any loop. The modulation stays as it is: a tip held from
+        di/dz keeps its tone, so its lock-in (and its mates') keep reading."""
         self._array.engine.hold(self._k)
 
     def __repr__(self) -> str:

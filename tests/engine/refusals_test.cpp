@@ -7,11 +7,15 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "core/engine/array_engine.hpp"
 #include "multiplexer/frequency_planner.hpp"
@@ -100,8 +104,9 @@ TEST(Retune, AChannelMateInConstantCurrentBlocksARetuneOfAWithdrawnTip) {
   PairedEngines p = tracking(2, 1);  // dedicated: channel mates do not exist
   PairedEngines q = tracking(4, 4);
   ArrayEngine& e = *q.optimised;
-  for (Eigen::Index k = 0; k < 4; ++k) e.withdraw(k);
-  e.run(200);
+  // Tip 1 goes from di/dz to constant current once its mates are withdrawn and fully retracted.
+  for (Eigen::Index k : {0, 2, 3}) e.withdraw(k);
+  e.run(5000);
   e.engage_constant_current(1, 0.5e-9);
   const std::string m = message_of([&] { e.set_modulation(0, e.modulation_frequency_hz(0) + 30.0); });
   EXPECT_NE(m.find("tip 1, on the same current channel"), std::string::npos) << m;
@@ -168,7 +173,7 @@ TEST(Refusals, ATipWhoseToneAChannelMateAlsoUsesIsNotEngaged) {
   ASSERT_NO_THROW(e.set_modulation(1, e.modulation_frequency_hz(0)));
   // ... but nothing may engage tip 1, nor tip 0, while they collide.
   const std::string m = message_of([&] { e.begin_approach(1, 0.5e-9, -2.5); });
-  EXPECT_NE(m.find("tip 1: a tone at 2000 Hz is 0 Hz from tip 0's 2000 Hz"), std::string::npos) << m;
+  EXPECT_NE(m.find("tip 1: a tone at 2000 Hz is tip 0's tone too"), std::string::npos) << m;
   EXPECT_EQ(e.loops().mode(1), loop::ZMode::withdrawn);
   EXPECT_NE(message_of([&] { e.begin_approach(0, 0.5e-9, -2.5); }), "");
   EXPECT_NE(message_of([&] { e.begin_switch_over(0); }), "");
@@ -177,6 +182,118 @@ TEST(Refusals, ATipWhoseToneAChannelMateAlsoUsesIsNotEngaged) {
   EXPECT_NE(message_of([&] { e.begin_approach(1, 0.5e-9, -2.5); }), "");
   e.set_modulation(1, 2700.0);
   EXPECT_NO_THROW(e.begin_approach(1, 0.5e-9, -2.5));
+}
+
+}  // namespace
+}  // namespace stmarray::engine
+
+namespace stmarray::engine {
+namespace {
+
+// One run at a time: a second run, from another thread or from the run's own callback, is
+// refused; so are setters from another thread while samples advance. The run's own callbacks
+// may reconfigure tips (between samples).
+TEST(RunGuard, ASecondRunAndSettersFromAnotherThreadAreRefusedCallbacksMayReconfigure) {
+  PairedEngines p = tracking(4, 4);
+  ArrayEngine& e = *p.optimised;
+  std::string nested;
+  bool withdrew_in_callback = false;
+  RunControl c;
+  c.progress = [&](double) {
+    if (nested.empty()) nested = message_of([&] { e.run(10); });
+    if (!withdrew_in_callback) {
+      e.withdraw(3);  // between samples: allowed
+      withdrew_in_callback = true;
+    }
+  };
+  const std::int64_t t0 = e.sample();
+  const RunResult r = e.run(2000, c);
+  EXPECT_EQ(r.samples, 2000);
+  EXPECT_EQ(e.sample() - t0, 2000);  // the refused nested run stepped nothing
+  EXPECT_NE(nested.find("a run is already in progress"), std::string::npos) << nested;
+  EXPECT_TRUE(withdrew_in_callback);
+  EXPECT_EQ(e.loops().mode(3), loop::ZMode::withdrawn);
+  EXPECT_FALSE(e.running());
+  EXPECT_FALSE(e.stepping());
+
+  // From another thread, while the run steps.
+  std::atomic<bool> cancel{false};
+  RunControl long_run;
+  long_run.cancel = &cancel;
+  std::thread runner([&] { e.run(100'000'000, long_run); });
+  while (!e.stepping()) std::this_thread::yield();
+  const double bias = e.bank().bias_V(0);
+  const std::string run_msg = message_of([&] { e.run(10); });
+  const std::string withdraw_msg = message_of([&] { e.withdraw(0); });
+  const std::string retune_msg = message_of([&] { e.set_modulation(0, 7777.0); });
+  const std::string bias_msg = message_of([&] { e.bank().set_bias_V(0, -1.0); });
+  cancel = true;
+  runner.join();
+  EXPECT_NE(run_msg.find("already in progress"), std::string::npos) << run_msg;
+  EXPECT_NE(withdraw_msg.find("ArrayEngine::withdraw: a run is stepping this engine"), std::string::npos)
+      << withdraw_msg;
+  EXPECT_NE(retune_msg.find("set_modulation"), std::string::npos) << retune_msg;
+  EXPECT_NE(bias_msg.find("stepping this tip bank"), std::string::npos) << bias_msg;
+  EXPECT_EQ(e.loops().mode(0), loop::ZMode::constant_didz);
+  EXPECT_EQ(e.bank().bias_V(0), bias);
+  EXPECT_NE(e.modulation_frequency_hz(0), 7777.0);
+  // After the run everything is allowed again.
+  EXPECT_NO_THROW(e.withdraw(0));
+}
+
+// Constant current reads a shared channel's whole DC current: while a tip is in it no mate may
+// start tunnelling, and it engages only from a tunnelling tip whose mates are fully retracted.
+TEST(Refusals, ConstantCurrentOnASharedChannelKeepsItsMatesAway) {
+  PairedEngines p = tracking(2, 2);
+  ArrayEngine& e = *p.optimised;
+  e.withdraw(0);  // soft withdraw: 30 ms on its way out
+  const std::string early = message_of([&] { e.engage_constant_current(1, 0.5e-9); });
+  EXPECT_NE(early.find("still retracting (tip 0)"), std::string::npos) << early;
+  e.run(5000);
+  ASSERT_NO_THROW(e.engage_constant_current(1, 0.5e-9));
+  const double bias = e.bank().bias_V(0);
+  const std::string approach = message_of([&] { e.begin_approach(0, 0.5e-9, -1.0); });
+  EXPECT_NE(approach.find("tip 1, on the same current channel, is constant_current"), std::string::npos)
+      << approach;
+  EXPECT_NE(message_of([&] { e.hold_at(0, 0.0, true); }), "");
+  EXPECT_EQ(e.loops().mode(0), loop::ZMode::withdrawn);
+  EXPECT_EQ(e.bank().bias_V(0), bias);
+  e.run(2000);
+  EXPECT_EQ(e.loops().mode(1), loop::ZMode::constant_current);
+
+  // A withdrawn tip has no current to hold: constant current would drive it in unwatched.
+  PairedEngines d = tracking(2, 1);
+  d.optimised->withdraw(0);
+  d.optimised->run(5000);
+  const std::string m = message_of([&] { d.optimised->engage_constant_current(0, 0.5e-9); });
+  EXPECT_NE(m.find("approach it first"), std::string::npos) << m;
+  EXPECT_EQ(d.optimised->loops().mode(0), loop::ZMode::withdrawn);
+}
+
+// A multi-tip approach checks every tip and the bias before it starts any.
+TEST(Refusals, AMultiTipApproachIsAllOrNothing) {
+  PairedEngines p = tracking(4, 4);
+  ArrayEngine& e = *p.optimised;
+  for (Eigen::Index k = 0; k < 4; ++k) e.withdraw(k);
+  e.run(5000);
+  ASSERT_NO_THROW(e.set_modulation(2, e.modulation_frequency_hz(1)));  // tips 1 and 2 collide
+  std::vector<double> bias;
+  for (Eigen::Index k = 0; k < 4; ++k) bias.push_back(e.bank().bias_V(k));
+  const std::vector<loop::ApproachParams> one{loop::ApproachParams{}};
+  EXPECT_THROW(e.begin_approach(std::vector<Eigen::Index>{0, 1}, 0.5e-9, -1.0, one), std::invalid_argument);
+  EXPECT_THROW(e.begin_approach(std::vector<Eigen::Index>{0, 0}, 0.5e-9, -1.0, one), std::invalid_argument);
+  EXPECT_THROW(e.begin_approach(std::vector<Eigen::Index>{0, 3}, 0.5e-9, -25.0, one), std::invalid_argument);
+  EXPECT_THROW(e.begin_approach(std::vector<Eigen::Index>{0, 3}, 0.5e-9, -1.0,
+                                std::vector<loop::ApproachParams>(3)),
+               std::invalid_argument);
+  for (Eigen::Index k = 0; k < 4; ++k) {
+    EXPECT_EQ(e.loops().mode(k), loop::ZMode::withdrawn) << k;
+    EXPECT_EQ(e.bank().bias_V(k), bias[static_cast<std::size_t>(k)]) << k;
+  }
+  ASSERT_NO_THROW(e.begin_approach(std::vector<Eigen::Index>{0, 3}, 0.5e-9, -1.0, one));
+  EXPECT_EQ(e.loops().mode(0), loop::ZMode::approaching);
+  EXPECT_EQ(e.loops().mode(3), loop::ZMode::approaching);
+  EXPECT_EQ(e.bank().bias_V(3), -1.0);
 }
 
 }  // namespace

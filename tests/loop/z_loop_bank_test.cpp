@@ -247,6 +247,31 @@ TEST(ZLoopBank, RateLimitedRetractionStepsThenRamps) {
   EXPECT_THROW(loops.set_retraction(0, -1.0, 1.0), std::invalid_argument);
 }
 
+// An approach of a held tip starts its sweep from full retraction, except where retraction is
+// rate-limited (coupled actuators): there it sweeps on from where it is held, with no jump.
+TEST(ZLoopBank, ACoupledHeldTipApproachesFromWhereItIsHeld) {
+  ZLoopBank loops(2, kFs, -10, 10);
+  loops.set_retraction(0, 0.5, 100.0);
+  Eigen::ArrayXd ln_i = Eigen::ArrayXd::Constant(2, std::log(1e-13)), ln_a = ln_i;  // no current
+  Eigen::ArrayXd u(2), coarse(2);
+  MaskArray sat = MaskArray::Zero(2), fault = MaskArray::Zero(2), mod(2);
+  for (int k = 0; k < 2; ++k) loops.hold_at(k, 3.0, false);
+  loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  ApproachParams p;
+  p.setpoint_A = 0.5e-9;
+  p.speed_V_per_s = 10.0;  // 0.1 mV per sample
+  p.coarse_step_nm = 500.0;
+  for (int k = 0; k < 2; ++k) loops.begin_approach(k, p);
+  loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  EXPECT_NEAR(u[0], 3.0 + 1e-4, 1e-9);    // coupled: on from the held 3 V
+  EXPECT_NEAR(u[1], -10.0 + 1e-4, 1e-9);  // uncoupled: from full retraction, as before
+  // And it still detects: current appears and tip 0 engages where it is.
+  ln_i[0] = std::log(0.5e-9);
+  loops.step(ln_i, ln_a, sat, fault, u, mod, coarse);
+  EXPECT_EQ(loops.mode(0), ZMode::constant_current);
+  EXPECT_NEAR(u[0], 3.0, 0.01);
+}
+
 TEST(ZLoopBank, ValidatesSettings) {
   ZLoopBank loops(1, kFs, -10, 10);
   EXPECT_THROW(loops.set_cc_setpoint_A(0, -1e-9), std::invalid_argument);

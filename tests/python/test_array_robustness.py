@@ -355,3 +355,152 @@ def test_the_engine_binding_refuses_a_record_that_cannot_fit_and_a_non_finite_li
     with pytest.raises(ValueError, match="origin must be finite"):
         array.engine.run(100, 100, line_scan=(1.0, 10.0, math.nan, 0.0))
     assert array.time_s == 0.0
+
+
+# Runs and threads ----------------------------------------------------------------------------
+def test_calls_from_another_thread_while_a_run_steps_are_refused_not_raced():
+    import threading
+    import time
+
+    array = sa.Array.simulated(n_tips=64, seed=3, initial_gap_nm=3.0, pitch_nm=2.0)
+    array.approach(progress=False)
+    stop = threading.Event()
+
+    def progress(f):
+        if stop.is_set():
+            raise KeyboardInterrupt  # ends the run at this callback
+
+    def long_run():
+        try:
+            array.engine.run(10_000_000, decimation=1000, progress=progress)
+        except KeyboardInterrupt:
+            pass
+
+    t = threading.Thread(target=long_run)
+    t.start()
+    calls = {"set_surface": lambda: array.bank.set_surface(array.surface),
+             "withdraw": lambda: array.tips[0].withdraw(),
+             "run": lambda: array.engine.run(100)}
+    errors = {}
+    deadline = time.monotonic() + 30
+    while len(errors) < len(calls) and time.monotonic() < deadline:
+        for name, call in calls.items():
+            if name in errors or not array.engine.stepping():
+                continue
+            try:
+                call()
+            except RuntimeError as e:
+                errors[name] = str(e)
+        time.sleep(0.001)
+    stop.set()
+    t.join()
+    assert set(errors) == set(calls), errors
+    assert "stepping this tip bank" in errors["set_surface"]
+    assert "ArrayEngine::withdraw: a run is stepping this engine" in errors["withdraw"]
+    assert "already in progress" in errors["run"]
+    assert array.tips[0].mode == "constant_current"   # the refused withdraw changed nothing
+    assert not array.engine.running()
+    # A run called from a run's own progress callback is refused too, and the outer run completes.
+    seen = []
+
+    def nested(f):
+        if not seen:
+            try:
+                array.engine.run(100)
+            except RuntimeError as e:
+                seen.append(str(e))
+    t0 = array.time_s
+    d = array.engine.run(2000, decimation=100, progress=nested)
+    assert d["samples"] == 2000 and math.isclose(array.time_s - t0, 0.02)
+    assert seen and "already in progress" in seen[0]
+
+
+# Shared channels: constant current keeps mates away ---------------------------------------------
+def test_a_mate_cannot_approach_while_a_tip_holds_constant_current_on_the_shared_channel():
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, seed=5, initial_gap_nm=3)
+    a.plan_frequencies()
+    a.approach(progress=False)
+    a.tips[1].withdraw()
+    a.run(0.05)
+    a.engine.engage_constant_current(0, 0.5e-9)
+    bias = a.bank.bias_V(1)
+    with pytest.raises(RuntimeError, match="tip 0, on the same current channel, is constant_current"):
+        a.approach(tips=[1], bias_V=-1.0, progress=False)
+    assert [t.mode for t in a.tips] == ["constant_current", "withdrawn"]
+    assert a.bank.bias_V(1) == bias
+
+
+def test_a_refused_multi_tip_approach_leaves_every_tip_as_it_was():
+    a = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, seed=5, initial_gap_nm=3)
+    a.plan_frequencies()
+    a.approach(progress=False)
+    a.withdraw()
+    a.run(0.05)
+    a.tips[2].frequency_hz = a.tips[1].frequency_hz + 5.0   # tips 1 and 2 cannot be told apart
+    before = [(t.mode, t.status, t.last_event, a.bank.bias_V(t.index)) for t in a.tips]
+    with pytest.raises(ValueError, match="could not be told apart"):
+        a.approach(bias_V=-1.0, tips=[0, 1], progress=False)
+    assert [(t.mode, t.status, t.last_event, a.bank.bias_V(t.index)) for t in a.tips] == before
+
+
+def test_a_held_tip_with_coupled_neighbours_approaches_without_throwing_them_off():
+    a = sa.Array.simulated(n_tips=6, seed=5, initial_gap_nm=3.0, grid_cols=3, mechanical_coupling=1e-2)
+    a.plan_frequencies()
+    a.approach(progress=False)
+    a.switch_to_didz(settle_s=0.1, average_s=0.05, progress=False)
+    a.run(0.05)
+    z0 = a.run(0.01).topography_nm[:, -1]
+    a.tips[4].hold()
+    a.approach(tips=[4], progress=False, strict=False, timeout_s=0.05)
+    r = a.run(0.3)
+    others = [k for k in range(6) if k != 4]
+    assert all(a.tips[k].status == "tracking" for k in others), [(t.mode, t.status) for t in a.tips]
+    assert np.abs(r.topography_nm[others, -1] - z0[others]).max() < 0.5
+
+
+# Hold, error, plan warnings, durations ---------------------------------------------------------
+def test_hold_keeps_the_modulation_so_the_lock_in_keeps_reading():
+    a = sa.Array.simulated(n_tips=2, seed=2, initial_gap_nm=3.0)
+    a.approach(progress=False)
+    a.switch_to_didz(settle_s=0.1, average_s=0.05, progress=False)
+    reading = a.run(0.05).didz_raw_A[1, -1]
+    a.tips[1].hold()
+    r = a.run(0.05)
+    assert a.tips[1].mode == "hold"
+    assert r.didz_raw_A[1, -1] == pytest.approx(reading, rel=0.05)
+    assert np.isfinite(r.barrier_eV[1, -1])
+    # engage_didz needs a lock-in that reads something: with the modulation off it is refused.
+    a.engine.hold(0, False)
+    a.run(0.05)
+    with pytest.raises(RuntimeError, match="modulation is off"):
+        a.engine.engage_didz(0, 1e-10)
+
+
+def test_the_error_record_is_zero_once_a_tip_leaves_its_loop():
+    a = sa.Array.simulated(n_tips=2, seed=2, initial_gap_nm=3.0)
+    a.approach(setpoint_A=0.5e-9, progress=False)
+    a.tips[0].setpoint_A = 0.7e-9   # an error the loop is still working off
+    a.tips[0].withdraw()
+    r = a.run(0.02)
+    assert np.all(r.error[0] == 0.0)
+
+
+def test_a_plan_whose_tones_need_more_modulation_than_the_dac_leaves_warns():
+    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
+    with pytest.warns(UserWarning, match="lost modulation amplitude"):
+        a.plan_frequencies(band_hz=(30e3, 45e3))
+    import warnings
+    b = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        b.plan_frequencies()
+
+
+def test_durations_in_float32_and_empty_runs_join_like_any_other():
+    a = sa.Array.simulated(n_tips=2, seed=2)
+    r = a.run(np.float32(0.01))
+    assert r.time_s.size == 10
+    empty = a.run(0)
+    assert empty.gap_nm is not None and empty.gap_nm.shape == (2, 0)
+    joined = empty.concat(a.run(0.002))
+    assert joined.gap_nm is not None and joined.gap_nm.shape == (2, 2)
