@@ -484,6 +484,16 @@ std::complex<double> SimulatedTipBank::z_response_nm_per_V(Eigen::Index tip,
   return hv_.response(tip, frequency_hz) * actuators_.response_nm_per_V(tip, frequency_hz, op_drive);
 }
 
+std::complex<double> SimulatedTipBank::z_response_at_nm_per_V(Eigen::Index tip, double frequency_hz,
+                                                              double z_command_V) const {
+  check(tip);
+  // The HV amplifier's static output for the command, kept inside the usable range (a MEMS
+  // range ends before pull-in, where no operating point exists).
+  const double u = std::clamp(std::isfinite(z_command_V) ? z_command_V : 0.0, z_command_min_V(), z_command_max_V());
+  return hv_.response(tip, frequency_hz) *
+         actuators_.response_nm_per_V(tip, frequency_hz, config_.hv_amplifier.gain * u);
+}
+
 std::complex<double> SimulatedTipBank::current_response_V_per_A(Eigen::Index channel,
                                                                 double frequency_hz) const {
   if (channel < 0 || channel >= topology_.n_channels())

@@ -125,6 +125,8 @@ class SimulatedTipBank final : public TipBank {
   void clear_fault(Eigen::Index tip) override;
 
   std::complex<double> z_response_nm_per_V(Eigen::Index tip, double frequency_hz) const override;
+  std::complex<double> z_response_at_nm_per_V(Eigen::Index tip, double frequency_hz,
+                                              double z_command_V) const override;
   std::complex<double> current_response_V_per_A(Eigen::Index channel,
                                                   double frequency_hz) const override;
   double adc_full_scale_V() const noexcept override { return config_.adc.range_V; }

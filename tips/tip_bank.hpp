@@ -82,6 +82,14 @@ class TipBank {
   // small-signal tip extension per z-command volt at frequency f (DAC → HV amp → actuator),
   // evaluated at the tip's present operating point.
   virtual std::complex<double> z_response_nm_per_V(Eigen::Index tip, double frequency_hz) const = 0;
+  // The same at the operating point a constant z command z_command_V holds the tip at. An
+  // electrostatic actuator's response changes along its range (its force per volt, and the
+  // electrostatic spring that softens it); a linear one's does not, which is the default.
+  virtual std::complex<double> z_response_at_nm_per_V(Eigen::Index tip, double frequency_hz,
+                                                      double z_command_V) const {
+    (void)z_command_V;
+    return z_response_nm_per_V(tip, frequency_hz);
+  }
   // Static calibration curve: tip extension (nm, toward the sample) for a constant z command,
   // and its slope. Linear for a piezotube; the electrostatic V^2 law makes a MEMS curve bend.
   virtual double static_extension_nm(Eigen::Index tip, double z_command_V) const = 0;

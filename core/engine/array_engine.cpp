@@ -189,16 +189,21 @@ void ArrayEngine::update_calibration(Eigen::Index k) {
   z_gain_nm_per_V_[k] = *std::max_element(g.begin(), g.end());
   tip_mod_nm_[k] = modulation_V_[k] * std::abs(bank_->z_response_nm_per_V(k, f));
   if (bank_->electrostatic_resonance_hz() > 0.0) {
-    // The response above is at the present operating point (u_[k]); an electrostatic
-    // actuator's nm per V changes along the range (the V^2 law), so the modulation voltage is
-    // scaled by g(u_now) / g(u) wherever the loop holds the tip (capped by the DAC headroom).
+    // The response above is at the present operating point; an electrostatic actuator's
+    // response at f changes along the range (the V^2 law, and the electrostatic spring that
+    // softens it more the further it extends), so the modulation voltage is scaled by
+    // |G(f; now)| / |G(f; u)| wherever the loop holds the tip (capped by the DAC headroom);
+    // the table holds the relative response |G(f; u)| / |G(f; now)|, which interpolates well.
     constexpr int P = stages::kModScalePoints;
-    if (mod_scale_.empty()) mod_scale_.assign(static_cast<std::size_t>(n_) * P, 1.0);
-    const double g_now = bank_->z_sensitivity_nm_per_V(k, u_[k]);
+    if (mod_response_.empty()) mod_response_.assign(static_cast<std::size_t>(n_) * P, 1.0);
+    const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
+    const double r_now = std::abs(bank_->z_response_nm_per_V(k, f));
     const double cap = modulation_V_[k] > 0 ? kModulationHeadroom_V / modulation_V_[k] : 1.0;
-    for (std::size_t i = 0; i < g.size(); ++i)
-      mod_scale_[static_cast<std::size_t>(k) * P + i] =
-          g[i] > 0 && g_now > 0 ? std::min(g_now / g[i], cap) : 1.0;
+    for (int i = 0; i < P; ++i) {
+      const double r = std::abs(bank_->z_response_at_nm_per_V(k, f, lo + (hi - lo) * i / (P - 1.0)));
+      mod_response_[static_cast<std::size_t>(k) * P + static_cast<std::size_t>(i)] =
+          r > 0 && r_now > 0 ? std::max(r / r_now, 1.0 / cap) : 1.0;
+    }
   }
   const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[k], f));
   const double r = 1.0 / inv_gain_V_per_A_[channel_of_[k]];

@@ -316,10 +316,11 @@ class ArrayEngine {
   Eigen::ArrayXd modulation_V_, u_, u_cmd_, x_nm_, y_nm_, channel_V_, notch_V_, lock_in_in_, ln_channel_A_;
   Eigen::ArrayXd ln_current_A_, ln_didz_A_, coarse_nm_, inv_gain_V_per_A_, ln_gain_;
   Eigen::ArrayXd z_gain_nm_per_V_, didz_scale_, tip_mod_nm_, frequency_hz_;
-  // Electrostatic actuator only: per tip, the modulation voltage's scale along the command range
-  // (stages::kModScalePoints values), so the modulation at the tip stays tip_mod_nm_ wherever
-  // the tip is held; empty for a linear actuator.
-  std::vector<double> mod_scale_;
+  // Electrostatic actuator only: per tip, its response at its tone along the command range
+  // relative to where it was calibrated (stages::kModScalePoints values); the modulation voltage
+  // is divided by it, so the modulation at the tip stays tip_mod_nm_ wherever the tip is held.
+  // Empty for a linear actuator.
+  std::vector<double> mod_response_;
   MaskArray modulation_on_, channel_saturated_, bank_fault_, chan_sat_;
   // Matched low-pass on the DC current for the barrier ratio (dedicated topologies).
   bool matched_dc_ = false;

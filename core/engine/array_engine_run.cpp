@@ -91,12 +91,12 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
   const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
   if (trajectory) trajectory->positions(sample_ + ahead, t0, t1, x_nm_, y_nm_);
   const int* ch = channel_of_.data();
-  if (mod_scale_.empty())
+  if (mod_response_.empty())
     stages::command(u_.data(), modulation_on_.data(), modulation_V_.data(), osc_.sin().data(),
                     u_cmd_.data(), t0, t1);
   else
     stages::command_scaled(u_.data(), modulation_on_.data(), modulation_V_.data(),
-                           osc_.sin().data(), mod_scale_.data(), bank_->z_command_min_V(),
+                           osc_.sin().data(), mod_response_.data(), bank_->z_command_min_V(),
                            bank_->z_command_max_V(), u_cmd_.data(), t0, t1);
 
   if (bank_->supports_shards())

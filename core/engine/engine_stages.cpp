@@ -15,7 +15,7 @@ constexpr double kLn2 = 0.69314718055994530942;
 }
 
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
-                    const double* sin, const double* scale, double u_lo, double u_hi,
+                    const double* sin, const double* response, double u_lo, double u_hi,
                     double* u_cmd, long t0, long t1) noexcept {
   constexpr int P = kModScalePoints;
   const double to_x = (P - 1) / (u_hi - u_lo);
@@ -24,8 +24,8 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
     x = x > 0.0 ? (x < P - 1 ? x : P - 1) : 0.0;  // NaN -> 0: never an index out of the row
     const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
     const double f = x - i;
-    const double* row = scale + static_cast<long>(P) * k;
-    const double s = row[i] * (1.0 - f) + row[i + 1] * f;
+    const double* row = response + static_cast<long>(P) * k;
+    const double s = 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
     u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * s * sin[k] : 0.0);
   }
 }

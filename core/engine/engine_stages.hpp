@@ -16,12 +16,16 @@ inline constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
              double* u_cmd, long t0, long t1) noexcept;
 
-// The same with a scaled by s(u), s linear between `points` values per tip (row k of `scale`,
-// evenly over [u_lo, u_hi]): an actuator whose nm per V varies along its range keeps the same
-// modulation at the tip wherever the loop holds it.
+// The same with a scaled by s(u) = 1 / r(u), r linear between kModScalePoints values per tip
+// (row k of `response`, evenly over [u_lo, u_hi]): r is the actuator's response at the tone
+// relative to where the tip was calibrated, so an actuator whose nm per V varies along its
+// range keeps the same modulation at the tip wherever the loop holds it. An electrostatic
+// actuator's response is close to linear in the command (force per volt grows with the
+// voltage); its reciprocal is not, and interpolated directly it gave ~3 % too much modulation
+// near full retraction.
 inline constexpr int kModScalePoints = 33;
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
-                    const double* sin, const double* scale, double u_lo, double u_hi,
+                    const double* sin, const double* response, double u_lo, double u_hi,
                     double* u_cmd, long t0, long t1) noexcept;
 
 // Per channel: saturation flag and ln|i| (A) of the notch-filtered signal (kLnFloor below

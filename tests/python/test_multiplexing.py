@@ -155,3 +155,21 @@ def test_an_approach_waits_for_a_rate_limited_retraction_to_finish():
     array.run(2.0)  # ~0.5 um/s at this coupling: fully back
     report = array.approach(tips=[4], progress=False)
     assert report.engaged == [True]
+
+
+@pytest.mark.parametrize("initial_gap_nm", [1.2, 40.0])
+def test_mems_modulation_at_the_tip_is_what_the_engine_assumes_anywhere_along_its_range(initial_gap_nm):
+    # A MEMS tip engaged near full retraction (1.2 nm) or far along its range (40 nm): the V^2
+    # law and the electrostatic spring change its response at the tone along the way, and the
+    # engine rescales the modulation voltage so the tip still moves by tip_modulation_nm. The
+    # barrier from the first-harmonic/DC ratio then reads the surface's 2 eV (PHYSICS target 3).
+    a = sa.Array.simulated(n_tips=1, actuator="mems", noise=False, quantization=False,
+                           initial_gap_nm=initial_gap_nm, seed=1)
+    a.approach(progress=False)
+    a.switch_to_didz(progress=False)
+    a.run(0.1)
+    r = a.run(0.02, decimation=1)
+    f, t, g = a.tips[0].frequency_hz, r.time_s, r.gap_nm[0]
+    amp = np.hypot(2 * np.mean(g * np.cos(2 * np.pi * f * t)), 2 * np.mean(g * np.sin(2 * np.pi * f * t)))
+    assert amp / a.engine.tip_modulation_nm(0) == pytest.approx(1.0, abs=3e-3)
+    assert np.nanmean(r.barrier_eV[0]) == pytest.approx(2.0, rel=5e-3)
