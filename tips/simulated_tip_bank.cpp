@@ -121,6 +121,7 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
     any_lateral_error_ = true;
   }
   build_neighbours();
+  check_coupling_stability();
 
   // Per-tip physics and seeds.
   actuators_.set_thermal_noise(config_.thermal_noise);
@@ -156,6 +157,7 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   for (int r = 0; r < 3; ++r) {
     drive_ring_V_[r] = hv_.output_V();
     z_ring_nm_[r] = actuators_.displacement_nm();
+    v_ring_nm_per_s_[r] = actuators_.velocity_nm_per_s();
   }
   crosstalk_on_ = config_.crosstalk.mechanical_coupling > 0.0 || config_.crosstalk.self_capacitance_F > 0.0 ||
                   config_.crosstalk.neighbour_capacitance_F > 0.0;
@@ -287,6 +289,31 @@ void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) 
   attach_surface();
 }
 
+void SimulatedTipBank::check_coupling_stability() const {
+  // The coupling force is sampled, so it reaches a tip a little late: at the resonance w0 the
+  // midpoint estimate z + v T/2 over a held sample lags by phi = w0 T/2 - atan(w0 T/2), with
+  // gain |1 + i w0 T/2|. Tips pulling one another in phase (lambda = coupling x neighbours) then
+  // see negative damping lambda |H| sin(phi) against the actuator's own 1/Q; beyond it the
+  // simulated array rings up (measured: a 4x4 MEMS array at 100 kHz holds at lambda = 0.072, the
+  // bound being 0.066, and rings up at 0.1). Refuse that, rather than simulate an instability.
+  const double coupling = config_.crosstalk.mechanical_coupling;
+  if (!(coupling > 0.0)) return;
+  int most = 0;
+  for (Eigen::Index k = 0; k < n_; ++k) most = std::max(most, neighbour_start_[k + 1] - neighbour_start_[k]);
+  if (most == 0) return;
+  const double theta = kTwoPi * config_.actuator.resonance_hz / config_.sample_rate_hz;
+  const double phi = 0.5 * theta - std::atan(0.5 * theta);
+  const double loss = std::hypot(1.0, 0.5 * theta) * std::sin(phi);
+  const double limit = 1.0 / (config_.actuator.quality_factor * loss);
+  if (coupling * most > limit)
+    throw std::invalid_argument(
+        where("crosstalk.mechanical_coupling ") + num_text(coupling) + " x " + std::to_string(most) +
+        " neighbours is more than this actuator (" + num_text(config_.actuator.resonance_hz) + " Hz, Q " +
+        num_text(config_.actuator.quality_factor) + ") can be simulated stably at " +
+        num_text(config_.sample_rate_hz) + " Hz: the sampled coupling would act as negative damping. Keep "
+        "coupling x neighbours <= " + num_text(limit) + ", or raise sample_rate_hz");
+}
+
 void SimulatedTipBank::attach_surface() {
   surface_cache_.reset();
   sampler_ = surface_.get();
@@ -359,12 +386,20 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   }
   const Eigen::ArrayXd& drive = hv_.output_V();
 
-  // Mechanical crosstalk: neighbours' extensions (committed last sample) push on each tip.
+  // Mechanical crosstalk: neighbours' extensions push on each tip. The force is held over the
+  // sample, so it takes the neighbours' extension at the sample's middle, z + v T / 2 from the
+  // state committed last sample: the extension at its start alone lags by half a sample, 45
+  // degrees at a MEMS resonance of fs / 4, which made coupled MEMS arrays oscillate.
   if (config_.crosstalk.mechanical_coupling > 0.0) {
     const double c = config_.crosstalk.mechanical_coupling * config_.actuator.stiffness_N_per_m * 1e-9;
+    const double half_T = 0.5 / fs;
+    const Eigen::ArrayXd& v_cur = v_ring_nm_per_s_[r_cur];
     for (Eigen::Index k = tb; k < te; ++k) {
       double s = 0.0;
-      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) s += z_cur[neighbour_index_[q]];
+      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) {
+        const int j = neighbour_index_[q];
+        s += z_cur[j] + half_T * v_cur[j];
+      }
       extra_force_N_[k] = c * s;
     }
   }
@@ -417,6 +452,7 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
 
   if (crosstalk_on_) {
     z_ring_nm_[r_next].segment(tb, m) = actuators_.displacement_nm().segment(tb, m);
+    v_ring_nm_per_s_[r_next].segment(tb, m) = actuators_.velocity_nm_per_s().segment(tb, m);
     drive_ring_V_[r_next].segment(tb, m) = hv_.output_V().segment(tb, m);
   }
 

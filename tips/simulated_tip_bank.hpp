@@ -170,6 +170,7 @@ class SimulatedTipBank final : public TipBank {
  private:
   Eigen::Index check(Eigen::Index tip) const;
   void build_neighbours();
+  void check_coupling_stability() const;  // throws: coupling the sampled model cannot keep stable
   void build_calibration();
 
   SimulatedTipBankConfig config_;
@@ -195,7 +196,7 @@ class SimulatedTipBank final : public TipBank {
   // earlier (read, for dV/dt), [next] = written by each shard for its own tips at the end of its
   // step. No serial copy between samples (that would pull every other shard's fresh data across
   // cores each sample), and no shard ever writes what another may still be reading.
-  Eigen::ArrayXd z_ring_nm_[3], drive_ring_V_[3];
+  Eigen::ArrayXd z_ring_nm_[3], v_ring_nm_per_s_[3], drive_ring_V_[3];
   bool crosstalk_on_ = false;
   Eigen::ArrayXd acc_gap_nm_, acc_h_nm_;
   std::int64_t acc_samples_ = 0;

@@ -173,3 +173,21 @@ def test_mems_modulation_at_the_tip_is_what_the_engine_assumes_anywhere_along_it
     amp = np.hypot(2 * np.mean(g * np.cos(2 * np.pi * f * t)), 2 * np.mean(g * np.sin(2 * np.pi * f * t)))
     assert amp / a.engine.tip_modulation_nm(0) == pytest.approx(1.0, abs=3e-3)
     assert np.nanmean(r.barrier_eV[0]) == pytest.approx(2.0, rel=5e-3)
+
+
+def test_a_coupled_mems_array_stays_still_and_a_coupling_it_cannot_simulate_stably_is_refused():
+    # 4 x 4 MEMS tips held at 5 nm, coupling 1e-2 (the top of PHYSICS.md's range, 4 neighbours):
+    # the sampled coupling must not ring the 25 kHz, Q 100 resonance up (it did, to contact,
+    # within 20 ms, before the force took the neighbours' mid-sample extension).
+    flat = sa.Surface.corrugated(amplitude_x_nm=0, amplitude_y_nm=0)
+    a = sa.Array.simulated(n_tips=16, actuator="mems", mechanical_coupling=1e-2, pitch_nm=1000.0,
+                           initial_gap_nm=5.0, surface=flat)
+    for k in range(16):
+        a.engine.hold(k, False)
+    g = a.run(0.3, decimation=100).gap_nm
+    spread = lambda block: np.std(block - block.mean(axis=1, keepdims=True))  # motion, not offsets
+    assert spread(g[:, -100:]) < 1.5 * spread(g[:, 10:110]) + 1e-4
+    assert g.min() > 4.9
+    with pytest.raises(ValueError, match=r"coupling x neighbours <= 0\.06"):
+        sa.Array.simulated(n_tips=16, actuator="mems", mechanical_coupling=2.5e-2, pitch_nm=1000.0,
+                           initial_gap_nm=5.0, surface=flat)
