@@ -39,7 +39,12 @@ std::vector<Interval> allowed_intervals(const FrequencyPlanRequest& r) {
   if (r.actuator_resonance_hz <= 0.0 || r.resonance_guard_hz <= 0.0) return out;
   const double fr = r.actuator_resonance_hz, g = r.resonance_guard_hz;
   std::vector<Interval> cuts{{fr - g, fr + g}};
-  if (r.resonance_guard_2f) cuts.push_back({0.5 * (fr - g), 0.5 * (fr + g)});
+  if (r.resonance_guard_2f) {
+    cuts.push_back({0.5 * (fr - g), 0.5 * (fr + g)});
+    // 2f above Nyquist aliases to fs - 2f, and a sampled force pushes there too.
+    const double fs = r.sample_rate_hz;
+    cuts.push_back({0.5 * (fs - fr - g), 0.5 * (fs - fr + g)});
+  }
   for (const Interval cut : cuts) {
     std::vector<Interval> next;
     for (const Interval& iv : out) {
@@ -463,6 +468,32 @@ void FrequencyPlanRequest::validate() const {
   if (!periodic_comb && comb_base_hz != 0.0) {
     bad("comb_base_hz", comb_base_hz, "it is only used with periodic_comb = true; leave it 0");
   }
+  if (periodic_comb && comb_base_hz >= sample_rate_hz / 3.0) {
+    bad("comb_base_hz", comb_base_hz,
+        "a comb needs at least 3 slots below the sample rate, so it must be below fs/3 = " +
+            std::to_string(sample_rate_hz / 3.0) + " Hz (0 = choose)");
+  }
+  if (!(std::isfinite(modulation_depth) && modulation_depth >= 0.0 && modulation_depth < 50.0)) {
+    bad("modulation_depth", modulation_depth, "it must lie in [0, 50) (2 kappa a; 0 = unknown)");
+  }
+}
+
+double unmodelled_harmonic_db(int harmonic, double depth) {
+  // 20 log10(I_1(x) / I_h(x)) from the series I_n(x) = sum_m (x/2)^(2m+n) / (m! (m+n)!), in
+  // logs so that high orders and small depths neither overflow nor underflow.
+  if (!(depth > 0.0)) return kInf;
+  auto log_i = [&](int n) {
+    const double lx = std::log(0.5 * depth);
+    double first = n * lx - std::lgamma(n + 1.0), sum = 1.0;
+    for (int m = 1; m < 200; ++m) {
+      const double t = std::exp(2.0 * m * lx - std::lgamma(m + 1.0) - std::lgamma(m + n + 1.0) +
+                                std::lgamma(n + 1.0));
+      sum += t;
+      if (t < 1e-17 * sum) break;
+    }
+    return first + std::log(sum);
+  };
+  return 20.0 / std::log(10.0) * (log_i(1) - log_i(harmonic));
 }
 
 InfeasiblePlan::InfeasiblePlan(const std::string& message, int requested_count,
@@ -493,8 +524,9 @@ std::string FrequencyPlan::describe() const {
     s << " f" << j << " = " << frequencies_hz[j] << " Hz";
   }
   s << std::setprecision(4);
-  s << "\n  guaranteed rejection " << guaranteed_rejection_db << " dB (required "
-    << required_rejection_db << " dB); closest interferer " << min_offset_hz
+  s << "\n  guaranteed rejection " << guaranteed_rejection_db << " dB per interferer (required "
+    << required_rejection_db << " dB), " << aggregate_rejection_db
+    << " dB for all of them at once; closest interferer " << min_offset_hz
     << " Hz from a passband: " << worst_interferer << "\n";
   s << "  LPF " << kind_name(lpf_kind) << " order " << lpf_order << " at " << lpf_cutoff_hz
     << " Hz: di/dz loop bandwidth <= " << loop_bandwidth_limit_hz
@@ -539,7 +571,9 @@ double guaranteed_rejection_db(const std::vector<double>& frequencies_hz,
   request.validate();
   const InterferenceModel model(request.sample_rate_hz, request.harmonics, request.intermod_order,
                                 request.lpf_kind, request.lpf_order, request.lpf_cutoff_hz);
-  return model.rejection_db(frequencies_hz);
+  const double cap = unmodelled_harmonic_db(request.harmonics + 1, request.modulation_depth);
+  if (frequencies_hz.empty()) return cap;  // nothing to interfere but the tones' own harmonics
+  return std::min(model.rejection_db(frequencies_hz), cap);
 }
 
 std::string plan_violations(const std::vector<double>& frequencies_hz,
@@ -563,6 +597,13 @@ std::string plan_violations(const std::vector<double>& frequencies_hz,
           << r.resonance_guard_hz << " Hz of the actuator resonance " << r.actuator_resonance_hz
           << " Hz\n";
       }
+      const double alias = r.sample_rate_hz - 2.0 * f;
+      if (r.resonance_guard_2f && 2.0 * f > 0.5 * r.sample_rate_hz &&
+          std::abs(alias - r.actuator_resonance_hz) < r.resonance_guard_hz) {
+        s << "2*f" << k << " = " << 2.0 * f << " Hz aliases to " << alias << " Hz, within "
+          << r.resonance_guard_hz << " Hz of the actuator resonance " << r.actuator_resonance_hz
+          << " Hz\n";
+      }
     }
   }
   return s.str();
@@ -570,6 +611,20 @@ std::string plan_violations(const std::vector<double>& frequencies_hz,
 
 FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
   request.validate();
+  const double next_harmonic_db = unmodelled_harmonic_db(request.harmonics + 1, request.modulation_depth);
+  if (next_harmonic_db < request.min_rejection_db) {
+    int enough = request.harmonics + 1;
+    while (enough < 100 && unmodelled_harmonic_db(enough + 1, request.modulation_depth) < request.min_rejection_db)
+      ++enough;
+    std::ostringstream m;
+    m << std::setprecision(4) << "plan_frequencies: harmonics = " << request.harmonics
+      << " is too few for min_rejection_db = " << request.min_rejection_db
+      << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth
+      << "): the junction's harmonic " << request.harmonics + 1 << " is only " << next_harmonic_db
+      << " dB below the di/dz signal and would not be kept clear of the passbands. Raise harmonics to "
+      << enough << " (at least), lower the modulation amplitude, or lower min_rejection_db";
+    throw std::invalid_argument(m.str());
+  }
   const Context c(request);
   const int n = request.tips_per_channel;
   Outcome o = run_search(c, n, true);
@@ -583,11 +638,22 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
     plan.min_offset_hz = c.model.min_offset_hz(f.tones, &worst);
     plan.frequencies_hz = std::move(f.tones);
     plan.guaranteed_rejection_db = c.model.rejection_db(plan.min_offset_hz);
+    plan.aggregate_rejection_db = c.model.aggregate_rejection_db(plan.frequencies_hz);
+    plan.unmodelled_harmonic_db = next_harmonic_db;
     plan.required_rejection_db = request.min_rejection_db;
     {
       std::ostringstream w;
       w << std::setprecision(6) << worst.interferer << " (" << worst.interferer_hz << " Hz) vs f"
         << worst.victim;
+      plan.worst_interferer = w.str();
+    }
+    if (next_harmonic_db < plan.guaranteed_rejection_db) {
+      // Harmonics above `harmonics` may land anywhere: the first of them bounds the guarantee.
+      plan.guaranteed_rejection_db = next_harmonic_db;
+      plan.aggregate_rejection_db = std::min(plan.aggregate_rejection_db, next_harmonic_db);
+      std::ostringstream w;
+      w << std::setprecision(4) << "harmonics >= " << request.harmonics + 1
+        << " (not kept clear; " << next_harmonic_db << " dB below the signal at this modulation)";
       plan.worst_interferer = w.str();
     }
     plan.lpf_kind = request.lpf_kind;

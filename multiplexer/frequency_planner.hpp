@@ -63,13 +63,27 @@ struct FrequencyPlanRequest {
   double min_rejection_db = 60.0;
   bool periodic_comb = false;
   double comb_base_hz = 0.0;       // periodic_comb only; 0 = choose
+  // Modulation depth x = 2 kappa a (dimensionless) of the tips the plan is for, 0 = unknown.
+  // The junction's exponential makes every harmonic, the h-th 20 log10(I_1(x) / I_h(x)) dB
+  // below the di/dz signal; harmonics above `harmonics` are not kept clear, so with x known the
+  // guarantee is capped at the first of them, and a request whose min_rejection_db it cannot
+  // meet is refused (raise harmonics, or modulate less). ArrayEngine fills it in.
+  double modulation_depth = 0.0;
   // Throws std::invalid_argument naming the bad field and the valid range.
   void validate() const;
 };
 
 struct FrequencyPlan {
   std::vector<double> frequencies_hz;  // ascending; each channel uses every tone once
+  // Every modelled interferer (unit amplitude, i.e. relative to the interferer's own level at
+  // the ADC: a tip whose own tone reads weaker than a mate's sees the ratio on top) is rejected
+  // by at least this; with the modulation depth known, capped at the first harmonic not kept
+  // clear (unmodelled_harmonic_db).
   double guaranteed_rejection_db = 0.0;
+  // All modelled interferers at once, added in phase (InterferenceModel::aggregate_rejection_db).
+  double aggregate_rejection_db = 0.0;
+  // Level of harmonic harmonics + 1 below the di/dz signal (dB); +inf when the depth is unknown.
+  double unmodelled_harmonic_db = 0.0;
   double required_rejection_db = 0.0;
   double min_offset_hz = 0.0;          // closest interferer to any passband (D)
   std::string worst_interferer;        // e.g. "|2*f1 - f3| vs f2 at 412.5 Hz"
@@ -113,8 +127,12 @@ class InfeasiblePlan : public std::invalid_argument {
 // Throws std::invalid_argument for an invalid request and InfeasiblePlan when it cannot be met.
 FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request);
 
+// 20 log10(I_1(x) / I_h(x)): how far the junction current's h-th harmonic lies below its first
+// (the di/dz signal) at modulation depth x = 2 kappa a; +inf for x = 0 (unknown).
+double unmodelled_harmonic_db(int harmonic, double depth);
+
 // Rejection (dB) that a given set of tones guarantees under the request's model (band and
-// resonance are not checked here; see plan_violations).
+// resonance are not checked here; see plan_violations); +inf (or the harmonic cap) for none.
 double guaranteed_rejection_db(const std::vector<double>& frequencies_hz,
                                const FrequencyPlanRequest& request);
 

@@ -116,12 +116,15 @@ double InterferenceModel::offset_for_rejection_hz(double rejection_db) const {
   return std::isinf(t) ? 0.5 * fs_ : fs_ / kPi * std::atan(t);
 }
 
-double InterferenceModel::min_offset_hz(const std::vector<double>& tones, Worst* worst) const {
+namespace {
+// Every modelled interferer of a tone set (see the header), and a check of the tones.
+std::vector<Term> model_terms(const std::vector<double>& tones, double fs, int harmonics,
+                              const std::vector<std::pair<int, int>>& combos, const char* who) {
   for (std::size_t k = 0; k < tones.size(); ++k) {
-    if (!(std::isfinite(tones[k]) && tones[k] > 0.0 && tones[k] < 0.5 * fs_)) {
+    if (!(std::isfinite(tones[k]) && tones[k] > 0.0 && tones[k] < 0.5 * fs)) {
       std::ostringstream m;
-      m << "InterferenceModel::min_offset_hz: tone " << k << " = " << tones[k]
-        << " Hz is invalid; tones must lie in (0, " << 0.5 * fs_ << ") Hz";
+      m << "InterferenceModel::" << who << ": tone " << k << " = " << tones[k]
+        << " Hz is invalid; tones must lie in (0, " << 0.5 * fs << ") Hz";
       throw std::invalid_argument(m.str());
     }
   }
@@ -129,18 +132,43 @@ double InterferenceModel::min_offset_hz(const std::vector<double>& tones, Worst*
   std::vector<Term> terms;
   terms.push_back({Term::dc, 0.0});
   for (int j = 0; j < n; ++j) {
-    for (int h = 1; h <= harmonics_; ++h) {
+    for (int h = 1; h <= harmonics; ++h) {
       terms.push_back({Term::harmonic, h * tones[j], j, -1, h, 0, h == 1 ? j : -1});
     }
   }
   for (int i = 0; i < n; ++i) {
     for (int j = i + 1; j < n; ++j) {
-      for (const auto& [a, b] : combos_) {
+      for (const auto& [a, b] : combos) {
         terms.push_back({Term::sum, a * tones[i] + b * tones[j], i, j, a, b});
         terms.push_back({Term::difference, std::abs(a * tones[i] - b * tones[j]), i, j, a, b});
       }
     }
   }
+  return terms;
+}
+}  // namespace
+
+double InterferenceModel::aggregate_rejection_db(const std::vector<double>& tones) const {
+  // Each interferer reaches the mixer output at g - f_k and at g + f_k (and the wanted tone's
+  // image at 2 f_k): all of them at unit amplitude, added in phase, for the worst victim.
+  const std::vector<Term> terms = model_terms(tones, fs_, harmonics_, combos_, "aggregate_rejection_db");
+  auto gain = [&](double offset_hz) { return std::pow(10.0, -rejection_db(offset_hz) / 20.0); };
+  double worst = 0.0;
+  for (std::size_t k = 0; k < tones.size(); ++k) {
+    const double fk = tones[k];
+    double sum = gain(fold(2.0 * fk));
+    for (const Term& t : terms) {
+      if (t.excluded_victim == static_cast<int>(k)) continue;
+      sum += gain(fold(t.g - fk)) + gain(fold(t.g + fk));
+    }
+    worst = std::max(worst, sum);
+  }
+  return worst > 0.0 ? -20.0 * std::log10(worst) : kInf;
+}
+
+double InterferenceModel::min_offset_hz(const std::vector<double>& tones, Worst* worst) const {
+  const std::vector<Term> terms = model_terms(tones, fs_, harmonics_, combos_, "min_offset_hz");
+  const int n = static_cast<int>(tones.size());
   double best = kInf;
   const Term* best_term = nullptr;
   int best_victim = -1;

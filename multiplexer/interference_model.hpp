@@ -58,6 +58,10 @@ class InterferenceModel {
   double rejection_db(const std::vector<double>& tones_hz) const {
     return rejection_db(min_offset_hz(tones_hz));
   }
+  // All modelled interferers at once, each at unit amplitude and both of its mixer products
+  // (g - f_k, g + f_k) counted, added in phase, for the worst victim: -20 log10 max_k sum |H|.
+  // A bound for a tip whose every mate is on; never above rejection_db(tones) (+inf for none).
+  double aggregate_rejection_db(const std::vector<double>& tones_hz) const;
 
   // Incremental evaluation for the planner's search: tones `others` are fixed and one more tone
   // x is tried at many places. min(fixed_min_offset_hz(), offset_involving_hz(x)) equals

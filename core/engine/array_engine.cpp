@@ -409,6 +409,22 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
   min_tone_offset_hz_ = plan.min_offset_hz;
 }
 
+double ArrayEngine::tone_tilt_db() const {
+  double worst = 0.0;
+  for (Eigen::Index c = 0; c < n_channels_; ++c) {
+    const auto& on = bank_->topology().tips_on(c);
+    if (on.size() < 2) continue;
+    double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
+    for (int k : on) {
+      const double a = predicted_didz_raw_A(k, 1e-9);
+      lo = std::min(lo, a);
+      hi = std::max(hi, a);
+    }
+    if (lo > 0.0) worst = std::max(worst, 20.0 * std::log10(hi / lo));
+  }
+  return worst;
+}
+
 mux::Neighbours ArrayEngine::neighbour_lists() const {
   mux::Neighbours nb(static_cast<std::size_t>(n_));
   for (Eigen::Index k = 0; k < n_; ++k) nb[static_cast<std::size_t>(k)] = bank_->neighbours(k);
@@ -421,6 +437,8 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   r.sample_rate_hz = fs_;
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();
   r.resonance_guard_2f = bank_->electrostatic_resonance_hz() > 0.0;  // only a V^2 drive pushes at 2f
+  // The deepest modulation of any tip sets how strong the junction's unmodelled harmonics are.
+  r.modulation_depth = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV) * tip_mod_nm_.maxCoeff();
   return r;
 }
 

@@ -159,11 +159,18 @@ class ArrayEngine {
   void apply_frequency_plan(const mux::FrequencyPlan& plan);
   // The planning request that describes this array (tips per channel, at least 2 when tips have
   // neighbours so that neighbours can differ; sample rate; the
-  // actuator's resonance, with its 2f guarded too when the actuator is electrostatic); the caller
-  // fills band and LPF.
+  // actuator's resonance, with its 2f guarded too when the actuator is electrostatic; the
+  // deepest modulation of any tip, which sets how strong the junction's harmonics are); the
+  // caller fills band and LPF.
   // With disjoint_neighbour_channels, enough tones that channels holding grid neighbours get
   // disjoint tone sets (colours x tips per channel; see apply_frequency_plan).
   mux::FrequencyPlanRequest frequency_plan_request(bool disjoint_neighbour_channels = false) const;
+  // A plan rates each interferer against its own amplitude at the ADC; a tip whose own tone
+  // reads weaker than a mate's (the preamp rolls off, the modulation is capped) sees the ratio on
+  // top. This is the largest such ratio between mates of any channel, in dB, for equal currents
+  // (0 without shared channels): a plan's guarantee less this bounds each tip's reading against
+  // its own signal.
+  double tone_tilt_db() const;
   void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
   // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
   loop::LoopGains designed_gains(Eigen::Index tip) const;

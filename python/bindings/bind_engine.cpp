@@ -338,6 +338,7 @@ void bind_engine(py::module_& m) {
            py::arg("disjoint_neighbour_channels") = false)
       .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(tip_index(e, k)); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
+      .def("tone_tilt_db", &E::tone_tilt_db)
       .def("begin_approach",
            py::overload_cast<Eigen::Index, double, double, const loop::ApproachParams&>(&E::begin_approach),
            py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"), py::arg("params") = loop::ApproachParams{})

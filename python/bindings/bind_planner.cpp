@@ -31,12 +31,15 @@ void bind_planner(py::module_& m) {
       .def_readwrite("min_rejection_db", &R::min_rejection_db)
       .def_readwrite("periodic_comb", &R::periodic_comb)
       .def_readwrite("comb_base_hz", &R::comb_base_hz)
+      .def_readwrite("modulation_depth", &R::modulation_depth)
       .def("validate", &R::validate);
 
   using P = mux::FrequencyPlan;
   py::class_<P>(m, "FrequencyPlan")
       .def_readonly("frequencies_hz", &P::frequencies_hz)
       .def_readonly("guaranteed_rejection_db", &P::guaranteed_rejection_db)
+      .def_readonly("aggregate_rejection_db", &P::aggregate_rejection_db)
+      .def_readonly("unmodelled_harmonic_db", &P::unmodelled_harmonic_db)
       .def_readonly("required_rejection_db", &P::required_rejection_db)
       .def_readonly("min_offset_hz", &P::min_offset_hz)
       .def_readonly("worst_interferer", &P::worst_interferer)
@@ -67,6 +70,8 @@ void bind_planner(py::module_& m) {
 
   m.def("plan_frequencies", &mux::plan_frequencies, py::arg("request"),
         py::call_guard<py::gil_scoped_release>());
+  m.def("unmodelled_harmonic_db", &mux::unmodelled_harmonic_db, py::arg("harmonic"), py::arg("depth"),
+        "20 log10(I_1(x) / I_h(x)): the junction's h-th harmonic below the di/dz signal at depth x = 2 kappa a.");
   m.def("guaranteed_rejection_db", &mux::guaranteed_rejection_db, py::arg("frequencies_hz"),
         py::arg("request"));
 }

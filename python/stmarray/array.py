@@ -50,6 +50,7 @@ class Array:
         self.surface = surface
         self.tips = _TipList(self)
         self.frequency_plan = None
+        self.rejection_db = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -449,6 +450,19 @@ class Array:
         UserWarning names tips whose tones need more). ``array.frequency_plan`` is the
         plan last applied (None before any): ``apply=False`` only computes a plan and changes
         nothing on the array.
+
+        What the plan guarantees: ``plan.guaranteed_rejection_db`` rates every modelled
+        interferer (harmonics, intermodulation products, aliases, the mixer image) against its
+        own level at the ADC. The junction also makes harmonics above ``harmonics``; at this
+        array's modulation the first of them is ``plan.unmodelled_harmonic_db`` below a tip's
+        signal, which caps the guarantee (and a request it would break is refused, naming the
+        harmonics needed). Components that land at the same offset add: a tone and its own
+        second harmonic can, e.g. 2 and 3 kHz measure 83.5 dB against 83.7. ``plan.aggregate_
+        rejection_db`` adds every interferer in phase (a loose bound: most products need
+        crosstalk to exist). Tips whose tones read weaker than
+        their mates' (the preamp rolls off above ~1 kHz) see the ratio on top:
+        ``array.rejection_db`` is the guarantee less that ratio, i.e. how much any mate's tone
+        changes a tip's reading, relative to the tip's own.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
@@ -475,6 +489,7 @@ class Array:
             before = [self.engine.tip_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
             self.frequency_plan = plan
+            self.rejection_db = plan.guaranteed_rejection_db - self.engine.tone_tilt_db()
             short = [k for k in range(self.n_tips)
                      if self.engine.tip_modulation_nm(k) < before[k] * (1 - 1e-6)]
             if short:

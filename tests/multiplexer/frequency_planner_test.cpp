@@ -410,3 +410,100 @@ TEST(FrequencyPlanner, RejectsInvalidRequests) {
 
 }  // namespace
 }  // namespace stmarray::mux
+
+namespace stmarray::mux {
+namespace {
+
+// The junction's h-th harmonic below its first: 20 log10(I_1(x) / I_h(x)), against the
+// standard library's modified Bessel functions.
+TEST(FrequencyPlanner, UnmodelledHarmonicLevelIsTheBesselRatio) {
+  for (double x : {0.05, 0.725, 1.452, 4.0}) {
+    for (int h : {2, 3, 6, 9}) {
+      const double want = 20.0 * std::log10(std::cyl_bessel_i(1.0, x) / std::cyl_bessel_i(double(h), x));
+      EXPECT_NEAR(unmodelled_harmonic_db(h, x), want, 1e-9 * std::abs(want) + 1e-9) << x << " " << h;
+    }
+  }
+  EXPECT_TRUE(std::isinf(unmodelled_harmonic_db(6, 0.0)));
+}
+
+// With the modulation depth known, the guarantee is capped at the first harmonic not kept clear,
+// and a request that harmonic would break is refused with how many harmonics it needs.
+TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRequest) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 2;
+  r.band_lo_hz = 3e3;
+  r.band_hi_hz = 15e3;
+  r.lpf_cutoff_hz = 30.0;
+  r.min_rejection_db = 100.0;
+  const FrequencyPlan unknown = plan_frequencies(r);
+  EXPECT_GT(unknown.guaranteed_rejection_db, 200.0);  // the model alone: far above
+  r.modulation_depth = 0.725;                          // 0.05 nm at 2 eV
+  const FrequencyPlan capped = plan_frequencies(r);
+  EXPECT_NEAR(capped.guaranteed_rejection_db, unmodelled_harmonic_db(6, 0.725), 1e-9);
+  EXPECT_NE(capped.worst_interferer.find("harmonics >= 6"), std::string::npos) << capped.worst_interferer;
+  EXPECT_LE(capped.aggregate_rejection_db, capped.guaranteed_rejection_db);
+  EXPECT_NEAR(guaranteed_rejection_db(capped.frequencies_hz, r), capped.guaranteed_rejection_db, 1e-9);
+  r.modulation_depth = 1.452;  // twice the modulation: the 6th harmonic is 72.6 dB down
+  try {
+    plan_frequencies(r);
+    ADD_FAILURE() << "accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("Raise harmonics to 7"), std::string::npos) << e.what();
+  }
+  r.harmonics = 7;
+  EXPECT_NO_THROW(plan_frequencies(r));
+}
+
+// All interferers at once can do worse than the closest one alone: with a first-order LPF the
+// aggregate bound is well below the per-interferer guarantee; with eighth order, closer.
+TEST(FrequencyPlanner, TheAggregateBoundSumsEveryInterfererAndNeverExceedsThePerInterfererOne) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 8;
+  r.band_lo_hz = 5e3;
+  r.band_hi_hz = 12e3;
+  r.lpf_order = 1;
+  r.lpf_cutoff_hz = 1.0;
+  r.min_rejection_db = 40.0;
+  const FrequencyPlan p = plan_frequencies(r);
+  const InterferenceModel m(r.sample_rate_hz, r.harmonics, r.intermod_order, r.lpf_kind, r.lpf_order,
+                            r.lpf_cutoff_hz);
+  EXPECT_NEAR(p.aggregate_rejection_db, m.aggregate_rejection_db(p.frequencies_hz), 1e-9);
+  EXPECT_LT(p.aggregate_rejection_db, p.guaranteed_rejection_db - 6.0);
+  // One tone: only its own image and harmonics remain; the sum is at least the closest alone.
+  const std::vector<double> one{7000.0};
+  EXPECT_LE(m.aggregate_rejection_db(one), m.rejection_db(one) + 1e-9);
+  EXPECT_TRUE(std::isinf(m.aggregate_rejection_db({})));
+  EXPECT_TRUE(std::isinf(guaranteed_rejection_db({}, r)));
+}
+
+// An electrostatic actuator pushes at 2f; above fs/4, 2f aliases to fs - 2f in the sampled
+// drive, and that too must keep off the resonance.
+TEST(FrequencyPlanner, TheTwoFGuardCoversItsAliasAboveAQuarterOfTheSampleRate) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = 1;
+  r.band_lo_hz = 37e3;
+  r.band_hi_hz = 38e3;
+  r.actuator_resonance_hz = 25e3;
+  r.resonance_guard_2f = true;
+  const FrequencyPlan p = plan_frequencies(r);
+  const double f = p.frequencies_hz.at(0);
+  EXPECT_GE(std::abs((r.sample_rate_hz - 2.0 * f) - r.actuator_resonance_hz), r.resonance_guard_hz - 1e-6) << f;
+  EXPECT_NE(plan_violations({37500.0}, r).find("aliases to 25000 Hz"), std::string::npos);
+  r.resonance_guard_2f = false;  // a linear actuator does not push at 2f
+  EXPECT_EQ(plan_violations({37500.0}, r), "");
+}
+
+TEST(FrequencyPlanner, ACombBaseWithTooFewSlotsBelowTheSampleRateIsRefusedByName) {
+  FrequencyPlanRequest r;
+  r.periodic_comb = true;
+  r.comb_base_hz = 5e4;
+  try {
+    r.validate();
+    ADD_FAILURE() << "accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("comb_base_hz"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace stmarray::mux

@@ -191,3 +191,37 @@ def test_a_coupled_mems_array_stays_still_and_a_coupling_it_cannot_simulate_stab
     with pytest.raises(ValueError, match=r"coupling x neighbours <= 0\.06"):
         sa.Array.simulated(n_tips=16, actuator="mems", mechanical_coupling=2.5e-2, pitch_nm=1000.0,
                            initial_gap_nm=5.0, surface=flat)
+
+
+def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measures_at_least_that():
+    # 10 and 15 kHz: 6 x 15 kHz aliases onto 10 kHz exactly. With harmonics=5 the model does not
+    # see it; the plan's guarantee is capped at the junction's 6th harmonic for this modulation,
+    # and the simulation measures no less. Twice the modulation raises that harmonic by ~29 dB:
+    # the same request is refused, naming the harmonics it needs.
+    flat = sa.Surface.corrugated(amplitude_x_nm=0, amplitude_y_nm=0)
+
+    def hold_and_read(off):
+        a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, noise=False, quantization=False,
+                               initial_gap_nm=0.9, surface=flat)
+        plan = a.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+        for k in range(2):
+            a.engine.hold(k, k != off)
+        a.run(0.5, decimation=50000)
+        return plan, a.run(0.05, decimation=1).didz_raw_A
+
+    plan, both = hold_and_read(None)
+    _, without_f1 = hold_and_read(1)
+    assert sorted(plan.frequencies_hz) == [10000.0, 15000.0]
+    assert "harmonics >= 6" in plan.worst_interferer
+    # Against the victim's own reading: the guarantee less the mates' tone tilt (the preamp
+    # passes 10 kHz ~3 dB better than 15 kHz).
+    measured = -20 * np.log10(np.abs(both[0] - without_f1[0]).max() / both[0].mean())
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2)
+    a.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+    assert 2.0 < a.engine.tone_tilt_db() < 5.0
+    assert a.rejection_db == pytest.approx(plan.guaranteed_rejection_db - a.engine.tone_tilt_db())
+    assert plan.required_rejection_db <= plan.guaranteed_rejection_db
+    assert a.rejection_db <= measured
+    doubled = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=1.6e-3)
+    with pytest.raises(ValueError, match="Raise harmonics to 7"):
+        doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
