@@ -473,27 +473,16 @@ void FrequencyPlanRequest::validate() const {
         "a comb needs at least 3 slots below the sample rate, so it must be below fs/3 = " +
             std::to_string(sample_rate_hz / 3.0) + " Hz (0 = choose)");
   }
+  if (!(intermod_level >= 0.0 && intermod_level <= 1.0)) {
+    bad("intermod_level", intermod_level, "it must lie in [0, 1] (1 = unknown)");
+  }
   if (!(std::isfinite(modulation_depth) && modulation_depth >= 0.0 && modulation_depth < 50.0)) {
     bad("modulation_depth", modulation_depth, "it must lie in [0, 50) (2 kappa a; 0 = unknown)");
   }
 }
 
 double unmodelled_harmonic_db(int harmonic, double depth) {
-  // 20 log10(I_1(x) / I_h(x)) from the series I_n(x) = sum_m (x/2)^(2m+n) / (m! (m+n)!), in
-  // logs so that high orders and small depths neither overflow nor underflow.
-  if (!(depth > 0.0)) return kInf;
-  auto log_i = [&](int n) {
-    const double lx = std::log(0.5 * depth);
-    double first = n * lx - std::lgamma(n + 1.0), sum = 1.0;
-    for (int m = 1; m < 200; ++m) {
-      const double t = std::exp(2.0 * m * lx - std::lgamma(m + 1.0) - std::lgamma(m + n + 1.0) +
-                                std::lgamma(n + 1.0));
-      sum += t;
-      if (t < 1e-17 * sum) break;
-    }
-    return first + std::log(sum);
-  };
-  return 20.0 / std::log(10.0) * (log_i(1) - log_i(harmonic));
+  return depth > 0.0 ? harmonic_level_db(harmonic, depth) : kInf;
 }
 
 InfeasiblePlan::InfeasiblePlan(const std::string& message, int requested_count,
@@ -526,7 +515,8 @@ std::string FrequencyPlan::describe() const {
   s << std::setprecision(4);
   s << "\n  guaranteed rejection " << guaranteed_rejection_db << " dB per interferer (required "
     << required_rejection_db << " dB), " << aggregate_rejection_db
-    << " dB for all of them at once; closest interferer " << min_offset_hz
+    << " dB for all of them at once, " << removal_rejection_db
+    << " dB for all that one tone brings; closest interferer " << min_offset_hz
     << " Hz from a passband: " << worst_interferer << "\n";
   s << "  LPF " << kind_name(lpf_kind) << " order " << lpf_order << " at " << lpf_cutoff_hz
     << " Hz: di/dz loop bandwidth <= " << loop_bandwidth_limit_hz
@@ -639,6 +629,9 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
     plan.frequencies_hz = std::move(f.tones);
     plan.guaranteed_rejection_db = c.model.rejection_db(plan.min_offset_hz);
     plan.aggregate_rejection_db = c.model.aggregate_rejection_db(plan.frequencies_hz);
+    plan.removal_rejection_db =
+        std::min(c.model.removal_rejection_db(plan.frequencies_hz, request.modulation_depth, request.intermod_level),
+                 next_harmonic_db);
     plan.unmodelled_harmonic_db = next_harmonic_db;
     plan.required_rejection_db = request.min_rejection_db;
     {

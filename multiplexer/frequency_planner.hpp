@@ -69,6 +69,11 @@ struct FrequencyPlanRequest {
   // guarantee is capped at the first of them, and a request whose min_rejection_db it cannot
   // meet is refused (raise harmonics, or modulate less). ArrayEngine fills it in.
   double modulation_depth = 0.0;
+  // Amplitude of an intermodulation product relative to a tone, for removal_rejection_db only
+  // (the planner keeps every product clear regardless): 1 = unknown; a shared preamp adds the
+  // tips' currents linearly, so products exist only through crosstalk, and ArrayEngine sets the
+  // mechanical coupling times the most neighbours a tip has (0 without crosstalk).
+  double intermod_level = 1.0;
   // Throws std::invalid_argument naming the bad field and the valid range.
   void validate() const;
 };
@@ -82,6 +87,11 @@ struct FrequencyPlan {
   double guaranteed_rejection_db = 0.0;
   // All modelled interferers at once, added in phase (InterferenceModel::aggregate_rejection_db).
   double aggregate_rejection_db = 0.0;
+  // Everything one tone brings (its harmonics, weighted by the junction at the request's
+  // modulation depth, its products and its DC) at once, for the worst pair of tips
+  // (InterferenceModel::removal_rejection_db), capped like the guarantee: what removing or
+  // adding any one tip's tone does to another's reading, relative to the interferer's level.
+  double removal_rejection_db = 0.0;
   // Level of harmonic harmonics + 1 below the di/dz signal (dB); +inf when the depth is unknown.
   double unmodelled_harmonic_db = 0.0;
   double required_rejection_db = 0.0;

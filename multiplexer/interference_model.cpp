@@ -148,6 +148,51 @@ std::vector<Term> model_terms(const std::vector<double>& tones, double fs, int h
 }
 }  // namespace
 
+double harmonic_level_db(int harmonic, double depth) {
+  // From the series I_n(x) = sum_m (x/2)^(2m+n) / (m! (m+n)!), in logs so that high orders and
+  // small depths neither overflow nor underflow.
+  if (harmonic == 1) return 0.0;
+  if (!(depth > 0.0)) return std::numeric_limits<double>::infinity();
+  auto log_i = [&](int n) {
+    const double lx = std::log(0.5 * depth);
+    double sum = 1.0;
+    for (int m = 1; m < 200; ++m) {
+      const double t = std::exp(2.0 * m * lx - std::lgamma(m + 1.0) - std::lgamma(m + n + 1.0) +
+                                std::lgamma(n + 1.0));
+      sum += t;
+      if (t < 1e-17 * sum) break;
+    }
+    return n * lx - std::lgamma(n + 1.0) + std::log(sum);
+  };
+  return 20.0 / std::log(10.0) * (log_i(1) - log_i(harmonic));
+}
+
+double InterferenceModel::removal_rejection_db(const std::vector<double>& tones, double modulation_depth,
+                                               double intermod_level) const {
+  const std::vector<Term> terms = model_terms(tones, fs_, harmonics_, combos_, "removal_rejection_db");
+  auto gain = [&](double offset_hz) { return std::pow(10.0, -rejection_db(offset_hz) / 20.0); };
+  const int n = static_cast<int>(tones.size());
+  double worst = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double fk = tones[k];
+    for (int j = 0; j < n; ++j) {
+      if (j == k) continue;
+      double sum = 0.0;
+      for (const Term& t : terms) {
+        const bool involves = t.kind == Term::dc || t.i == j || t.j == j;
+        if (!involves || t.excluded_victim == k) continue;
+        double w = 1.0;
+        if (t.kind == Term::harmonic) w = std::pow(10.0, -harmonic_level_db(t.m, modulation_depth) / 20.0);
+        if (t.kind == Term::sum || t.kind == Term::difference) w = intermod_level;
+        if (w == 0.0) continue;
+        sum += w * (gain(fold(t.g - fk)) + gain(fold(t.g + fk)));
+      }
+      worst = std::max(worst, sum);
+    }
+  }
+  return worst > 0.0 ? -20.0 * std::log10(worst) : kInf;
+}
+
 double InterferenceModel::aggregate_rejection_db(const std::vector<double>& tones) const {
   // Each interferer reaches the mixer output at g - f_k and at g + f_k (and the wanted tone's
   // image at 2 f_k): all of them at unit amplitude, added in phase, for the worst victim.

@@ -29,6 +29,10 @@
 
 namespace stmarray::mux {
 
+// 20 log10(I_1(x) / I_h(x)): how far the junction current's h-th harmonic lies below its first
+// at modulation depth x = 2 kappa a; 0 for h = 1, +inf for x = 0 and h > 1.
+double harmonic_level_db(int harmonic, double depth);
+
 class InterferenceModel {
  public:
   // Throws std::invalid_argument: fs > 0; harmonics 1..100; intermod_order 0..10 (< 2: none);
@@ -62,6 +66,15 @@ class InterferenceModel {
   // (g - f_k, g + f_k) counted, added in phase, for the worst victim: -20 log10 max_k sum |H|.
   // A bound for a tip whose every mate is on; never above rejection_db(tones) (+inf for none).
   double aggregate_rejection_db(const std::vector<double>& tones_hz) const;
+  // What removing one tone j does to another tip k: every modelled component that involves f_j
+  // (its harmonics, its products with any tone, and the DC it carries), both mixer products of
+  // each, added in phase; the worst (k, j). Harmonic h of a tone weighs I_h(x) / I_1(x) at
+  // modulation depth x = 2 kappa a (the junction's own harmonics), 1 when x = 0 (unknown);
+  // products weigh intermod_level (1: as strong as a tone; a shared preamp adds currents
+  // linearly, so products need crosstalk to exist). Never above rejection_db(tones) when x = 0
+  // and intermod_level = 1 (+inf for < 2 tones).
+  double removal_rejection_db(const std::vector<double>& tones_hz, double modulation_depth,
+                              double intermod_level = 1.0) const;
 
   // Incremental evaluation for the planner's search: tones `others` are fixed and one more tone
   // x is tried at many places. min(fixed_min_offset_hz(), offset_involving_hz(x)) equals

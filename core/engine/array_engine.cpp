@@ -439,6 +439,10 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   r.resonance_guard_2f = bank_->electrostatic_resonance_hz() > 0.0;  // only a V^2 drive pushes at 2f
   // The deepest modulation of any tip sets how strong the junction's unmodelled harmonics are.
   r.modulation_depth = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV) * tip_mod_nm_.maxCoeff();
+  // Products need a second tone on a junction: a neighbour's, through the mechanical coupling.
+  std::size_t most = 0;
+  for (Eigen::Index k = 0; k < n_; ++k) most = std::max(most, bank_->neighbours(k).size());
+  r.intermod_level = std::min(1.0, bank_->mechanical_coupling() * static_cast<double>(most));
   return r;
 }
 

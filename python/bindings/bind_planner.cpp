@@ -32,6 +32,7 @@ void bind_planner(py::module_& m) {
       .def_readwrite("periodic_comb", &R::periodic_comb)
       .def_readwrite("comb_base_hz", &R::comb_base_hz)
       .def_readwrite("modulation_depth", &R::modulation_depth)
+      .def_readwrite("intermod_level", &R::intermod_level)
       .def("validate", &R::validate);
 
   using P = mux::FrequencyPlan;
@@ -39,6 +40,7 @@ void bind_planner(py::module_& m) {
       .def_readonly("frequencies_hz", &P::frequencies_hz)
       .def_readonly("guaranteed_rejection_db", &P::guaranteed_rejection_db)
       .def_readonly("aggregate_rejection_db", &P::aggregate_rejection_db)
+      .def_readonly("removal_rejection_db", &P::removal_rejection_db)
       .def_readonly("unmodelled_harmonic_db", &P::unmodelled_harmonic_db)
       .def_readonly("required_rejection_db", &P::required_rejection_db)
       .def_readonly("min_offset_hz", &P::min_offset_hz)

@@ -461,8 +461,10 @@ class Array:
         rejection_db`` adds every interferer in phase (a loose bound: most products need
         crosstalk to exist). Tips whose tones read weaker than
         their mates' (the preamp rolls off above ~1 kHz) see the ratio on top:
-        ``array.rejection_db`` is the guarantee less that ratio, i.e. how much any mate's tone
-        changes a tip's reading, relative to the tip's own.
+        ``plan.removal_rejection_db`` adds everything one tone brings (its harmonics as the
+        junction makes them, its DC, and its products where crosstalk can make them), and
+        ``array.rejection_db`` is that less the ratio: a bound on how much adding or removing
+        any one mate's tone changes a tip's reading, relative to the tip's own.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
@@ -489,7 +491,7 @@ class Array:
             before = [self.engine.tip_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
             self.frequency_plan = plan
-            self.rejection_db = plan.guaranteed_rejection_db - self.engine.tone_tilt_db()
+            self.rejection_db = plan.removal_rejection_db - self.engine.tone_tilt_db()
             short = [k for k in range(self.n_tips)
                      if self.engine.tip_modulation_nm(k) < before[k] * (1 - 1e-6)]
             if short:

@@ -507,3 +507,28 @@ TEST(FrequencyPlanner, ACombBaseWithTooFewSlotsBelowTheSampleRateIsRefusedByName
 
 }  // namespace
 }  // namespace stmarray::mux
+
+namespace stmarray::mux {
+namespace {
+
+// Removing one tone takes away everything it brings at once: for 2 and 3 kHz, tone 0 and its
+// own second harmonic both sit 1 kHz from tone 1's passband, so the removal bound is below the
+// single-interferer guarantee (by what the harmonic, 15 dB down at depth 0.725, adds).
+TEST(FrequencyPlanner, TheRemovalBoundAddsWhatOneToneBrings) {
+  const InterferenceModel m(1e5, 5, 3, LowpassKind::butterworth, 8, 300.0);
+  const std::vector<double> tones{2000.0, 3000.0};
+  const double single = m.rejection_db(tones);
+  const double unknown = m.removal_rejection_db(tones, 0.0, 1.0);    // every component at unit level
+  const double junction = m.removal_rejection_db(tones, 0.725, 0.0);  // harmonics as the junction makes them
+  EXPECT_LE(unknown, single);
+  EXPECT_LT(junction, single - 0.5);
+  EXPECT_GT(junction, single - 3.0);
+  EXPECT_GE(junction, unknown);
+  EXPECT_TRUE(std::isinf(m.removal_rejection_db({7000.0}, 0.725, 1.0)));
+  FrequencyPlanRequest r;
+  r.intermod_level = 1.5;
+  EXPECT_THROW(r.validate(), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace stmarray::mux

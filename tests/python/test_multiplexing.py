@@ -225,3 +225,28 @@ def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measure
     doubled = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=1.6e-3)
     with pytest.raises(ValueError, match="Raise harmonics to 7"):
         doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+
+
+@pytest.mark.parametrize("band_hz", [(500.0, 3000.0), (2e3, 9e3)])
+def test_removing_one_tone_changes_a_mates_reading_by_no_more_than_the_array_rejection(band_hz):
+    # 2 and 3 kHz: tip 0's tone and its own second harmonic both land 1 kHz from tip 1's passband,
+    # and add (83.5 dB measured against the 83.7 dB single-interferer guarantee); the removal
+    # bound counts both, and array.rejection_db also the preamp's tilt between the two tones.
+    flat = sa.Surface.corrugated(amplitude_x_nm=0, amplitude_y_nm=0)
+
+    def hold_and_read(off):
+        a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, noise=False, quantization=False,
+                               initial_gap_nm=0.9, surface=flat)
+        plan = a.plan_frequencies(band_hz=band_hz)
+        for k in range(2):
+            a.engine.hold(k, k != off)
+        a.run(0.1, decimation=10000)
+        return a, plan, a.run(0.05, decimation=1).didz_raw_A
+
+    a, plan, both = hold_and_read(None)
+    _, _, without_f0 = hold_and_read(0)
+    change = np.abs(both[1] - without_f0[1]).max()
+    assert plan.removal_rejection_db <= plan.guaranteed_rejection_db
+    assert -20 * np.log10(change / both[0].mean()) >= plan.removal_rejection_db      # vs the interferer
+    assert -20 * np.log10(change / both[1].mean()) >= a.rejection_db                 # vs the victim
+    assert a.rejection_db >= plan.required_rejection_db
