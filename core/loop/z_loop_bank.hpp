@@ -56,7 +56,12 @@ enum class TipStatus : std::uint8_t {
   pull_in = 4,    // withdrawn after an actuator pull-in
   fault = 5,      // withdrawn after a procedure failed (e.g. approach found no surface)
   approaching = 6,
-  channel_blinded = 7,  // withdrawn because its shared preamp stayed clipped (a mate crashed)
+  // Withdrawn because its shared preamp stayed clipped for 0.5 ms. A tip that touches, or
+  // meets a step far taller than its loop can follow, clips the preamp at once, before its own
+  // lock-in (tens of ms) could show it; a clipped channel carries no tone, so which of its tips
+  // caused it cannot be told, and every engaged tip on it is withdrawn as channel_blinded, the
+  // one that touched included. (Simulation truth: SimulatedTipBank::contact_samples.)
+  channel_blinded = 7,
 };
 
 enum class Detection : std::uint8_t { current = 0, tone = 1 };

@@ -70,6 +70,8 @@ def main() -> None:
     print(f"plan       {len(tones)} tones {tones.min():.0f}-{tones.max():.0f} Hz, closest "
           f"{np.diff(np.sort(tones)).min():.0f} Hz apart, {plan.guaranteed_rejection_db:.1f} dB "
           f"guaranteed (worst: {plan.worst_interferer})")
+    print(f"           {plan.removal_rejection_db:.1f} dB for all that one tone brings, "
+          f"{array.rejection_db:.1f} dB against each tip's own signal (the preamp favours lower tones)")
     print(f"           di/dz loop bandwidth <= {plan.loop_bandwidth_limit_hz:.1f} Hz with this LPF")
 
     # 3. Approach: every tip detects tunnelling from its own tone and engages di/dz there. Then

@@ -42,6 +42,13 @@ class TipView:
 
     @property
     def status(self) -> str:
+        """idle, tracking, saturated, tip_crash, pull_in, fault, approaching or channel_blinded.
+
+        channel_blinded: the tip's shared preamp stayed clipped, and every engaged tip on it was
+        withdrawn. A tip that touches clips the preamp at once, before any lock-in could show it,
+        and a clipped channel carries no tone: which tip caused it cannot be told (the simulation
+        knows: ``array.bank.contact_samples(k)``), so the one that touched is channel_blinded too.
+        """
         return self._array.engine.status(self._k).name
 
     @property
