@@ -520,9 +520,16 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     // Current detection reacts within the preamp's delay; tone detection within the lock-in's
     // settling, so the fine extension may advance only ~0.1 nm (under the detection margin)
     // in that time.
-    double speed_nm_per_s = 400.0;
-    if (p.detection == loop::Detection::tone)
+    constexpr double kCurrentSpeed_nm_per_s = 400.0;
+    double speed_nm_per_s = kCurrentSpeed_nm_per_s;
+    if (p.detection == loop::Detection::tone) {
       speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
+      // Until the channel carries any tunnelling current (a tenth of the detection threshold:
+      // ln 10 / 2 kappa ~ 0.16 nm before it, against ~0.08 nm of travel in the preamp's delay at
+      // full speed), ramp at the current-detection speed.
+      p.fast_speed_factor = std::min(1000.0, kCurrentSpeed_nm_per_s / speed_nm_per_s);
+      p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
+    }
     p.speed_V_per_s = speed_nm_per_s / gain;
     if (bank_->electrostatic_resonance_hz() > 0.0) {
       // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed

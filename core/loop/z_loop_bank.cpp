@@ -87,6 +87,12 @@ void ApproachParams::validate() const {
     require(std::isfinite(v) && v > 0, "approach: every speed_profile_V_per_s entry must be > 0, got " + num_text(v));
   require(detect_fraction > 0 && detect_fraction <= 1,
           "approach: detect_fraction must be in (0, 1], got " + num_text(detect_fraction));
+  require(std::isfinite(fast_speed_factor) && fast_speed_factor >= 1.0 && fast_speed_factor <= 1000.0,
+          "approach: fast_speed_factor must be in [1, 1000], got " + num_text(fast_speed_factor));
+  require(fast_speed_factor == 1.0 || (std::isfinite(fast_until_current_A) && fast_until_current_A > 0.0 &&
+                                       fast_until_current_A < detect_fraction * setpoint_A),
+          "approach: a fast ramp needs 0 < fast_until_current_A < detect_fraction x setpoint_A, got " +
+              num_text(fast_until_current_A));
   require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
           "approach: coarse_step_nm must be > 0, got " + num_text(coarse_step_nm));
   require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
@@ -440,6 +446,8 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
               const double f = x - static_cast<double>(i);
               v = p.speed_profile_V_per_s[i] * (1.0 - f) + p.speed_profile_V_per_s[i + 1] * f;
             }
+            if (p.fast_speed_factor > 1.0 && ln_current_A[k] < std::log(p.fast_until_current_A))
+              v *= p.fast_speed_factor;
             u_[k] += v * T;
             if (u_[k] >= u_max_) {
               // Nothing found: back to full retraction (ramped where the actuators are coupled,

@@ -99,6 +99,12 @@ struct ApproachParams {
   // actuator whose nm per V varies along its range (electrostatic); empty = speed_V_per_s.
   std::vector<double> speed_profile_V_per_s;
   double detect_fraction = 0.25;      // detection threshold relative to the set-point
+  // Tone detection only: while the tip's channel current stays below fast_until_current_A
+  // (nothing on the channel tunnels yet), ramp fast_speed_factor times faster. The current
+  // reacts within the preamp's delay, the tone within the lock-in's settling: far from the
+  // surface a tip need not crawl at the tone's pace. 1 = off.
+  double fast_speed_factor = 1.0;
+  double fast_until_current_A = 0.0;
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
   int max_coarse_steps = 40;
   double retract_wait_s = 2e-3;       // let the actuator settle retracted before a coarse step

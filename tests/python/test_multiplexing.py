@@ -250,3 +250,16 @@ def test_removing_one_tone_changes_a_mates_reading_by_no_more_than_the_array_rej
     assert -20 * np.log10(change / both[0].mean()) >= plan.removal_rejection_db      # vs the interferer
     assert -20 * np.log10(change / both[1].mean()) >= a.rejection_db                 # vs the victim
     assert a.rejection_db >= plan.required_rejection_db
+
+
+def test_a_shared_channel_approach_from_microns_away_ramps_fast_until_the_channel_sees_current():
+    # Tone detection needs the lock-in to settle (~20 nm/s of ramp); until the channel carries
+    # any tunnelling current the tips ramp at the current-detection speed (400 nm/s). From 3 um
+    # this took more than the default 120 s timeout; now ~11 s, and no tip overshoots its gap.
+    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=3, initial_gap_nm=3000.0,
+                           pitch_nm=2.0)
+    a.plan_frequencies()
+    report = a.approach(progress=False, timeout_s=30)
+    assert report.ok and report.duration_s < 20
+    assert min(a.bank.min_gap_nm(k) for k in range(4)) > 0.75
+    assert [t.mode for t in a.tips] == ["constant_didz"] * 4
