@@ -468,10 +468,17 @@ void FrequencyPlanRequest::validate() const {
   if (!periodic_comb && comb_base_hz != 0.0) {
     bad("comb_base_hz", comb_base_hz, "it is only used with periodic_comb = true; leave it 0");
   }
-  if (periodic_comb && comb_base_hz >= sample_rate_hz / 3.0) {
-    bad("comb_base_hz", comb_base_hz,
-        "a comb needs at least 3 slots below the sample rate, so it must be below fs/3 = " +
-            std::to_string(sample_rate_hz / 3.0) + " Hz (0 = choose)");
+  if (periodic_comb && comb_base_hz > 0.0) {
+    // The comb's aliases repeat every m slots of fs / m; with fewer than kMinSlots no tone sits
+    // inside (0, fs/2) clear of its own aliases.
+    if (!(comb_base_hz < 0.5 * sample_rate_hz))
+      bad("comb_base_hz", comb_base_hz, "it must be below fs/2 (0 = choose)");
+    const long m = comb_grid(sample_rate_hz, comb_base_hz).first;
+    if (m < ToneSlotSearch::kMinSlots)
+      bad("comb_base_hz", comb_base_hz,
+          "its multiples fold onto only " + std::to_string(m) + " points per sample rate, and a comb needs " +
+              std::to_string(ToneSlotSearch::kMinSlots) +
+              " (choose a base whose ratio to fs, in lowest terms p/m, has m >= 4; 0 = choose)");
   }
   if (!(intermod_level >= 0.0 && intermod_level <= 1.0)) {
     bad("intermod_level", intermod_level, "it must lie in [0, 1] (1 = unknown)");
@@ -484,6 +491,34 @@ void FrequencyPlanRequest::validate() const {
 double unmodelled_harmonic_db(int harmonic, double depth) {
   return depth > 0.0 ? harmonic_level_db(harmonic, depth) : kInf;
 }
+
+namespace {
+// The harmonics above `harmonics`, which the model does not keep clear, where they land: for
+// h = H+1, H+2, ... (each weaker than the last) while a harmonic's own level is below the best
+// found, its level plus the LPF's rejection at its offset from every tone's passband.
+struct Unkept {
+  double db = kInf;
+  int h = 0, j = -1, k = -1;
+  double offset_hz = 0.0;
+};
+Unkept unkept_harmonics(const InterferenceModel& model, const std::vector<double>& tones, int harmonics,
+                        double depth) {
+  Unkept u;
+  if (!(depth > 0.0)) return u;
+  for (int h = harmonics + 1; h <= harmonics + 400; ++h) {
+    const double level = harmonic_level_db(h, depth);
+    if (!(level < u.db)) break;
+    for (std::size_t j = 0; j < tones.size(); ++j) {
+      for (std::size_t k = 0; k < tones.size(); ++k) {
+        const double off = std::min(model.fold(h * tones[j] - tones[k]), model.fold(h * tones[j] + tones[k]));
+        const double db = level + model.rejection_db(off);
+        if (db < u.db) u = {db, h, static_cast<int>(j), static_cast<int>(k), off};
+      }
+    }
+  }
+  return u;
+}
+}  // namespace
 
 InfeasiblePlan::InfeasiblePlan(const std::string& message, int requested_count,
                                int largest_feasible_count, double best_rejection_db)
@@ -561,9 +596,9 @@ double guaranteed_rejection_db(const std::vector<double>& frequencies_hz,
   request.validate();
   const InterferenceModel model(request.sample_rate_hz, request.harmonics, request.intermod_order,
                                 request.lpf_kind, request.lpf_order, request.lpf_cutoff_hz);
-  const double cap = unmodelled_harmonic_db(request.harmonics + 1, request.modulation_depth);
-  if (frequencies_hz.empty()) return cap;  // nothing to interfere but the tones' own harmonics
-  return std::min(model.rejection_db(frequencies_hz), cap);
+  if (frequencies_hz.empty()) return kInf;
+  const double unkept = unkept_harmonics(model, frequencies_hz, request.harmonics, request.modulation_depth).db;
+  return std::min(model.rejection_db(frequencies_hz), unkept);
 }
 
 std::string plan_violations(const std::vector<double>& frequencies_hz,
@@ -601,20 +636,6 @@ std::string plan_violations(const std::vector<double>& frequencies_hz,
 
 FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
   request.validate();
-  const double next_harmonic_db = unmodelled_harmonic_db(request.harmonics + 1, request.modulation_depth);
-  if (next_harmonic_db < request.min_rejection_db) {
-    int enough = request.harmonics + 1;
-    while (enough < 100 && unmodelled_harmonic_db(enough + 1, request.modulation_depth) < request.min_rejection_db)
-      ++enough;
-    std::ostringstream m;
-    m << std::setprecision(4) << "plan_frequencies: harmonics = " << request.harmonics
-      << " is too few for min_rejection_db = " << request.min_rejection_db
-      << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth
-      << "): the junction's harmonic " << request.harmonics + 1 << " is only " << next_harmonic_db
-      << " dB below the di/dz signal and would not be kept clear of the passbands. Raise harmonics to "
-      << enough << " (at least), lower the modulation amplitude, or lower min_rejection_db";
-    throw std::invalid_argument(m.str());
-  }
   const Context c(request);
   const int n = request.tips_per_channel;
   Outcome o = run_search(c, n, true);
@@ -628,11 +649,32 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
     plan.min_offset_hz = c.model.min_offset_hz(f.tones, &worst);
     plan.frequencies_hz = std::move(f.tones);
     plan.guaranteed_rejection_db = c.model.rejection_db(plan.min_offset_hz);
+    const Unkept unkept = unkept_harmonics(c.model, plan.frequencies_hz, request.harmonics, request.modulation_depth);
+    if (unkept.db < request.min_rejection_db) {
+      std::ostringstream m;
+      m << std::setprecision(6) << "plan_frequencies: harmonics = " << request.harmonics
+        << " is too few for min_rejection_db = " << request.min_rejection_db
+        << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth << "): the junction's "
+        << unkept.h << "th harmonic of " << plan.frequencies_hz[static_cast<std::size_t>(unkept.j)]
+        << " Hz, " << std::setprecision(4) << unmodelled_harmonic_db(unkept.h, request.modulation_depth)
+        << " dB below the di/dz signal, lands " << unkept.offset_hz << " Hz from the passband at "
+        << std::setprecision(6) << plan.frequencies_hz[static_cast<std::size_t>(unkept.k)] << " Hz, giving "
+        << std::setprecision(4) << unkept.db << " dB. Raise harmonics to at least " << unkept.h
+        << " so that the plan keeps it clear (" << [&] {
+             int safe = unkept.h;
+             while (safe < 100 && unmodelled_harmonic_db(safe + 1, request.modulation_depth) < request.min_rejection_db)
+               ++safe;
+             return safe;
+           }()
+        << " leaves out only harmonics weaker than that wherever they land), lower the modulation "
+           "amplitude, or lower min_rejection_db";
+      throw std::invalid_argument(m.str());
+    }
     plan.aggregate_rejection_db = c.model.aggregate_rejection_db(plan.frequencies_hz);
-    plan.removal_rejection_db =
-        std::min(c.model.removal_rejection_db(plan.frequencies_hz, request.modulation_depth, request.intermod_level),
-                 next_harmonic_db);
-    plan.unmodelled_harmonic_db = next_harmonic_db;
+    plan.removal_rejection_db = std::min(
+        c.model.removal_rejection_db(plan.frequencies_hz, request.modulation_depth, request.intermod_level),
+        unkept.db);
+    plan.unmodelled_harmonic_db = unkept.db;
     plan.required_rejection_db = request.min_rejection_db;
     {
       std::ostringstream w;
@@ -640,14 +682,19 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
         << worst.victim;
       plan.worst_interferer = w.str();
     }
-    if (next_harmonic_db < plan.guaranteed_rejection_db) {
-      // Harmonics above `harmonics` may land anywhere: the first of them bounds the guarantee.
-      plan.guaranteed_rejection_db = next_harmonic_db;
-      plan.aggregate_rejection_db = std::min(plan.aggregate_rejection_db, next_harmonic_db);
+    if (unkept.db < plan.guaranteed_rejection_db) {
+      // A harmonic the model does not keep clear lands closer than anything it does.
+      plan.guaranteed_rejection_db = unkept.db;
       std::ostringstream w;
-      w << std::setprecision(4) << "harmonics >= " << request.harmonics + 1
-        << " (not kept clear; " << next_harmonic_db << " dB below the signal at this modulation)";
+      w << std::setprecision(6) << unkept.h << "*f" << unkept.j << " ("
+        << unkept.h * plan.frequencies_hz[static_cast<std::size_t>(unkept.j)] << " Hz, a harmonic above "
+        << request.harmonics << ", not kept clear) vs f" << unkept.k;
       plan.worst_interferer = w.str();
+    }
+    if (std::isfinite(unkept.db)) {
+      // Added in phase to the rest, as the aggregate is.
+      plan.aggregate_rejection_db =
+          -20.0 * std::log10(std::pow(10.0, -plan.aggregate_rejection_db / 20.0) + std::pow(10.0, -unkept.db / 20.0));
     }
     plan.lpf_kind = request.lpf_kind;
     plan.lpf_order = request.lpf_order;

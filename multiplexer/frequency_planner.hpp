@@ -66,8 +66,8 @@ struct FrequencyPlanRequest {
   // Modulation depth x = 2 kappa a (dimensionless) of the tips the plan is for, 0 = unknown.
   // The junction's exponential makes every harmonic, the h-th 20 log10(I_1(x) / I_h(x)) dB
   // below the di/dz signal; harmonics above `harmonics` are not kept clear, so with x known the
-  // guarantee is capped at the first of them, and a request whose min_rejection_db it cannot
-  // meet is refused (raise harmonics, or modulate less). ArrayEngine fills it in.
+  // guarantee also counts them where the plan's tones put them, and a plan one of them would
+  // break is refused, naming it (raise harmonics, or modulate less). ArrayEngine fills it in.
   double modulation_depth = 0.0;
   // Amplitude of an intermodulation product relative to a tone, for removal_rejection_db only
   // (the planner keeps every product clear regardless): 1 = unknown; a shared preamp adds the
@@ -92,7 +92,9 @@ struct FrequencyPlan {
   // (InterferenceModel::removal_rejection_db), capped like the guarantee: what removing or
   // adding any one tip's tone does to another's reading, relative to the interferer's level.
   double removal_rejection_db = 0.0;
-  // Level of harmonic harmonics + 1 below the di/dz signal (dB); +inf when the depth is unknown.
+  // The harmonics above `harmonics` (not kept clear) where they land: a harmonic's level below
+  // the di/dz signal plus the LPF's rejection at its offset from the nearest passband, the
+  // closest of them (dB); +inf when the modulation depth is unknown.
   double unmodelled_harmonic_db = 0.0;
   double required_rejection_db = 0.0;
   double min_offset_hz = 0.0;          // closest interferer to any passband (D)

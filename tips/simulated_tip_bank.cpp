@@ -292,26 +292,41 @@ void SimulatedTipBank::set_surface(std::shared_ptr<const sim::Surface> surface) 
 void SimulatedTipBank::check_coupling_stability() const {
   // The coupling force is sampled, so it reaches a tip a little late: at the resonance w0 the
   // midpoint estimate z + v T/2 over a held sample lags by phi = w0 T/2 - atan(w0 T/2), with
-  // gain |1 + i w0 T/2|. Tips pulling one another in phase (lambda = coupling x neighbours) then
-  // see negative damping lambda |H| sin(phi) against the actuator's own 1/Q; beyond it the
-  // simulated array rings up (measured: a 4x4 MEMS array at 100 kHz holds at lambda = 0.072, the
-  // bound being 0.066, and rings up at 0.1). Refuse that, rather than simulate an instability.
+  // gain |1 + i w0 T/2| sinc(w0 T/2) (the hold). The array's in-phase mode couples with the
+  // adjacency's largest eigenvalue mu (4 for an endless grid, 3.24 for 4 x 4): it sees negative
+  // damping coupling mu |H| sin(phi) against the actuator's own 1/Q, and beyond that the
+  // simulated array rings up (measured: a 4x4 MEMS array at 100 kHz holds at coupling 0.018 and
+  // rings up at 0.025). Refuse that, rather than simulate an instability.
   const double coupling = config_.crosstalk.mechanical_coupling;
-  if (!(coupling > 0.0)) return;
-  int most = 0;
-  for (Eigen::Index k = 0; k < n_; ++k) most = std::max(most, neighbour_start_[k + 1] - neighbour_start_[k]);
-  if (most == 0) return;
-  const double theta = kTwoPi * config_.actuator.resonance_hz / config_.sample_rate_hz;
-  const double phi = 0.5 * theta - std::atan(0.5 * theta);
-  const double loss = std::hypot(1.0, 0.5 * theta) * std::sin(phi);
-  const double limit = 1.0 / (config_.actuator.quality_factor * loss);
-  if (coupling * most > limit)
+  if (!(coupling > 0.0) || neighbour_index_.empty()) return;
+  // mu by power iteration on the (symmetric, non-negative) adjacency.
+  Eigen::ArrayXd v = Eigen::ArrayXd::Ones(n_), w(n_);
+  double mu = 0.0;
+  for (int it = 0; it < 200; ++it) {
+    for (Eigen::Index k = 0; k < n_; ++k) {
+      double s = 0.0;
+      for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) s += v[neighbour_index_[q]];
+      w[k] = s;
+    }
+    const double next = w.matrix().norm() / v.matrix().norm();
+    v = w / w.maxCoeff();
+    if (std::abs(next - mu) < 1e-9 * next) {
+      mu = next;
+      break;
+    }
+    mu = next;
+  }
+  const double half = 0.5 * kTwoPi * config_.actuator.resonance_hz / config_.sample_rate_hz;
+  const double phi = half - std::atan(half);
+  const double loss = std::hypot(1.0, half) * (std::sin(half) / half) * std::sin(phi);
+  const double limit = 1.0 / (config_.actuator.quality_factor * loss * mu);
+  if (coupling > limit)
     throw std::invalid_argument(
-        where("crosstalk.mechanical_coupling ") + num_text(coupling) + " x " + std::to_string(most) +
-        " neighbours is more than this actuator (" + num_text(config_.actuator.resonance_hz) + " Hz, Q " +
-        num_text(config_.actuator.quality_factor) + ") can be simulated stably at " +
-        num_text(config_.sample_rate_hz) + " Hz: the sampled coupling would act as negative damping. Keep "
-        "coupling x neighbours <= " + num_text(limit) + ", or raise sample_rate_hz");
+        where("crosstalk.mechanical_coupling ") + num_text(coupling) + " is more than this actuator (" +
+        num_text(config_.actuator.resonance_hz) + " Hz, Q " + num_text(config_.actuator.quality_factor) +
+        ") on this grid can be simulated stably at " + num_text(config_.sample_rate_hz) +
+        " Hz: the sampled coupling would act as negative damping. Keep it <= " + num_text(limit) +
+        ", or raise sample_rate_hz");
 }
 
 void SimulatedTipBank::attach_surface() {

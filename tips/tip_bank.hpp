@@ -19,6 +19,7 @@
 #include <complex>
 #include <cstdint>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "multiplexer/channel_topology.hpp"
@@ -117,19 +118,19 @@ class TipBank {
 
   Eigen::Index n_channels() const noexcept { return topology().n_channels(); }
 
-  // True while an engine steps this bank, except inside the run's callbacks (observer, progress),
-  // where the run stands between samples. A configuration call made meanwhile from another
-  // thread would race the step: a bank's own setters refuse it with require_idle. The engine
-  // sets it (ArrayEngine::run).
-  void set_stepping(bool on) noexcept { stepping_.store(on, std::memory_order_release); }
-  bool stepping() const noexcept { return stepping_.load(std::memory_order_acquire); }
+  // The thread of the run that steps this bank (the engine sets it for the whole run, and
+  // clears it with a default id). Configuration calls from any other thread meanwhile would race
+  // the step: a bank's own setters refuse them with require_idle. The run's own callbacks
+  // (observer, progress) run on that thread, between samples, and may reconfigure.
+  void set_run_thread(std::thread::id id) noexcept { run_thread_.store(id, std::memory_order_release); }
+  bool in_run() const noexcept { return run_thread_.load(std::memory_order_acquire) != std::thread::id{}; }
 
  protected:
-  // Throws std::logic_error naming `what` while stepping().
+  // Throws std::logic_error naming `what` when called from another thread during a run.
   void require_idle(const char* what) const;
 
  private:
-  std::atomic<bool> stepping_{false};
+  std::atomic<std::thread::id> run_thread_{};
 };
 
 }  // namespace stmarray::tips

@@ -69,7 +69,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);
   u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
   u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = ln_current_A_ = ln_didz_A_ = coarse_nm_ = zeros;
-  z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = frequency_hz_ = zeros;
+  z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = requested_mod_nm_ = frequency_hz_ = zeros;
   channel_V_ = notch_V_ = ln_channel_A_ = Eigen::ArrayXd::Zero(n_channels_);
   inv_gain_V_per_A_ = ln_gain_ = Eigen::ArrayXd::Zero(n_channels_);
   for (Eigen::Index c = 0; c < n_channels_; ++c) {
@@ -110,6 +110,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
                          std::abs(bank_->z_response_nm_per_V(k, config_.lock_in.frequency_hz));
     const double g = std::abs(bank_->z_response_nm_per_V(k, frequency_hz_[k]));
     if (g > 0) modulation_V_[k] = std::min(a_ref / g, kModulationHeadroom_V);
+    requested_mod_nm_[k] = a_ref;
   }
   for (Eigen::Index k = 0; k < n_; ++k) {
     update_calibration(k);
@@ -151,7 +152,7 @@ void ArrayEngine::check(Eigen::Index tip) const {
 }
 
 void ArrayEngine::require_idle(const char* what) const {
-  if (stepping())
+  if (busy_elsewhere())
     throw std::logic_error(std::string("ArrayEngine::") + what +
                            ": a run is stepping this engine in another thread; call it from the "
                            "run's progress callback or observer, or after the run returns");
@@ -160,11 +161,6 @@ void ArrayEngine::require_idle(const char* what) const {
 void ArrayEngine::check_idle(Eigen::Index tip, const char* what) const {
   check(tip);
   require_idle(what);
-}
-
-void ArrayEngine::set_stepping(bool on) noexcept {
-  stepping_.store(on, std::memory_order_release);
-  bank_->set_stepping(on);
 }
 
 void ArrayEngine::refresh_notches(int channel) {
@@ -309,6 +305,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
     // Only the amplitude: nothing to restart (the lock-in and notches keep the same tone).
     modulation_V_[tip] = amplitude_V;
     update_calibration(tip);
+    requested_mod_nm_[tip] = tip_mod_nm_[tip];
     return;
   }
   mux::LockInParams p = lock_in_.params(tip);
@@ -320,6 +317,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
   frequency_hz_[tip] = frequency_hz;
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);
+  requested_mod_nm_[tip] = tip_mod_nm_[tip];
 }
 
 double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {
@@ -342,6 +340,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   frequency_hz_[tip] = p.frequency_hz;
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);
+  requested_mod_nm_[tip] = tip_mod_nm_[tip];
   configure_matched_lpf(tip);
 }
 
@@ -394,7 +393,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
     for (std::size_t j = 0; j < tips_on.size(); ++j) {
       const Eigen::Index k = tips_on[j];
       const mux::LockInParams& p = next[static_cast<std::size_t>(k)];
-      const double a_nm = tip_mod_nm_[k];
+      const double a_nm = requested_mod_nm_[k];  // not what an earlier plan may have capped
       lock_in_.configure(k, p);
       osc_.set_frequency(k, p.frequency_hz);
       frequency_hz_[k] = p.frequency_hz;
@@ -438,7 +437,9 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();
   r.resonance_guard_2f = bank_->electrostatic_resonance_hz() > 0.0;  // only a V^2 drive pushes at 2f
   // The deepest modulation of any tip sets how strong the junction's unmodelled harmonics are.
-  r.modulation_depth = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV) * tip_mod_nm_.maxCoeff();
+  // (Capped inside the request's range: by then the harmonics are as strong as the signal.)
+  r.modulation_depth = std::min(
+      49.0, kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV) * tip_mod_nm_.maxCoeff());
   // Products need a second tone on a junction: a neighbour's, through the mechanical coupling.
   std::size_t most = 0;
   for (Eigen::Index k = 0; k < n_; ++k) most = std::max(most, bank_->neighbours(k).size());
@@ -481,6 +482,11 @@ bool ArrayEngine::channel_is_shared(Eigen::Index tip) const {
 double ArrayEngine::tip_modulation_nm(Eigen::Index tip) const {
   check(tip);
   return tip_mod_nm_[tip];
+}
+
+double ArrayEngine::requested_modulation_nm(Eigen::Index tip) const {
+  check(tip);
+  return requested_mod_nm_[tip];
 }
 
 double ArrayEngine::predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const {
@@ -672,7 +678,7 @@ void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
   if (!(u_V >= lo && u_V <= hi))
     throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + num_text(lo) + ", " +
                                                  num_text(hi) + "] V, got " + num_text(u_V)));
-  require_no_constant_current_mate(tip, "hold_at");
+  if (u_V > lo) require_no_constant_current_mate(tip, "hold_at");  // fully retracted: harmless
   loops_.hold_at(tip, u_V, modulation_on);
 }
 

@@ -20,6 +20,7 @@
 
 #include <Eigen/Core>
 #include <atomic>
+#include <thread>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -215,18 +216,25 @@ class ArrayEngine {
   double predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const;
   // Modulation amplitude at the tip (nm), from the bank's calibration.
   double tip_modulation_nm(Eigen::Index tip) const;
+  // What it was last asked to be (construction, set_modulation, set_lock_in): a frequency plan
+  // rescales each tip's voltage toward this, so a plan that had to cap it does not lose it for
+  // the next plan.
+  double requested_modulation_nm(Eigen::Index tip) const;
   bool channel_is_shared(Eigen::Index tip) const;
 
   // Lateral command held between samples (when no trajectory is given).
   void set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm);
 
   // One run at a time: run() refuses (std::logic_error) while another is in progress, whether in
-  // another thread or called from the run's own observer or progress callback. While a run
-  // steps, the setters and procedures above (and the bank's own setters) refuse calls from other
-  // threads; the run's callbacks may make them, between samples.
+  // another thread or called from the run's own observer or progress callback. During a run the
+  // setters and procedures above (and the bank's own setters) refuse calls from other threads;
+  // the run's callbacks, on its thread, may make them, between samples.
   RunResult run(std::int64_t samples, const RunControl& control = {});
   bool running() const noexcept { return in_run_.load(std::memory_order_acquire); }
-  bool stepping() const noexcept { return stepping_.load(std::memory_order_acquire); }
+  // A run is in progress on another thread than the caller's: setters would be refused.
+  bool busy_elsewhere() const noexcept {
+    return running() && run_thread_.load(std::memory_order_acquire) != std::this_thread::get_id();
+  }
   RunResult run_seconds(double seconds, const RunControl& control = {});
 
   // --- block means of the last recorded block (valid inside Observer::on_block) ---
@@ -300,10 +308,12 @@ class ArrayEngine {
   void check_idle(Eigen::Index tip, const char* what) const;
   void require_idle(const char* what) const;
   // Run state: in_run_ for the whole of run() (a second run, from another thread or from the
-  // run's own callback, is refused); stepping_ while samples advance, i.e. outside the run's
-  // callbacks (observer, progress), which may reconfigure tips between samples.
-  std::atomic<bool> in_run_{false}, stepping_{false};
-  void set_stepping(bool on) noexcept;
+  // run's own callback, is refused), on run_thread_: while it lasts only that thread (the run's
+  // callbacks: observer, progress, between samples) may reconfigure. The engine is not
+  // thread-safe beyond this: a setter already under way when another thread starts a run is not
+  // caught (in Python the GIL serialises the two).
+  std::atomic<bool> in_run_{false};
+  std::atomic<std::thread::id> run_thread_{};
 
   std::shared_ptr<tips::TipBank> bank_;
   EngineConfig config_;
@@ -323,6 +333,9 @@ class ArrayEngine {
   Eigen::ArrayXd modulation_V_, u_, u_cmd_, x_nm_, y_nm_, channel_V_, notch_V_, lock_in_in_, ln_channel_A_;
   Eigen::ArrayXd ln_current_A_, ln_didz_A_, coarse_nm_, inv_gain_V_per_A_, ln_gain_;
   Eigen::ArrayXd z_gain_nm_per_V_, didz_scale_, tip_mod_nm_, frequency_hz_;
+  // The modulation at the tip last asked for (construction, set_modulation, set_lock_in), which
+  // a frequency plan aims at; tip_mod_nm_ falls short of it where the DAC headroom caps.
+  Eigen::ArrayXd requested_mod_nm_;
   // Electrostatic actuator only: per tip, its response at its tone along the command range
   // relative to where it was calibrated (stages::kModScalePoints values); the modulation voltage
   // is divided by it, so the modulation at the tip stays tip_mod_nm_ wherever the tip is held.

@@ -159,20 +159,19 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
     throw std::logic_error("ArrayEngine::run: a run is already in progress on this engine (in another "
                            "thread, or this call comes from its own observer or progress callback); "
                            "one run at a time");
-  // Clears the run state however the run ends; callbacks run with stepping cleared.
+  // The run's thread owns the engine and its bank until the run ends, however it ends.
   struct RunState {
     ArrayEngine& e;
-    explicit RunState(ArrayEngine& engine) : e(engine) { e.set_stepping(true); }
+    explicit RunState(ArrayEngine& engine) : e(engine) {
+      e.run_thread_.store(std::this_thread::get_id(), std::memory_order_release);
+      e.bank_->set_run_thread(std::this_thread::get_id());
+    }
     ~RunState() {
-      e.set_stepping(false);
+      e.bank_->set_run_thread(std::thread::id{});
+      e.run_thread_.store(std::thread::id{}, std::memory_order_release);
       e.in_run_.store(false, std::memory_order_release);
     }
   } run_state(*this);
-  struct Callback {
-    ArrayEngine& e;
-    explicit Callback(ArrayEngine& engine) : e(engine) { e.set_stepping(false); }
-    ~Callback() { e.set_stepping(true); }
-  };
   RunResult result;
   const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
   std::int64_t in_block = 0;
@@ -210,10 +209,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
       blk_dc_ = acc_dc_ * inv;
       acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
       in_block = 0;
-      if (control.observer) {
-        const Callback cb(*this);
-        control.observer->on_block(*this, sample_);
-      }
+      if (control.observer) control.observer->on_block(*this, sample_);
       if (control.cancel && control.cancel->load(std::memory_order_relaxed)) {
         result.cancelled = true;
         stop = true;
@@ -229,7 +225,6 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
     }
     const bool last = stop || done >= samples;
     if (control.progress && (done >= next_progress || last)) {
-      const Callback cb(*this);
       control.progress(static_cast<double>(done) / static_cast<double>(samples));
       while (next_progress <= done) next_progress += progress_every;
     }
@@ -237,10 +232,7 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
   };
 
   if (samples == 0) return result;
-  if (control.observer) {
-    const Callback cb(*this);
-    control.observer->on_run_start(*this);
-  }
+  if (control.observer) control.observer->on_run_start(*this);
   std::int64_t b = block_length();
   if (n_workers == 0) {
     for (;;) {

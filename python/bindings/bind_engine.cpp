@@ -139,7 +139,7 @@ Eigen::Index tip_index(const engine::ArrayEngine& e, Eigen::Index k) {
 // steps the engine in another thread (the engine's own setters check that themselves).
 Eigen::Index idle_tip(const engine::ArrayEngine& e, Eigen::Index k, const char* what) {
   tip_index(e, k);
-  if (e.stepping())
+  if (e.busy_elsewhere())
     throw std::logic_error(std::string(what) + ": a run is stepping this engine in another thread; call "
                            "it from the run's progress callback, or after the run returns");
   return k;
@@ -361,6 +361,7 @@ void bind_engine(py::module_& m) {
       .def("engage_didz", &E::engage_didz, py::arg("tip"), py::arg("setpoint_A"))
       .def("predicted_didz_raw_A", &E::predicted_didz_raw_A, py::arg("tip"), py::arg("setpoint_A"))
       .def("tip_modulation_nm", &E::tip_modulation_nm, py::arg("tip"))
+      .def("requested_modulation_nm", &E::requested_modulation_nm, py::arg("tip"))
       .def("channel_is_shared", &E::channel_is_shared, py::arg("tip"))
       .def("set_lateral_nm", &E::set_lateral_nm, py::arg("tip"), py::arg("x_nm"), py::arg("y_nm"))
       .def("z_gain_nm_per_V", &E::z_gain_nm_per_V, py::arg("tip"))
@@ -384,9 +385,8 @@ void bind_engine(py::module_& m) {
       .def("safety", [](const E& e, Eigen::Index k) { return e.loops().safety(tip_index(e, k)); }, py::arg("tip"))
       .def("busy", [](const E& e, Eigen::Index k) { return e.loops().busy(tip_index(e, k)); }, py::arg("tip"))
       .def("u_V", [](const E& e) { return e.loops().u_V(); })
-      .def("running", &E::running, "A run is in progress (in any thread).")
-      .def("stepping", &E::stepping,
-           "A run is advancing samples (not in one of its callbacks): setters from other threads are refused.")
+      .def("running", &E::running,
+           "A run is in progress (in any thread): setters from other threads than the run's are refused.")
       .def_property_readonly("bank", [](E& e) { return &e.bank(); }, py::return_value_policy::reference_internal)
       .def("run", &run_engine, py::arg("samples"), py::arg("decimation") = 100,
            py::arg("progress") = py::none(), py::arg("truth") = true, py::arg("until_idle") = false,

@@ -453,10 +453,11 @@ class Array:
 
         What the plan guarantees: ``plan.guaranteed_rejection_db`` rates every modelled
         interferer (harmonics, intermodulation products, aliases, the mixer image) against its
-        own level at the ADC. The junction also makes harmonics above ``harmonics``; at this
-        array's modulation the first of them is ``plan.unmodelled_harmonic_db`` below a tip's
-        signal, which caps the guarantee (and a request it would break is refused, naming the
-        harmonics needed). Components that land at the same offset add: a tone and its own
+        own level at the ADC. The junction also makes harmonics above ``harmonics``, which the
+        plan does not keep clear: ``plan.unmodelled_harmonic_db`` rates them at this array's
+        modulation where the plan's tones put them (their level plus the LPF's rejection), which
+        caps the guarantee; a plan one of them would break is refused, naming the harmonics
+        needed. Components that land at the same offset add: a tone and its own
         second harmonic can, e.g. 2 and 3 kHz measure 83.5 dB against 83.7. ``plan.aggregate_
         rejection_db`` adds every interferer in phase (a loose bound: most products need
         crosstalk to exist). Tips whose tones read weaker than
@@ -488,7 +489,7 @@ class Array:
         req.resonance_guard_hz = _real("resonance_guard_hz", resonance_guard_hz)
         plan = _core.plan_frequencies(req)
         if apply:
-            before = [self.engine.tip_modulation_nm(k) for k in range(self.n_tips)]
+            before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
             self.frequency_plan = plan
             self.rejection_db = plan.removal_rejection_db - self.engine.tone_tilt_db()

@@ -214,14 +214,14 @@ TEST(RunGuard, ASecondRunAndSettersFromAnotherThreadAreRefusedCallbacksMayReconf
   EXPECT_TRUE(withdrew_in_callback);
   EXPECT_EQ(e.loops().mode(3), loop::ZMode::withdrawn);
   EXPECT_FALSE(e.running());
-  EXPECT_FALSE(e.stepping());
+  EXPECT_FALSE(e.busy_elsewhere());
 
   // From another thread, while the run steps.
   std::atomic<bool> cancel{false};
   RunControl long_run;
   long_run.cancel = &cancel;
   std::thread runner([&] { e.run(100'000'000, long_run); });
-  while (!e.stepping()) std::this_thread::yield();
+  while (!e.running()) std::this_thread::yield();
   const double bias = e.bank().bias_V(0);
   const std::string run_msg = message_of([&] { e.run(10); });
   const std::string withdraw_msg = message_of([&] { e.withdraw(0); });

@@ -440,7 +440,7 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
   r.modulation_depth = 0.725;                          // 0.05 nm at 2 eV
   const FrequencyPlan capped = plan_frequencies(r);
   EXPECT_NEAR(capped.guaranteed_rejection_db, unmodelled_harmonic_db(6, 0.725), 1e-9);
-  EXPECT_NE(capped.worst_interferer.find("harmonics >= 6"), std::string::npos) << capped.worst_interferer;
+  EXPECT_NE(capped.worst_interferer.find("6*f1"), std::string::npos) << capped.worst_interferer;
   EXPECT_LE(capped.aggregate_rejection_db, capped.guaranteed_rejection_db);
   EXPECT_NEAR(guaranteed_rejection_db(capped.frequencies_hz, r), capped.guaranteed_rejection_db, 1e-9);
   r.modulation_depth = 1.452;  // twice the modulation: the 6th harmonic is 72.6 dB down
@@ -448,10 +448,20 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
     plan_frequencies(r);
     ADD_FAILURE() << "accepted";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("Raise harmonics to 7"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("Raise harmonics to at least 6"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("(7 leaves out only"), std::string::npos) << e.what();
   }
   r.harmonics = 7;
   EXPECT_NO_THROW(plan_frequencies(r));
+  // Where no harmonic left out lands near a passband, a deep modulation costs nothing: the
+  // default band at a 30 Hz LPF and 110 dB (its first near miss is the 13th harmonic).
+  FrequencyPlanRequest d;
+  d.lpf_cutoff_hz = 30.0;
+  d.min_rejection_db = 110.0;
+  d.modulation_depth = 0.725;
+  const FrequencyPlan wide = plan_frequencies(d);
+  EXPECT_GT(wide.unmodelled_harmonic_db, 150.0);
+  EXPECT_GT(wide.guaranteed_rejection_db, 150.0);
 }
 
 // All interferers at once can do worse than the closest one alone: with a first-order LPF the

@@ -383,18 +383,24 @@ def test_calls_from_another_thread_while_a_run_steps_are_refused_not_raced():
              "run": lambda: array.engine.run(100)}
     errors = {}
     deadline = time.monotonic() + 30
-    while len(errors) < len(calls) and time.monotonic() < deadline:
+    while not array.engine.running() and time.monotonic() < deadline:
+        time.sleep(0.001)
+    # Any time during the run, in its callbacks' windows too (the surface cache was freed under
+    # the step from one of them): 200 rounds of each call, every one refused.
+    refused = {name: 0 for name in calls}
+    for _ in range(200):
         for name, call in calls.items():
-            if name in errors or not array.engine.stepping():
-                continue
             try:
                 call()
             except RuntimeError as e:
                 errors[name] = str(e)
-        time.sleep(0.001)
+                refused[name] += 1
+        time.sleep(0.0005)
+    still_running = array.engine.running()
     stop.set()
     t.join()
-    assert set(errors) == set(calls), errors
+    assert still_running
+    assert refused == {name: 200 for name in calls}, refused
     assert "stepping this tip bank" in errors["set_surface"]
     assert "ArrayEngine::withdraw: a run is stepping this engine" in errors["withdraw"]
     assert "already in progress" in errors["run"]
@@ -487,9 +493,15 @@ def test_the_error_record_is_zero_once_a_tip_leaves_its_loop():
 
 def test_a_plan_whose_tones_need_more_modulation_than_the_dac_leaves_warns():
     a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
+    asked = [a.engine.tip_modulation_nm(k) for k in range(4)]
     with pytest.warns(UserWarning, match="lost modulation amplitude"):
         a.plan_frequencies(band_hz=(30e3, 45e3))
+    assert all(a.engine.tip_modulation_nm(k) < 0.8 * asked[k] for k in range(4))
     import warnings
+    with warnings.catch_warnings():   # a plan in a band that fits gets the modulation back
+        warnings.simplefilter("error")
+        a.plan_frequencies()
+    assert [a.engine.tip_modulation_nm(k) for k in range(4)] == pytest.approx(asked, rel=1e-9)
     b = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -188,7 +188,7 @@ def test_a_coupled_mems_array_stays_still_and_a_coupling_it_cannot_simulate_stab
     spread = lambda block: np.std(block - block.mean(axis=1, keepdims=True))  # motion, not offsets
     assert spread(g[:, -100:]) < 1.5 * spread(g[:, 10:110]) + 1e-4
     assert g.min() > 4.9
-    with pytest.raises(ValueError, match=r"coupling x neighbours <= 0\.06"):
+    with pytest.raises(ValueError, match=r"negative damping\. Keep it <= 0\.022"):
         sa.Array.simulated(n_tips=16, actuator="mems", mechanical_coupling=2.5e-2, pitch_nm=1000.0,
                            initial_gap_nm=5.0, surface=flat)
 
@@ -212,7 +212,7 @@ def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measure
     plan, both = hold_and_read(None)
     _, without_f1 = hold_and_read(1)
     assert sorted(plan.frequencies_hz) == [10000.0, 15000.0]
-    assert "harmonics >= 6" in plan.worst_interferer
+    assert "6*f1" in plan.worst_interferer and "not kept clear" in plan.worst_interferer
     # Against the victim's own reading: the guarantee less the mates' tone tilt (the preamp
     # passes 10 kHz ~3 dB better than 15 kHz).
     measured = -20 * np.log10(np.abs(both[0] - without_f1[0]).max() / both[0].mean())
@@ -223,7 +223,7 @@ def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measure
     assert plan.required_rejection_db <= plan.guaranteed_rejection_db
     assert a.rejection_db <= measured
     doubled = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=1.6e-3)
-    with pytest.raises(ValueError, match="Raise harmonics to 7"):
+    with pytest.raises(ValueError, match="Raise harmonics to at least 6"):
         doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
 
 
