@@ -414,6 +414,18 @@ TEST(FrequencyPlanner, RejectsInvalidRequests) {
 namespace stmarray::mux {
 namespace {
 
+FrequencyPlanRequest request(int tips, double band_lo_hz, double band_hi_hz, int lpf_order, double cutoff_hz,
+                             double min_rejection_db) {
+  FrequencyPlanRequest r;
+  r.tips_per_channel = tips;
+  r.band_lo_hz = band_lo_hz;
+  r.band_hi_hz = band_hi_hz;
+  r.lpf_order = lpf_order;
+  r.lpf_cutoff_hz = cutoff_hz;
+  r.min_rejection_db = min_rejection_db;
+  return r;
+}
+
 // The junction's h-th harmonic below its first: 20 log10(I_1(x) / I_h(x)), against the
 // standard library's modified Bessel functions.
 TEST(FrequencyPlanner, UnmodelledHarmonicLevelIsTheBesselRatio) {
@@ -426,15 +438,11 @@ TEST(FrequencyPlanner, UnmodelledHarmonicLevelIsTheBesselRatio) {
   EXPECT_TRUE(std::isinf(unmodelled_harmonic_db(6, 0.0)));
 }
 
-// With the modulation depth known, the guarantee is capped at the first harmonic not kept clear,
-// and a request that harmonic would break is refused with how many harmonics it needs.
+// With the modulation depth known, the harmonics not kept clear count where the plan's tones put
+// them (6 x 15 kHz folds onto 10 kHz), and a plan one of them would break is refused with how
+// many harmonics it needs.
 TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRequest) {
-  FrequencyPlanRequest r;
-  r.tips_per_channel = 2;
-  r.band_lo_hz = 3e3;
-  r.band_hi_hz = 15e3;
-  r.lpf_cutoff_hz = 30.0;
-  r.min_rejection_db = 100.0;
+  FrequencyPlanRequest r = request(2, 3e3, 15e3, 8, 30.0, 100.0);
   const FrequencyPlan unknown = plan_frequencies(r);
   EXPECT_GT(unknown.guaranteed_rejection_db, 200.0);  // the model alone: far above
   r.modulation_depth = 0.725;                          // 0.05 nm at 2 eV
@@ -455,9 +463,7 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
   EXPECT_NO_THROW(plan_frequencies(r));
   // Where no harmonic left out lands near a passband, a deep modulation costs nothing: the
   // default band at a 30 Hz LPF and 110 dB (its first near miss is the 13th harmonic).
-  FrequencyPlanRequest d;
-  d.lpf_cutoff_hz = 30.0;
-  d.min_rejection_db = 110.0;
+  FrequencyPlanRequest d = request(4, 2e3, 9e3, 8, 30.0, 110.0);
   d.modulation_depth = 0.725;
   const FrequencyPlan wide = plan_frequencies(d);
   EXPECT_GT(wide.unmodelled_harmonic_db, 150.0);
@@ -467,13 +473,7 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
 // All interferers at once can do worse than the closest one alone: with a first-order LPF the
 // aggregate bound is well below the per-interferer guarantee; with eighth order, closer.
 TEST(FrequencyPlanner, TheAggregateBoundSumsEveryInterfererAndNeverExceedsThePerInterfererOne) {
-  FrequencyPlanRequest r;
-  r.tips_per_channel = 8;
-  r.band_lo_hz = 5e3;
-  r.band_hi_hz = 12e3;
-  r.lpf_order = 1;
-  r.lpf_cutoff_hz = 1.0;
-  r.min_rejection_db = 40.0;
+  const FrequencyPlanRequest r = request(8, 5e3, 12e3, 1, 1.0, 40.0);
   const FrequencyPlan p = plan_frequencies(r);
   const InterferenceModel m(r.sample_rate_hz, r.harmonics, r.intermod_order, r.lpf_kind, r.lpf_order,
                             r.lpf_cutoff_hz);
