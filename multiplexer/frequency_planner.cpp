@@ -655,19 +655,19 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
       m << std::setprecision(6) << "plan_frequencies: harmonics = " << request.harmonics
         << " is too few for min_rejection_db = " << request.min_rejection_db
         << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth << "): the junction's "
-        << unkept.h << "th harmonic of " << plan.frequencies_hz[static_cast<std::size_t>(unkept.j)]
+        << "harmonic " << unkept.h << " of " << plan.frequencies_hz[static_cast<std::size_t>(unkept.j)]
         << " Hz, " << std::setprecision(4) << unmodelled_harmonic_db(unkept.h, request.modulation_depth)
         << " dB below the di/dz signal, lands " << unkept.offset_hz << " Hz from the passband at "
         << std::setprecision(6) << plan.frequencies_hz[static_cast<std::size_t>(unkept.k)] << " Hz, giving "
-        << std::setprecision(4) << unkept.db << " dB. Raise harmonics to at least " << unkept.h
-        << " so that the plan keeps it clear (" << [&] {
+        << std::setprecision(4) << unkept.db << " dB. Raise harmonics to " << [&] {
              int safe = unkept.h;
              while (safe < 100 && unmodelled_harmonic_db(safe + 1, request.modulation_depth) < request.min_rejection_db)
                ++safe;
              return safe;
            }()
-        << " leaves out only harmonics weaker than that wherever they land), lower the modulation "
-           "amplitude, or lower min_rejection_db";
+        << " (the harmonics it then leaves out are weaker than min_rejection_db wherever they land; "
+        << unkept.h << " keeps this one clear, but a new plan may put the next one near a passband), "
+           "lower the modulation amplitude, or lower min_rejection_db";
       throw std::invalid_argument(m.str());
     }
     plan.aggregate_rejection_db = c.model.aggregate_rejection_db(plan.frequencies_hz);

@@ -68,7 +68,9 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);
   u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
-  u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = ln_current_A_ = ln_didz_A_ = coarse_nm_ = zeros;
+  u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = coarse_nm_ = zeros;
+  // No reading yet: "no signal" until the first sample (0 would read as 1 A).
+  ln_current_A_ = ln_didz_A_ = Eigen::ArrayXd::Constant(n_, stages::kLnFloor);
   z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = requested_mod_nm_ = frequency_hz_ = zeros;
   channel_V_ = notch_V_ = ln_channel_A_ = Eigen::ArrayXd::Zero(n_channels_);
   inv_gain_V_per_A_ = ln_gain_ = Eigen::ArrayXd::Zero(n_channels_);
@@ -522,17 +524,30 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
   }
   const double gain = z_gain_nm_per_V_[tip];
-  if (p.speed_V_per_s <= 0.0) {
-    // Current detection reacts within the preamp's delay; tone detection within the lock-in's
-    // settling, so the fine extension may advance only ~0.1 nm (under the detection margin)
-    // in that time.
-    constexpr double kCurrentSpeed_nm_per_s = 400.0;
+  // Tone detection reacts within the lock-in's settling, so near the surface the fine extension
+  // may advance only ~0.1 nm (under the detection margin) in that time; current detection
+  // reacts within the preamp's delay. A speed asked for (speed_V_per_s > 0) is kept for current
+  // detection; with tone detection it is the ramp until the channel carries current, capped at
+  // the current-detection speed, and the tone's pace after (a faster one overshot into the
+  // surface: 1000 nm/s reached 0.16 nm).
+  constexpr double kCurrentSpeed_nm_per_s = 400.0;
+  const bool chosen = p.speed_V_per_s <= 0.0;
+  if (!chosen && p.detection == loop::Detection::tone) {
+    const double asked = p.speed_V_per_s * gain, pace = std::min(kCurrentSpeed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
+    if (asked > pace) {
+      p.speed_V_per_s = pace / gain;
+      p.fast_speed_factor = std::min(1000.0, std::min(asked, kCurrentSpeed_nm_per_s) / pace);
+      p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
+    }
+  }
+  if (chosen) {
     double speed_nm_per_s = kCurrentSpeed_nm_per_s;
     if (p.detection == loop::Detection::tone) {
       speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
       // Until the channel carries any tunnelling current (a tenth of the detection threshold:
       // ln 10 / 2 kappa ~ 0.16 nm before it, against ~0.08 nm of travel in the preamp's delay at
-      // full speed), ramp at the current-detection speed.
+      // full speed), ramp at the current-detection speed. Beside mates already tunnelling, the
+      // channel always carries current: the whole ramp is at the tone's pace then.
       p.fast_speed_factor = std::min(1000.0, kCurrentSpeed_nm_per_s / speed_nm_per_s);
       p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
     }

@@ -453,7 +453,10 @@ class Array:
 
         What the plan guarantees: ``plan.guaranteed_rejection_db`` rates every modelled
         interferer (harmonics, intermodulation products, aliases, the mixer image) against its
-        own level at the ADC. The junction also makes harmonics above ``harmonics``, which the
+        own tone's level at the junction, before the preamp, whose roll-off then favours lower
+        frequencies (and, in this sampled simulation, a harmonic's alias as much as a tone at the
+        alias): the plan's figures hold against an interferer's level, ``array.rejection_db``
+        (below) at the ADC. The junction also makes harmonics above ``harmonics``, which the
         plan does not keep clear: ``plan.unmodelled_harmonic_db`` rates them at this array's
         modulation where the plan's tones put them (their level plus the LPF's rejection), which
         caps the guarantee; a plan one of them would break is refused, naming the harmonics
@@ -525,7 +528,12 @@ class Array:
 
         Coarse steps and fine extension alternate as in the paper. On a shared channel each tip
         detects tunnelling from its own tone and engages di/dz feedback at the amplitude predicted
-        for ``setpoint_A``.
+        for ``setpoint_A``. A tone is read only once the lock-in settles, so there the fine ramp
+        slows to ~20 nm/s (300 Hz LPF; slower for narrower ones) once the channel carries any
+        tunnelling current, and runs at ``speed_nm_per_s`` (default and at most 400 nm/s) before
+        that. A tip approaching beside mates already tunnelling on its channel ramps at the
+        slow pace all the way: start it close (microns take minutes) or approach the channel's
+        tips together.
 
         Every argument and every tip is checked before any tip moves: a tip that is engaged or
         busy (only withdrawn or held tips can approach) raises RuntimeError and no tip starts.

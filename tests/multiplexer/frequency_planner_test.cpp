@@ -456,8 +456,8 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
     plan_frequencies(r);
     ADD_FAILURE() << "accepted";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("Raise harmonics to at least 6"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("(7 leaves out only"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("Raise harmonics to 7 ("), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("harmonic 6 of 15000 Hz"), std::string::npos) << e.what();
   }
   r.harmonics = 7;
   EXPECT_NO_THROW(plan_frequencies(r));

@@ -223,7 +223,7 @@ def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measure
     assert plan.required_rejection_db <= plan.guaranteed_rejection_db
     assert a.rejection_db <= measured
     doubled = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=1.6e-3)
-    with pytest.raises(ValueError, match="Raise harmonics to at least 6"):
+    with pytest.raises(ValueError, match=r"Raise harmonics to 7 \("):
         doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
 
 
@@ -263,3 +263,21 @@ def test_a_shared_channel_approach_from_microns_away_ramps_fast_until_the_channe
     assert report.ok and report.duration_s < 20
     assert min(a.bank.min_gap_nm(k) for k in range(4)) > 0.75
     assert [t.mode for t in a.tips] == ["constant_didz"] * 4
+
+
+def test_an_asked_approach_speed_on_a_shared_channel_ramps_only_until_the_channel_sees_current():
+    # 1000 nm/s with tone detection had driven every tip to 0.16 nm (all channel_blinded): the
+    # lock-in settles far slower than the tip moves. The speed asked for now ramps only until
+    # the channel carries current (capped at 400 nm/s), the tone's pace after.
+    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1, initial_gap_nm=600)
+    a.plan_frequencies()
+    report = a.approach(speed_nm_per_s=1000, progress=False)
+    assert report.ok
+    assert min(a.bank.min_gap_nm(k) for k in range(4)) > 0.75
+
+
+def test_constant_current_is_refused_before_any_sample_has_read_a_current():
+    a = sa.Array.simulated(n_tips=1, seed=1)
+    a.engine.hold(0)
+    with pytest.raises(RuntimeError, match="approach it first"):
+        a.engine.engage_constant_current(0, 0.5e-9)
