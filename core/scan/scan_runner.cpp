@@ -273,7 +273,9 @@ ScanResult ScanRunner::run(const ScanJobSpec& spec_in, const ScanRunOptions& opt
   result.end_time_s = engine_.time_s();
   result.cancelled = rr.cancelled;
 
-  if (options.truth && sim_bank) {
+  // A cancelled job stops now: its truth (tens of seconds for a large Si(100) job) would be
+  // computed for pixels never scanned.
+  if (options.truth && sim_bank && !rr.cancelled) {
     const ScanTruthModel model(*sim_bank, engine_.sample());
     for (std::size_t i = 0; i < spec.tips.size(); ++i)
       for (int m = 0; m < T; ++m)

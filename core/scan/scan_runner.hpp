@@ -33,7 +33,7 @@ struct ScanRunOptions {
   std::function<void(const ScanStatus&)> on_status;
   const std::atomic<bool>* cancel = nullptr;
   int blocks_per_pixel = 1;        // must divide the samples per pixel
-  bool truth = true;               // ground truth when the bank is simulated
+  bool truth = true;               // ground truth when the bank is simulated (not for a cancelled job)
   bool truth_heights = true;       // ... including mean heights at the true pixel positions
   bool sampled_truth = false;      // the bank's own per-sample gap and height, averaged per pixel
   bool accept_hold = false;        // held tips (open loop, fixed gap) give valid pixels

@@ -15,6 +15,7 @@
 #include <pybind11/stl.h>
 
 #include <atomic>
+#include <chrono>
 #include <memory>
 #include <string>
 
@@ -301,6 +302,23 @@ void bind_result(py::module_& s) {
       .def_readonly("tracking_note", &R::tracking_note);
 }
 
+// Checks for Ctrl-C every ~50 ms of wall time between engine blocks: the scan's own callbacks
+// (lines, ~20 progress reports) can be seconds apart.
+class SignalPoll final : public engine::Observer {
+ public:
+  explicit SignalPoll(std::function<void()> poll) : poll_(std::move(poll)) {}
+  void on_block(const engine::ArrayEngine&, std::int64_t) override {
+    const auto now = std::chrono::steady_clock::now();
+    if (now < next_) return;
+    next_ = now + std::chrono::milliseconds(50);
+    poll_();
+  }
+
+ private:
+  std::function<void()> poll_;
+  std::chrono::steady_clock::time_point next_ = std::chrono::steady_clock::now();
+};
+
 scan::ScanResult run_scan(scan::ScanRunner& runner, const scan::ScanJobSpec& spec,
                           py::object on_line, py::object on_status, py::object progress,
                           int blocks_per_pixel, bool truth, bool truth_heights, bool sampled_truth,
@@ -350,6 +368,15 @@ scan::ScanResult run_scan(scan::ScanRunner& runner, const scan::ScanJobSpec& spe
       cancel = true;
     }
   };
+  SignalPoll poll([&] {
+    py::gil_scoped_acquire acquire;
+    if (!cancel && PyErr_CheckSignals() != 0) {
+      PyErr_Clear();
+      interrupted = true;
+      cancel = true;
+    }
+  });
+  opt.observer = &poll;
   scan::ScanResult result;
   {
     py::gil_scoped_release release;

@@ -172,3 +172,29 @@ def test_callback_errors_stop_the_scan_and_ctrl_c_withdraws():
     with pytest.raises(KeyboardInterrupt):
         array.scan(tile_nm=1.0, pixels=8, lines=20, speed_nm_per_s=20.0, on_line=interrupt)
     assert array.tips[0].mode == "withdrawn"
+
+
+def test_a_real_ctrl_c_stops_a_scan_within_a_fraction_of_a_second():
+    # The scan's own callbacks can be seconds apart (a line, ~20 progress reports): the binding
+    # also looks for Ctrl-C every ~50 ms between engine blocks. It took 5-10 s before.
+    import os
+    import signal
+    import threading
+    import time
+
+    surface = sa.Surface.si100_h(steps="none", seed=2)
+    array = sa.Array.simulated(n_tips=16, surface=surface, seed=2, initial_gap_nm=20.0, pitch_nm=2.0)
+    array.approach(progress=False)
+    sent = []
+
+    def ctrl_c():
+        time.sleep(0.3)
+        sent.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=ctrl_c, daemon=True).start()
+    with pytest.raises(KeyboardInterrupt):
+        array.scan(tile_nm=8.0, pixels=128, speed_nm_per_s=10.0, progress=False, check_tracking=False)
+    assert sent and time.monotonic() - sent[0] < 1.5
+    assert all(t.mode == "withdrawn" for t in array.tips)
+    assert not array.engine.running()
