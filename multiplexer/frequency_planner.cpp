@@ -489,6 +489,9 @@ void FrequencyPlanRequest::validate() const {
 }
 
 double unmodelled_harmonic_db(int harmonic, double depth) {
+  if (harmonic < 1 || !(depth >= 0.0))
+    throw std::invalid_argument("unmodelled_harmonic_db: harmonic must be >= 1 and depth >= 0, got " +
+                                std::to_string(harmonic) + " and " + std::to_string(depth));
   return depth > 0.0 ? harmonic_level_db(harmonic, depth) : kInf;
 }
 
@@ -733,7 +736,8 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
   const double fs = request.sample_rate_hz;
   std::ostringstream m;
   m << std::setprecision(4);
-  m << "plan_frequencies: cannot place " << n << " tones per channel in [" << request.band_lo_hz
+  const char* tones_word = n == 1 ? " tone" : " tones";
+  m << "plan_frequencies: cannot place " << n << tones_word << " per channel in [" << request.band_lo_hz
     << ", " << request.band_hi_hz << "] Hz";
   if (request.actuator_resonance_hz > 0.0) {
     m << " clear of the actuator resonance " << request.actuator_resonance_hz << " Hz (+-"
@@ -769,9 +773,15 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
   } else {
     m << "lower lpf_cutoff_hz, ";
   }
-  m << "widen the band (" << n << " tones at " << c.d_req << " Hz spacing need at least "
-    << (n - 1) * c.d_req << " Hz, more once products are avoided), raise lpf_order, put fewer "
-       "tips on each channel, or lower harmonics / intermod_order / min_rejection_db.";
+  if (n > 1)
+    m << "widen the band (" << n << " tones at " << c.d_req << " Hz spacing need at least "
+      << (n - 1) * c.d_req << " Hz, more once products are avoided), ";
+  else
+    m << "widen the band, ";
+  if (request.periodic_comb && request.comb_base_hz > 0.0)
+    m << "choose another comb_base_hz (or 0 to let the planner choose), ";
+  m << "raise lpf_order, put fewer tips on each channel, or lower harmonics / intermod_order / "
+       "min_rejection_db.";
   throw InfeasiblePlan(m.str(), n, largest, best_db);
 }
 

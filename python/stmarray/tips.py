@@ -98,7 +98,13 @@ class TipView:
 
     @frequency_hz.setter
     def frequency_hz(self, value: float) -> None:
-        self._array.engine.set_modulation(self._k, _real("frequency_hz", value))
+        """Retune by hand: the array's frequency plan no longer describes it, so
+        ``array.rejection_db`` becomes None (plan again for a figure)."""
+        f = _real("frequency_hz", value)
+        before = self._array.engine.modulation_frequency_hz(self._k)
+        self._array.engine.set_modulation(self._k, f)
+        if f != before:
+            self._array.rejection_db = None
 
     @property
     def modulation_V(self) -> float:

@@ -281,3 +281,15 @@ def test_constant_current_is_refused_before_any_sample_has_read_a_current():
     a.engine.hold(0)
     with pytest.raises(RuntimeError, match="approach it first"):
         a.engine.engage_constant_current(0, 0.5e-9)
+
+
+def test_a_manual_retune_drops_the_planned_rejection_and_bad_harmonics_are_refused():
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2)
+    a.plan_frequencies()
+    assert a.rejection_db is not None
+    a.tips[1].frequency_hz = a.tips[1].frequency_hz      # the same tone: nothing changes
+    assert a.rejection_db is not None
+    a.tips[1].frequency_hz = a.tips[1].frequency_hz + 100.0
+    assert a.rejection_db is None
+    with pytest.raises(ValueError, match="harmonic must be >= 1"):
+        sa._core.unmodelled_harmonic_db(-1, 0.7)
