@@ -488,14 +488,15 @@ void FrequencyPlanRequest::validate() const {
   }
 }
 
-double unmodelled_harmonic_db(int harmonic, double depth) {
-  if (harmonic < 1 || !(depth >= 0.0))
-    throw std::invalid_argument("unmodelled_harmonic_db: harmonic must be >= 1 and depth >= 0, got " +
-                                std::to_string(harmonic) + " and " + std::to_string(depth));
-  return depth > 0.0 ? harmonic_level_db(harmonic, depth) : kInf;
+namespace {
+// The fewest harmonics to keep clear so that every one left out is weaker than min_db below the
+// signal, wherever it lands (at least `from`).
+int harmonics_enough(double depth, double min_db, int from) {
+  int h = from;
+  while (h < 100 && harmonic_level_db(h + 1, depth) < min_db) ++h;
+  return h;
 }
 
-namespace {
 // The harmonics above `harmonics`, which the model does not keep clear, where they land: for
 // h = H+1, H+2, ... (each weaker than the last) while a harmonic's own level is below the best
 // found, its level plus the LPF's rejection at its offset from every tone's passband.
@@ -659,16 +660,11 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
         << " is too few for min_rejection_db = " << request.min_rejection_db
         << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth << "): the junction's "
         << "harmonic " << unkept.h << " of " << plan.frequencies_hz[static_cast<std::size_t>(unkept.j)]
-        << " Hz, " << std::setprecision(4) << unmodelled_harmonic_db(unkept.h, request.modulation_depth)
+        << " Hz, " << std::setprecision(4) << harmonic_level_db(unkept.h, request.modulation_depth)
         << " dB below the di/dz signal, lands " << unkept.offset_hz << " Hz from the passband at "
         << std::setprecision(6) << plan.frequencies_hz[static_cast<std::size_t>(unkept.k)] << " Hz, giving "
-        << std::setprecision(4) << unkept.db << " dB. Raise harmonics to " << [&] {
-             int safe = unkept.h;
-             while (safe < 100 && unmodelled_harmonic_db(safe + 1, request.modulation_depth) < request.min_rejection_db)
-               ++safe;
-             return safe;
-           }()
-        << " (the harmonics it then leaves out are weaker than min_rejection_db wherever they land; "
+        << std::setprecision(4) << unkept.db << " dB. Raise harmonics to "
+        << harmonics_enough(request.modulation_depth, request.min_rejection_db, unkept.h) << " (the harmonics it then leaves out are weaker than min_rejection_db wherever they land; "
         << unkept.h << " keeps this one clear, but a new plan may put the next one near a passband), "
            "lower the modulation amplitude, or lower min_rejection_db";
       throw std::invalid_argument(m.str());

@@ -80,10 +80,10 @@ struct FrequencyPlanRequest {
 
 struct FrequencyPlan {
   std::vector<double> frequencies_hz;  // ascending; each channel uses every tone once
-  // Every modelled interferer (unit amplitude, i.e. relative to the interferer's own level at
-  // the ADC: a tip whose own tone reads weaker than a mate's sees the ratio on top) is rejected
-  // by at least this; with the modulation depth known, capped at the first harmonic not kept
-  // clear (unmodelled_harmonic_db).
+  // Every modelled interferer (unit amplitude, i.e. relative to its own tone's level at the
+  // junction, before the preamp: at the ADC a tip whose own tone reads weaker than a mate's sees
+  // the ratio on top) is rejected by at least this; with the modulation depth known, also the
+  // harmonics not kept clear, where they land (unmodelled_harmonic_db).
   double guaranteed_rejection_db = 0.0;
   // All modelled interferers at once, added in phase (InterferenceModel::aggregate_rejection_db).
   double aggregate_rejection_db = 0.0;
@@ -138,10 +138,6 @@ class InfeasiblePlan : public std::invalid_argument {
 
 // Throws std::invalid_argument for an invalid request and InfeasiblePlan when it cannot be met.
 FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request);
-
-// 20 log10(I_1(x) / I_h(x)): how far the junction current's h-th harmonic lies below its first
-// (the di/dz signal) at modulation depth x = 2 kappa a; +inf for x = 0 (unknown).
-double unmodelled_harmonic_db(int harmonic, double depth);
 
 // Rejection (dB) that a given set of tones guarantees under the request's model (band and
 // resonance are not checked here; see plan_violations); +inf (or the harmonic cap) for none.

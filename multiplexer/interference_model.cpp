@@ -151,8 +151,11 @@ std::vector<Term> model_terms(const std::vector<double>& tones, double fs, int h
 double harmonic_level_db(int harmonic, double depth) {
   // From the series I_n(x) = sum_m (x/2)^(2m+n) / (m! (m+n)!), in logs so that high orders and
   // small depths neither overflow nor underflow.
+  if (harmonic < 1 || !(depth >= 0.0 && std::isfinite(depth)))
+    throw std::invalid_argument("harmonic_level_db: harmonic must be >= 1 and depth finite and >= 0, got " +
+                                std::to_string(harmonic) + " and " + std::to_string(depth));
   if (harmonic == 1) return 0.0;
-  if (!(depth > 0.0)) return std::numeric_limits<double>::infinity();
+  if (depth == 0.0) return std::numeric_limits<double>::infinity();
   auto log_i = [&](int n) {
     const double lx = std::log(0.5 * depth);
     double sum = 1.0;
@@ -167,10 +170,15 @@ double harmonic_level_db(int harmonic, double depth) {
   return 20.0 / std::log(10.0) * (log_i(1) - log_i(harmonic));
 }
 
+double InterferenceModel::mixer_gain(double g_hz, double fk_hz) const {
+  // An interferer at g reaches the mixer output at g - f_k and at g + f_k: both, through the LPF.
+  auto gain = [&](double offset_hz) { return std::pow(10.0, -rejection_db(offset_hz) / 20.0); };
+  return gain(fold(g_hz - fk_hz)) + gain(fold(g_hz + fk_hz));
+}
+
 double InterferenceModel::removal_rejection_db(const std::vector<double>& tones, double modulation_depth,
                                                double intermod_level) const {
   const std::vector<Term> terms = model_terms(tones, fs_, harmonics_, combos_, "removal_rejection_db");
-  auto gain = [&](double offset_hz) { return std::pow(10.0, -rejection_db(offset_hz) / 20.0); };
   const int n = static_cast<int>(tones.size());
   double worst = 0.0;
   for (int k = 0; k < n; ++k) {
@@ -185,7 +193,7 @@ double InterferenceModel::removal_rejection_db(const std::vector<double>& tones,
         if (t.kind == Term::harmonic) w = std::pow(10.0, -harmonic_level_db(t.m, modulation_depth) / 20.0);
         if (t.kind == Term::sum || t.kind == Term::difference) w = intermod_level;
         if (w == 0.0) continue;
-        sum += w * (gain(fold(t.g - fk)) + gain(fold(t.g + fk)));
+        sum += w * mixer_gain(t.g, fk);
       }
       worst = std::max(worst, sum);
     }
@@ -197,14 +205,13 @@ double InterferenceModel::aggregate_rejection_db(const std::vector<double>& tone
   // Each interferer reaches the mixer output at g - f_k and at g + f_k (and the wanted tone's
   // image at 2 f_k): all of them at unit amplitude, added in phase, for the worst victim.
   const std::vector<Term> terms = model_terms(tones, fs_, harmonics_, combos_, "aggregate_rejection_db");
-  auto gain = [&](double offset_hz) { return std::pow(10.0, -rejection_db(offset_hz) / 20.0); };
   double worst = 0.0;
   for (std::size_t k = 0; k < tones.size(); ++k) {
     const double fk = tones[k];
-    double sum = gain(fold(2.0 * fk));
+    double sum = std::pow(10.0, -rejection_db(fold(2.0 * fk)) / 20.0);  // the mixer's image
     for (const Term& t : terms) {
       if (t.excluded_victim == static_cast<int>(k)) continue;
-      sum += gain(fold(t.g - fk)) + gain(fold(t.g + fk));
+      sum += mixer_gain(t.g, fk);
     }
     worst = std::max(worst, sum);
   }

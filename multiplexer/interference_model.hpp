@@ -30,7 +30,8 @@
 namespace stmarray::mux {
 
 // 20 log10(I_1(x) / I_h(x)): how far the junction current's h-th harmonic lies below its first
-// at modulation depth x = 2 kappa a; 0 for h = 1, +inf for x = 0 and h > 1.
+// at modulation depth x = 2 kappa a; 0 for h = 1, +inf for x = 0 (unknown) and h > 1. Throws
+// std::invalid_argument for h < 1 or a depth that is negative or not finite.
 double harmonic_level_db(int harmonic, double depth);
 
 class InterferenceModel {
@@ -94,6 +95,7 @@ class InterferenceModel {
   };
 
  private:
+  double mixer_gain(double g_hz, double fk_hz) const;  // |H| at both mixer products of g
   double fs_;
   int harmonics_, intermod_order_;
   LowpassKind kind_;

@@ -524,33 +524,28 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
   }
   const double gain = z_gain_nm_per_V_[tip];
-  // Tone detection reacts within the lock-in's settling, so near the surface the fine extension
-  // may advance only ~0.1 nm (under the detection margin) in that time; current detection
-  // reacts within the preamp's delay. A speed asked for (speed_V_per_s > 0) is kept for current
-  // detection; with tone detection it is the ramp until the channel carries current, capped at
-  // the current-detection speed, and the tone's pace after (a faster one overshot into the
-  // surface: 1000 nm/s reached 0.16 nm).
+  // Current detection reacts within the preamp's delay; tone detection within the lock-in's
+  // settling, so near the surface the fine extension may advance only ~0.1 nm (under the
+  // detection margin) in that time: the tone's pace. Until the channel carries any tunnelling
+  // current (a tenth of the detection threshold: ln 10 / 2 kappa ~ 0.16 nm before it, against
+  // ~0.08 nm of travel in the preamp's delay at full speed) a tone-detecting tip may ramp faster:
+  // at the speed asked for, or by default at the current-detection speed, capped there (a faster
+  // tone ramp overshot into the surface: 1000 nm/s reached 0.16 nm). Beside mates already
+  // tunnelling the channel always carries current: the whole ramp is at the tone's pace then.
   constexpr double kCurrentSpeed_nm_per_s = 400.0;
   const bool chosen = p.speed_V_per_s <= 0.0;
-  if (!chosen && p.detection == loop::Detection::tone) {
-    const double asked = p.speed_V_per_s * gain, pace = std::min(kCurrentSpeed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
-    if (asked > pace) {
-      p.speed_V_per_s = pace / gain;
-      p.fast_speed_factor = std::min(1000.0, std::min(asked, kCurrentSpeed_nm_per_s) / pace);
+  const bool tone = p.detection == loop::Detection::tone;
+  const double pace = tone ? std::min(kCurrentSpeed_nm_per_s, 0.1 / lpf_settle_time_s(tip)) : kCurrentSpeed_nm_per_s;
+  if (tone) {
+    const double fast = chosen ? kCurrentSpeed_nm_per_s : std::min(p.speed_V_per_s * gain, kCurrentSpeed_nm_per_s);
+    if (!chosen && fast > pace) p.speed_V_per_s = pace / gain;
+    if (chosen || fast > pace) {
+      p.fast_speed_factor = std::min(1000.0, fast / pace);
       p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
     }
   }
   if (chosen) {
-    double speed_nm_per_s = kCurrentSpeed_nm_per_s;
-    if (p.detection == loop::Detection::tone) {
-      speed_nm_per_s = std::min(speed_nm_per_s, 0.1 / lpf_settle_time_s(tip));
-      // Until the channel carries any tunnelling current (a tenth of the detection threshold:
-      // ln 10 / 2 kappa ~ 0.16 nm before it, against ~0.08 nm of travel in the preamp's delay at
-      // full speed), ramp at the current-detection speed. Beside mates already tunnelling, the
-      // channel always carries current: the whole ramp is at the tone's pace then.
-      p.fast_speed_factor = std::min(1000.0, kCurrentSpeed_nm_per_s / speed_nm_per_s);
-      p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
-    }
+    const double speed_nm_per_s = pace;
     p.speed_V_per_s = speed_nm_per_s / gain;
     if (bank_->electrostatic_resonance_hz() > 0.0) {
       // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed
@@ -576,9 +571,7 @@ void ArrayEngine::start_approach(Eigen::Index tip, const loop::ApproachParams& p
 
 void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
                                  const loop::ApproachParams& params) {
-  const loop::ApproachParams p = prepare_approach(tip, setpoint_A, bias_V, params);
-  bank_->set_bias_V(tip, bias_V);  // the last check: a refused approach leaves the tip as it was
-  start_approach(tip, p);
+  begin_approach(std::vector<Eigen::Index>{tip}, setpoint_A, bias_V, std::vector<loop::ApproachParams>{params});
 }
 
 void ArrayEngine::begin_approach(const std::vector<Eigen::Index>& tips, double setpoint_A, double bias_V,

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -122,6 +123,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   crash_samples_ = Eigen::ArrayXi::Constant(n, SafetyParams{}.crash_samples);
   mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = shares_channel_ = MaskArray::Zero(n);
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
+  ln_fast_until_ = Eigen::ArrayXd::Constant(n, -std::numeric_limits<double>::infinity());
   error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = retract_fast_V_ = retract_step_V_ =
       Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
@@ -202,6 +204,8 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   error_[k] = 0.0;
   ln_cc_sp_[k] = std::log(p.setpoint_A);
   if (p.detection == Detection::tone) ln_dz_sp_[k] = std::log(p.didz_setpoint_A);
+  ln_fast_until_[k] = p.fast_speed_factor > 1.0 ? std::log(p.fast_until_current_A)
+                                                : -std::numeric_limits<double>::infinity();
   mode_[k] = static_cast<std::uint8_t>(ZMode::approaching);
   status_[k] = static_cast<std::uint8_t>(TipStatus::approaching);
   phase_[k] = kPhaseExtend;
@@ -446,8 +450,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
               const double f = x - static_cast<double>(i);
               v = p.speed_profile_V_per_s[i] * (1.0 - f) + p.speed_profile_V_per_s[i + 1] * f;
             }
-            if (p.fast_speed_factor > 1.0 && ln_current_A[k] < std::log(p.fast_until_current_A))
-              v *= p.fast_speed_factor;
+            if (ln_current_A[k] < ln_fast_until_[k]) v *= p.fast_speed_factor;
             u_[k] += v * T;
             if (u_[k] >= u_max_) {
               // Nothing found: back to full retraction (ramped where the actuators are coupled,

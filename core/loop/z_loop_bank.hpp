@@ -226,6 +226,7 @@ class ZLoopBank {
   MaskArray mode_, status_, event_, phase_, active_, modulation_, hold_mod_, shares_channel_;
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
       soft_travel_, retract_fast_V_, retract_step_V_;  // retract_step_V_: per sample, 0 = jump
+  Eigen::ArrayXd ln_fast_until_;  // approach: ln of fast_until_current_A, -inf without a fast ramp
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
   std::int64_t sample_ = 0;

@@ -4,6 +4,7 @@
 #include <pybind11/stl.h>
 
 #include "multiplexer/frequency_planner.hpp"
+#include "multiplexer/interference_model.hpp"
 #include "python/bindings/bindings.hpp"
 
 namespace py = pybind11;
@@ -72,7 +73,7 @@ void bind_planner(py::module_& m) {
 
   m.def("plan_frequencies", &mux::plan_frequencies, py::arg("request"),
         py::call_guard<py::gil_scoped_release>());
-  m.def("unmodelled_harmonic_db", &mux::unmodelled_harmonic_db, py::arg("harmonic"), py::arg("depth"),
+  m.def("harmonic_level_db", &mux::harmonic_level_db, py::arg("harmonic"), py::arg("depth"),
         "20 log10(I_1(x) / I_h(x)): the junction's h-th harmonic below the di/dz signal at depth x = 2 kappa a.");
   m.def("guaranteed_rejection_db", &mux::guaranteed_rejection_db, py::arg("frequencies_hz"),
         py::arg("request"));

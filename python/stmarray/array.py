@@ -451,24 +451,25 @@ class Array:
         plan last applied (None before any): ``apply=False`` only computes a plan and changes
         nothing on the array.
 
-        What the plan guarantees: ``plan.guaranteed_rejection_db`` rates every modelled
-        interferer (harmonics, intermodulation products, aliases, the mixer image) against its
-        own tone's level at the junction, before the preamp, whose roll-off then favours lower
-        frequencies (and, in this sampled simulation, a harmonic's alias as much as a tone at the
-        alias): the plan's figures hold against an interferer's level, ``array.rejection_db``
-        (below) at the ADC. The junction also makes harmonics above ``harmonics``, which the
-        plan does not keep clear: ``plan.unmodelled_harmonic_db`` rates them at this array's
-        modulation where the plan's tones put them (their level plus the LPF's rejection), which
-        caps the guarantee; a plan one of them would break is refused, naming the harmonics
-        needed. Components that land at the same offset add: a tone and its own
-        second harmonic can, e.g. 2 and 3 kHz measure 83.5 dB against 83.7. ``plan.aggregate_
-        rejection_db`` adds every interferer in phase (a loose bound: most products need
-        crosstalk to exist). Tips whose tones read weaker than
-        their mates' (the preamp rolls off above ~1 kHz) see the ratio on top:
-        ``plan.removal_rejection_db`` adds everything one tone brings (its harmonics as the
-        junction makes them, its DC, and its products where crosstalk can make them), and
-        ``array.rejection_db`` is that less the ratio: a bound on how much adding or removing
-        any one mate's tone changes a tip's reading, relative to the tip's own.
+        What the plan guarantees, in dB:
+
+        - ``plan.guaranteed_rejection_db``: every modelled interferer (harmonics,
+          intermodulation products, aliases, the mixer image), each against its own tone's level
+          at the junction, before the preamp.
+        - ``plan.unmodelled_harmonic_db``: the junction's harmonics above ``harmonics``, which
+          the plan does not keep clear, rated at this array's modulation where the plan's tones
+          put them (their level plus the LPF's rejection). It caps the guarantee; a plan one of
+          them would break is refused, naming the harmonics needed.
+        - ``plan.removal_rejection_db``: everything one tone brings at once (its harmonics as the
+          junction makes them, its DC, its products where crosstalk can make them). Components
+          landing at the same offset add: 2 and 3 kHz measure 83.5 dB against a single-interferer
+          83.7.
+        - ``plan.aggregate_rejection_db``: every interferer in phase (a loose bound: most
+          products need crosstalk to exist).
+        - ``array.rejection_db``: the removal bound at the ADC, where the preamp's roll-off
+          favours lower tones (and, in this sampled simulation, a harmonic's alias as much as a
+          tone at the alias): the bound on how much adding or removing any one mate's tone
+          changes a tip's reading, relative to the tip's own.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
@@ -562,14 +563,6 @@ class Array:
         dec = 1000
         samples = self._samples(timeout_s, dec, name="timeout_s", whole_blocks=False, truth=False,
                                 check_memory=False)
-        for k in idx:
-            m = self.engine.mode(k)
-            if m not in (_core.ZMode.withdrawn, _core.ZMode.hold):
-                raise RuntimeError(f"tip {k} is {m.name}: approach needs a withdrawn tip (withdraw it first "
-                                   "or leave it out of tips=); no tip was started")
-            if self.engine.channel_is_shared(k) and not self.engine.tip_modulation_nm(k) > 0:
-                raise ValueError(f"tip {k} is on a shared channel without a modulation amplitude: it detects "
-                                 "tunnelling from its own tone, so it needs modulation_V > 0; no tip was started")
         params = []
         for k in idx:
             p = _core.ApproachParams()

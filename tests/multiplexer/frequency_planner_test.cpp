@@ -432,10 +432,13 @@ TEST(FrequencyPlanner, UnmodelledHarmonicLevelIsTheBesselRatio) {
   for (double x : {0.05, 0.725, 1.452, 4.0}) {
     for (int h : {2, 3, 6, 9}) {
       const double want = 20.0 * std::log10(std::cyl_bessel_i(1.0, x) / std::cyl_bessel_i(double(h), x));
-      EXPECT_NEAR(unmodelled_harmonic_db(h, x), want, 1e-9 * std::abs(want) + 1e-9) << x << " " << h;
+      EXPECT_NEAR(harmonic_level_db(h, x), want, 1e-9 * std::abs(want) + 1e-9) << x << " " << h;
     }
   }
-  EXPECT_TRUE(std::isinf(unmodelled_harmonic_db(6, 0.0)));
+  EXPECT_TRUE(std::isinf(harmonic_level_db(6, 0.0)));
+  EXPECT_EQ(harmonic_level_db(1, 0.7), 0.0);
+  EXPECT_THROW(harmonic_level_db(0, 0.7), std::invalid_argument);
+  EXPECT_THROW(harmonic_level_db(3, -1.0), std::invalid_argument);
 }
 
 // With the modulation depth known, the harmonics not kept clear count where the plan's tones put
@@ -447,7 +450,7 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
   EXPECT_GT(unknown.guaranteed_rejection_db, 200.0);  // the model alone: far above
   r.modulation_depth = 0.725;                          // 0.05 nm at 2 eV
   const FrequencyPlan capped = plan_frequencies(r);
-  EXPECT_NEAR(capped.guaranteed_rejection_db, unmodelled_harmonic_db(6, 0.725), 1e-9);
+  EXPECT_NEAR(capped.guaranteed_rejection_db, harmonic_level_db(6, 0.725), 1e-9);
   EXPECT_NE(capped.worst_interferer.find("6*f1"), std::string::npos) << capped.worst_interferer;
   EXPECT_LE(capped.aggregate_rejection_db, capped.guaranteed_rejection_db);
   EXPECT_NEAR(guaranteed_rejection_db(capped.frequencies_hz, r), capped.guaranteed_rejection_db, 1e-9);

@@ -76,7 +76,7 @@ def test_approach_checks_every_tip_before_starting_any():
     array = sa.Array.simulated(n_tips=2, seed=1)
     array.approach(tips=[1], progress=False)
     t = array.time_s
-    with pytest.raises(RuntimeError, match="tip 1 is constant_current.*no tip was started"):
+    with pytest.raises(RuntimeError, match="tip 1: approach needs a withdrawn tip; it is constant_current"):
         array.approach(tips=[0, 1], progress=False)
     assert array.tips[0].mode == "withdrawn"
     assert array.tips[1].mode == "constant_current"

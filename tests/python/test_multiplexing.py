@@ -292,4 +292,4 @@ def test_a_manual_retune_drops_the_planned_rejection_and_bad_harmonics_are_refus
     a.tips[1].frequency_hz = a.tips[1].frequency_hz + 100.0
     assert a.rejection_db is None
     with pytest.raises(ValueError, match="harmonic must be >= 1"):
-        sa._core.unmodelled_harmonic_db(-1, 0.7)
+        sa._core.harmonic_level_db(-1, 0.7)
