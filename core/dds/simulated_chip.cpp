@@ -153,18 +153,12 @@ mux::ChannelTopology SimulatedChipSpec::chip_topology() const {
                                           : mux::ChannelTopology::dedicated(n_tips_total);
 }
 
-std::vector<double> SimulatedChipSpec::tone_plan_hz() const {
+std::vector<double> SimulatedChipSpec::tone_plan_hz(mux::FrequencyPlanRequest req) const {
   if (channels != ChipChannels::shared || tips_per_channel == 1) return {lock_in.frequency_hz};
-  const sim::ZActuatorParams act = actuator == ChipActuator::mems ? sim::ZActuatorParams::mems()
-                                                                  : sim::ZActuatorParams::piezotube();
-  mux::FrequencyPlanRequest req;
-  // As ArrayEngine::frequency_plan_request, for the whole chip: tones to deal around neighbours,
-  // clear of the actuator's resonance (and its 2f for an electrostatic one).
+  // The engine's request, for the whole chip: tones to deal around every neighbour on it.
   req.tips_per_channel = mux::tones_needed(chip_topology(),
                                            tips::grid_neighbours(0, n_tips_total, grid_cols_resolved()),
                                            false);
-  req.actuator_resonance_hz = act.resonance_hz;
-  req.resonance_guard_2f = actuator == ChipActuator::mems;
   req.band_lo_hz = band_lo_hz;
   req.band_hi_hz = band_hi_hz;
   req.lpf_order = lock_in.lpf_order;
@@ -185,7 +179,7 @@ SimulatedChip::SimulatedChip(const SimulatedChipSpec& spec, int first, int count
   ec.modulation_amplitude_V = spec_.modulation_V;
   ec.threads = spec_.threads;
   engine_ = std::make_unique<engine::ArrayEngine>(bank_, ec);
-  const std::vector<double> tones = spec_.tone_plan_hz();
+  const std::vector<double> tones = spec_.tone_plan_hz(engine_->frequency_plan_request());
   if (tones.size() > 1) {
     // Dealt over the whole chip (every node deals the same), as ArrayEngine deals a plan.
     const std::vector<int> tone = mux::deal_tones(

@@ -83,8 +83,11 @@ struct SimulatedChipSpec {
   tips::SimulatedTipBankConfig bank_config(const scan::ChipGeometry& geometry, int first,
                                            int count) const;
   std::shared_ptr<const sim::Surface> make_surface() const;
-  // The plan's tones (see the header); shared channels plan once per call.
-  std::vector<double> tone_plan_hz() const;
+  // The plan's tones (see the header); shared channels plan once per call. `engine` is a node
+  // engine's own request (ArrayEngine::frequency_plan_request: resonance and its 2f guard,
+  // modulation depth, crosstalk level); the chip sets the tone count for the whole chip, the band
+  // and the LPF.
+  std::vector<double> tone_plan_hz(mux::FrequencyPlanRequest engine) const;
   mux::ChannelTopology chip_topology() const;  // every tip of the chip
 };
 
