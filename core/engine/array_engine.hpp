@@ -303,6 +303,7 @@ class ArrayEngine {
                   std::int64_t samples) noexcept;
   void commit_samples(std::int64_t samples) noexcept;
   void check(Eigen::Index tip) const;
+  static std::string tip_msg(Eigen::Index tip, const std::string& what);  // "tip k: what"
   // check(tip), and refuses (std::logic_error naming `what`) while a run steps this engine in
   // another thread: every setter and procedure starts with it.
   void check_idle(Eigen::Index tip, const char* what) const;

@@ -1,0 +1,249 @@
+// ArrayEngine's per-tip procedures (approach, switch-over, constant current and di/dz engage,
+// withdraw, hold, lateral position) and the refusals that keep each one safe on the tip and its
+// channel mates. Configuration and calibration are in array_engine.cpp, stepping in
+// array_engine_run.cpp.
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/engine/array_engine.hpp"
+#include "core/engine/engine_stages.hpp"
+#include "sim/units.hpp"
+
+namespace stmarray::engine {
+
+void ArrayEngine::require_no_constant_current_mate(Eigen::Index tip, const char* what) const {
+  // A constant-current loop on a shared channel reads the channel's whole DC current: a second
+  // tip tunnelling there would move it off its gap.
+  for (int j : bank_->topology().tips_on(channel_of_[tip])) {
+    if (j == tip) continue;
+    const loop::ZMode m = loops_.mode(j);
+    if (m == loop::ZMode::constant_current || m == loop::ZMode::switching_over)
+      throw std::logic_error(tip_msg(
+          tip, std::string("cannot ") + what + ": tip " + std::to_string(j) +
+                   ", on the same current channel, is " + loop::to_string(m) +
+                   ", which reads the channel's whole DC current; a second tip tunnelling there "
+                   "would move it off its gap. Withdraw tip " + std::to_string(j) +
+                   " or finish its switch-over to di/dz first"));
+  }
+}
+
+loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                                                   const loop::ApproachParams& params) {
+  check_idle(tip, "begin_approach");
+  if (!std::isfinite(bias_V))
+    throw std::invalid_argument(tip_msg(tip, "approach: bias_V must be finite, got " + num_text(bias_V)));
+  if (loops_.busy(tip) || loops_.mode(tip) == loop::ZMode::constant_current ||
+      loops_.mode(tip) == loop::ZMode::constant_didz)
+    throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
+                                            loop::to_string(loops_.mode(tip))));
+  if (loops_.retracting(tip))
+    throw std::logic_error(tip_msg(tip, "it is still retracting (rate-limited, so that its "
+                                        "mechanically coupled neighbours can follow); approach "
+                                        "once it is fully retracted"));
+  require_no_constant_current_mate(tip, "approach");
+  loop::ApproachParams p = params;
+  p.setpoint_A = setpoint_A;
+  if (channel_is_shared(tip)) {
+    require_separable(tip, lock_in_.params(tip));
+    if (!(tip_mod_nm_[tip] > 0))
+      throw std::invalid_argument(tip_msg(tip, "a shared channel needs a modulation amplitude > 0 "
+                                               "to detect tunnelling from the tip's own tone"));
+    p.detection = loop::Detection::tone;
+    p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
+  }
+  const double gain = z_gain_nm_per_V_[tip];
+  // Current detection reacts within the preamp's delay; tone detection within the lock-in's
+  // settling, so near the surface the fine extension may advance only ~0.1 nm (under the
+  // detection margin) in that time: the tone's pace. Until the channel carries any tunnelling
+  // current (a tenth of the detection threshold: ln 10 / 2 kappa ~ 0.16 nm before it, against
+  // ~0.08 nm of travel in the preamp's delay at full speed) a tone-detecting tip may ramp faster:
+  // at the speed asked for, or by default at the current-detection speed, capped there (a faster
+  // tone ramp overshot into the surface: 1000 nm/s reached 0.16 nm). Beside mates already
+  // tunnelling the channel always carries current: the whole ramp is at the tone's pace then.
+  constexpr double kCurrentSpeed_nm_per_s = 400.0;
+  const bool chosen = p.speed_V_per_s <= 0.0;
+  const bool tone = p.detection == loop::Detection::tone;
+  const double pace = tone ? std::min(kCurrentSpeed_nm_per_s, 0.1 / lpf_settle_time_s(tip)) : kCurrentSpeed_nm_per_s;
+  if (tone) {
+    const double fast = chosen ? kCurrentSpeed_nm_per_s : std::min(p.speed_V_per_s * gain, kCurrentSpeed_nm_per_s);
+    if (!chosen && fast > pace) p.speed_V_per_s = pace / gain;
+    if (chosen || fast > pace) {
+      p.fast_speed_factor = std::min(1000.0, fast / pace);
+      p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
+    }
+  }
+  if (chosen) {
+    const double speed_nm_per_s = pace;
+    p.speed_V_per_s = speed_nm_per_s / gain;
+    if (bank_->electrostatic_resonance_hz() > 0.0) {
+      // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed
+      // in V that is right at its most sensitive end it would crawl near full retraction (70x
+      // slower). Ramp at the same nm/s everywhere instead (capped at 100x the base speed).
+      p.speed_profile_V_per_s = sensitivity_grid(tip);
+      for (double& v : p.speed_profile_V_per_s)
+        v = v > gain / 100.0 ? speed_nm_per_s / v : 100.0 * p.speed_V_per_s;
+    }
+  }
+  if (p.coarse_step_nm <= 0.0)
+    p.coarse_step_nm = 0.6 * (bank_->static_extension_nm(tip, bank_->z_command_max_V()) -
+                              bank_->static_extension_nm(tip, bank_->z_command_min_V()));
+  p.validate();
+  return p;
+}
+
+void ArrayEngine::start_approach(Eigen::Index tip, const loop::ApproachParams& p) {
+  bank_->clear_fault(tip);
+  loops_.clear_fault(tip);
+  loops_.begin_approach(tip, p);
+}
+
+void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,
+                                 const loop::ApproachParams& params) {
+  begin_approach(std::vector<Eigen::Index>{tip}, setpoint_A, bias_V, std::vector<loop::ApproachParams>{params});
+}
+
+void ArrayEngine::begin_approach(const std::vector<Eigen::Index>& tips, double setpoint_A, double bias_V,
+                                 const std::vector<loop::ApproachParams>& params) {
+  if (params.size() != 1 && params.size() != tips.size())
+    throw std::invalid_argument("begin_approach: give one ApproachParams for all tips or one per tip (" +
+                                std::to_string(tips.size()) + " tips, " + std::to_string(params.size()) +
+                                " params)");
+  std::vector<bool> seen(static_cast<std::size_t>(n_), false);
+  std::vector<loop::ApproachParams> ready;
+  ready.reserve(tips.size());
+  for (std::size_t i = 0; i < tips.size(); ++i) {
+    const Eigen::Index k = tips[i];
+    check(k);
+    if (seen[static_cast<std::size_t>(k)])
+      throw std::invalid_argument("begin_approach: tip " + std::to_string(k) + " is listed twice");
+    seen[static_cast<std::size_t>(k)] = true;
+    ready.push_back(prepare_approach(k, setpoint_A, bias_V, params[params.size() == 1 ? 0 : i]));
+  }
+  // Every tip passed: set the biases (put back as they were if the bank refuses one), then start.
+  std::vector<double> before;
+  before.reserve(tips.size());
+  try {
+    for (Eigen::Index k : tips) {
+      before.push_back(bank_->bias_V(k));
+      bank_->set_bias_V(k, bias_V);
+    }
+  } catch (...) {
+    for (std::size_t i = 0; i < before.size(); ++i) bank_->set_bias_V(tips[i], before[i]);
+    throw;
+  }
+  for (std::size_t i = 0; i < tips.size(); ++i) start_approach(tips[i], ready[i]);
+}
+
+double ArrayEngine::lpf_settle_time_s(Eigen::Index tip) {
+  // The step response is simulated; tips share a handful of LPF designs, so remember each.
+  const mux::LockInParams& p = lock_in_.params(tip);
+  for (const auto& [key, t] : settle_cache_)
+    if (key.kind == p.lpf_kind && key.order == p.lpf_order && key.cutoff_hz == p.lpf_cutoff_hz) return t;
+  const double t = lock_in_.settle_time_s(tip, 0.1);
+  settle_cache_.push_back({SettleKey{p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz}, t});
+  return t;
+}
+
+void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverParams& params) {
+  check_idle(tip, "begin_switch_over");
+  if (!(tip_mod_nm_[tip] > 0))
+    throw std::invalid_argument(tip_msg(tip, "switch-over needs a modulation amplitude > 0"));
+  require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
+  loops_.begin_switch_over(tip, params);
+}
+
+void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
+  check_idle(tip, "engage_constant_current");
+  const loop::ZMode own = loops_.mode(tip);
+  if (own == loop::ZMode::withdrawn || own == loop::ZMode::approaching)
+    throw std::logic_error(tip_msg(tip, std::string("constant current engages a tip that is tunnelling "
+                                                    "(held, or in a loop); it is ") +
+                                            loop::to_string(own) + ": approach it first"));
+  if (channel_is_shared(tip)) {
+    for (int j : bank_->topology().tips_on(channel_of_[tip])) {
+      if (j == tip) continue;
+      const loop::ZMode m = loops_.mode(j);
+      if (m != loop::ZMode::withdrawn)
+        throw std::logic_error(
+            tip_msg(tip, "constant-current mode is refused on a shared channel while another tip "
+                         "on it is engaged (tip " + std::to_string(j) + " is " + loop::to_string(m) +
+                         "): the DC current is the sum of all its tips; use constant di/dz"));
+      if (loops_.u_V()[j] > bank_->z_command_min_V())
+        throw std::logic_error(
+            tip_msg(tip, "constant-current mode is refused on a shared channel while another tip on "
+                         "it is still retracting (tip " + std::to_string(j) +
+                         "): its current is still on the channel; engage once it is fully retracted"));
+    }
+  }
+  if (std::isfinite(setpoint_A) && setpoint_A > 0.0 && !(ln_current_A_[tip] > std::log(0.01 * setpoint_A)))
+    throw std::logic_error(tip_msg(tip, "constant current engages a tip that is tunnelling; its current (" +
+                                            num_text(std::exp(ln_current_A_[tip])) +
+                                            " A) is below 1 % of the set-point " + num_text(setpoint_A) +
+                                            " A: approach it first"));
+  loops_.set_cc_setpoint_A(tip, setpoint_A);
+  loops_.engage_constant_current(tip, ln_current_A_[tip]);
+}
+
+void ArrayEngine::withdraw(Eigen::Index tip) {
+  check_idle(tip, "withdraw");
+  if (channel_is_shared(tip)) {
+    // Retract the first 1.5 nm (the current falls by ~e^-22) along a raised cosine, slowly
+    // against the closest tone spacing: a tone whose amplitude changes in time T spreads over
+    // ~1/T, and must stay out of its neighbours' passbands. 40 / spacing, at least 30 ms.
+    const double t = std::max(0.03, min_tone_offset_hz_ > 0 ? 40.0 / min_tone_offset_hz_ : 0.03);
+    loops_.withdraw(tip, 1.5 / z_gain_nm_per_V_[tip], t);
+  } else {
+    loops_.withdraw(tip);
+  }
+}
+
+void ArrayEngine::hold(Eigen::Index tip) {
+  check_idle(tip, "hold");
+  loops_.hold(tip);
+}
+
+void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
+  check_idle(tip, "hold");
+  loops_.hold(tip, modulation_on);
+}
+
+void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
+  check_idle(tip, "hold_at");
+  const double lo = bank_->z_command_min_V();
+  const double hi = bank_->z_command_max_V();
+  if (!(u_V >= lo && u_V <= hi))
+    throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + num_text(lo) + ", " +
+                                                 num_text(hi) + "] V, got " + num_text(u_V)));
+  if (u_V > lo) require_no_constant_current_mate(tip, "hold_at");  // fully retracted: harmless
+  loops_.hold_at(tip, u_V, modulation_on);
+}
+
+void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
+  check_idle(tip, "engage_didz");
+  if (!(tip_mod_nm_[tip] > 0))
+    throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a modulation amplitude > 0"));
+  require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
+  require_no_constant_current_mate(tip, "engage di/dz");
+  if (!modulation_on_[tip])
+    throw std::logic_error(tip_msg(tip, "di/dz feedback needs a lock-in reading, and the tip's modulation "
+                                        "is off (its lock-in reads only noise): hold it with modulation on "
+                                        "(hold(tip, true)) until the lock-in settles first"));
+  if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
+    throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
+                                        "with modulation on until the lock-in settles first"));
+  loops_.set_didz_setpoint_A(tip, setpoint_A);
+  loops_.engage_didz(tip, ln_didz_A_[tip]);
+}
+
+void ArrayEngine::set_lateral_nm(Eigen::Index tip, double x_nm, double y_nm) {
+  check_idle(tip, "set_lateral_nm");
+  if (!std::isfinite(x_nm) || !std::isfinite(y_nm))
+    throw std::invalid_argument(tip_msg(tip, "lateral position must be finite"));
+  x_nm_[tip] = x_nm;
+  y_nm_[tip] = y_nm;
+}
+
+}  // namespace stmarray::engine
