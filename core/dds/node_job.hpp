@@ -25,7 +25,8 @@
 //                   tile (repeatable: scan only these tile indices, e.g. a re-run)
 //   withdraw        retract_s (0.005, [0, 1]): run this long after withdrawing
 //   set_parameters  any of bias_V, cc_setpoint_A, didz_setpoint_A, cc_ki_V_per_s,
-//                   didz_ki_V_per_s, omega_c_rad_s, modulation_frequency_hz, modulation_V
+//                   didz_ki_V_per_s, omega_c_rad_s, modulation_frequency_hz, modulation_V,
+//                   modulation_nm (at the tip; after modulation_V when both are given)
 //   run             exactly one of duration_s ([0, 3600]) or until_sample (engine sample >= 0)
 //   litho           rejected: simulated nodes do not write patterns (yet)
 //

@@ -349,6 +349,8 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
         if (kv.key == "modulation_frequency_hz") eng.set_modulation(k, kv.value);
         if (kv.key == "modulation_V") eng.set_modulation(k, eng.modulation_frequency_hz(k), kv.value);
       }
+      for (const auto& kv : p.values)  // at the tip, at the tone the loop above left
+        if (kv.key == "modulation_nm") eng.set_modulation_nm(k, kv.value);
       if (gains_changed) eng.set_gains(k, gains[i]);
     }
   } catch (const std::exception& e) {

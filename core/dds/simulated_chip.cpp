@@ -77,6 +77,8 @@ void SimulatedChipSpec::validate() const {
           "bias_V = " + num(bias_V) + " must be non-zero and within [-10, 10] V");
   require(std::isfinite(modulation_V) && modulation_V >= 0.0 && modulation_V <= 0.1,
           "modulation_V = " + num(modulation_V) + " must be in [0, 0.1] V");
+  require(std::isfinite(modulation_nm) && modulation_nm <= 1.0,
+          "modulation_nm = " + num(modulation_nm) + " must be <= 1 nm (< 0: the actuator's default, 0: use modulation_V)");
   require(threads >= 1 && threads <= 256, "threads = " + num(threads) + " must be in [1, 256]");
   require(std::isfinite(band_lo_hz) && std::isfinite(band_hi_hz) && band_lo_hz > 0.0 &&
               band_hi_hz > band_lo_hz,
@@ -177,6 +179,10 @@ SimulatedChip::SimulatedChip(const SimulatedChipSpec& spec, int first, int count
   engine::EngineConfig ec;
   ec.lock_in = spec_.lock_in;
   ec.modulation_amplitude_V = spec_.modulation_V;
+  if (spec_.modulation_nm > 0.0)
+    ec.modulation_amplitude_nm = spec_.modulation_nm;
+  else if (spec_.modulation_nm < 0.0 && spec_.actuator == ChipActuator::mems)
+    ec.modulation_amplitude_nm = engine::kPaperModulation_nm;
   ec.threads = spec_.threads;
   engine_ = std::make_unique<engine::ArrayEngine>(bank_, ec);
   const std::vector<double> tones = spec_.tone_plan_hz(engine_->frequency_plan_request());

@@ -70,6 +70,10 @@ struct SimulatedChipSpec {
   // Lock-in and loops.
   mux::LockInParams lock_in;
   double modulation_V = 0.8e-3;
+  // The modulation at the tip (nm) instead, when > 0; < 0 (the default) takes the actuator's
+  // default: modulation_V on a piezotube, engine::kPaperModulation_nm on a MEMS actuator (whose
+  // nm per V is ~35x smaller: 0.8 mV would move it 1.4 pm); 0 uses modulation_V on both.
+  double modulation_nm = -1.0;
   double band_lo_hz = 2000.0;  // tone band on shared channels
   double band_hi_hz = 9000.0;
   int threads = 1;  // engine threads per chip

@@ -16,6 +16,9 @@ namespace stmarray::engine {
 
 namespace {
 constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
+// Largest modulation amplitude at the tip: 2 kappa a ~ 14.5 at 2 eV, the current swinging by
+// e^29 over a period; anything near it is a typing error, not a measurement.
+constexpr double kMaxModulation_nm = 1.0;
 
 }  // namespace
 
@@ -29,6 +32,10 @@ void EngineConfig::validate(double fs) const {
   if (!(modulation_amplitude_V >= 0.0 && modulation_amplitude_V <= kModulationHeadroom_V))
     throw std::invalid_argument("engine: modulation_amplitude_V must be in [0, 0.1] V, got " +
                                 num_text(modulation_amplitude_V));
+  if (!(modulation_amplitude_nm >= 0.0 && modulation_amplitude_nm <= kMaxModulation_nm))
+    throw std::invalid_argument("engine: modulation_amplitude_nm must be in [0, " +
+                                num_text(kMaxModulation_nm) + "] nm (0 = from modulation_amplitude_V), got " +
+                                num_text(modulation_amplitude_nm));
   if (!(nominal_barrier_eV > 0.0 && nominal_barrier_eV < 20.0))
     throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
   if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz >= 0.0))
@@ -106,11 +113,20 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   }
   for (Eigen::Index c = 0; c < n_channels_; ++c) refresh_notches(static_cast<int>(c));
   // Every tip gets the modulation amplitude at the tip that modulation_amplitude_V gives at the
-  // configured reference frequency (the paper's 0.8 mV at 2 kHz -> ~0.05 nm), whatever its tone.
+  // configured reference frequency (the paper's 0.8 mV at 2 kHz -> ~0.05 nm), whatever its tone,
+  // or modulation_amplitude_nm when that is set.
   for (Eigen::Index k = 0; k < n_; ++k) {
-    const double a_ref = config_.modulation_amplitude_V *
-                         std::abs(bank_->z_response_nm_per_V(k, config_.lock_in.frequency_hz));
+    const double a_ref =
+        config_.modulation_amplitude_nm > 0.0
+            ? config_.modulation_amplitude_nm
+            : config_.modulation_amplitude_V *
+                  std::abs(bank_->z_response_nm_per_V(k, config_.lock_in.frequency_hz));
     const double g = std::abs(bank_->z_response_nm_per_V(k, frequency_hz_[k]));
+    if (config_.modulation_amplitude_nm > 0.0 && !(a_ref <= g * kModulationHeadroom_V))
+      throw std::invalid_argument(tip_msg(
+          k, "modulation_amplitude_nm = " + num_text(a_ref) + " nm needs more than the DAC headroom (" +
+                 num_text(kModulationHeadroom_V) + " V) at " + num_text(frequency_hz_[k]) +
+                 " Hz: this actuator reaches at most " + num_text(g * kModulationHeadroom_V) + " nm"));
     if (g > 0) modulation_V_[k] = std::min(a_ref / g, kModulationHeadroom_V);
     requested_mod_nm_[k] = a_ref;
   }
@@ -313,6 +329,21 @@ double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {
 double ArrayEngine::modulation_amplitude_V(Eigen::Index tip) const {
   check(tip);
   return modulation_V_[tip];
+}
+
+void ArrayEngine::set_modulation_nm(Eigen::Index tip, double amplitude_nm) {
+  check_idle(tip, "set_modulation_nm");
+  if (!(amplitude_nm >= 0.0 && amplitude_nm <= kMaxModulation_nm))
+    throw std::invalid_argument(tip_msg(tip, "modulation amplitude at the tip must be in [0, " +
+                                                 num_text(kMaxModulation_nm) + "] nm, got " +
+                                                 num_text(amplitude_nm)));
+  const double g = std::abs(bank_->z_response_nm_per_V(tip, frequency_hz_[tip]));
+  if (!(amplitude_nm <= g * kModulationHeadroom_V))
+    throw std::invalid_argument(tip_msg(
+        tip, "a modulation of " + num_text(amplitude_nm) + " nm at " + num_text(frequency_hz_[tip]) +
+                 " Hz needs more than the DAC headroom (" + num_text(kModulationHeadroom_V) +
+                 " V): this tone reaches at most " + num_text(g * kModulationHeadroom_V) + " nm"));
+  set_modulation(tip, frequency_hz_[tip], amplitude_nm > 0.0 ? amplitude_nm / g : 0.0);
 }
 
 void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params) {

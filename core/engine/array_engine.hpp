@@ -39,10 +39,19 @@ namespace stmarray::engine {
 
 using loop::MaskArray;
 
+// The paper's modulation at the tip: 0.8 mV at 2 kHz on its piezotube moves the tip ~0.05 nm
+// (PHYSICS.md). The default for actuators whose nm per V is far from the piezotube's.
+inline constexpr double kPaperModulation_nm = 0.05;
+
 struct EngineConfig {
   mux::LockInParams lock_in;          // default for every tip (frequency per tip via set_modulation)
   mux::NotchParams notch;
   double modulation_amplitude_V = 0.8e-3;  // [paper] on the z command
+  // > 0: every tip's modulation amplitude at the tip (nm), instead of what modulation_amplitude_V
+  // gives at lock_in.frequency_hz; each tip's voltage is set for it (an actuator's nm per V
+  // differs by orders of magnitude: the paper's 0.8 mV moves a piezotube tip 0.05 nm and a MEMS
+  // tip 1.4 pm). Construction throws if a tip would need more than the DAC headroom (0.1 V).
+  double modulation_amplitude_nm = 0.0;
   double nominal_barrier_eV = 2.0;    // for gain design and set-point prediction [model]
   double cc_crossover_hz = 150.0;     // default constant-current loop crossover [model]
   // di/dz loop crossover; 0 = from each tip's lock-in LPF: 0.85 x the frequency where the LPF's
@@ -144,6 +153,10 @@ class ArrayEngine {
   void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
+  // The amplitude as the modulation at the tip (nm, >= 0): the voltage that moves this tip by
+  // amplitude_nm at its present tone. Throws std::invalid_argument, naming the largest amplitude
+  // this tone allows, if that needs more than the DAC headroom (0.1 V).
+  void set_modulation_nm(Eigen::Index tip, double amplitude_nm);
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
   // Apply a frequency plan. Every channel's tips get distinct tones of the plan, dealt by
   // mux::deal_tones over TipBank::neighbours (an actuator's motion reaches its grid neighbours'

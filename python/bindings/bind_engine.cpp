@@ -149,6 +149,7 @@ Eigen::Index idle_tip(const engine::ArrayEngine& e, Eigen::Index k, const char* 
 
 void bind_engine(py::module_& m) {
   m.def("version", &stmarray::version);
+  m.attr("PAPER_MODULATION_NM") = engine::kPaperModulation_nm;
 
   py::class_<mux::ChannelTopology>(m, "ChannelTopology")
       .def_static("dedicated", &mux::ChannelTopology::dedicated, py::arg("n_tips"))
@@ -296,6 +297,7 @@ void bind_engine(py::module_& m) {
       .def(py::init<>())
       .def_readwrite("lock_in", &EC::lock_in)
       .def_readwrite("modulation_amplitude_V", &EC::modulation_amplitude_V)
+      .def_readwrite("modulation_amplitude_nm", &EC::modulation_amplitude_nm)
       .def_readwrite("nominal_barrier_eV", &EC::nominal_barrier_eV)
       .def_readwrite("cc_crossover_hz", &EC::cc_crossover_hz)
       .def_readwrite("didz_crossover_hz", &EC::didz_crossover_hz)
@@ -330,6 +332,7 @@ void bind_engine(py::module_& m) {
            py::arg("amplitude_V") = -1.0)
       .def("modulation_frequency_hz", &E::modulation_frequency_hz, py::arg("tip"))
       .def("modulation_amplitude_V", &E::modulation_amplitude_V, py::arg("tip"))
+      .def("set_modulation_nm", &E::set_modulation_nm, py::arg("tip"), py::arg("amplitude_nm"))
       .def("set_lock_in", &E::set_lock_in, py::arg("tip"), py::arg("params"))
       .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(tip_index(e, k)); }, py::arg("tip"))
       .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"))

@@ -68,7 +68,8 @@ class Array:
         initial_gap_nm: float = 600.0,
         noise: bool = True,
         quantization: bool = True,
-        modulation_V: float = 0.8e-3,
+        modulation_V: float | None = None,
+        modulation_nm: float | None = None,
         frequency_hz: float = 2e3,
         lpf_cutoff_hz: float = 300.0,
         lpf_order: int = 8,
@@ -92,6 +93,11 @@ class Array:
         """A simulated array with the paper's defaults (PHYSICS.md).
 
         actuator: "piezotube" (4 kHz, Q 15) or "mems" (25 kHz, Q 100, electrostatic).
+        modulation_V / modulation_nm: the modulation amplitude on the z command (V) or at the
+        tip (nm), one or neither. Default: the paper's 0.8 mV on a piezotube (0.05 nm at the
+        tip at 2 kHz); on a MEMS actuator the same 0.05 nm at the tip (about 28 mV: its nm per
+        V is ~35x smaller, and 0.8 mV would move it 1.4 pm, too little to read the barrier from).
+        A tone keeps this modulation at the tip wherever it is planned (up to the DAC's 0.1 V).
         channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp;
         the last channel takes the rest, so tips_per_channel >= n_tips gives one channel of all
         n_tips tips).
@@ -183,7 +189,17 @@ class Array:
         li.lpf_order = _int("lpf_order", lpf_order, lo=_INT32_MIN, hi=_INT32_MAX)
         li.hpf_cutoff_hz = _real("hpf_cutoff_hz", hpf_cutoff_hz)
         ec.lock_in = li
-        ec.modulation_amplitude_V = _real("modulation_V", modulation_V)
+        if modulation_V is not None and modulation_nm is not None:
+            raise ValueError("give modulation_V or modulation_nm, not both (one sets the other)")
+        if modulation_V is not None:
+            ec.modulation_amplitude_V = _real("modulation_V", modulation_V)
+        elif modulation_nm is not None:
+            ec.modulation_amplitude_nm = _real("modulation_nm", modulation_nm)
+            if not ec.modulation_amplitude_nm > 0:
+                raise ValueError(f"modulation_nm must be > 0, got {modulation_nm!r} "
+                                 "(modulation_V=0 switches the modulation off)")
+        elif actuator == "mems":
+            ec.modulation_amplitude_nm = _core.PAPER_MODULATION_NM
         if cc_crossover_hz is not None:
             ec.cc_crossover_hz = _positive("cc_crossover_hz", cc_crossover_hz)
         if didz_crossover_hz is not None:

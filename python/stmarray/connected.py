@@ -86,9 +86,13 @@ class ConnectedArray:
                    channels: str = "dedicated", tips_per_channel: int = 1, surface: str = "corrugated",
                    surface_seed: int = 1, pitch_nm: float = 0.0, field_nm: float = 100.0,
                    grid_cols: int = 0, initial_gap_nm: float = 20.0, bias_V: float = -2.5,
-                   noise: bool = True, domain_id: int | None = None, tag: str | None = None,
-                   lease_s: float = 1.0) -> "ConnectedArray":
-        """A simulated array split over ``nodes`` in-process nodes (contiguous tip ranges)."""
+                   noise: bool = True, modulation_V: float | None = None,
+                   modulation_nm: float | None = None, domain_id: int | None = None,
+                   tag: str | None = None, lease_s: float = 1.0) -> "ConnectedArray":
+        """A simulated array split over ``nodes`` in-process nodes (contiguous tip ranges).
+
+        ``modulation_V`` / ``modulation_nm``: as :meth:`stmarray.Array.simulated` (one or
+        neither; default 0.8 mV on a piezotube, 0.05 nm at the tip on a MEMS actuator)."""
         dds = _dds()
         n_tips, nodes = _int("n_tips", n_tips, lo=1, hi=65536), _int("nodes", nodes)
         if n_tips < 1 or not 1 <= nodes <= n_tips:
@@ -111,6 +115,15 @@ class ConnectedArray:
         spec.initial_gap_nm = _real("initial_gap_nm", initial_gap_nm)
         spec.bias_V = _real("bias_V", bias_V)
         spec.noise = _flag("noise", noise)
+        if modulation_V is not None and modulation_nm is not None:
+            raise ValueError("give modulation_V or modulation_nm, not both (one sets the other)")
+        if modulation_V is not None:
+            spec.modulation_V = _real("modulation_V", modulation_V)
+            spec.modulation_nm = 0.0
+        elif modulation_nm is not None:
+            spec.modulation_nm = _real("modulation_nm", modulation_nm)
+            if not spec.modulation_nm > 0:
+                raise ValueError(f"modulation_nm must be > 0, got {modulation_nm!r}")
         spec.validate()
         bounds = [round(i * n_tips / nodes) for i in range(nodes + 1)]
         started = []

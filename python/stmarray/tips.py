@@ -112,8 +112,18 @@ class TipView:
 
     @property
     def modulation_nm(self) -> float:
-        """Modulation amplitude at the tip (nm), from the bank's calibration."""
+        """Modulation amplitude at the tip (nm), from the bank's calibration. Setting it sets the
+        voltage that moves the tip this far at its present tone (ValueError, naming the largest
+        amplitude the tone reaches, past the DAC's 0.1 V headroom)."""
         return self._array.engine.tip_modulation_nm(self._k)
+
+    @modulation_nm.setter
+    def modulation_nm(self, amplitude_nm: float) -> None:
+        before = self._array.engine.modulation_amplitude_V(self._k)
+        self._array.engine.set_modulation_nm(self._k, _real("modulation_nm", amplitude_nm))
+        if self._array.engine.modulation_amplitude_V(self._k) != before:
+            # The plan's bounds were for the modulation depth it was made with.
+            self._array.rejection_db = None
 
     @property
     def channel(self) -> int:

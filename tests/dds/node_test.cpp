@@ -147,7 +147,7 @@ TEST(Node, LinesAreBitIdenticalToAnInProcessEngine) {
 struct ChipState {
   std::int64_t sample = 0;
   std::vector<int> modes;
-  std::vector<double> bias_V, cc_setpoint_A, didz_setpoint_A, ki, frequency_hz;
+  std::vector<double> bias_V, cc_setpoint_A, didz_setpoint_A, ki, frequency_hz, modulation_nm;
   bool operator==(const ChipState&) const = default;
 };
 
@@ -163,6 +163,7 @@ ChipState snapshot(Node& node) {
       s.didz_setpoint_A.push_back(e.loops().didz_setpoint_A(k));
       s.ki.push_back(e.loops().gains(k).didz_ki_V_per_s);
       s.frequency_hz.push_back(e.modulation_frequency_hz(k));
+      s.modulation_nm.push_back(e.tip_modulation_nm(k));
     }
   });
   return s;
@@ -221,6 +222,11 @@ TEST(Node, MalformedCommandsAreRejectedWithAReasonAndChangeNothing) {
     cases.push_back({c, "cc_setpoint_A = 5 is out of range"});
   }
   {
+    JobCommandMsg c = raw("bad-modulation", JobKind::set_parameters);
+    c.values = {{"modulation_nm", 3.0}};
+    cases.push_back({c, "modulation_nm = 3 is out of range"});
+  }
+  {
     JobCommandMsg c = raw("bad-field", JobKind::scan);
     c.scan = ScanParameters{50.0, 16, 8, 100.0, 0.1, 1, 0};
     cases.push_back({c, "each tip reaches a field of 20 nm"});
@@ -241,11 +247,12 @@ TEST(Node, MalformedCommandsAreRejectedWithAReasonAndChangeNothing) {
   EXPECT_EQ(rig.node->counters().jobs_rejected, cases.size());
 
   // A valid set_parameters does change the node (so the comparison above could fail).
-  auto ok = orc.run(set_parameters_request({{"bias_V", -1.0}, {"didz_ki_V_per_s", 2.0}}), 10.0);
+  auto ok = orc.run(set_parameters_request({{"bias_V", -1.0}, {"didz_ki_V_per_s", 2.0}, {"modulation_nm", 0.03}}), 10.0);
   ASSERT_EQ(ok.phase(), JobPhase::done) << ok.reason();
   const ChipState after = snapshot(*rig.node);
   EXPECT_EQ(after.bias_V, (std::vector<double>{-1.0, -1.0}));
   EXPECT_EQ(after.ki, (std::vector<double>{2.0, 2.0}));
+  for (double a : after.modulation_nm) EXPECT_NEAR(a, 0.03, 1e-12);
   EXPECT_EQ(after.sample, before.sample);
 }
 

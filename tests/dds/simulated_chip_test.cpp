@@ -73,5 +73,25 @@ TEST(SimulatedChip, EverySplitOfAChipGivesItsTipsTheSameGains) {
   EXPECT_DOUBLE_EQ(whole.bank().config().preamp.gain_V_per_A, 4.0 / (12 * 1e-9));
 }
 
+// A MEMS chip takes the paper's modulation at the tip (0.05 nm), not its 0.8 mV, which moves
+// a MEMS tip ~1.4 pm; modulation_nm = 0 keeps the volts, > 0 sets the tip's amplitude.
+TEST(SimulatedChip, MemsChipsModulateTheTipByThePapersAmplitude) {
+  SimulatedChipSpec s;
+  s.n_tips_total = 2;
+  s.actuator = ChipActuator::mems;
+  EXPECT_NEAR(SimulatedChip(s, 0, 2).engine().tip_modulation_nm(1), engine::kPaperModulation_nm, 1e-12);
+  s.modulation_nm = 0.0;
+  const SimulatedChip volts(s, 0, 2);
+  EXPECT_DOUBLE_EQ(volts.engine().modulation_amplitude_V(0), s.modulation_V);
+  EXPECT_LT(volts.engine().tip_modulation_nm(0), 0.005);
+  s.modulation_nm = 0.02;
+  EXPECT_NEAR(SimulatedChip(s, 0, 2).engine().tip_modulation_nm(0), 0.02, 1e-12);
+  s.modulation_nm = 2.0;
+  EXPECT_THROW(SimulatedChip(s, 0, 2), std::invalid_argument);
+  s.actuator = ChipActuator::piezotube;
+  s.modulation_nm = -1.0;
+  EXPECT_DOUBLE_EQ(SimulatedChip(s, 0, 2).engine().modulation_amplitude_V(0), s.modulation_V);
+}
+
 }  // namespace
 }  // namespace stmarray::dds

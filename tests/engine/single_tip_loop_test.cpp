@@ -8,6 +8,7 @@
 #include <complex>
 #include <memory>
 #include <numeric>
+#include <string>
 #include <vector>
 
 #include "core/engine/array_engine.hpp"
@@ -256,6 +257,63 @@ TEST(SingleTip, MemsActuatorApproachesAndSwitchesOver) {
   EXPECT_GT(r.bank->min_gap_nm(0), 0.3);
   r.eng->run_seconds(0.2);
   EXPECT_EQ(r.eng->loops().status(0), loop::TipStatus::tracking);
+}
+
+// The modulation given at the tip, in nm: the engine sets each actuator's voltage for it. With
+// the paper's 0.8 mV a MEMS tip moves only ~1.4 pm and its barrier reads from noise (a spread of
+// 0.4 eV); at 10 pm it is recovered like the piezotube's.
+TEST(SingleTip, MemsBarrierRecoveredWithTheModulationGivenAtTheTip) {
+  engine::EngineConfig ec;
+  ec.modulation_amplitude_nm = 0.01;
+  Rig r = make_rig(true, {}, 300.0, sim::ActuatorKind::mems, ec);
+  EXPECT_NEAR(r.eng->tip_modulation_nm(0), 0.01, 1e-12);
+  EXPECT_NEAR(r.eng->requested_modulation_nm(0), 0.01, 1e-12);
+  // ~35x the piezotube's voltage for the same motion (the MEMS nm per V is that much smaller).
+  EXPECT_GT(r.eng->modulation_amplitude_V(0), 3e-3);
+  approach(r);
+  loop::SwitchOverParams p;
+  p.settle_s = 0.3;
+  p.average_s = 0.1;
+  r.eng->begin_switch_over(0, p);
+  engine::RunControl ctl;
+  ctl.until_idle = true;
+  r.eng->run_seconds(5.0, ctl);
+  ASSERT_EQ(r.eng->loops().mode(0), loop::ZMode::constant_didz);
+  engine::TraceRecorder rec(1, 0);
+  ctl.observer = &rec;
+  ctl.until_idle = false;
+  ctl.decimation = 1000;
+  r.eng->run_seconds(0.3, ctl);
+  const double got = mean(rec.barrier_eV, 0, rec.barrier_eV.size());
+  std::printf("MEMS: barrier 2.00 eV recovered as %.4f eV at a = %.4f nm (%.2f mV)\n", got,
+              r.eng->tip_modulation_nm(0), 1e3 * r.eng->modulation_amplitude_V(0));
+  EXPECT_NEAR(got, 2.0, 0.06);
+}
+
+TEST(SingleTip, ModulationAtTheTipIsCheckedAgainstTheDacHeadroom) {
+  Rig r = make_rig(false, {}, 300.0, sim::ActuatorKind::mems);  // reaches ~0.18 nm at 2 kHz
+  const double f = r.eng->modulation_frequency_hz(0);
+  const double reach_nm = 0.1 * std::abs(r.bank->z_response_nm_per_V(0, f));
+  r.eng->set_modulation_nm(0, 0.02);
+  EXPECT_NEAR(r.eng->tip_modulation_nm(0), 0.02, 1e-12);
+  EXPECT_EQ(r.eng->modulation_frequency_hz(0), f);
+  r.eng->set_modulation_nm(0, 0.0);
+  EXPECT_EQ(r.eng->modulation_amplitude_V(0), 0.0);
+  EXPECT_THROW(r.eng->set_modulation_nm(0, -0.01), std::invalid_argument);
+  EXPECT_THROW(r.eng->set_modulation_nm(0, std::nan("")), std::invalid_argument);
+  try {
+    r.eng->set_modulation_nm(0, 1.01 * reach_nm);
+    ADD_FAILURE() << "a modulation past the DAC headroom was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("reaches at most"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(r.eng->modulation_amplitude_V(0), 0.0);  // the refusal changed nothing
+  // The same rules at construction.
+  engine::EngineConfig ec;
+  ec.modulation_amplitude_nm = 0.5;
+  EXPECT_THROW(make_rig(false, {}, 300.0, sim::ActuatorKind::mems, ec), std::invalid_argument);
+  ec.modulation_amplitude_nm = -1.0;
+  EXPECT_THROW(make_rig(false, {}, 300.0, sim::ActuatorKind::mems, ec), std::invalid_argument);
 }
 
 TEST(SingleTip, EngineRejectsBadRequests) {

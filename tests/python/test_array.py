@@ -51,6 +51,43 @@ def test_mems_actuator_array_runs():
     assert np.all(rec.status == int(sa.TipStatus.tracking))
 
 
+def test_mems_default_modulation_is_the_papers_amplitude_at_the_tip_and_reads_the_barrier():
+    # The paper's 0.8 mV moves a MEMS tip ~1.4 pm; by default a MEMS array gets the paper's
+    # 0.05 nm at the tip instead, and reads the barrier (2 eV on the default surface) as well as
+    # the piezotube does, noise on.
+    array = sa.Array.simulated(n_tips=1, actuator="mems", seed=5, initial_gap_nm=300)
+    assert array.tips[0].modulation_nm == pytest.approx(0.05, rel=1e-9)
+    assert array.tips[0].modulation_V > 20e-3
+    array.approach(progress=False)
+    array.switch_to_didz(progress=False)
+    rec = array.run(0.3, decimation=100)
+    assert np.nanmean(rec.barrier_eV[0]) == pytest.approx(2.0, rel=0.02)
+    assert np.nanstd(rec.barrier_eV[0]) < 0.05
+    volts = sa.Array.simulated(n_tips=1, actuator="mems", modulation_V=0.8e-3)
+    assert volts.tips[0].modulation_nm < 2e-3
+    assert sa.Array.simulated(n_tips=1).tips[0].modulation_V == pytest.approx(0.8e-3)
+
+
+def test_modulation_at_the_tip_is_settable_and_checked():
+    array = sa.Array.simulated(n_tips=2, actuator="mems", channels="shared", tips_per_channel=2)
+    array.plan_frequencies(band_hz=(2000, 6000))
+    assert array.rejection_db is not None
+    tip = array.tips[1]
+    tip.modulation_nm = 0.02
+    assert tip.modulation_nm == pytest.approx(0.02, rel=1e-9)
+    assert array.rejection_db is None  # the plan's bounds were for the old modulation depth
+    with pytest.raises(ValueError, match="reaches at most"):
+        tip.modulation_nm = 0.9
+    assert tip.modulation_nm == pytest.approx(0.02, rel=1e-9)
+    with pytest.raises(ValueError, match="not both"):
+        sa.Array.simulated(n_tips=1, modulation_V=1e-3, modulation_nm=0.01)
+    with pytest.raises(ValueError, match="modulation_nm"):
+        sa.Array.simulated(n_tips=1, modulation_nm=0)
+    with pytest.raises(ValueError, match="reaches at most"):
+        sa.Array.simulated(n_tips=1, actuator="mems", modulation_nm=0.5)
+    assert sa.Array.simulated(n_tips=1, modulation_nm=0.01).tips[0].modulation_nm == pytest.approx(0.01)
+
+
 def test_tip_view_controls_and_withdraw():
     array = sa.Array.simulated(n_tips=1, seed=4)
     tip = array.tips[0]

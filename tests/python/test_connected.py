@@ -96,3 +96,10 @@ def test_in_process_arguments_are_not_coerced():
     ]:
         with pytest.raises(exc, match=match):
             sa.Array.simulated_nodes(**kwargs)
+
+
+def test_in_process_modulation_arguments_are_checked_before_any_node_starts():
+    with pytest.raises(ValueError, match="not both"):
+        sa.Array.simulated_nodes(2, modulation_V=1e-3, modulation_nm=0.01)
+    with pytest.raises(ValueError, match="modulation_nm"):
+        sa.Array.simulated_nodes(2, modulation_nm=-0.01)
