@@ -122,6 +122,12 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
             : config_.modulation_amplitude_V *
                   std::abs(bank_->z_response_nm_per_V(k, config_.lock_in.frequency_hz));
     const double g = std::abs(bank_->z_response_nm_per_V(k, frequency_hz_[k]));
+    if (!(a_ref <= kMaxModulation_nm))
+      throw std::invalid_argument(tip_msg(
+          k, "modulation_amplitude_V = " + num_text(config_.modulation_amplitude_V) + " V moves the tip " +
+                 num_text(a_ref) + " nm at " + num_text(config_.lock_in.frequency_hz) +
+                 " Hz, more than the " + num_text(kMaxModulation_nm) + " nm allowed (the paper's 0.8 mV moves "
+                 "a piezotube tip 0.05 nm); give modulation_amplitude_nm for a depth at the tip"));
     if (config_.modulation_amplitude_nm > 0.0 && !(a_ref <= g * kModulationHeadroom_V))
       throw std::invalid_argument(tip_msg(
           k, "modulation_amplitude_nm = " + num_text(a_ref) + " nm needs more than the DAC headroom (" +
@@ -303,11 +309,41 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                                                  num_text(kModulationHeadroom_V) +
                                                  "] V (the DAC headroom the loops keep; < 0 keeps "
                                                  "the present one), got " + num_text(amplitude_V)));
+  if (!keep_amplitude) {
+    const double a_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+    // A little over the limit is an amplitude set in nm coming back through volts.
+    if (!(a_nm <= kMaxModulation_nm * (1.0 + 1e-9)))
+      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
+                                                   num_text(a_nm) + " nm at " + num_text(frequency_hz) +
+                                                   " Hz, more than the " + num_text(kMaxModulation_nm) +
+                                                   " nm allowed"));
+  }
   if (frequency_hz == frequency_hz_[tip]) {
-    // Only the amplitude: nothing to restart (the lock-in and notches keep the same tone).
+    // Only the amplitude: nothing to restart (the lock-in and notches keep the same tone). But
+    // the lock-in amplitude a loop holds scales with the modulation: in constant di/dz the
+    // set-point follows it (at the gap it holds, the first harmonic goes as I1(2 kappa a), at the
+    // nominal barrier), so the tip stays where it is; modulation off would leave that loop blind
+    // (and, on a shared channel, every mate with it), and approach and switch-over are under way
+    // on the amplitude they started with: refused.
+    const loop::ZMode m = loops_.mode(tip);
+    const bool didz = m == loop::ZMode::constant_didz && !loops_.busy(tip);
+    if ((loops_.busy(tip) && !didz) || m == loop::ZMode::switching_over ||
+        m == loop::ZMode::approaching || (didz && !(amplitude_V > 0.0)))
+      throw std::logic_error(tip_msg(
+          tip, "cannot " + std::string(amplitude_V > 0.0 ? "change its modulation amplitude" : "switch its modulation off") +
+                   " while it is " + std::string(loop::to_string(m)) +
+                   ": its loop reads the lock-in amplitude the modulation makes; hold the tip (or "
+                   "switch it to constant current) first"));
+    const double a_before = tip_mod_nm_[tip];
     modulation_V_[tip] = amplitude_V;
     update_calibration(tip);
     requested_mod_nm_[tip] = tip_mod_nm_[tip];
+    if (didz && a_before > 0.0) {
+      const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+      const double scale = std::cyl_bessel_i(1.0, two_kappa * tip_mod_nm_[tip]) /
+                           std::cyl_bessel_i(1.0, two_kappa * a_before);
+      loops_.set_didz_setpoint_A(tip, loops_.didz_setpoint_A(tip) * scale);
+    }
     return;
   }
   mux::LockInParams p = lock_in_.params(tip);

@@ -42,6 +42,9 @@ using loop::MaskArray;
 // The paper's modulation at the tip: 0.8 mV at 2 kHz on its piezotube moves the tip ~0.05 nm
 // (PHYSICS.md). The default for actuators whose nm per V is far from the piezotube's.
 inline constexpr double kPaperModulation_nm = 0.05;
+// The smallest |bias| an approach accepts: below it the junction (77.5 uS at contact) carries
+// too little current for a nA-scale set-point at any gap outside contact.
+inline constexpr double kMinApproachBias_V = 1e-3;
 
 struct EngineConfig {
   mux::LockInParams lock_in;          // default for every tip (frequency per tip via set_modulation)
@@ -142,7 +145,10 @@ class ArrayEngine {
   // --- per-tip configuration (between runs; validated) ---
   // Sets the tip's modulation tone: oscillator, its lock-in's reference, and the notches on its
   // channel. amplitude_V < 0 keeps the present amplitude.
-  // Setting the present tone is a no-op, and a new amplitude alone restarts nothing. A new tone
+  // Setting the present tone is a no-op, and a new amplitude alone restarts nothing. In constant
+  // di/dz the set-point follows a new amplitude (x I1(2 kappa a') / I1(2 kappa a) at the nominal
+  // barrier: the tip keeps its gap); switching the modulation off there, or any new amplitude
+  // while the tip approaches or switches over, is refused (std::logic_error). A new tone
   // is refused (std::logic_error) while the tip
   // is approaching, switching over, in constant current or constant di/dz, or while a tip on its
   // channel is in constant current or switching over: it restarts the lock-in and the channel's

@@ -35,6 +35,12 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   check_idle(tip, "begin_approach");
   if (!std::isfinite(bias_V))
     throw std::invalid_argument(tip_msg(tip, "approach: bias_V must be finite, got " + num_text(bias_V)));
+  // The junction carries sigma V_b e^{-2 kappa gap}: at a bias this small a nA-scale set-point
+  // needs a gap inside contact (or none at all), and the approach would drive into the sample.
+  if (!(std::abs(bias_V) >= kMinApproachBias_V))
+    throw std::invalid_argument(tip_msg(tip, "approach: |bias_V| must be at least " + num_text(kMinApproachBias_V) +
+                                                 " V (no tunnelling current to detect below it), got " +
+                                                 num_text(bias_V)));
   if (loops_.busy(tip) || loops_.mode(tip) == loop::ZMode::constant_current ||
       loops_.mode(tip) == loop::ZMode::constant_didz)
     throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
@@ -152,6 +158,17 @@ void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverPara
   if (!(tip_mod_nm_[tip] > 0))
     throw std::invalid_argument(tip_msg(tip, "switch-over needs a modulation amplitude > 0"));
   require_separable(tip, lock_in_.params(tip));  // no-op without channel mates
+  // A lock-in switched on with the switch-over reads its tone only once its LPF has settled: a
+  // set-point averaged before that is low (by 6 % at settle_s = 0, and 500x over one sample).
+  if (!modulation_on_[tip]) {
+    const double need = lock_in_.settle_time_s(tip, 1e-3);
+    if (!(params.settle_s >= need))
+      throw std::invalid_argument(tip_msg(tip, "switch-over: settle_s = " + num_text(params.settle_s) +
+                                                   " s is shorter than its lock-in takes to settle (" +
+                                                   num_text(need) + " s to 0.1 %, " +
+                                                   num_text(lock_in_.params(tip).lpf_cutoff_hz) +
+                                                   " Hz LPF); the set-point would be read too low"));
+  }
   loops_.begin_switch_over(tip, params);
 }
 

@@ -35,6 +35,9 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
                     py::object progress, bool truth, bool until_idle, py::object line_scan) {
   if (decimation < 1) throw std::invalid_argument("decimation must be >= 1, got " + std::to_string(decimation));
   if (samples < 0) throw std::invalid_argument("samples must be >= 0");
+  if (!progress.is_none() && !PyCallable_Check(progress.ptr()))
+    throw py::type_error("progress must be None or a callable taking the fraction done, got " +
+                         std::string(py::str(py::repr(progress))));
   const std::int64_t blocks = samples / decimation;
   {
     // The record is reserved up front: say so plainly when it cannot fit.

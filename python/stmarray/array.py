@@ -530,7 +530,7 @@ class Array:
     def approach(
         self,
         setpoint_A: float = 0.5e-9,
-        bias_V: float = -2.5,
+        bias_V: float | None = None,
         *,
         tips=None,
         speed_nm_per_s: float | None = None,
@@ -542,6 +542,9 @@ class Array:
         strict: bool = True,
     ) -> ApproachReport:
         """Approach tips until tunnelling, then hold ``setpoint_A`` (constant current).
+
+        ``bias_V``: the sample bias to approach at (|bias_V| >= 1 mV); None (default) keeps the
+        tips' present bias (``Array.simulated(bias_V=...)``, the paper's -2.5 V by default).
 
         Coarse steps and fine extension alternate as in the paper. On a shared channel each tip
         detects tunnelling from its own tone and engages di/dz feedback at the amplitude predicted
@@ -565,8 +568,14 @@ class Array:
         setpoint_A = _positive("setpoint_A", setpoint_A)
         if not setpoint_A < 1e-6:
             raise ValueError(f"setpoint_A must be below 1 uA, got {setpoint_A!r}")
-        bias_V = _real("bias_V", bias_V)
         idx = self._tips(tips)
+        if bias_V is None:
+            present = sorted({self.bank.bias_V(k) for k in idx})
+            if len(present) > 1:
+                raise ValueError(f"the tips have different biases ({', '.join(f'{b:g}' for b in present)} V): "
+                                 "give bias_V, or approach them in groups")
+            bias_V = present[0]
+        bias_V = _real("bias_V", bias_V)
         progress = _progress(progress)
         strict = _flag("strict", strict)
         speed = None if speed_nm_per_s is None else _positive("speed_nm_per_s", speed_nm_per_s)
@@ -601,8 +610,10 @@ class Array:
         # Let the engaged loops settle onto the set-point (and withdrawn tips retract).
         self._run(self._samples(0.05, dec, name="settle_s", whole_blocks=False, truth=False, check_memory=False),
                   decimation=dec, progress=False, label="settle", truth=False, keep=False)
+        # Engaged means a loop holds the tip within its limits: one whose output sits on a limit
+        # (saturated: e.g. a mechanically coupled neighbour pulled it out of reach) holds nothing.
         engaged = [self.engine.mode(k) in (_core.ZMode.constant_current, _core.ZMode.constant_didz)
-                   for k in idx]
+                   and self.engine.status(k) == _core.TipStatus.tracking for k in idx]
         report = ApproachReport(
             tips=idx,
             engaged=engaged,

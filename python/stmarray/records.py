@@ -101,7 +101,8 @@ class Record:
 
 @dataclass
 class ApproachReport:
-    """Outcome of :meth:`Array.approach` per tip."""
+    """Outcome of :meth:`Array.approach` per tip. ``engaged``: in a loop (constant current or
+    di/dz) and tracking, i.e. not on a limit of its output."""
 
     tips: list[int]
     engaged: list[bool]

@@ -79,6 +79,17 @@ class FlatSurface final : public sim::Surface {
       conductance_S[k] = s.conductance_S;
     }
   }
+  // The engine's path (per sample, per range of tips): constants, like every surface's batch
+  // path is its own vectorised loop (the default falls back to a virtual sample() per tip).
+  void sample_range(const Eigen::ArrayXd&, const Eigen::ArrayXd&, Eigen::ArrayXd& height_nm,
+                    Eigen::ArrayXd& barrier_eV, Eigen::ArrayXd& conductance_S, Eigen::Index begin,
+                    Eigen::Index end) const noexcept override {
+    const sim::SurfaceSample s;
+    const Eigen::Index m = end - begin;
+    height_nm.segment(begin, m).setConstant(s.height_nm);
+    barrier_eV.segment(begin, m).setConstant(s.barrier_eV);
+    conductance_S.segment(begin, m).setConstant(s.conductance_S);
+  }
 };
 
 struct Timing {

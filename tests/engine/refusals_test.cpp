@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "core/engine/array_engine.hpp"
+#include "core/engine/trace_recorder.hpp"
 #include "multiplexer/frequency_planner.hpp"
 #include "sim/surface.hpp"
 #include "tests/benchmarks/naive/paired_engines.hpp"
@@ -144,12 +145,28 @@ TEST(Retune, ANewAmplitudeAloneRestartsNothingAndANaNAmplitudeIsRefused) {
   PairedEngines p = tracking(4, 4);
   ArrayEngine& e = *p.optimised;
   const double f = e.modulation_frequency_hz(1), a = e.modulation_amplitude_V(1);
-  EXPECT_NO_THROW(e.set_modulation(1, f, 0.9 * a));  // tracking in di/dz: allowed
-  EXPECT_EQ(e.modulation_amplitude_V(1), 0.9 * a);
+  // The gap over 0.05 s (the instantaneous one swings by the modulation).
+  const auto mean_gap = [&] {
+    TraceRecorder rec(4, 1);
+    RunControl ctl;
+    ctl.decimation = 5000;
+    ctl.observer = &rec;
+    e.run(5000, ctl);
+    return rec.gap_nm.at(1);
+  };
+  e.run(5000);
+  const double gap = mean_gap(), sp = e.loops().didz_setpoint_A(1);
+  EXPECT_NO_THROW(e.set_modulation(1, f, 0.5 * a));  // tracking in di/dz: the set-point follows
+  EXPECT_EQ(e.modulation_amplitude_V(1), 0.5 * a);
+  EXPECT_NEAR(e.loops().didz_setpoint_A(1) / sp, 0.48, 0.01);  // I1(x/2) / I1(x), x ~ 0.8
   EXPECT_THROW(e.set_modulation(1, f, std::nan("")), std::invalid_argument);
-  EXPECT_EQ(e.modulation_amplitude_V(1), 0.9 * a);
+  // Off would leave the loop (and its channel mates) blind.
+  EXPECT_THROW(e.set_modulation(1, f, 0.0), std::logic_error);
+  EXPECT_EQ(e.modulation_amplitude_V(1), 0.5 * a);
   e.run(20000);
   EXPECT_EQ(tracking_count(e), 4);
+  // The tip kept its gap (with the set-point left as it was it would move ~50 pm closer).
+  EXPECT_NEAR(mean_gap(), gap, 0.003);
 }
 
 TEST(Refusals, ARefusedApproachLeavesTheBiasAsItWas) {

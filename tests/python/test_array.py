@@ -153,3 +153,38 @@ def test_an_exception_in_a_progress_callback_ends_the_run_and_is_raised():
     # The array is still usable.
     array.engine.run(1000, decimation=100)
     assert array.engine.sample - t0 == stopped + 1000
+
+
+def test_approach_keeps_the_constructed_bias_and_refuses_one_too_small_to_tunnel():
+    array = sa.Array.simulated(n_tips=2, seed=2, bias_V=-1.0)
+    with pytest.raises(ValueError, match="bias_V"):
+        array.approach(bias_V=0.0, progress=False)
+    with pytest.raises(ValueError, match="bias_V"):
+        array.approach(bias_V=1e-9, progress=False)
+    assert array.bank.bias_V(0) == -1.0 and array.tips[0].mode == "withdrawn"  # nothing changed
+    array.approach(progress=False)
+    assert [array.bank.bias_V(k) for k in range(2)] == [-1.0, -1.0]
+    rec = array.run(0.05, decimation=100)
+    # The junction law's gap for 0.5 nA at -1 V (0.824 nm), not at the paper's -2.5 V (0.888 nm).
+    assert np.mean(rec.gap_nm) == pytest.approx(0.824, abs=0.01)
+    array.bank.set_bias_V(1, -2.0)
+    array.withdraw()
+    array.run(0.05)
+    with pytest.raises(ValueError, match="different biases"):
+        array.approach(progress=False)
+
+
+def test_switch_over_refuses_a_settle_time_shorter_than_the_lock_in_and_modulation_off_in_didz():
+    array = sa.Array.simulated(n_tips=1, seed=2)
+    array.approach(progress=False)
+    with pytest.raises(ValueError, match="settle"):
+        array.switch_to_didz(settle_s=0.0, progress=False)
+    assert array.tips[0].mode == "constant_current"
+    array.switch_to_didz(progress=False)
+    with pytest.raises(RuntimeError, match="modulation off"):
+        array.tips[0].modulation_nm = 0.0
+    sp = array.tips[0].didz_setpoint_A
+    array.tips[0].modulation_nm = 0.04  # the set-point follows: the tip keeps its gap
+    assert array.tips[0].didz_setpoint_A < 0.85 * sp
+    with pytest.raises(ValueError, match="more than the 1 nm"):
+        sa.Array.simulated(n_tips=1, modulation_V=0.1)
