@@ -108,6 +108,17 @@ void xoshiro_step(std::uint64_t* __restrict s0, std::uint64_t* __restrict s1,
   }
 }
 
+// out[k] = hi / 2^32 - lo / 2^32 of draw uu[k] (exact in double: both halves are integers
+// below 2^32).
+[[gnu::noinline]] void triangular_of(const std::uint64_t* __restrict uu, double* __restrict out,
+                                     std::int64_t begin, std::int64_t end) noexcept {
+  for (std::int64_t k = begin; k < end; ++k) {
+    const auto hi = static_cast<std::int64_t>(uu[k] >> 32);
+    const auto lo = static_cast<std::int64_t>(uu[k] & 0xFFFFFFFFu);
+    out[k] = static_cast<double>(hi - lo) * 0x1.0p-32;
+  }
+}
+
 // out[k] = the ziggurat's common-case normal for draw uu[k]; rej[k] = 1 where the draw fell
 // outside its layer's core (Rng::normal's first test). Out of line: inlined into its caller
 // the loop does not vectorise (GCC 12).
@@ -220,6 +231,12 @@ double RngBank::normal(std::int64_t k) noexcept {
   const double x = r.normal();
   store(k, r);
   return x;
+}
+
+void RngBank::triangular(double* out_, std::int64_t begin, std::int64_t end) noexcept {
+  if (end <= begin) return;
+  xoshiro_step<false>(s0_.data(), s1_.data(), s2_.data(), s3_.data(), u_.data(), nullptr, begin, end);
+  triangular_of(u_.data(), out_, begin, end);
 }
 
 void RngBank::normal(double* out_, std::int64_t begin, std::int64_t end,

@@ -86,6 +86,10 @@ class RngBank {
               const std::uint8_t* active = nullptr) noexcept;
   // One draw of one stream (scalar).
   double normal(std::int64_t k) noexcept;
+  // out[k] = u1 - u2 for two uniforms in [0, 1) from the two 32-bit halves of stream k's next
+  // 64-bit draw: triangular on (-1, 1) (TPDF dither). Vectorised; the same bits per stream
+  // whatever the range.
+  void triangular(double* out, std::int64_t begin, std::int64_t end) noexcept;
 
  private:
   std::vector<std::uint64_t> s0_, s1_, s2_, s3_;

@@ -56,6 +56,14 @@ class CorrugatedSurface final : public Surface {
   };
   explicit CorrugatedSurface(const Params& params);
   SurfaceSample sample(double x_nm, double y_nm) const override;
+  // The same fields as sample(), bit for bit, in SIMD lanes.
+  void sample_many(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                   Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
+                   Eigen::ArrayXd& conductance_S) const noexcept override;
+  void sample_range(const Eigen::ArrayXd& x_nm, const Eigen::ArrayXd& y_nm,
+                    Eigen::ArrayXd& height_nm, Eigen::ArrayXd& barrier_eV,
+                    Eigen::ArrayXd& conductance_S, Eigen::Index begin,
+                    Eigen::Index end) const noexcept override;
   const Params& params() const { return params_; }
   // Mutable so a scenario (e.g. a crash test) can raise a step while the engine is paused.
   void set_params(const Params& params);

@@ -18,6 +18,7 @@ constexpr std::uint64_t kStreams = 8;
 constexpr std::uint64_t kStreamThermal = 1;
 constexpr std::uint64_t kStreamShot = 2;
 constexpr std::uint64_t kStreamPreamp = 3;
+constexpr std::uint64_t kStreamDither = 4;
 
 std::string where(const char* what) { return std::string("SimulatedTipBank: ") + what; }
 }  // namespace
@@ -127,12 +128,15 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   actuators_.set_thermal_noise(config_.thermal_noise);
   shot_rng_ = sim::RngBank(n_);
   shot_draw_.setZero(n_);
+  dither_rng_ = sim::RngBank(n_);
+  dither_draw_.setZero(n_);
   for (Eigen::Index k = 0; k < n_; ++k) {
     const std::uint64_t id = static_cast<std::uint64_t>(config_.first_tip_id + k);
     hv_.configure(k, config_.hv_amplifier);
     actuators_.configure(k, config_.actuator);
     actuators_.set_seed(k, sim::derive_seed(config_.seed, id * kStreams + kStreamThermal));
     shot_rng_.seed(k, sim::derive_seed(config_.seed, id * kStreams + kStreamShot));
+    dither_rng_.seed(k, sim::derive_seed(config_.seed, id * kStreams + kStreamDither));
   }
   preamps_.set_noise(config_.preamp_noise);
   for (Eigen::Index c = 0; c < topology_.n_channels(); ++c) {
@@ -394,7 +398,11 @@ void SimulatedTipBank::step_shard(Eigen::Index tb, Eigen::Index te, Eigen::Index
   const Eigen::ArrayXd& d_prev = drive_ring_V_[r_prev];
 
   // DAC and HV amplifier; the actuator sees the HV output held over this sample.
-  if (config_.quantization) {
+  if (config_.quantization && config_.dac_dither) {
+    dither_rng_.triangular(dither_draw_.data(), tb, te);
+    for (Eigen::Index k = tb; k < te; ++k)
+      dac_V_[k] = quantize(z_command_V[k] + dither_draw_[k] * dac_lsb_, dac_lsb_, dac_half_codes_);
+  } else if (config_.quantization) {
     for (Eigen::Index k = tb; k < te; ++k) dac_V_[k] = quantize(z_command_V[k], dac_lsb_, dac_half_codes_);
   } else {
     dac_V_.segment(tb, m) = z_command_V.segment(tb, m).max(-config_.dac.range_V).min(config_.dac.range_V);
@@ -543,6 +551,25 @@ std::complex<double> SimulatedTipBank::z_response_at_nm_per_V(Eigen::Index tip, 
   const double u = std::clamp(std::isfinite(z_command_V) ? z_command_V : 0.0, z_command_min_V(), z_command_max_V());
   return hv_.response(tip, frequency_hz) *
          actuators_.response_nm_per_V(tip, frequency_hz, config_.hv_amplifier.gain * u);
+}
+
+double SimulatedTipBank::adc_lsb_V() const noexcept {
+  if (!config_.quantization) return 0.0;
+  if (config_.preamp_noise) {
+    const sim::PreampParams& p = config_.preamp;
+    const double noise_V = p.input_noise_A_per_rtHz * p.gain_V_per_A * std::sqrt(0.5 * kPi * p.cutoff_hz);
+    if (noise_V >= adc_lsb_) return 0.0;
+  }
+  return adc_lsb_;
+}
+
+double SimulatedTipBank::mechanical_gain(Eigen::Index tip, double frequency_hz) const {
+  check(tip);
+  // The actuator's response to its drive at the operating point, relative to its static one:
+  // the force per volt cancels, the mechanics (resonance, electrostatic softening) remain.
+  const double op_drive = hv_.output_V()[tip];
+  const double dc = std::abs(actuators_.response_nm_per_V(tip, 0.0, op_drive));
+  return dc > 0.0 ? std::abs(actuators_.response_nm_per_V(tip, frequency_hz, op_drive)) / dc : 1.0;
 }
 
 std::complex<double> SimulatedTipBank::current_response_V_per_A(Eigen::Index channel,

@@ -64,6 +64,13 @@ struct SimulatedTipBankConfig {
   bool preamp_noise = true;
   bool thermal_noise = true;
   bool quantization = true;
+  // With quantization, add triangular (TPDF) dither of +-1 DAC step to the z command before the
+  // DAC quantizes it, as precision DSP controllers do: the DAC's error becomes white noise
+  // (variance LSB^2 / 4) independent of the command. Undithered, a tip's modulation of a few
+  // tens of steps is a staircase whose harmonics alias everywhere, and on a shared channel some
+  // land exactly on a mate's tone (50-60 dB below it for the paper's 0.8 mV). Off by default
+  // here (the frozen naive reference has no dither); stmarray.Array.simulated turns it on.
+  bool dac_dither = false;
   // A Si100Surface is sampled through a per-tip feature cache (sim/surface_cache.hpp): the same
   // bits, about half the cost for scanning tips, ~4.4 kB per tip.
   bool surface_cache = true;
@@ -130,6 +137,14 @@ class SimulatedTipBank final : public TipBank {
   std::complex<double> current_response_V_per_A(Eigen::Index channel,
                                                   double frequency_hz) const override;
   double adc_full_scale_V() const noexcept override { return config_.adc.range_V; }
+  // 0 when dithered: the DAC's error is then noise, not spurs on a mate's tone.
+  double dac_lsb_V() const noexcept override {
+    return config_.quantization && !config_.dac_dither ? dac_lsb_ : 0.0;
+  }
+  // 0 when the preamp's own noise at the ADC (first-order: density R sqrt(pi f_c / 2)) exceeds
+  // a step: it dithers the ADC, whose error is then noise too.
+  double adc_lsb_V() const noexcept override;
+  double mechanical_gain(Eigen::Index tip, double frequency_hz) const override;
   double electrostatic_resonance_hz() const noexcept override {
     return config_.actuator.kind == sim::ActuatorKind::mems ? config_.actuator.resonance_hz : 0.0;
   }
@@ -185,6 +200,8 @@ class SimulatedTipBank final : public TipBank {
   sim::PreampBank preamps_;
   sim::RngBank shot_rng_;     // one shot-noise stream per tip
   Eigen::ArrayXd shot_draw_;  // scratch: this sample's draws
+  sim::RngBank dither_rng_;     // one DAC-dither stream per tip (dac_dither)
+  Eigen::ArrayXd dither_draw_;  // scratch: this sample's dither, in DAC steps
   std::vector<Eigen::Vector2d> origin_;
   std::vector<int> neighbour_start_, neighbour_index_;  // CSR over grid neighbours
   std::vector<int> channel_of_;

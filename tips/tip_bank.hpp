@@ -115,6 +115,15 @@ class TipBank {
   virtual double mechanical_coupling() const noexcept { return 0.0; }
   // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
+  // One step of the z-command DAC and of the current ADC (V); 0 if the bank does not quantize
+  // (or does not know). A converter's error is at most half a step, which bounds the spurs it
+  // can put on a tip's reading (ArrayEngine::rejection_floors).
+  virtual double dac_lsb_V() const noexcept { return 0.0; }
+  virtual double adc_lsb_V() const noexcept { return 0.0; }
+  // |z at frequency_hz / z static| of this tip's actuator under a force on its mechanics (its
+  // resonance, without the drive electronics): how much harder a neighbour's motion at that
+  // frequency moves it than a static one, per unit of mechanical_coupling(). 1 if unknown.
+  virtual double mechanical_gain(Eigen::Index tip, double frequency_hz) const { return 1.0; }
 
   Eigen::Index n_channels() const noexcept { return topology().n_channels(); }
 

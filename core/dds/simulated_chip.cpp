@@ -137,6 +137,7 @@ tips::SimulatedTipBankConfig SimulatedChipSpec::bank_config(const scan::ChipGeom
   cfg.initial_gap_nm = initial_gap_nm;
   cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = noise;
   cfg.quantization = quantization;
+  cfg.dac_dither = dac_dither;
   geometry.apply_to(cfg);
   return cfg;
 }

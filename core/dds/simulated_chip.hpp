@@ -67,6 +67,7 @@ struct SimulatedChipSpec {
   double bias_V = -2.5;
   bool noise = true;
   bool quantization = true;
+  bool dac_dither = true;  // TPDF dither on the z DAC (tips::SimulatedTipBankConfig::dac_dither)
   // Lock-in and loops.
   mux::LockInParams lock_in;
   double modulation_V = 0.8e-3;

@@ -461,22 +461,6 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
   min_tone_offset_hz_ = plan.min_offset_hz;
 }
 
-double ArrayEngine::tone_tilt_db() const {
-  double worst = 0.0;
-  for (Eigen::Index c = 0; c < n_channels_; ++c) {
-    const auto& on = bank_->topology().tips_on(c);
-    if (on.size() < 2) continue;
-    double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
-    for (int k : on) {
-      const double a = predicted_didz_raw_A(k, 1e-9);
-      lo = std::min(lo, a);
-      hi = std::max(hi, a);
-    }
-    if (lo > 0.0) worst = std::max(worst, 20.0 * std::log10(hi / lo));
-  }
-  return worst;
-}
-
 mux::Neighbours ArrayEngine::neighbour_lists() const {
   mux::Neighbours nb(static_cast<std::size_t>(n_));
   for (Eigen::Index k = 0; k < n_; ++k) nb[static_cast<std::size_t>(k)] = bank_->neighbours(k);

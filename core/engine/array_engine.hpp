@@ -19,10 +19,12 @@
 // calibrated di/dz in A/m, topography in nm (−u times the tip's DC z sensitivity).
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <atomic>
 #include <thread>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -45,6 +47,16 @@ inline constexpr double kPaperModulation_nm = 0.05;
 // The smallest |bias| an approach accepts: below it the junction (77.5 uS at contact) carries
 // too little current for a nA-scale set-point at any gap outside contact.
 inline constexpr double kMinApproachBias_V = 1e-3;
+
+// Bounds on how much a channel mate's tone coming or going can move a tip's lock-in reading,
+// relative to the tip's own signal, from what no frequency plan can place (dB; +inf where the
+// effect is absent). See ArrayEngine::rejection_floors.
+struct RejectionFloors {
+  double dac_db = std::numeric_limits<double>::infinity();       // a mate's DAC quantization
+  double adc_db = std::numeric_limits<double>::infinity();       // the channel's ADC quantization
+  double coupling_db = std::numeric_limits<double>::infinity();  // own tone via coupled mates
+  double min_db() const noexcept { return std::min(dac_db, std::min(adc_db, coupling_db)); }
+};
 
 struct EngineConfig {
   mux::LockInParams lock_in;          // default for every tip (frequency per tip via set_modulation)
@@ -191,6 +203,27 @@ class ArrayEngine {
   // (0 without shared channels): a plan's guarantee less this bounds each tip's reading against
   // its own signal.
   double tone_tilt_db() const;
+  // What a frequency plan cannot keep out of a tip's passband, as bounds on the change a mate's
+  // tone coming or going makes to the tip's reading (relative to its own, mates at the same
+  // current; shared channels only):
+  // - dac_db (undithered DACs only: SimulatedTipBankConfig::dac_dither): a mate's DAC
+  //   quantizes its modulation into a staircase whose harmonics alias everywhere (a tone on an
+  //   fs/m grid is periodic, so some land exactly on this tip's tone). The DAC error is at most
+  //   half a step, so any one component of it reads at most one step (LSB), moving the mate by
+  //   LSB |G(f)|; its junction brings components at f_tip -+ k f_mate onto f_tip with weight
+  //   I_k(x_mate). Loose where a resonance amplifies a sideband (a piezotube plan of 5-9 kHz
+  //   tones: ~30 dB against 54 dB measured); with dither the error is noise and this is +inf.
+  // - adc_db: the channel's ADC error changes by at most a step when a tone comes or goes:
+  //   -20 log10(2 LSB / the tip's tone at the ADC at its current set-point).
+  // - coupling_db: a channel mate b whose coupled neighbour plays the tip's tone (the tip
+  //   itself, or a tip on another channel with the same tone) carries that tone in its
+  //   junction, scaled by the DC factor I0(x_b) of b's own modulation, at zero offset: sum over
+  //   mates of c |M_b(f_tip)| sum_n x_n (I0(x_b) - 1), against the tip's own 2 I1(x_tip).
+  //   (Withdrawing b takes its whole return away, I0(x_b) instead of I0(x_b) - 1: that is the
+  //   mechanical crosstalk a withdrawal shows, not a tone's.)
+  // Conservative (worst-case phases, every step of error on the one frequency); +inf where the
+  // bank does not quantize or nothing is coupled.
+  RejectionFloors rejection_floors() const;
   void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
   // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
   loop::LoopGains designed_gains(Eigen::Index tip) const;

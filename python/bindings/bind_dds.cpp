@@ -139,6 +139,7 @@ void bind_dds(py::module_& parent) {
       .def_readwrite("quantization", &S::quantization)
       .def_readwrite("modulation_V", &S::modulation_V)
       .def_readwrite("modulation_nm", &S::modulation_nm)
+      .def_readwrite("dac_dither", &S::dac_dither)
       .def_readwrite("threads", &S::threads)
       .def("validate", &S::validate);
 

@@ -153,6 +153,17 @@ Eigen::Index idle_tip(const engine::ArrayEngine& e, Eigen::Index k, const char* 
 void bind_engine(py::module_& m) {
   m.def("version", &stmarray::version);
   m.attr("PAPER_MODULATION_NM") = engine::kPaperModulation_nm;
+  py::class_<engine::RejectionFloors>(m, "RejectionFloors",
+                                      "Bounds (dB) from what no frequency plan can place: DAC and ADC "
+                                      "quantization, own tone returned by coupled channel mates")
+      .def_readonly("dac_db", &engine::RejectionFloors::dac_db)
+      .def_readonly("adc_db", &engine::RejectionFloors::adc_db)
+      .def_readonly("coupling_db", &engine::RejectionFloors::coupling_db)
+      .def_property_readonly("min_db", &engine::RejectionFloors::min_db)
+      .def("__repr__", [](const engine::RejectionFloors& f) {
+        return "RejectionFloors(dac_db=" + std::to_string(f.dac_db) + ", adc_db=" + std::to_string(f.adc_db) +
+               ", coupling_db=" + std::to_string(f.coupling_db) + ")";
+      });
 
   py::class_<mux::ChannelTopology>(m, "ChannelTopology")
       .def_static("dedicated", &mux::ChannelTopology::dedicated, py::arg("n_tips"))
@@ -202,6 +213,7 @@ void bind_engine(py::module_& m) {
       .def_readwrite("preamp_noise", &BC::preamp_noise)
       .def_readwrite("thermal_noise", &BC::thermal_noise)
       .def_readwrite("quantization", &BC::quantization)
+      .def_readwrite("dac_dither", &BC::dac_dither)
       .def_readwrite("surface_cache", &BC::surface_cache)
       .def_readwrite("crosstalk", &BC::crosstalk)
       .def_readwrite("origin_nm", &BC::origin_nm)
@@ -345,6 +357,7 @@ void bind_engine(py::module_& m) {
       .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(tip_index(e, k)); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
       .def("tone_tilt_db", &E::tone_tilt_db)
+      .def("rejection_floors", &E::rejection_floors)
       .def("begin_approach",
            py::overload_cast<Eigen::Index, double, double, const loop::ApproachParams&>(&E::begin_approach),
            py::arg("tip"), py::arg("setpoint_A"), py::arg("bias_V"), py::arg("params") = loop::ApproachParams{})

@@ -51,6 +51,7 @@ class Array:
         self.tips = _TipList(self)
         self.frequency_plan = None
         self.rejection_db = None
+        self.rejection_floors = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -68,6 +69,7 @@ class Array:
         initial_gap_nm: float = 600.0,
         noise: bool = True,
         quantization: bool = True,
+        dac_dither: bool = True,
         modulation_V: float | None = None,
         modulation_nm: float | None = None,
         frequency_hz: float = 2e3,
@@ -93,6 +95,10 @@ class Array:
         """A simulated array with the paper's defaults (PHYSICS.md).
 
         actuator: "piezotube" (4 kHz, Q 15) or "mems" (25 kHz, Q 100, electrostatic).
+        quantization: the 20-bit DAC and ADC on +-10 V [paper]; ``dac_dither`` (default on)
+        adds +-1 step of triangular dither to the z command before the DAC, so that its error
+        is white noise rather than harmonics of each tip's modulation staircase, which alias
+        onto channel mates' tones (50-60 dB below them, whatever the frequency plan).
         modulation_V / modulation_nm: the modulation amplitude on the z command (V) or at the
         tip (nm), one or neither. Default: the paper's 0.8 mV on a piezotube (0.05 nm at the
         tip at 2 kHz); on a MEMS actuator the same 0.05 nm at the tip (about 28 mV: its nm per
@@ -130,6 +136,7 @@ class Array:
         pitch_nm = _real("pitch_nm", pitch_nm)
         noise = _flag("noise", noise)
         quantization = _flag("quantization", quantization)
+        dac_dither = _flag("dac_dither", dac_dither)
         if isinstance(calibration_errors, np.bool_):
             calibration_errors = bool(calibration_errors)
         if not (calibration_errors is None or isinstance(calibration_errors, (bool, dict))):
@@ -168,6 +175,7 @@ class Array:
         cfg.initial_gap_nm = _positive("initial_gap_nm", initial_gap_nm)
         cfg.shot_noise = cfg.preamp_noise = cfg.thermal_noise = noise
         cfg.quantization = quantization
+        cfg.dac_dither = dac_dither
         cfg.pitch_nm = pitch_nm
         geometry = _scan.chip_geometry(n_tips=n_tips, pitch_nm=pitch_nm, grid_cols=grid_cols, field_nm=field_nm,
                                        calibration_errors=calibration_errors, first_tip_id=first_tip_id,
@@ -482,10 +490,15 @@ class Array:
           83.7.
         - ``plan.aggregate_rejection_db``: every interferer in phase (a loose bound: most
           products need crosstalk to exist).
-        - ``array.rejection_db``: the removal bound at the ADC, where the preamp's roll-off
-          favours lower tones (and, in this sampled simulation, a harmonic's alias as much as a
-          tone at the alias): the bound on how much adding or removing any one mate's tone
-          changes a tip's reading, relative to the tip's own.
+        - ``array.rejection_db``: the bound on how much adding or removing any one mate's tone
+          changes a tip's (mean) reading, relative to the tip's own: the removal bound at the
+          ADC, where the preamp's roll-off favours lower tones (and, in this sampled simulation,
+          a harmonic's alias as much as a tone at the alias), or, if lower, what no plan can
+          place (``array.rejection_floors``, :meth:`ArrayEngine.rejection_floors`): an
+          undithered DAC's staircase harmonics (``dac_dither=False``), an ADC that no noise
+          dithers (``noise=False``), and the tip's own tone returned, at zero offset, by a
+          mechanically coupled channel mate whose own modulation scales it. Withdrawing a
+          coupled mate takes its whole return away: mechanical crosstalk, reported apart.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
@@ -512,7 +525,9 @@ class Array:
             before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
             self.frequency_plan = plan
-            self.rejection_db = plan.removal_rejection_db - self.engine.tone_tilt_db()
+            floors = self.engine.rejection_floors()
+            self.rejection_floors = floors
+            self.rejection_db = min(plan.removal_rejection_db - self.engine.tone_tilt_db(), floors.min_db)
             short = [k for k in range(self.n_tips)
                      if self.engine.tip_modulation_nm(k) < before[k] * (1 - 1e-6)]
             if short:

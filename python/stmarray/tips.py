@@ -105,6 +105,7 @@ class TipView:
         self._array.engine.set_modulation(self._k, f)
         if f != before:
             self._array.rejection_db = None
+            self._array.rejection_floors = None
 
     @property
     def modulation_V(self) -> float:
@@ -124,6 +125,7 @@ class TipView:
         if self._array.engine.modulation_amplitude_V(self._k) != before:
             # The plan's bounds were for the modulation depth it was made with.
             self._array.rejection_db = None
+            self._array.rejection_floors = None
 
     @property
     def channel(self) -> int:

@@ -232,18 +232,22 @@ TEST(QosBehaviour, ReliableWriterIsHeldBackWhenTheReaderIsFull) {
   ASSERT_TRUE(writer.wait_for_subscriptions(1, 10.0));
   ASSERT_TRUE(reader.wait_for_publications(1, 10.0));  // else nobody acknowledges yet
   MessageFactory factory(5);
-  int ok = 0;
+  int ok = 0, early = 0;
   double blocked_s = 0.0;
   for (int k = 0; k < 20000; ++k) {
-    const auto line = factory.scan_line("job-full", 0, 0, static_cast<std::uint32_t>(k),
+    const auto line = factory.scan_line("job-full", 0, 0, static_cast<std::uint32_t>(ok),
                                         ScanDirection::forward, 16);
     const double t = now_s();
     if (writer.write(line) == WriteStatus::timeout) {
       blocked_s = now_s() - t;
+      // On a loaded machine an ACK can come later than max_blocking_time while the reader
+      // still has room: that is flow control, not a full reader. Write the line again.
+      if (ok < 1024 && ++early <= 5) continue;
       break;
     }
     ++ok;
   }
+  if (early > 0) std::printf("[ measure  ] %d early flow-control timeouts (loaded machine)\n", early);
   std::printf("[ measure  ] reader full after %d lines; blocked write returned after %.3f s\n", ok,
               blocked_s);
   EXPECT_GE(ok, 1024) << "at least the reader's cache must fill before blocking";

@@ -252,6 +252,52 @@ def test_removing_one_tone_changes_a_mates_reading_by_no_more_than_the_array_rej
     assert a.rejection_db >= plan.required_rejection_db
 
 
+def _mean_shift_db(sim, remove):
+    # Twin arrays (same seed), held at their gaps with the tones on; in one, one tip's tone is
+    # taken away. The worst mean change of a channel mate's reading, relative to its own.
+    twins = []
+    for _ in range(2):
+        a = sa.Array.simulated(seed=3, noise=False, **sim)
+        a.plan_frequencies()
+        a.approach(progress=False)
+        for t in a.tips:
+            t.hold()
+        a.run(0.3, decimation=1000)
+        twins.append(a)
+    twins[1].tips[remove].modulation_nm = 0.0
+    skip = 15000
+    ra, rb = twins[0].run(0.5, decimation=1), twins[1].run(0.5, decimation=1)
+    mates = [k for k in range(twins[0].n_tips)
+             if k != remove and twins[0].tips[k].channel == twins[0].tips[remove].channel]
+    worst = max(abs(np.mean(rb.didz_raw_A[k, skip:] - ra.didz_raw_A[k, skip:])) / np.mean(ra.didz_raw_A[k, skip:])
+                for k in mates)
+    return 20 * np.log10(worst), twins[0]
+
+
+@pytest.mark.parametrize("sim, remove", [
+    # Undithered, a tip's modulation of ~30-250 DAC steps is a staircase whose harmonics alias onto
+    # its mates' tones: 54.5 dB measured, where the plan (ideal converters) promises 78.8.
+    (dict(n_tips=4, channels="shared", tips_per_channel=4, dac_dither=False), 1),
+    # Dithered (the default), that error is noise: the plan's figure again (ADC undithered here,
+    # noise off: its floor, 60.8 dB, is what rejection_db says).
+    (dict(n_tips=4, channels="shared", tips_per_channel=4), 1),
+    (dict(n_tips=4, channels="shared", tips_per_channel=4, actuator="mems", dac_dither=False), 3),
+    # Coupled mates on one channel return each other's tones, scaled by their own modulation's
+    # DC factor, at zero offset (two paths here: a tip's own tone, and its twin on the other channel).
+    (dict(n_tips=4, channels="shared", tips_per_channel=2, quantization=False, mechanical_coupling=0.01,
+          grid_cols=2, pitch_nm=1000.0), 1),
+])
+def test_a_tone_taken_away_moves_its_mates_readings_by_less_than_the_arrays_rejection(sim, remove):
+    shift_db, a = _mean_shift_db(sim, remove)
+    floors = a.rejection_floors
+    assert a.rejection_db <= floors.min_db
+    assert shift_db <= -a.rejection_db, (shift_db, a.rejection_db, floors)
+    if not sim.get("dac_dither", True) or not sim.get("quantization", True) or "mechanical_coupling" in sim:
+        assert floors.min_db < a.frequency_plan.removal_rejection_db  # a floor sets the figure
+    if sim.get("dac_dither", True):
+        assert floors.dac_db == float("inf")
+
+
 def test_a_shared_channel_approach_from_microns_away_ramps_fast_until_the_channel_sees_current():
     # Tone detection needs the lock-in to settle (~20 nm/s of ramp); until the channel carries
     # any tunnelling current the tips ramp at the current-detection speed (400 nm/s). From 3 um

@@ -215,3 +215,38 @@ TEST(RngBank, StreamsMatchScalarRngBitForBit) {
     EXPECT_EQ(copy.next_u64(), ref[i].next_u64());
   }
 }
+
+// TPDF dither: u1 - u2 from one draw's two halves, per stream as a scalar Rng would give it,
+// triangular on (-1, 1): mean 0, variance 1/6, density 1 - |x|.
+TEST(RngBank, TriangularIsTheDifferenceOfTheDrawsHalvesWithTriangularMoments) {
+  constexpr std::int64_t kStreams = 21;
+  stmarray::sim::RngBank bank(kStreams);
+  std::vector<stmarray::sim::Rng> ref;
+  for (std::int64_t k = 0; k < kStreams; ++k) {
+    const std::uint64_t seed = stmarray::sim::derive_seed(7, static_cast<std::uint64_t>(k));
+    bank.seed(k, seed);
+    ref.emplace_back(seed);
+  }
+  std::vector<double> out(kStreams);
+  double sum = 0.0, sum2 = 0.0, inner = 0.0;
+  std::int64_t n = 0;
+  for (int step = 0; step < 20000; ++step) {
+    const std::int64_t b = step % 3, e = kStreams - (step % 2);
+    bank.triangular(out.data(), b, e);
+    for (std::int64_t k = b; k < e; ++k) {
+      const auto i = static_cast<std::size_t>(k);
+      const std::uint64_t u = ref[i].next_u64();
+      const double want = (static_cast<double>(u >> 32) - static_cast<double>(u & 0xFFFFFFFFu)) * 0x1.0p-32;
+      ASSERT_EQ(out[i], want) << "stream " << k << " step " << step;
+      ASSERT_GT(out[i], -1.0);
+      ASSERT_LT(out[i], 1.0);
+      sum += out[i];
+      sum2 += out[i] * out[i];
+      inner += std::abs(out[i]) < 0.5 ? 1.0 : 0.0;
+      ++n;
+    }
+  }
+  EXPECT_NEAR(sum / n, 0.0, 0.005);
+  EXPECT_NEAR(sum2 / n, 1.0 / 6.0, 0.002);
+  EXPECT_NEAR(inner / n, 0.75, 0.004);  // P(|x| < 1/2) = 3/4 for the triangle (1/2 if uniform)
+}

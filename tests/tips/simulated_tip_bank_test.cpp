@@ -114,5 +114,37 @@ TEST(SimulatedTipBank, RejectsBadConfiguration) {
   EXPECT_THROW(SimulatedTipBank(c, flat()), std::invalid_argument);
 }
 
+// TPDF dither linearises the DAC: a command 0.3 steps above a code is held on average where it
+// was asked for (the tip 0.27 pm further out), undithered on the code below. The engine's
+// rejection floors learn which error is a spur and which is noise from dac_lsb_V / adc_lsb_V.
+TEST(SimulatedTipBank, DitheredDacHoldsACommandBetweenCodesOnAverage) {
+  double mean_gap[2];
+  for (int dither = 0; dither < 2; ++dither) {
+    SimulatedTipBankConfig c = quiet(1);
+    c.quantization = true;
+    c.dac_dither = dither == 1;
+    SimulatedTipBank bank(c, flat());
+    const double lsb = c.dac.lsb_V();
+    EXPECT_EQ(bank.dac_lsb_V(), dither ? 0.0 : lsb);
+    EXPECT_EQ(bank.adc_lsb_V(), c.adc.lsb_V());  // no preamp noise to dither the ADC
+    const Eigen::ArrayXd u = Eigen::ArrayXd::Constant(1, std::round(-5.0 / lsb) * lsb + 0.3 * lsb);
+    Eigen::ArrayXd ch(1);
+    hold(bank, u, 20000, ch);  // settle
+    double sum = 0.0;
+    const Eigen::ArrayXd zero = Eigen::ArrayXd::Zero(1);
+    for (int i = 0; i < 40000; ++i) {
+      bank.step(u, zero, zero, ch);
+      sum += bank.gap_nm()[0];
+    }
+    mean_gap[dither] = sum / 40000;
+  }
+  const double step_nm = 0.3 * SimulatedTipBankConfig{}.dac.lsb_V() * 13.5 * 3.5;  // HV gain x nm/V
+  EXPECT_NEAR(mean_gap[0] - mean_gap[1], step_nm, 0.1 * step_nm);
+  // With its own noise above a step, the preamp dithers the ADC.
+  SimulatedTipBankConfig n = quiet(1);
+  n.quantization = n.preamp_noise = true;
+  EXPECT_EQ(SimulatedTipBank(n, flat()).adc_lsb_V(), 0.0);
+}
+
 }  // namespace
 }  // namespace stmarray::tips
