@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "multiplexer/interference_model.hpp"
+#include "multiplexer/plan_advice.hpp"
 #include "multiplexer/tone_slot_search.hpp"
 
 namespace stmarray::mux {
@@ -69,6 +70,10 @@ struct Context {
   double d_req = 0.0;     // offset that gives min_rejection_db
   double d_search = 0.0;  // the same with a hair of margin against rounding
   double grid_step = 1.0;  // scale of the polishing moves
+  // Scales the budgets that decide feasibility: below 1 only for the advice's probes, which may
+  // then refuse what the planner would accept, never the reverse (a depth-first search that
+  // succeeds within a budget succeeds within any larger one).
+  double budget_scale = 1.0;
 
   explicit Context(const FrequencyPlanRequest& r)
       : req(r),
@@ -122,6 +127,10 @@ struct Found {
 // the maximisation (larger thresholds; failing there only costs optimality).
 constexpr long kDecisionBudget = 1'000'000;
 constexpr long kImproveBudget = 150'000;
+
+long decision_budget(const Context& c, long budget) {
+  return std::max(1L, static_cast<long>(static_cast<double>(budget) * c.budget_scale));
+}
 
 // Grid slots s (tone s * fs / m) that lie in the allowed set and are multiples of stride.
 std::vector<long> slots_in(const Context& c, long m, long stride) {
@@ -272,7 +281,7 @@ long comb_auto(const Context& c, int n, bool improve, std::vector<long>& sol) {
   const long m_lo = std::max(ToneSlotSearch::kMinSlots, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
   long m_hi = c.d_search > 0.0 ? static_cast<long>(std::floor(fs / c.d_search)) : m_lo + 64L * n;
   m_hi = std::min(m_hi, 4'000'000L);
-  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kDecisionBudget, sol)) return 0;
+  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, decision_budget(c, kDecisionBudget), sol)) return 0;
   if (!improve) return m_hi;
   long good = m_hi, bad_m = m_lo - 1;
   while (good - bad_m > 1) {
@@ -370,7 +379,7 @@ Outcome run_search(const Context& c, int n, bool improve) {
     long m = 0, stride = 1;
     if (c.req.comb_base_hz > 0.0) {
       std::tie(m, stride) = comb_grid(fs, c.req.comb_base_hz);
-      if (!comb_attempt(c, n, m, stride, kDecisionBudget, sol)) return out;
+      if (!comb_attempt(c, n, m, stride, decision_budget(c, kDecisionBudget), sol)) return out;
     } else {
       m = comb_auto(c, n, improve, sol);
       if (m == 0) return out;
@@ -402,7 +411,7 @@ Outcome run_search(const Context& c, int n, bool improve) {
   // keeps refusals (and the largest-count bisection) fast.
   Found fine;
   const bool have_comb = !best.tones.empty();
-  if (fine_search(c, n, improve, kImproveBudget * (have_comb ? 1 : 2), fine, nullptr) &&
+  if (fine_search(c, n, improve, decision_budget(c, kImproveBudget * (have_comb ? 1 : 2)), fine, nullptr) &&
       fine.d > best.d) {
     best = std::move(fine);
   }
@@ -525,11 +534,13 @@ Unkept unkept_harmonics(const InterferenceModel& model, const std::vector<double
 }  // namespace
 
 InfeasiblePlan::InfeasiblePlan(const std::string& message, int requested_count,
-                               int largest_feasible_count, double best_rejection_db)
+                               int largest_feasible_count, double best_rejection_db,
+                               std::vector<PlanChange> suggested_changes)
     : std::invalid_argument(message),
       requested_(requested_count),
       largest_(largest_feasible_count),
-      best_db_(best_rejection_db) {}
+      best_db_(best_rejection_db),
+      changes_(std::make_shared<const std::vector<PlanChange>>(std::move(suggested_changes))) {}
 
 double FrequencyPlan::max_scan_speed_nm_per_s(double feature_period_nm) const {
   if (!(std::isfinite(feature_period_nm) && feature_period_nm > 0.0)) {
@@ -638,85 +649,121 @@ std::string plan_violations(const std::vector<double>& frequencies_hz,
   return s.str();
 }
 
+namespace {
+// The plan for a search outcome that met the threshold. Throws std::invalid_argument when a
+// harmonic above `harmonics` (not kept clear) would break it; with plan_frequencies' own
+// feasibility this is the planner's whole verdict, which every suggested change is put through.
+FrequencyPlan accepted_plan(const FrequencyPlanRequest& request, const Context& c, Outcome& o) {
+  Found& f = o.found;
+  const double comb_base = o.comb_base;
+  std::sort(f.tones.begin(), f.tones.end());
+  InterferenceModel::Worst worst;
+  FrequencyPlan plan;
+  plan.min_offset_hz = c.model.min_offset_hz(f.tones, &worst);
+  plan.frequencies_hz = std::move(f.tones);
+  plan.guaranteed_rejection_db = c.model.rejection_db(plan.min_offset_hz);
+  const Unkept unkept = unkept_harmonics(c.model, plan.frequencies_hz, request.harmonics, request.modulation_depth);
+  if (unkept.db < request.min_rejection_db) {
+    std::ostringstream m;
+    m << std::setprecision(6) << "plan_frequencies: harmonics = " << request.harmonics
+      << " is too few for min_rejection_db = " << request.min_rejection_db
+      << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth << "): the junction's "
+      << "harmonic " << unkept.h << " of " << plan.frequencies_hz[static_cast<std::size_t>(unkept.j)]
+      << " Hz, " << std::setprecision(4) << harmonic_level_db(unkept.h, request.modulation_depth)
+      << " dB below the di/dz signal, lands " << unkept.offset_hz << " Hz from the passband at "
+      << std::setprecision(6) << plan.frequencies_hz[static_cast<std::size_t>(unkept.k)] << " Hz, giving "
+      << std::setprecision(4) << unkept.db << " dB. Raise harmonics to "
+      << harmonics_enough(request.modulation_depth, request.min_rejection_db, unkept.h) << " (the harmonics it then leaves out are weaker than min_rejection_db wherever they land; "
+      << unkept.h << " keeps this one clear, but a new plan may put the next one near a passband), "
+         "lower the modulation amplitude, or lower min_rejection_db";
+    throw std::invalid_argument(m.str());
+  }
+  plan.aggregate_rejection_db = c.model.aggregate_rejection_db(plan.frequencies_hz);
+  plan.removal_rejection_db = std::min(
+      c.model.removal_rejection_db(plan.frequencies_hz, request.modulation_depth, request.intermod_level),
+      unkept.db);
+  plan.unmodelled_harmonic_db = unkept.db;
+  plan.required_rejection_db = request.min_rejection_db;
+  {
+    std::ostringstream w;
+    w << std::setprecision(6) << worst.interferer << " (" << worst.interferer_hz << " Hz) vs f"
+      << worst.victim;
+    plan.worst_interferer = w.str();
+  }
+  if (unkept.db < plan.guaranteed_rejection_db) {
+    // A harmonic the model does not keep clear lands closer than anything it does.
+    plan.guaranteed_rejection_db = unkept.db;
+    std::ostringstream w;
+    w << std::setprecision(6) << unkept.h << "*f" << unkept.j << " ("
+      << unkept.h * plan.frequencies_hz[static_cast<std::size_t>(unkept.j)] << " Hz, a harmonic above "
+      << request.harmonics << ", not kept clear) vs f" << unkept.k;
+    plan.worst_interferer = w.str();
+  }
+  if (std::isfinite(unkept.db)) {
+    // Added in phase to the rest, as the aggregate is.
+    plan.aggregate_rejection_db =
+        -20.0 * std::log10(std::pow(10.0, -plan.aggregate_rejection_db / 20.0) + std::pow(10.0, -unkept.db / 20.0));
+  }
+  plan.lpf_kind = request.lpf_kind;
+  plan.lpf_order = request.lpf_order;
+  plan.lpf_cutoff_hz = request.lpf_cutoff_hz;
+  plan.sample_rate_hz = request.sample_rate_hz;
+  plan.comb_base_hz = request.periodic_comb ? comb_base : 0.0;
+  plan.loop_bandwidth_limit_hz =
+      lpf_phase_lag_frequency_hz(request.lpf_kind, request.lpf_order, request.lpf_cutoff_hz,
+                                 request.sample_rate_hz);
+  // offset_for_rejection scales as tan(pi d / fs) = ratio * tan(pi fc / fs) for any fc.
+  const double fs = request.sample_rate_hz;
+  const double ratio = std::tan(kPi * c.d_req / fs) / std::tan(kPi * request.lpf_cutoff_hz / fs);
+  const double fc_cap = 0.499 * fs;
+  const double t_d = std::tan(kPi * plan.min_offset_hz / fs);
+  plan.max_lpf_cutoff_hz =
+      ratio > 0.0 ? std::min(fc_cap, fs / kPi * std::atan(t_d / ratio)) : fc_cap;
+  plan.max_loop_bandwidth_hz =
+      plan.max_lpf_cutoff_hz > 0.0
+          ? lpf_phase_lag_frequency_hz(request.lpf_kind, request.lpf_order,
+                                       plan.max_lpf_cutoff_hz, fs)
+          : 0.0;
+  return plan;
+}
+
+// Whether a harmonic above `harmonics` can break a plan at all: unkept_harmonics' levels grow
+// with the harmonic and the LPF only adds rejection, so if the first one left out is already
+// weaker than min_rejection_db, no plan of this request is refused for it.
+bool unkept_can_refuse(const FrequencyPlanRequest& r) {
+  return r.modulation_depth > 0.0 &&
+         !(harmonic_level_db(r.harmonics + 1, r.modulation_depth) > r.min_rejection_db + 1e-6);
+}
+
+// The planner's verdict on a request without building a refusal (PlanVerdict). Feasibility is
+// decided at the required threshold (the maximising search plan_frequencies runs after that
+// only moves tones further apart, so it decides alike; the largest-count bisection relies on
+// the same); the maximising search and the unmodelled-harmonic check run only when those
+// harmonics can refuse the plan.
+bool accepts(const FrequencyPlanRequest& r, PlanCheck check) {
+  try {
+    r.validate();
+    Context c(r);
+    if (check == PlanCheck::probe) c.budget_scale = 1.0 / 16.0;
+    if (!run_search(c, r.tips_per_channel, false).feasible) return false;
+    if (check == PlanCheck::probe || !unkept_can_refuse(r)) return true;
+    Outcome o = run_search(c, r.tips_per_channel, true);
+    if (!o.feasible) return false;
+    accepted_plan(r, c, o);
+    return true;
+  } catch (const std::invalid_argument&) {
+    return false;  // an invalid value, or a harmonic the plan would leave in a passband
+  }
+}
+}  // namespace
+
 FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
   request.validate();
   const Context c(request);
   const int n = request.tips_per_channel;
   Outcome o = run_search(c, n, true);
-  Found& f = o.found;
-  const double comb_base = o.comb_base;
-
-  if (o.feasible) {
-    std::sort(f.tones.begin(), f.tones.end());
-    InterferenceModel::Worst worst;
-    FrequencyPlan plan;
-    plan.min_offset_hz = c.model.min_offset_hz(f.tones, &worst);
-    plan.frequencies_hz = std::move(f.tones);
-    plan.guaranteed_rejection_db = c.model.rejection_db(plan.min_offset_hz);
-    const Unkept unkept = unkept_harmonics(c.model, plan.frequencies_hz, request.harmonics, request.modulation_depth);
-    if (unkept.db < request.min_rejection_db) {
-      std::ostringstream m;
-      m << std::setprecision(6) << "plan_frequencies: harmonics = " << request.harmonics
-        << " is too few for min_rejection_db = " << request.min_rejection_db
-        << " dB at this modulation (depth 2 kappa a = " << request.modulation_depth << "): the junction's "
-        << "harmonic " << unkept.h << " of " << plan.frequencies_hz[static_cast<std::size_t>(unkept.j)]
-        << " Hz, " << std::setprecision(4) << harmonic_level_db(unkept.h, request.modulation_depth)
-        << " dB below the di/dz signal, lands " << unkept.offset_hz << " Hz from the passband at "
-        << std::setprecision(6) << plan.frequencies_hz[static_cast<std::size_t>(unkept.k)] << " Hz, giving "
-        << std::setprecision(4) << unkept.db << " dB. Raise harmonics to "
-        << harmonics_enough(request.modulation_depth, request.min_rejection_db, unkept.h) << " (the harmonics it then leaves out are weaker than min_rejection_db wherever they land; "
-        << unkept.h << " keeps this one clear, but a new plan may put the next one near a passband), "
-           "lower the modulation amplitude, or lower min_rejection_db";
-      throw std::invalid_argument(m.str());
-    }
-    plan.aggregate_rejection_db = c.model.aggregate_rejection_db(plan.frequencies_hz);
-    plan.removal_rejection_db = std::min(
-        c.model.removal_rejection_db(plan.frequencies_hz, request.modulation_depth, request.intermod_level),
-        unkept.db);
-    plan.unmodelled_harmonic_db = unkept.db;
-    plan.required_rejection_db = request.min_rejection_db;
-    {
-      std::ostringstream w;
-      w << std::setprecision(6) << worst.interferer << " (" << worst.interferer_hz << " Hz) vs f"
-        << worst.victim;
-      plan.worst_interferer = w.str();
-    }
-    if (unkept.db < plan.guaranteed_rejection_db) {
-      // A harmonic the model does not keep clear lands closer than anything it does.
-      plan.guaranteed_rejection_db = unkept.db;
-      std::ostringstream w;
-      w << std::setprecision(6) << unkept.h << "*f" << unkept.j << " ("
-        << unkept.h * plan.frequencies_hz[static_cast<std::size_t>(unkept.j)] << " Hz, a harmonic above "
-        << request.harmonics << ", not kept clear) vs f" << unkept.k;
-      plan.worst_interferer = w.str();
-    }
-    if (std::isfinite(unkept.db)) {
-      // Added in phase to the rest, as the aggregate is.
-      plan.aggregate_rejection_db =
-          -20.0 * std::log10(std::pow(10.0, -plan.aggregate_rejection_db / 20.0) + std::pow(10.0, -unkept.db / 20.0));
-    }
-    plan.lpf_kind = request.lpf_kind;
-    plan.lpf_order = request.lpf_order;
-    plan.lpf_cutoff_hz = request.lpf_cutoff_hz;
-    plan.sample_rate_hz = request.sample_rate_hz;
-    plan.comb_base_hz = request.periodic_comb ? comb_base : 0.0;
-    plan.loop_bandwidth_limit_hz =
-        lpf_phase_lag_frequency_hz(request.lpf_kind, request.lpf_order, request.lpf_cutoff_hz,
-                                   request.sample_rate_hz);
-    // offset_for_rejection scales as tan(pi d / fs) = ratio * tan(pi fc / fs) for any fc.
-    const double fs = request.sample_rate_hz;
-    const double ratio = std::tan(kPi * c.d_req / fs) / std::tan(kPi * request.lpf_cutoff_hz / fs);
-    const double fc_cap = 0.499 * fs;
-    const double t_d = std::tan(kPi * plan.min_offset_hz / fs);
-    plan.max_lpf_cutoff_hz =
-        ratio > 0.0 ? std::min(fc_cap, fs / kPi * std::atan(t_d / ratio)) : fc_cap;
-    plan.max_loop_bandwidth_hz =
-        plan.max_lpf_cutoff_hz > 0.0
-            ? lpf_phase_lag_frequency_hz(request.lpf_kind, request.lpf_order,
-                                         plan.max_lpf_cutoff_hz, fs)
-            : 0.0;
-    return plan;
-  }
+  if (o.feasible) return accepted_plan(request, c, o);
+  const Found& f = o.found;
 
   // Infeasible: the largest count that fits, by bisection between a count that fits (lo) and
   // one that does not (hi). Every probe is the same deterministic search, so the answer is
@@ -756,29 +803,20 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
     m << "The best arrangement found reaches " << best_db << " dB (closest interferer " << f.d
       << " Hz). ";
   }
-  m << "Largest count that fits with these settings: " << largest << ". To fit " << n << ": ";
-  // What cutoff would the requested count need? Best spacing found, or the spacing bound.
+  m << "Largest count that fits with these settings: " << largest << ". ";
+  // A first guess for the cutoff the count needs: the best spacing found, or the spacing bound
+  // (offset_for_rejection scales as tan(pi d / fs) = ratio * tan(pi fc / fs)). Only a guess: the
+  // advice offers nothing the planner has not accepted (plan_advice.hpp).
   const double d_avail = !f.tones.empty() ? f.d
                          : n > 1          ? c.allowed_length / (n - 1)
                                           : 0.0;
   const double ratio = std::tan(kPi * c.d_req / fs) / std::tan(kPi * request.lpf_cutoff_hz / fs);
-  if (d_avail > 0.0 && ratio > 0.0) {
-    const double fc_need = fs / kPi * std::atan(std::tan(kPi * d_avail / fs) / ratio);
-    m << "lower lpf_cutoff_hz to <= " << fc_need << " Hz" << (f.tones.empty() ? " (at best)" : "")
-      << ", ";
-  } else {
-    m << "lower lpf_cutoff_hz, ";
-  }
-  if (n > 1)
-    m << "widen the band (" << n << " tones at " << c.d_req << " Hz spacing need at least "
-      << (n - 1) * c.d_req << " Hz, more once products are avoided), ";
-  else
-    m << "widen the band, ";
-  if (request.periodic_comb && request.comb_base_hz > 0.0)
-    m << "choose another comb_base_hz (or 0 to let the planner choose), ";
-  m << "raise lpf_order, put fewer tips on each channel, or lower harmonics / intermod_order / "
-       "min_rejection_db.";
-  throw InfeasiblePlan(m.str(), n, largest, best_db);
+  const double fc_hint = d_avail > 0.0 && ratio > 0.0
+                             ? fs / kPi * std::atan(std::tan(kPi * d_avail / fs) / ratio)
+                             : std::numeric_limits<double>::quiet_NaN();
+  const PlanAdvice advice = advise_plan_changes(request, largest, fc_hint, best_db, accepts);
+  m << advice.text;
+  throw InfeasiblePlan(m.str(), n, largest, best_db, advice.changes);
 }
 
 }  // namespace stmarray::mux

@@ -39,6 +39,7 @@
 // with it the scan speed. The plan reports both the loop bandwidth of the requested LPF and the
 // highest LPF cutoff (and loop bandwidth) this spacing would still allow.
 
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -119,21 +120,37 @@ struct FrequencyPlan {
   std::string describe() const;
 };
 
+// One field of a FrequencyPlanRequest set to another value: what an InfeasiblePlan offers.
+struct PlanChange {
+  std::string field;   // the member's name, e.g. "lpf_cutoff_hz"
+  double value = 0.0;  // integer fields hold whole numbers, periodic_comb 0 or 1
+  // The request with this one field changed. Throws std::invalid_argument for a field that is
+  // not a number of FrequencyPlanRequest (lpf_kind) or an unknown name.
+  FrequencyPlanRequest applied_to(FrequencyPlanRequest request) const;
+};
+
 // Thrown when no set of tones fits. The message says how many were requested, the largest count
 // the planner can fit with the same settings (plan_frequencies succeeds for that count and fails
-// for one more), and what to change.
+// for one more), and what to change: every value it offers is one of suggested_changes(), each
+// of which plan_frequencies was seen to accept (applied alone, everything else as requested)
+// before it was offered; a knob for which no value in a sane range was accepted is named as
+// not helping on its own.
 class InfeasiblePlan : public std::invalid_argument {
  public:
   InfeasiblePlan(const std::string& message, int requested_count, int largest_feasible_count,
-                 double best_rejection_db);
+                 double best_rejection_db, std::vector<PlanChange> suggested_changes = {});
   int requested_count() const noexcept { return requested_; }
   int largest_feasible_count() const noexcept { return largest_; }
   // Best rejection found for the requested count (-inf when spacing alone rules it out).
   double best_rejection_db() const noexcept { return best_db_; }
+  // In the order the message names them; fewer tips (largest_feasible_count) is not repeated.
+  const std::vector<PlanChange>& suggested_changes() const noexcept { return *changes_; }
 
  private:
   int requested_, largest_;
   double best_db_;
+  // Shared so that copying the exception (as throw and catch may) cannot throw.
+  std::shared_ptr<const std::vector<PlanChange>> changes_;
 };
 
 // Throws std::invalid_argument for an invalid request and InfeasiblePlan when it cannot be met.

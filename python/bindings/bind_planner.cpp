@@ -67,6 +67,19 @@ void bind_planner(py::module_& m) {
       err.attr("requested_count") = e.requested_count();
       err.attr("largest_feasible_count") = e.largest_feasible_count();
       err.attr("best_rejection_db") = e.best_rejection_db();
+      // {FrequencyPlanRequest field: value}, each accepted by the planner when applied alone;
+      // whole-number fields as int, periodic_comb as bool.
+      py::dict changes;
+      for (const mux::PlanChange& c : e.suggested_changes()) {
+        if (c.field == "periodic_comb" || c.field == "resonance_guard_2f")
+          changes[py::str(c.field)] = py::bool_(c.value != 0.0);
+        else if (c.field == "lpf_order" || c.field == "harmonics" || c.field == "intermod_order" ||
+                 c.field == "tips_per_channel")
+          changes[py::str(c.field)] = py::int_(static_cast<long>(c.value));
+        else
+          changes[py::str(c.field)] = py::float_(c.value);
+      }
+      err.attr("suggested_changes") = changes;
       PyErr_SetObject(infeasible.ptr(), err.ptr());
     }
   });

@@ -59,8 +59,8 @@ def main() -> None:
         array.plan_frequencies(band_hz=(2e3, 6e3), lpf_cutoff_hz=300.0, apply=False)
     except sa.InfeasiblePlanError as e:
         print(f"refused    {N_TIPS} tones in 2-6 kHz at a 300 Hz LPF; largest count that fits: "
-              f"{e.largest_feasible_count}. The planner's advice:")
-        print("           " + str(e).split("To fit", 1)[-1].strip()[:160] + " ...")
+              f"{e.largest_feasible_count}. Each of these fits on its own (the planner tried it):")
+        print("           " + ", ".join(f"{k} = {v}" for k, v in e.suggested_changes.items()))
 
     # 2. A plan that fits, on this array and on a twin built with the same seed.
     twin = build()

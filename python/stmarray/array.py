@@ -459,7 +459,9 @@ class Array:
         crosstalk, Q times harder), and with an electrostatic (MEMS) actuator, which also pushes
         at 2f, every 2f as well. ``lpf_kind`` is "butterworth" or "rc_cascade". Raises
         :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` when the
-        request cannot fit. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
+        request cannot fit, and ``suggested_changes``: {FrequencyPlanRequest field: value}, each
+        of which the planner accepted applied alone (``band_lo_hz`` / ``band_hi_hz`` are the ends
+        of ``band_hz``); the message names them and the knobs that do not help. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
         the loop bandwidth and scan speed the LPF allows) and, with ``apply``, configures the
         oscillators, lock-ins, notches and loop gains accordingly; each tip's modulation voltage is rescaled
         so its modulation at the tip stays what it was, up to the 0.1 V the DAC leaves for it (a

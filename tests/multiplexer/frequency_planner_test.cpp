@@ -208,7 +208,7 @@ TEST(FrequencyPlanner, ImpossibleRequestReportsASelfConsistentLargestCount) {
     EXPECT_NE(m.find("64 tones"), std::string::npos);
     EXPECT_NE(m.find("Largest count that fits with these settings: " + std::to_string(largest)),
               std::string::npos);
-    for (const char* advice : {"widen the band", "lpf_cutoff_hz", "lpf_order", "fewer tips",
+    for (const char* advice : {"band_hi_hz", "lpf_cutoff_hz", "lpf_order", "fewer tips",
                                "harmonics", "intermod_order"}) {
       EXPECT_NE(m.find(advice), std::string::npos) << advice;
     }

@@ -28,6 +28,18 @@ def test_impossible_plan_raises_with_the_largest_count_that_fits():
     assert err.value.requested_count == 8
     assert 0 <= err.value.largest_feasible_count < 8
     assert "cannot place" in str(err.value)
+    # Every suggested value plans when applied alone (a cutoff is below the refused one).
+    changes = err.value.suggested_changes
+    assert changes and changes.get("lpf_cutoff_hz", 0.0) < 300.0
+    for field, value in changes.items():
+        kw = dict(band_hz=(2e3, 3e3))
+        if field == "band_lo_hz":
+            kw["band_hz"] = (value, 3e3)
+        elif field == "band_hi_hz":
+            kw["band_hz"] = (2e3, value)
+        else:
+            kw[field] = value
+        assert len(array.plan_frequencies(apply=False, **kw).frequencies_hz) == 8, (field, value)
 
 
 def test_shared_channel_array_approaches_by_tone_and_images_in_didz():
