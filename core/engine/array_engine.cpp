@@ -36,6 +36,9 @@ void EngineConfig::validate(double fs) const {
     throw std::invalid_argument("engine: modulation_amplitude_nm must be in [0, " +
                                 num_text(kMaxModulation_nm) + "] nm (0 = from modulation_amplitude_V), got " +
                                 num_text(modulation_amplitude_nm));
+  if (!(modulation_ramp_s >= 0.0 && modulation_ramp_s <= 1.0))
+    throw std::invalid_argument("engine: modulation_ramp_s must be in [0, 1] s, got " +
+                                num_text(modulation_ramp_s));
   if (!(nominal_barrier_eV > 0.0 && nominal_barrier_eV < 20.0))
     throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
   if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz >= 0.0))
@@ -74,6 +77,8 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
 
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);
+  envelope_ = Eigen::ArrayXd::Ones(n_);
+  ramp_step_ = config_.modulation_ramp_s > 0.0 ? 1.0 / (config_.modulation_ramp_s * fs_) : 1.0;
   u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
   u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = coarse_nm_ = zeros;
   // No reading yet: "no signal" until the first sample (0 would read as 1 A).

@@ -67,6 +67,11 @@ struct EngineConfig {
   // differs by orders of magnitude: the paper's 0.8 mV moves a piezotube tip 0.05 nm and a MEMS
   // tip 1.4 pm). Construction throws if a tip would need more than the DAC headroom (0.1 V).
   double modulation_amplitude_nm = 0.0;
+  // A procedure that switches a tip's modulation on (approach by tone, switch-over, hold with
+  // it) ramps it in over this long instead of stepping it on: a step rings the actuator's
+  // resonance (a piezotube's Q 15 at 4 kHz took a 0.15 nm modulation 0.3 nm into the surface).
+  // Several decay times 2Q / w0 of the actuator (1.2 ms for both defaults). 0 = step.
+  double modulation_ramp_s = 5e-3;
   double nominal_barrier_eV = 2.0;    // for gain design and set-point prediction [model]
   double cc_crossover_hz = 150.0;     // default constant-current loop crossover [model]
   // di/dz loop crossover; 0 = from each tip's lock-in LPF: 0.85 x the frequency where the LPF's
@@ -395,6 +400,11 @@ class ArrayEngine {
   // Empty for a linear actuator.
   std::vector<double> mod_response_;
   MaskArray modulation_on_, channel_saturated_, bank_fault_, chan_sat_;
+  // Per tip, the modulation's envelope in [0, 1] (stages::command); a procedure that switches
+  // a tip's modulation on restarts it from 0 (arm_ramp), and it rises by ramp_step_ a sample.
+  Eigen::ArrayXd envelope_;
+  double ramp_step_ = 1.0;
+  void arm_ramp(Eigen::Index tip);
   // Matched low-pass on the DC current for the barrier ratio (dedicated topologies).
   bool matched_dc_ = false;
   mux::BiquadCascadeBank dc_lpf_;

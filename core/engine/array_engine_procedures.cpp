@@ -140,7 +140,10 @@ void ArrayEngine::begin_approach(const std::vector<Eigen::Index>& tips, double s
     for (std::size_t i = 0; i < before.size(); ++i) bank_->set_bias_V(tips[i], before[i]);
     throw;
   }
-  for (std::size_t i = 0; i < tips.size(); ++i) start_approach(tips[i], ready[i]);
+  for (std::size_t i = 0; i < tips.size(); ++i) {
+    arm_ramp(tips[i]);  // a tone-detecting approach switches the modulation on
+    start_approach(tips[i], ready[i]);
+  }
 }
 
 double ArrayEngine::lpf_settle_time_s(Eigen::Index tip) {
@@ -161,14 +164,16 @@ void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverPara
   // A lock-in switched on with the switch-over reads its tone only once its LPF has settled: a
   // set-point averaged before that is low (by 6 % at settle_s = 0, and 500x over one sample).
   if (!modulation_on_[tip]) {
-    const double need = lock_in_.settle_time_s(tip, 1e-3);
+    const double need = lock_in_.settle_time_s(tip, 1e-3) + config_.modulation_ramp_s;
     if (!(params.settle_s >= need))
       throw std::invalid_argument(tip_msg(tip, "switch-over: settle_s = " + num_text(params.settle_s) +
                                                    " s is shorter than its lock-in takes to settle (" +
-                                                   num_text(need) + " s to 0.1 %, " +
+                                                   num_text(need) + " s to 0.1 % after the tone's " +
+                                                   num_text(config_.modulation_ramp_s) + " s ramp, " +
                                                    num_text(lock_in_.params(tip).lpf_cutoff_hz) +
                                                    " Hz LPF); the set-point would be read too low"));
   }
+  arm_ramp(tip);
   loops_.begin_switch_over(tip, params);
 }
 
@@ -222,8 +227,13 @@ void ArrayEngine::hold(Eigen::Index tip) {
   loops_.hold(tip);
 }
 
+void ArrayEngine::arm_ramp(Eigen::Index tip) {
+  if (!modulation_on_[tip]) envelope_[tip] = 0.0;  // switched on from off: ramp it in
+}
+
 void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
   check_idle(tip, "hold");
+  if (modulation_on) arm_ramp(tip);
   loops_.hold(tip, modulation_on);
 }
 
@@ -235,6 +245,7 @@ void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
     throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + num_text(lo) + ", " +
                                                  num_text(hi) + "] V, got " + num_text(u_V)));
   if (u_V > lo) require_no_constant_current_mate(tip, "hold_at");  // fully retracted: harmless
+  if (modulation_on) arm_ramp(tip);
   loops_.hold_at(tip, u_V, modulation_on);
 }
 

@@ -10,13 +10,19 @@ constexpr double kLn2 = 0.69314718055994530942;
 
 [[gnu::noinline]] void command(const double* __restrict u, const std::uint8_t* __restrict mod_on,
                                const double* __restrict mod_V, const double* __restrict sin,
+                               double* __restrict envelope, double de,
                                double* __restrict u_cmd, long t0, long t1) noexcept {
-  for (long k = t0; k < t1; ++k) u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * sin[k] : 0.0);
+  for (long k = t0; k < t1; ++k) {
+    const double e = envelope[k];
+    u_cmd[k] = u[k] + (mod_on[k] ? e * mod_V[k] * sin[k] : 0.0);
+    const double up = e + de;
+    envelope[k] = mod_on[k] ? (up < 1.0 ? up : 1.0) : e;
+  }
 }
 
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
                     const double* sin, const double* response, double u_lo, double u_hi,
-                    double* u_cmd, long t0, long t1) noexcept {
+                    double* envelope, double de, double* u_cmd, long t0, long t1) noexcept {
   constexpr int P = kModScalePoints;
   const double to_x = (P - 1) / (u_hi - u_lo);
   for (long k = t0; k < t1; ++k) {
@@ -26,7 +32,10 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
     const double f = x - i;
     const double* row = response + static_cast<long>(P) * k;
     const double s = 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
-    u_cmd[k] = u[k] + (mod_on[k] ? mod_V[k] * s * sin[k] : 0.0);
+    const double e = envelope[k];
+    u_cmd[k] = u[k] + (mod_on[k] ? e * mod_V[k] * s * sin[k] : 0.0);
+    const double up = e + de;
+    envelope[k] = mod_on[k] ? (up < 1.0 ? up : 1.0) : e;
   }
 }
 

@@ -12,9 +12,13 @@ namespace stmarray::engine::stages {
 
 inline constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
 
-// u_cmd = u + (mod_on ? a sin : 0)
+// u_cmd = u + (mod_on ? e a sin : 0), then e = mod_on ? min(1, e + de) : e: the envelope e
+// (per tip, 1 unless a procedure switched the modulation on, see ArrayEngine::arm_ramp)
+// ramps a tone in over 1 / de samples instead of stepping it on, which rings an actuator's
+// resonance (a piezotube's Q 15 at 4 kHz threw 0.15-0.2 nm modulations into the surface).
+// 1 * x is x exactly: a tip never ramped gives the same bits as without the envelope.
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
-             double* u_cmd, long t0, long t1) noexcept;
+             double* envelope, double de, double* u_cmd, long t0, long t1) noexcept;
 
 // The same with a scaled by s(u) = 1 / r(u), r linear between kModScalePoints values per tip
 // (row k of `response`, evenly over [u_lo, u_hi]): r is the actuator's response at the tone
@@ -26,7 +30,7 @@ void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, c
 inline constexpr int kModScalePoints = 33;
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
                     const double* sin, const double* response, double u_lo, double u_hi,
-                    double* u_cmd, long t0, long t1) noexcept;
+                    double* envelope, double de, double* u_cmd, long t0, long t1) noexcept;
 
 // Per channel: saturation flag and ln|i| (A) of the notch-filtered signal (kLnFloor below
 // 1e-300 A).

@@ -313,6 +313,7 @@ void bind_engine(py::module_& m) {
       .def_readwrite("lock_in", &EC::lock_in)
       .def_readwrite("modulation_amplitude_V", &EC::modulation_amplitude_V)
       .def_readwrite("modulation_amplitude_nm", &EC::modulation_amplitude_nm)
+      .def_readwrite("modulation_ramp_s", &EC::modulation_ramp_s)
       .def_readwrite("nominal_barrier_eV", &EC::nominal_barrier_eV)
       .def_readwrite("cc_crossover_hz", &EC::cc_crossover_hz)
       .def_readwrite("didz_crossover_hz", &EC::didz_crossover_hz)

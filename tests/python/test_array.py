@@ -188,3 +188,15 @@ def test_switch_over_refuses_a_settle_time_shorter_than_the_lock_in_and_modulati
     assert array.tips[0].didz_setpoint_A < 0.85 * sp
     with pytest.raises(ValueError, match="more than the 1 nm"):
         sa.Array.simulated(n_tips=1, modulation_V=0.1)
+
+
+@pytest.mark.parametrize("frequency_hz, modulation_nm", [(9000.0, 0.15), (6000.0, 0.2)])
+def test_a_deep_modulation_ramps_in_at_switch_over_instead_of_ringing_the_piezo_into_the_surface(
+        frequency_hz, modulation_nm):
+    # Stepped on, the tone rang the 4 kHz Q 15 piezotube: 0.3 nm below the modulated gap, a crash.
+    array = sa.Array.simulated(n_tips=1, seed=1, frequency_hz=frequency_hz, modulation_nm=modulation_nm)
+    array.approach(progress=False)
+    cc_gap = array.run(0.02, decimation=100).gap_nm.mean()
+    switch = array.switch_to_didz(record_rate_hz=1e5, progress=False)
+    assert switch.switched == [True]
+    assert switch.record.gap_nm[0].min() > cc_gap - modulation_nm - 0.03
