@@ -563,6 +563,13 @@ double SimulatedTipBank::adc_lsb_V() const noexcept {
   return adc_lsb_;
 }
 
+double SimulatedTipBank::static_compliance_gain(Eigen::Index tip, double z_command_V) const {
+  check(tip);
+  const double u = std::clamp(std::isfinite(z_command_V) ? z_command_V : 0.0, z_command_min_V(), z_command_max_V());
+  const double k_eff = actuators_.effective_stiffness_N_per_m(tip, config_.hv_amplifier.gain * u);
+  return k_eff > 0.0 ? config_.actuator.stiffness_N_per_m / k_eff : 1.0;
+}
+
 double SimulatedTipBank::mechanical_gain(Eigen::Index tip, double frequency_hz) const {
   check(tip);
   // The actuator's response to its drive at the operating point, relative to its static one:

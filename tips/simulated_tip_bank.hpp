@@ -145,6 +145,7 @@ class SimulatedTipBank final : public TipBank {
   // a step: it dithers the ADC, whose error is then noise too.
   double adc_lsb_V() const noexcept override;
   double mechanical_gain(Eigen::Index tip, double frequency_hz) const override;
+  double static_compliance_gain(Eigen::Index tip, double z_command_V) const override;
   double electrostatic_resonance_hz() const noexcept override {
     return config_.actuator.kind == sim::ActuatorKind::mems ? config_.actuator.resonance_hz : 0.0;
   }

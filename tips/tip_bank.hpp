@@ -124,6 +124,10 @@ class TipBank {
   // resonance, without the drive electronics): how much harder a neighbour's motion at that
   // frequency moves it than a static one, per unit of mechanical_coupling(). 1 if unknown.
   virtual double mechanical_gain(Eigen::Index tip, double frequency_hz) const { return 1.0; }
+  // k / k_eff of this tip's actuator held at z_command_V: how much further than a static force
+  // alone (F / k) the tip moves under one there (an electrostatic actuator softens towards its
+  // pull-in; 1 for a linear actuator or if unknown).
+  virtual double static_compliance_gain(Eigen::Index tip, double z_command_V) const { return 1.0; }
 
   Eigen::Index n_channels() const noexcept { return topology().n_channels(); }
 

@@ -93,9 +93,27 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
         v = v > gain / 100.0 ? speed_nm_per_s / v : 100.0 * p.speed_V_per_s;
     }
   }
-  if (p.coarse_step_nm <= 0.0)
-    p.coarse_step_nm = 0.6 * (bank_->static_extension_nm(tip, bank_->z_command_max_V()) -
-                              bank_->static_extension_nm(tip, bank_->z_command_min_V()));
+  const double u_lo = bank_->z_command_min_V(), u_hi = bank_->z_command_max_V();
+  const double z_lo = bank_->static_extension_nm(tip, u_lo);
+  const double range_nm = bank_->static_extension_nm(tip, u_hi) - z_lo;
+  if (p.coarse_step_nm <= 0.0) p.coarse_step_nm = 0.6 * range_nm;
+  if (std::isinf(p.max_engage_u_V) && range_nm > 0.0) {
+    // Engage only with headroom left to follow the surface: a tenth of the range, plus what
+    // mechanically coupled neighbours moving over their whole ranges can push or pull this tip
+    // (c per neighbour, times the actuator's softening near its end: ~3.7 for the MEMS default).
+    // Found beyond it, the tip steps closer and finds the surface again mid-range. At most
+    // 0.35 of the range, so that a coarse step of 0.6 of it lands inside the window.
+    const double push = bank_->mechanical_coupling() * static_cast<double>(bank_->neighbours(tip).size()) *
+                        range_nm * bank_->static_compliance_gain(tip, u_hi);
+    const double headroom = std::min(0.35 * range_nm, 0.1 * range_nm + push);
+    const double target = z_lo + range_nm - headroom;
+    double a = u_lo, b = u_hi;  // static extension grows with u
+    for (int it = 0; it < 60; ++it) {
+      const double m = 0.5 * (a + b);
+      (bank_->static_extension_nm(tip, m) < target ? a : b) = m;
+    }
+    p.max_engage_u_V = a;
+  }
   p.validate();
   return p;
 }

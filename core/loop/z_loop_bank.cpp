@@ -55,6 +55,7 @@ const char* to_string(LoopEvent e) noexcept {
     case LoopEvent::none: return "none";
     case LoopEvent::tunnelling_detected: return "tunnelling_detected";
     case LoopEvent::coarse_step: return "coarse_step";
+    case LoopEvent::engage_window_exceeded: return "engage_window_exceeded";
     case LoopEvent::approach_failed: return "approach_failed";
     case LoopEvent::switch_over_done: return "switch_over_done";
     case LoopEvent::crash_withdrawn: return "crash_withdrawn";
@@ -86,6 +87,7 @@ void ApproachParams::validate() const {
               std::to_string(speed_profile_V_per_s.size()));
   for (double v : speed_profile_V_per_s)
     require(std::isfinite(v) && v > 0, "approach: every speed_profile_V_per_s entry must be > 0, got " + num_text(v));
+  require(!std::isnan(max_engage_u_V), "approach: max_engage_u_V must not be NaN");
   require(detect_fraction > 0 && detect_fraction <= 1,
           "approach: detect_fraction must be in (0, 1], got " + num_text(detect_fraction));
   require(std::isfinite(fast_speed_factor) && fast_speed_factor >= 1.0 && fast_speed_factor <= 1000.0,
@@ -426,7 +428,14 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
               p.detection == Detection::tone
                   ? ln_didz_A[k] > ln_dz_sp_[k] + std::log(p.detect_fraction)
                   : ln_current_A[k] > ln_cc_sp_[k] + std::log(p.detect_fraction);
-          if (detected) {
+          if (detected && u_[k] > p.max_engage_u_V) {
+            // Found, but at the end of the range: step closer and find it again mid-range.
+            u_[k] = retract_step_V_[k] > 0.0 ? u_[k] : u_min_;
+            phase_[k] = kPhaseRetract;
+            timer_[k] = samples_for(p.retract_wait_s, fs_);
+            event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_exceeded);
+            event_sample_[k] = now;
+          } else if (detected) {
             if (p.detection == Detection::tone) {
               configure_pi(k, gains_[k].didz_ki_V_per_s);
               pi_.preset(k, u_[k], ln_dz_sp_[k] - ln_didz_A[k]);

@@ -30,6 +30,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -77,6 +78,7 @@ enum class LoopEvent : std::uint8_t {
   pull_in_withdrawn,
   withdrawn,
   blinded_withdrawn,  // the channel clipped long enough to blind this tip's lock-in
+  engage_window_exceeded,  // found tunnelling too near the end of its range: stepping closer
 };
 
 const char* to_string(ZMode mode) noexcept;
@@ -105,6 +107,11 @@ struct ApproachParams {
   // surface a tip need not crawl at the tone's pace. 1 = off.
   double fast_speed_factor = 1.0;
   double fast_until_current_A = 0.0;
+  // Tunnelling found with u above this is not engaged: the tip would hold the surface at the end
+  // of its range, with nothing left to follow it (mechanically coupled neighbours moving off
+  // pulled such tips out of reach), so it retracts and coarse-steps closer instead.
+  // +inf = anywhere; the engine sets it (ArrayEngine::begin_approach).
+  double max_engage_u_V = std::numeric_limits<double>::infinity();
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
   int max_coarse_steps = 40;
   double retract_wait_s = 2e-3;       // let the actuator settle retracted before a coarse step

@@ -275,6 +275,7 @@ void bind_engine(py::module_& m) {
       .value("switch_over_done", loop::LoopEvent::switch_over_done)
       .value("crash_withdrawn", loop::LoopEvent::crash_withdrawn)
       .value("blinded_withdrawn", loop::LoopEvent::blinded_withdrawn)
+      .value("engage_window_exceeded", loop::LoopEvent::engage_window_exceeded)
       .value("pull_in_withdrawn", loop::LoopEvent::pull_in_withdrawn)
       .value("withdrawn", loop::LoopEvent::withdrawn);
   py::enum_<loop::Detection>(m, "Detection")

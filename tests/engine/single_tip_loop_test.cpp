@@ -262,6 +262,19 @@ TEST(SingleTip, MemsActuatorApproachesAndSwitchesOver) {
 // The modulation given at the tip, in nm: the engine sets each actuator's voltage for it. With
 // the paper's 0.8 mV a MEMS tip moves only ~1.4 pm and its barrier reads from noise (a spread of
 // 0.4 eV); at 10 pm it is recovered like the piezotube's.
+// 900 nm from the surface a piezotube tip (945 nm of range) would find it with 5 % of its range
+// left: it steps closer instead and engages mid-range.
+TEST(SingleTip, ApproachEngagesOnlyWithRangeLeftToFollowTheSurface) {
+  Rig r = make_rig(true, {}, 900.0);
+  approach(r);
+  const double u_lo = r.bank->z_command_min_V(), u_hi = r.bank->z_command_max_V();
+  const double range = r.bank->static_extension_nm(0, u_hi) - r.bank->static_extension_nm(0, u_lo);
+  const double used = r.bank->static_extension_nm(0, r.eng->loops().u_V()[0]) - r.bank->static_extension_nm(0, u_lo);
+  EXPECT_EQ(r.eng->loops().coarse_steps_taken(0), 1);
+  EXPECT_LT(used, 0.9 * range);
+  EXPECT_GT(r.bank->min_gap_nm(0), 0.5);
+}
+
 TEST(SingleTip, MemsBarrierRecoveredWithTheModulationGivenAtTheTip) {
   engine::EngineConfig ec;
   ec.modulation_amplitude_nm = 0.01;

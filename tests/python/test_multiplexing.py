@@ -351,3 +351,22 @@ def test_a_manual_retune_drops_the_planned_rejection_and_bad_harmonics_are_refus
     assert a.rejection_db is None
     with pytest.raises(ValueError, match="harmonic must be >= 1"):
         sa._core.harmonic_level_db(-1, 0.7)
+
+
+@pytest.mark.parametrize("channels", ["shared", "dedicated"])
+def test_coupled_mems_tips_engage_with_range_left_to_follow_the_surface(channels):
+    # Pushed by three extending neighbours (c 0.01, softened ~3.7x near pull-in) inner tips found
+    # the surface at the very end of their range; when the corners retracted for their coarse
+    # steps they lost it (5.6 nm away, u on its limit), and on a shared channel corner tips held
+    # a neighbour's tone from 21-34 nm away. Engaging only with headroom left fixes both.
+    kw = dict(tips_per_channel=4) if channels == "shared" else {}
+    a = sa.Array.simulated(n_tips=8, channels=channels, actuator="mems", seed=3, mechanical_coupling=0.01,
+                           grid_cols=4, pitch_nm=1000.0, **kw)
+    if channels == "shared":
+        a.plan_frequencies()
+    report = a.approach(progress=False)
+    assert report.ok
+    rec = a.run(0.3, decimation=1000)
+    nominal = 0.901 if channels == "shared" else 0.888  # di/dz holds a little further out
+    assert np.all(np.abs(rec.gap_nm[:, -1] - nominal) < 0.03), rec.gap_nm[:, -1]
+    assert np.all(rec.status[:, -1] == int(sa.TipStatus.tracking))
