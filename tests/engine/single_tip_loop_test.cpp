@@ -58,6 +58,23 @@ double mean(const std::vector<double>& v, std::size_t from, std::size_t to) {
   return std::accumulate(v.begin() + from, v.begin() + to, 0.0) / static_cast<double>(to - from);
 }
 
+// Switch over (0.3 s settle, 0.1 s average), then the mean barrier over 0.3 s of di/dz.
+double switch_over_and_read_barrier(Rig& r) {
+  loop::SwitchOverParams p;
+  p.settle_s = 0.3;
+  p.average_s = 0.1;
+  r.eng->begin_switch_over(0, p);
+  engine::RunControl ctl;
+  ctl.until_idle = true;
+  r.eng->run_seconds(5.0, ctl);
+  engine::TraceRecorder rec(1, 0);
+  ctl.observer = &rec;
+  ctl.until_idle = false;
+  ctl.decimation = 1000;
+  r.eng->run_seconds(0.3, ctl);
+  return mean(rec.barrier_eV, 0, rec.barrier_eV.size());
+}
+
 TEST(SingleTip, ApproachHoldsTheConstantCurrentSetpointAtTheExpectedGap) {
   Rig r = make_rig();
   approach(r);
@@ -205,19 +222,7 @@ TEST(SingleTip, BarrierHeightRecoveredFromDidzAndCurrentAtTenPicometreModulation
     const double a_per_V = std::abs(r.bank->z_response_nm_per_V(0, f));
     r.eng->set_modulation(0, f, 0.01 / a_per_V);
     approach(r);
-    loop::SwitchOverParams p;
-    p.settle_s = 0.3;
-    p.average_s = 0.1;
-    r.eng->begin_switch_over(0, p);
-    engine::RunControl ctl;
-    ctl.until_idle = true;
-    r.eng->run_seconds(5.0, ctl);
-    engine::TraceRecorder rec(1, 0);
-    ctl.observer = &rec;
-    ctl.until_idle = false;
-    ctl.decimation = 1000;
-    r.eng->run_seconds(0.3, ctl);
-    const double got = mean(rec.barrier_eV, 0, rec.barrier_eV.size());
+    const double got = switch_over_and_read_barrier(r);
     std::printf("barrier %.2f eV recovered as %.4f eV at a = %.4f nm\n", phi, got, r.eng->tip_modulation_nm(0));
     EXPECT_NEAR(r.eng->tip_modulation_nm(0), 0.01, 1e-6);
     EXPECT_NEAR(got, phi, 0.03 * phi);
@@ -284,20 +289,8 @@ TEST(SingleTip, MemsBarrierRecoveredWithTheModulationGivenAtTheTip) {
   // ~35x the piezotube's voltage for the same motion (the MEMS nm per V is that much smaller).
   EXPECT_GT(r.eng->modulation_amplitude_V(0), 3e-3);
   approach(r);
-  loop::SwitchOverParams p;
-  p.settle_s = 0.3;
-  p.average_s = 0.1;
-  r.eng->begin_switch_over(0, p);
-  engine::RunControl ctl;
-  ctl.until_idle = true;
-  r.eng->run_seconds(5.0, ctl);
+  const double got = switch_over_and_read_barrier(r);
   ASSERT_EQ(r.eng->loops().mode(0), loop::ZMode::constant_didz);
-  engine::TraceRecorder rec(1, 0);
-  ctl.observer = &rec;
-  ctl.until_idle = false;
-  ctl.decimation = 1000;
-  r.eng->run_seconds(0.3, ctl);
-  const double got = mean(rec.barrier_eV, 0, rec.barrier_eV.size());
   std::printf("MEMS: barrier 2.00 eV recovered as %.4f eV at a = %.4f nm (%.2f mV)\n", got,
               r.eng->tip_modulation_nm(0), 1e3 * r.eng->modulation_amplitude_V(0));
   EXPECT_NEAR(got, 2.0, 0.06);
