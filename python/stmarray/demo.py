@@ -86,7 +86,9 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
         "pairs": len(flags),
         "pairs_used": len(used),
         "flags": {f: flags.count(f) for f in sorted(set(flags))},
-        "residual_rms_px": float(np.sqrt(np.mean(np.square(used)))) if used else float("nan"),
+        # The stitcher's own figure (over its accepted windows), as the plot's title and
+        # mosaic.json give it.
+        "residual_rms_px": float(mosaic.summary.residual_rms_px) if used else float("nan"),
         "mosaic_px": list(mosaic.height.shape),
         "simulated_s": simulated_s,
         "wall_s": wall,
