@@ -43,6 +43,12 @@ void EngineConfig::validate(double fs) const {
     throw std::invalid_argument("engine: nominal_barrier_eV must be in (0, 20) eV");
   if (!(cc_crossover_hz > 0.0) || !(didz_crossover_hz >= 0.0))
     throw std::invalid_argument("engine: cc_crossover_hz must be > 0 Hz and didz_crossover_hz >= 0 (0 = auto)");
+  // A sampled PI loop crossing over near the sample rate (and far above any actuator's
+  // resonance) only rings: 5 % of fs is already 5 kHz at the paper's 100 kHz.
+  if (!(cc_crossover_hz <= 0.05 * fs) || !(didz_crossover_hz <= 0.05 * fs))
+    throw std::invalid_argument("engine: loop crossovers must be at most 5 % of the sample rate (" +
+                                num_text(0.05 * fs) + " Hz), got cc_crossover_hz = " + num_text(cc_crossover_hz) +
+                                ", didz_crossover_hz = " + num_text(didz_crossover_hz));
   if (threads < 1 || threads > 256)
     throw std::invalid_argument("engine: threads must be in [1, 256], got " + std::to_string(threads));
   if (min_tips_per_thread < 1 || min_tips_per_thread_sample_by_sample < 1)

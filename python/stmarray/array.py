@@ -428,7 +428,12 @@ class Array:
             d = round(fs / r)
             if d > _INT64_MAX:
                 raise ValueError(f"record_rate_hz={record_rate_hz!r} is too low (decimation {d} > 2**63 - 1)")
-            return max(1, d)
+            d = max(1, d)
+            if abs(fs / d - r) > 0.01 * r:
+                warnings.warn(f"record_rate_hz={record_rate_hz!r} records at {fs / d:g} Hz (every {d} samples at "
+                              f"{fs:g} Hz): a record sample is the mean of a whole number of samples",
+                              stacklevel=3)
+            return d
         return 100
 
     # ------------------------------------------------------------------ multiplexer

@@ -72,7 +72,12 @@ class Record:
         return [_core.ZMode(int(v)).name for v in self.mode[tip]]
 
     def concat(self, other: "Record") -> "Record":
-        """Join two consecutive records along time."""
+        """Join two consecutive records along time (same tips, same decimation)."""
+        if other.decimation != self.decimation:
+            raise ValueError(f"cannot join records of different decimations ({self.decimation} and "
+                             f"{other.decimation}): their samples are means over different spans")
+        if other.n_tips != self.n_tips:
+            raise ValueError(f"cannot join records of {self.n_tips} and {other.n_tips} tips")
         kw = {}
         for name in _RECORD_FIELDS:
             a, b = getattr(self, name), getattr(other, name)
@@ -82,7 +87,8 @@ class Record:
 
     def save_npz(self, path: str) -> None:
         arrays = {n: getattr(self, n) for n in _RECORD_FIELDS if getattr(self, n) is not None}
-        np.savez_compressed(path, time_s=self.time_s, **arrays)
+        np.savez_compressed(path, time_s=self.time_s, decimation=np.int64(self.decimation),
+                            cancelled=np.bool_(self.cancelled), **arrays)
 
     @classmethod
     def _from_core(cls, d: dict, decimation: int) -> "Record":

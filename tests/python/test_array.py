@@ -200,3 +200,15 @@ def test_a_deep_modulation_ramps_in_at_switch_over_instead_of_ringing_the_piezo_
     switch = array.switch_to_didz(record_rate_hz=1e5, progress=False)
     assert switch.switched == [True]
     assert switch.record.gap_nm[0].min() > cc_gap - modulation_nm - 0.03
+
+
+def test_records_join_only_alike_and_keep_their_decimation_on_disk(tmp_path):
+    array = sa.Array.simulated(n_tips=2, seed=1, noise=False)
+    a, b = array.run(0.01, decimation=100), array.run(0.01, decimation=50)
+    with pytest.raises(ValueError, match="decimations"):
+        a.concat(b)
+    a.save_npz(tmp_path / "r.npz")
+    saved = np.load(tmp_path / "r.npz")
+    assert int(saved["decimation"]) == 100 and not bool(saved["cancelled"])
+    with pytest.warns(UserWarning, match="records at"):
+        array.run(0.01, record_rate_hz=7e4)  # every sample: 1e5 Hz, not 7e4
