@@ -72,10 +72,8 @@ class Record:
         return [_core.ZMode(int(v)).name for v in self.mode[tip]]
 
     def concat(self, other: "Record") -> "Record":
-        """Join two consecutive records along time (same tips, same decimation)."""
-        if other.decimation != self.decimation:
-            raise ValueError(f"cannot join records of different decimations ({self.decimation} and "
-                             f"{other.decimation}): their samples are means over different spans")
+        """Join two consecutive records of the same tips along time. Records of different
+        decimations join too (``time_s`` stays exact); ``decimation`` is then the first's."""
         if other.n_tips != self.n_tips:
             raise ValueError(f"cannot join records of {self.n_tips} and {other.n_tips} tips")
         kw = {}

@@ -202,11 +202,12 @@ def test_a_deep_modulation_ramps_in_at_switch_over_instead_of_ringing_the_piezo_
     assert switch.record.gap_nm[0].min() > cc_gap - modulation_nm - 0.03
 
 
-def test_records_join_only_alike_and_keep_their_decimation_on_disk(tmp_path):
+def test_records_join_only_the_same_tips_and_keep_their_decimation_on_disk(tmp_path):
     array = sa.Array.simulated(n_tips=2, seed=1, noise=False)
-    a, b = array.run(0.01, decimation=100), array.run(0.01, decimation=50)
-    with pytest.raises(ValueError, match="decimations"):
-        a.concat(b)
+    a = array.run(0.01, decimation=100)
+    other = sa.Array.simulated(n_tips=3, seed=1, noise=False).run(0.01, decimation=100)
+    with pytest.raises(ValueError, match="tips"):
+        a.concat(other)
     a.save_npz(tmp_path / "r.npz")
     saved = np.load(tmp_path / "r.npz")
     assert int(saved["decimation"]) == 100 and not bool(saved["cancelled"])
