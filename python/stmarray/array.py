@@ -630,12 +630,16 @@ class Array:
             if late:  # do not leave it extending (and coarse stepping) through later runs
                 self.engine.withdraw(k)
         # Let the engaged loops settle onto the set-point (and withdrawn tips retract).
-        self._run(self._samples(0.05, dec, name="settle_s", whole_blocks=False, truth=False, check_memory=False),
-                  decimation=dec, progress=False, label="settle", truth=False, keep=False)
-        # Engaged means a loop holds the tip within its limits: one whose output sits on a limit
-        # (saturated: e.g. a mechanically coupled neighbour pulled it out of reach) holds nothing.
+        settle = self._run(self._samples(0.05, dec, name="settle_s", whole_blocks=False, truth=False,
+                                         check_memory=False),
+                           decimation=dec, progress=False, label="settle", truth=False)
+        # Engaged means a loop holds the tip at its set-point within its limits: one whose output
+        # sits on a limit (saturated: e.g. a mechanically coupled neighbour pulled it out of
+        # reach) holds nothing, nor one still far from its set-point once settled (its error, in
+        # ln units, above ln 2 over the last settle block).
         engaged = [self.engine.mode(k) in (_core.ZMode.constant_current, _core.ZMode.constant_didz)
-                   and self.engine.status(k) == _core.TipStatus.tracking for k in idx]
+                   and self.engine.status(k) == _core.TipStatus.tracking
+                   and abs(settle.error[k, -1]) < math.log(2.0) for k in idx]
         report = ApproachReport(
             tips=idx,
             engaged=engaged,
