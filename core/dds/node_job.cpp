@@ -249,7 +249,7 @@ NodeJob parse_node_job(const JobCommandMsg& cmd, const NodeLimits& limits) {
           {"omega_c_rad_s", 0.0, 1e7, true},
           {"modulation_frequency_hz", 0.0, nyquist * 0.999, true},
           {"modulation_V", 0.0, 0.1, false},
-          {"modulation_nm", 0.0, 1.0, false},
+          {"modulation_nm", 0.0, 0.2, false},
       };
       for (const auto& kv : cmd.values) {
         for (const Range& r : ranges) {

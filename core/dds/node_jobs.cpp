@@ -361,10 +361,12 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
       }
     };
     for (auto b = before.rbegin(); b != before.rend(); ++b) {
+      // The modulation first: in constant di/dz a new amplitude rescales the set-point, which
+      // is then put back as it was.
+      restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
       restore([&] { eng.bank().set_bias_V(b->k, b->bias_V); });
       restore([&] { eng.loops().set_cc_setpoint_A(b->k, b->cc_sp_A); });
       restore([&] { eng.loops().set_didz_setpoint_A(b->k, b->didz_sp_A); });
-      restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
       restore([&] { eng.set_gains(b->k, b->gains); });
     }
     publish_status(status, JobState::failed,

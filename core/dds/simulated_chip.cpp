@@ -77,8 +77,8 @@ void SimulatedChipSpec::validate() const {
           "bias_V = " + num(bias_V) + " must be non-zero and within [-10, 10] V");
   require(std::isfinite(modulation_V) && modulation_V >= 0.0 && modulation_V <= 0.1,
           "modulation_V = " + num(modulation_V) + " must be in [0, 0.1] V");
-  require(std::isfinite(modulation_nm) && modulation_nm <= 1.0,
-          "modulation_nm = " + num(modulation_nm) + " must be <= 1 nm (< 0: the actuator's default, 0: use modulation_V)");
+  require(std::isfinite(modulation_nm) && modulation_nm <= 0.2,
+          "modulation_nm = " + num(modulation_nm) + " must be <= 0.2 nm (< 0: the actuator's default, 0: use modulation_V)");
   require(threads >= 1 && threads <= 256, "threads = " + num(threads) + " must be in [1, 256]");
   require(std::isfinite(band_lo_hz) && std::isfinite(band_hi_hz) && band_lo_hz > 0.0 &&
               band_hi_hz > band_lo_hz,

@@ -16,9 +16,11 @@ namespace stmarray::engine {
 
 namespace {
 constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
-// Largest modulation amplitude at the tip: 2 kappa a ~ 14.5 at 2 eV, the current swinging by
-// e^29 over a period; anything near it is a typing error, not a measurement.
-constexpr double kMaxModulation_nm = 1.0;
+// Largest modulation amplitude at the tip, 4x the paper's: 2 kappa a = 2.9 at 2 eV, where the
+// current already peaks at 4x its mean (e^x / I0(x)) and the junction's harmonics above the
+// notches' reach are strong. Deeper, the loops' crash guards, the notches and the ADC see what
+// no plan covers (a MEMS tip at 0.28 nm crashed on its switch-over).
+constexpr double kMaxModulation_nm = 0.2;
 
 }  // namespace
 
@@ -139,11 +141,12 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
                  num_text(a_ref) + " nm at " + num_text(config_.lock_in.frequency_hz) +
                  " Hz, more than the " + num_text(kMaxModulation_nm) + " nm allowed (the paper's 0.8 mV moves "
                  "a piezotube tip 0.05 nm); give modulation_amplitude_nm for a depth at the tip"));
-    if (config_.modulation_amplitude_nm > 0.0 && !(a_ref <= g * kModulationHeadroom_V))
+    if (config_.modulation_amplitude_nm > 0.0 && !(a_ref <= modulation_reach_nm(k, frequency_hz_[k])))
       throw std::invalid_argument(tip_msg(
           k, "modulation_amplitude_nm = " + num_text(a_ref) + " nm needs more than the DAC headroom (" +
                  num_text(kModulationHeadroom_V) + " V) at " + num_text(frequency_hz_[k]) +
-                 " Hz: this actuator reaches at most " + num_text(g * kModulationHeadroom_V) + " nm"));
+                 " Hz: this actuator reaches at most " + num_text(modulation_reach_nm(k, frequency_hz_[k])) +
+                 " nm"));
     if (g > 0) modulation_V_[k] = std::min(a_ref / g, kModulationHeadroom_V);
     requested_mod_nm_[k] = a_ref;
   }
@@ -322,6 +325,13 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                                                  "the present one), got " + num_text(amplitude_V)));
   if (!keep_amplitude) {
     const double a_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+    const double reach = modulation_reach_nm(tip, frequency_hz);
+    if (!(a_nm <= reach * (1.0 + 1e-9)))
+      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
+                                                   num_text(a_nm) + " nm here, but where the actuator responds "
+                                                   "least along its range that needs more than the DAC headroom (" +
+                                                   num_text(kModulationHeadroom_V) + " V): at most " +
+                                                   num_text(reach) + " nm at " + num_text(frequency_hz) + " Hz"));
     // A little over the limit is an amplitude set in nm coming back through volts.
     if (!(a_nm <= kMaxModulation_nm * (1.0 + 1e-9)))
       throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
@@ -346,15 +356,29 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                    ": its loop reads the lock-in amplitude the modulation makes; hold the tip (or "
                    "switch it to constant current) first"));
     const double a_before = tip_mod_nm_[tip];
+    if (didz && a_before > 0.0) {
+      // Everything checked before anything changes.
+      const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+      const double a_new = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+      const double x_old = two_kappa * a_before, x_new = two_kappa * a_new;
+      const double sp = loops_.didz_setpoint_A(tip) * std::cyl_bessel_i(1.0, x_new) / std::cyl_bessel_i(1.0, x_old);
+      // At the gap the loop holds, the current peaks at i0 e^x (i0 = DC / I0(x)): beyond the
+      // ADC the channel clips and every tip on it goes blind.
+      const int c = channel_of_[tip];
+      double peak_A = loops_.cc_setpoint_A(tip) / std::cyl_bessel_i(0.0, x_old) * std::exp(x_new);
+      for (int j : bank_->topology().tips_on(c))
+        if (j != tip && loops_.mode(j) != loop::ZMode::withdrawn) peak_A += loops_.cc_setpoint_A(j);
+      const double full_A = bank_->adc_full_scale_V() * inv_gain_V_per_A_[c];
+      if (!(peak_A < 0.8 * full_A))
+        throw std::invalid_argument(tip_msg(
+            tip, "a modulation of " + num_text(a_new) + " nm at the gap constant di/dz holds would take "
+                 "the channel's current to ~" + num_text(peak_A) + " A at its peaks, past 80 % of the ADC's " +
+                 num_text(full_A) + " A: the channel would clip"));
+      loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
+    }
     modulation_V_[tip] = amplitude_V;
     update_calibration(tip);
     requested_mod_nm_[tip] = tip_mod_nm_[tip];
-    if (didz && a_before > 0.0) {
-      const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
-      const double scale = std::cyl_bessel_i(1.0, two_kappa * tip_mod_nm_[tip]) /
-                           std::cyl_bessel_i(1.0, two_kappa * a_before);
-      loops_.set_didz_setpoint_A(tip, loops_.didz_setpoint_A(tip) * scale);
-    }
     return;
   }
   mux::LockInParams p = lock_in_.params(tip);
@@ -378,6 +402,17 @@ double ArrayEngine::modulation_amplitude_V(Eigen::Index tip) const {
   return modulation_V_[tip];
 }
 
+double ArrayEngine::modulation_reach_nm(Eigen::Index tip, double frequency_hz) const {
+  // The command is scaled along the range so the tip keeps its modulation (stages::
+  // command_scaled): where the actuator responds least, the DAC headroom sets the reach.
+  const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
+  double least = std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+  for (int i = 0; i < stages::kModScalePoints; ++i)
+    least = std::min(least, std::abs(bank_->z_response_at_nm_per_V(
+                                tip, frequency_hz, lo + (hi - lo) * i / (stages::kModScalePoints - 1.0))));
+  return kModulationHeadroom_V * least;
+}
+
 void ArrayEngine::set_modulation_nm(Eigen::Index tip, double amplitude_nm) {
   check_idle(tip, "set_modulation_nm");
   if (!(amplitude_nm >= 0.0 && amplitude_nm <= kMaxModulation_nm))
@@ -385,11 +420,12 @@ void ArrayEngine::set_modulation_nm(Eigen::Index tip, double amplitude_nm) {
                                                  num_text(kMaxModulation_nm) + "] nm, got " +
                                                  num_text(amplitude_nm)));
   const double g = std::abs(bank_->z_response_nm_per_V(tip, frequency_hz_[tip]));
-  if (!(amplitude_nm <= g * kModulationHeadroom_V))
+  const double reach = modulation_reach_nm(tip, frequency_hz_[tip]);
+  if (!(amplitude_nm <= reach))
     throw std::invalid_argument(tip_msg(
         tip, "a modulation of " + num_text(amplitude_nm) + " nm at " + num_text(frequency_hz_[tip]) +
                  " Hz needs more than the DAC headroom (" + num_text(kModulationHeadroom_V) +
-                 " V): this tone reaches at most " + num_text(g * kModulationHeadroom_V) + " nm"));
+                 " V) somewhere along the range: this tone reaches at most " + num_text(reach) + " nm"));
   set_modulation(tip, frequency_hz_[tip], amplitude_nm > 0.0 ? amplitude_nm / g : 0.0);
 }
 
@@ -506,13 +542,14 @@ loop::LoopGains ArrayEngine::designed_gains(Eigen::Index tip) const {
   const double g = two_kappa * z_gain_nm_per_V_[tip];
   loop::LoopGains out;
   out.cc_ki_V_per_s = loop::design_ki_for_crossover(config_.cc_crossover_hz, g);
-  double didz_fx = config_.didz_crossover_hz;
-  if (!(didz_fx > 0.0)) {
-    const mux::LockInParams& p = lock_in_.params(tip);
-    didz_fx = 0.85 * mux::lpf_phase_lag_frequency_hz(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_);
-  }
-  out.didz_ki_V_per_s = loop::design_ki_for_crossover(didz_fx, g);
+  out.didz_ki_V_per_s = loop::design_ki_for_crossover(designed_crossover_hz(tip), g);
   return out;
+}
+
+double ArrayEngine::designed_crossover_hz(Eigen::Index tip) const {
+  if (config_.didz_crossover_hz > 0.0) return config_.didz_crossover_hz;
+  const mux::LockInParams& p = lock_in_.params(tip);
+  return 0.85 * mux::lpf_phase_lag_frequency_hz(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_);
 }
 
 void ArrayEngine::set_threads(int threads) {

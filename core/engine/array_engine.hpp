@@ -405,6 +405,10 @@ class ArrayEngine {
   Eigen::ArrayXd envelope_;
   double ramp_step_ = 1.0;
   void arm_ramp(Eigen::Index tip);
+  // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along
+  // the actuator's range.
+  double modulation_reach_nm(Eigen::Index tip, double frequency_hz) const;
+  double designed_crossover_hz(Eigen::Index tip) const;  // the di/dz loop's, for its LPF
   // Matched low-pass on the DC current for the barrier ratio (dedicated topologies).
   bool matched_dc_ = false;
   mux::BiquadCascadeBank dc_lpf_;

@@ -4,6 +4,7 @@
 // array_engine_run.cpp.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -81,8 +82,25 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
       p.fast_until_current_A = 0.1 * p.detect_fraction * setpoint_A;
     }
   }
+  // Mechanically coupled, this tip's sweep pushes its neighbours by c S per nm (S: their
+  // softening near the range's end), and an engaged neighbour follows a push only at its loop's
+  // velocity constant (~2 pi f_c per nm of error): faster, it is driven into the surface (a
+  // 3x3 MEMS grid at c 0.02 lost its centre tip). Cap the sweep so that all its neighbours'
+  // pushes together move each of them at what its loop follows within kNeighbourError_nm.
+  const double coupling = bank_->mechanical_coupling();
+  double cap_nm_per_s = std::numeric_limits<double>::infinity();
+  if (coupling > 0.0 && !bank_->neighbours(tip).empty()) {
+    constexpr double kNeighbourError_nm = 0.02;
+    std::size_t most = 0;
+    for (int j : bank_->neighbours(tip)) most = std::max(most, bank_->neighbours(j).size());
+    const double fc = tone ? designed_crossover_hz(tip) : config_.cc_crossover_hz;
+    cap_nm_per_s = kTwoPi * fc * kNeighbourError_nm /
+                   (coupling * static_cast<double>(most) * bank_->static_compliance_gain(tip, bank_->z_command_max_V()));
+  }
+  if (tone && p.fast_speed_factor > 1.0) p.fast_speed_factor = std::max(1.0, std::min(p.fast_speed_factor, cap_nm_per_s / pace));
+  if (!chosen && p.speed_V_per_s * gain > cap_nm_per_s) p.speed_V_per_s = cap_nm_per_s / gain;
   if (chosen) {
-    const double speed_nm_per_s = pace;
+    const double speed_nm_per_s = std::min(pace, cap_nm_per_s);
     p.speed_V_per_s = speed_nm_per_s / gain;
     if (bank_->electrostatic_resonance_hz() > 0.0) {
       // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed

@@ -109,8 +109,9 @@ struct ApproachParams {
   double fast_until_current_A = 0.0;
   // Tunnelling found with u above this is not engaged: the tip would hold the surface at the end
   // of its range, with nothing left to follow it (mechanically coupled neighbours moving off
-  // pulled such tips out of reach), so it retracts and coarse-steps closer instead.
-  // +inf = anywhere; the engine sets it (ArrayEngine::begin_approach).
+  // pulled such tips out of reach), so it retracts and coarse-steps closer instead. (The sweep
+  // itself still runs to the end of the range: stopped at the window, coupled MEMS grids did
+  // worse.) +inf = anywhere; the engine sets it (ArrayEngine::begin_approach).
   double max_engage_u_V = std::numeric_limits<double>::infinity();
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
   int max_coarse_steps = 40;

@@ -316,7 +316,7 @@ TEST(SingleTip, ModulationAtTheTipIsCheckedAgainstTheDacHeadroom) {
   EXPECT_EQ(r.eng->modulation_amplitude_V(0), 0.0);  // the refusal changed nothing
   // The same rules at construction.
   engine::EngineConfig ec;
-  ec.modulation_amplitude_nm = 0.5;
+  ec.modulation_amplitude_nm = 0.19;
   EXPECT_THROW(make_rig(false, {}, 300.0, sim::ActuatorKind::mems, ec), std::invalid_argument);
   ec.modulation_amplitude_nm = -1.0;
   EXPECT_THROW(make_rig(false, {}, 300.0, sim::ActuatorKind::mems, ec), std::invalid_argument);

@@ -77,14 +77,14 @@ def test_modulation_at_the_tip_is_settable_and_checked():
     assert tip.modulation_nm == pytest.approx(0.02, rel=1e-9)
     assert array.rejection_db is None  # the plan's bounds were for the old modulation depth
     with pytest.raises(ValueError, match="reaches at most"):
-        tip.modulation_nm = 0.9
+        tip.modulation_nm = 0.19
     assert tip.modulation_nm == pytest.approx(0.02, rel=1e-9)
     with pytest.raises(ValueError, match="not both"):
         sa.Array.simulated(n_tips=1, modulation_V=1e-3, modulation_nm=0.01)
     with pytest.raises(ValueError, match="modulation_nm"):
         sa.Array.simulated(n_tips=1, modulation_nm=0)
     with pytest.raises(ValueError, match="reaches at most"):
-        sa.Array.simulated(n_tips=1, actuator="mems", modulation_nm=0.5)
+        sa.Array.simulated(n_tips=1, actuator="mems", modulation_nm=0.19)
     assert sa.Array.simulated(n_tips=1, modulation_nm=0.01).tips[0].modulation_nm == pytest.approx(0.01)
 
 
@@ -186,7 +186,7 @@ def test_switch_over_refuses_a_settle_time_shorter_than_the_lock_in_and_modulati
     sp = array.tips[0].didz_setpoint_A
     array.tips[0].modulation_nm = 0.04  # the set-point follows: the tip keeps its gap
     assert array.tips[0].didz_setpoint_A < 0.85 * sp
-    with pytest.raises(ValueError, match="more than the 1 nm"):
+    with pytest.raises(ValueError, match="more than the 0.2 nm"):
         sa.Array.simulated(n_tips=1, modulation_V=0.1)
 
 

@@ -370,3 +370,34 @@ def test_coupled_mems_tips_engage_with_range_left_to_follow_the_surface(channels
     nominal = 0.901 if channels == "shared" else 0.888  # di/dz holds a little further out
     assert np.all(np.abs(rec.gap_nm[:, -1] - nominal) < 0.03), rec.gap_nm[:, -1]
     assert np.all(rec.status[:, -1] == int(sa.TipStatus.tracking))
+
+
+def test_a_coupled_mems_grid_approaches_no_faster_than_its_engaged_neighbours_can_follow():
+    # 3x3 at c 0.02: the centre (4 neighbours, each pushing it c x ~3.7 per nm they extend) was
+    # driven into the surface by neighbours still sweeping at 400 nm/s after it had engaged.
+    a = sa.Array.simulated(n_tips=9, actuator="mems", seed=3, mechanical_coupling=0.02, grid_cols=3,
+                           pitch_nm=1000.0, initial_gap_nm=530.0)
+    report = a.approach(progress=False, strict=False)
+    assert report.ok, report.status
+    rec = a.run(0.2, decimation=1000)
+    assert np.all(np.abs(rec.gap_nm[:, -1] - 0.888) < 0.03)
+    assert a.bank.contact_samples(4) == 0
+
+
+def test_a_refused_modulation_change_in_didz_changes_nothing_and_the_reach_holds_along_the_range():
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, seed=3)
+    a.plan_frequencies()
+    a.approach(progress=False)
+    tip = a.tips[0]
+    before = (tip.modulation_V, tip.didz_setpoint_A, a.rejection_db)
+    with pytest.raises(ValueError, match="clip"):
+        tip.modulation_nm = 0.2  # at the held gap the current would peak past the ADC
+    assert (tip.modulation_V, tip.didz_setpoint_A, a.rejection_db) == before
+    a.run(0.1)
+    assert [t.status for t in a.tips] == ["tracking", "tracking"]
+    # A MEMS tip held near the surface responds more than retracted: the reach is the least.
+    m = sa.Array.simulated(n_tips=1, actuator="mems", seed=3, initial_gap_nm=300)
+    m.approach(progress=False)
+    m.tips[0].hold()
+    with pytest.raises(ValueError, match="reaches at most"):
+        m.tips[0].modulation_nm = 0.19
