@@ -14,15 +14,6 @@
 
 namespace stmarray::engine {
 
-namespace {
-constexpr double kModulationHeadroom_V = 0.1;  // largest modulation amplitude on the z command
-// Largest modulation amplitude at the tip, 4x the paper's: 2 kappa a = 2.9 at 2 eV, where the
-// current already peaks at 4x its mean (e^x / I0(x)) and the junction's harmonics above the
-// notches' reach are strong. Deeper, the loops' crash guards, the notches and the ADC see what
-// no plan covers (a MEMS tip at 0.28 nm crashed on its switch-over).
-constexpr double kMaxModulation_nm = 0.2;
-
-}  // namespace
 
 std::string ArrayEngine::tip_msg(Eigen::Index tip, const std::string& what) {
   return "tip " + std::to_string(tip) + ": " + what;
@@ -308,127 +299,6 @@ void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p
   }
 }
 
-void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V) {
-  check_idle(tip, "set_modulation");
-  // Setting what is already set changes nothing (and restarts nothing).
-  if (frequency_hz == frequency_hz_[tip] && (amplitude_V < 0.0 || amplitude_V == modulation_V_[tip]))
-    return;
-  if (!(frequency_hz > 0.0 && frequency_hz < 0.5 * fs_))
-    throw std::invalid_argument(tip_msg(tip, "modulation frequency must be in (0, fs/2) = (0, " +
-                                                 num_text(0.5 * fs_) + ") Hz, got " +
-                                                 num_text(frequency_hz)));
-  const bool keep_amplitude = amplitude_V < 0.0;
-  if (!keep_amplitude && !(amplitude_V <= kModulationHeadroom_V))  // NaN too
-    throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
-                                                 num_text(kModulationHeadroom_V) +
-                                                 "] V (the DAC headroom the loops keep; < 0 keeps "
-                                                 "the present one), got " + num_text(amplitude_V)));
-  if (!keep_amplitude) {
-    const double a_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
-    const double reach = modulation_reach_nm(tip, frequency_hz);
-    if (!(a_nm <= reach * (1.0 + 1e-9)))
-      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
-                                                   num_text(a_nm) + " nm here, but where the actuator responds "
-                                                   "least along its range that needs more than the DAC headroom (" +
-                                                   num_text(kModulationHeadroom_V) + " V): at most " +
-                                                   num_text(reach) + " nm at " + num_text(frequency_hz) + " Hz"));
-    // A little over the limit is an amplitude set in nm coming back through volts.
-    if (!(a_nm <= kMaxModulation_nm * (1.0 + 1e-9)))
-      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
-                                                   num_text(a_nm) + " nm at " + num_text(frequency_hz) +
-                                                   " Hz, more than the " + num_text(kMaxModulation_nm) +
-                                                   " nm allowed"));
-  }
-  if (frequency_hz == frequency_hz_[tip]) {
-    // Only the amplitude: nothing to restart (the lock-in and notches keep the same tone). But
-    // the lock-in amplitude a loop holds scales with the modulation: in constant di/dz the
-    // set-point follows it (at the gap it holds, the first harmonic goes as I1(2 kappa a), at the
-    // nominal barrier), so the tip stays where it is; modulation off would leave that loop blind
-    // (and, on a shared channel, every mate with it), and approach and switch-over are under way
-    // on the amplitude they started with: refused.
-    const loop::ZMode m = loops_.mode(tip);
-    const bool didz = m == loop::ZMode::constant_didz && !loops_.busy(tip);
-    if ((loops_.busy(tip) && !didz) || m == loop::ZMode::switching_over ||
-        m == loop::ZMode::approaching || (didz && !(amplitude_V > 0.0)))
-      throw std::logic_error(tip_msg(
-          tip, "cannot " + std::string(amplitude_V > 0.0 ? "change its modulation amplitude" : "switch its modulation off") +
-                   " while it is " + std::string(loop::to_string(m)) +
-                   ": its loop reads the lock-in amplitude the modulation makes; hold the tip (or "
-                   "switch it to constant current) first"));
-    const double a_before = tip_mod_nm_[tip];
-    if (didz && a_before > 0.0) {
-      // Everything checked before anything changes.
-      const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
-      const double a_new = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
-      const double x_old = two_kappa * a_before, x_new = two_kappa * a_new;
-      const double sp = loops_.didz_setpoint_A(tip) * std::cyl_bessel_i(1.0, x_new) / std::cyl_bessel_i(1.0, x_old);
-      // At the gap the loop holds, the current peaks at i0 e^x (i0 = DC / I0(x)): beyond the
-      // ADC the channel clips and every tip on it goes blind.
-      const int c = channel_of_[tip];
-      double peak_A = loops_.cc_setpoint_A(tip) / std::cyl_bessel_i(0.0, x_old) * std::exp(x_new);
-      for (int j : bank_->topology().tips_on(c))
-        if (j != tip && loops_.mode(j) != loop::ZMode::withdrawn) peak_A += loops_.cc_setpoint_A(j);
-      const double full_A = bank_->adc_full_scale_V() * inv_gain_V_per_A_[c];
-      if (!(peak_A < 0.8 * full_A))
-        throw std::invalid_argument(tip_msg(
-            tip, "a modulation of " + num_text(a_new) + " nm at the gap constant di/dz holds would take "
-                 "the channel's current to ~" + num_text(peak_A) + " A at its peaks, past 80 % of the ADC's " +
-                 num_text(full_A) + " A: the channel would clip"));
-      loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
-    }
-    modulation_V_[tip] = amplitude_V;
-    update_calibration(tip);
-    requested_mod_nm_[tip] = tip_mod_nm_[tip];
-    return;
-  }
-  mux::LockInParams p = lock_in_.params(tip);
-  p.frequency_hz = frequency_hz;
-  require_retunable(tip, "change its modulation");
-  if (!keep_amplitude) modulation_V_[tip] = amplitude_V;
-  lock_in_.configure(tip, p);
-  osc_.set_frequency(tip, frequency_hz);
-  frequency_hz_[tip] = frequency_hz;
-  refresh_notches(channel_of_[tip]);
-  update_calibration(tip);
-  requested_mod_nm_[tip] = tip_mod_nm_[tip];
-}
-
-double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {
-  check(tip);
-  return frequency_hz_[tip];
-}
-double ArrayEngine::modulation_amplitude_V(Eigen::Index tip) const {
-  check(tip);
-  return modulation_V_[tip];
-}
-
-double ArrayEngine::modulation_reach_nm(Eigen::Index tip, double frequency_hz) const {
-  // The command is scaled along the range so the tip keeps its modulation (stages::
-  // command_scaled): where the actuator responds least, the DAC headroom sets the reach.
-  const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
-  double least = std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
-  for (int i = 0; i < stages::kModScalePoints; ++i)
-    least = std::min(least, std::abs(bank_->z_response_at_nm_per_V(
-                                tip, frequency_hz, lo + (hi - lo) * i / (stages::kModScalePoints - 1.0))));
-  return kModulationHeadroom_V * least;
-}
-
-void ArrayEngine::set_modulation_nm(Eigen::Index tip, double amplitude_nm) {
-  check_idle(tip, "set_modulation_nm");
-  if (!(amplitude_nm >= 0.0 && amplitude_nm <= kMaxModulation_nm))
-    throw std::invalid_argument(tip_msg(tip, "modulation amplitude at the tip must be in [0, " +
-                                                 num_text(kMaxModulation_nm) + "] nm, got " +
-                                                 num_text(amplitude_nm)));
-  const double g = std::abs(bank_->z_response_nm_per_V(tip, frequency_hz_[tip]));
-  const double reach = modulation_reach_nm(tip, frequency_hz_[tip]);
-  if (!(amplitude_nm <= reach))
-    throw std::invalid_argument(tip_msg(
-        tip, "a modulation of " + num_text(amplitude_nm) + " nm at " + num_text(frequency_hz_[tip]) +
-                 " Hz needs more than the DAC headroom (" + num_text(kModulationHeadroom_V) +
-                 " V) somewhere along the range: this tone reaches at most " + num_text(reach) + " nm"));
-  set_modulation(tip, frequency_hz_[tip], amplitude_nm > 0.0 ? amplitude_nm / g : 0.0);
-}
-
 void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params) {
   check_idle(tip, "set_lock_in");
   mux::LockInParams p = params;
@@ -562,16 +432,6 @@ void ArrayEngine::set_threads(int threads) {
 bool ArrayEngine::channel_is_shared(Eigen::Index tip) const {
   check(tip);
   return bank_->topology().tips_on(channel_of_[tip]).size() > 1;
-}
-
-double ArrayEngine::tip_modulation_nm(Eigen::Index tip) const {
-  check(tip);
-  return tip_mod_nm_[tip];
-}
-
-double ArrayEngine::requested_modulation_nm(Eigen::Index tip) const {
-  check(tip);
-  return requested_mod_nm_[tip];
 }
 
 double ArrayEngine::predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const {

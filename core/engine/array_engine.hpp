@@ -44,6 +44,14 @@ using loop::MaskArray;
 // The paper's modulation at the tip: 0.8 mV at 2 kHz on its piezotube moves the tip ~0.05 nm
 // (PHYSICS.md). The default for actuators whose nm per V is far from the piezotube's.
 inline constexpr double kPaperModulation_nm = 0.05;
+// The largest modulation amplitude on the z command: the bank's command range leaves this much
+// to the DAC rails, so the modulation added on top of u is never clipped.
+inline constexpr double kModulationHeadroom_V = 0.1;
+// The largest modulation amplitude at the tip, 4x the paper's: 2 kappa a = 2.9 at 2 eV, where the
+// current already peaks at 4x its mean (e^x / I0(x)) and the junction's harmonics above the
+// notches' reach are strong. Deeper, the loops' crash guards, the notches and the ADC see what
+// no plan covers (a MEMS tip at 0.28 nm crashed on its switch-over).
+inline constexpr double kMaxModulation_nm = 0.2;
 // The smallest |bias| an approach accepts: below it the junction (77.5 uS at contact) carries
 // too little current for a nA-scale set-point at any gap outside contact.
 inline constexpr double kMinApproachBias_V = 1e-3;

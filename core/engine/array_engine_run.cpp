@@ -1,6 +1,7 @@
 // ArrayEngine: the stepping (threads, shards and chunks of whole channels, time blocks, the
 // sample loop).
-// Configuration and procedures are in array_engine.cpp.
+// Configuration is in array_engine.cpp, the procedures in array_engine_procedures.cpp, the
+// modulation in array_engine_modulation.cpp.
 #include "core/engine/array_engine.hpp"
 
 #include <algorithm>
