@@ -184,9 +184,10 @@ class ArrayEngine {
   void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
-  // The amplitude as the modulation at the tip (nm, >= 0): the voltage that moves this tip by
-  // amplitude_nm at its present tone. Throws std::invalid_argument, naming the largest amplitude
-  // this tone allows, if that needs more than the DAC headroom (0.1 V).
+  // The amplitude as the modulation at the tip (nm, in [0, kMaxModulation_nm]): the voltage that
+  // moves this tip by amplitude_nm at its present tone. Throws std::invalid_argument, naming the
+  // largest amplitude this tone allows, if that needs more than the DAC headroom (0.1 V) where
+  // the actuator responds least along its range; in constant di/dz as set_modulation.
   void set_modulation_nm(Eigen::Index tip, double amplitude_nm);
   void set_lock_in(Eigen::Index tip, const mux::LockInParams& params);
   // Apply a frequency plan. Every channel's tips get distinct tones of the plan, dealt by

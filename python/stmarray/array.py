@@ -104,6 +104,8 @@ class Array:
         tip at 2 kHz); on a MEMS actuator the same 0.05 nm at the tip (about 28 mV: its nm per
         V is ~35x smaller, and 0.8 mV would move it 1.4 pm, too little to read the barrier from).
         A tone keeps this modulation at the tip wherever it is planned (up to the DAC's 0.1 V).
+        At most 0.2 nm at the tip (4x the paper's): deeper, the current peaks at several times
+        its mean and the junction's harmonics outrun the notches.
         channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp;
         the last channel takes the rest, so tips_per_channel >= n_tips gives one channel of all
         n_tips tips).
