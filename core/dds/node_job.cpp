@@ -199,7 +199,7 @@ NodeJob parse_node_job(const JobCommandMsg& cmd, const NodeLimits& limits) {
       Values v(cmd.values, "approach", false);
       ApproachJob a;
       a.setpoint_A = v.get("setpoint_A", a.setpoint_A, 0.0, 1e-6, true);
-      a.bias_V = v.get("bias_V", 0.0, -10.0, 10.0, false);  // 0 = the chip's bias
+      a.bias_V = v.get("bias_V", 0.0, -20.0, 20.0, false);  // 0 = the chip's bias; +-20 V as the bank
       a.timeout_s = v.get("timeout_s", a.timeout_s, 0.0, 3600.0, true);
       a.duration_s = v.get("duration_s", a.duration_s, 0.0, 3600.0, false);
       a.speed_nm_per_s = v.get("speed_nm_per_s", a.speed_nm_per_s, 0.0, 1e5, true);
@@ -241,7 +241,7 @@ NodeJob parse_node_job(const JobCommandMsg& cmd, const NodeLimits& limits) {
         bool open_lo;
       };
       const Range ranges[] = {
-          {"bias_V", -10.0, 10.0, false},
+          {"bias_V", -20.0, 20.0, false},  // the simulated bank's range
           {"cc_setpoint_A", 0.0, 1e-6, true},
           {"didz_setpoint_A", 0.0, 1e-3, true},
           {"cc_ki_V_per_s", 0.0, 1e6, true},

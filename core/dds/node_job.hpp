@@ -11,7 +11,7 @@
 //
 //   kind            values (default)                                    runs
 //   approach        setpoint_A (0.5e-9, (0, 1e-6]), bias_V (chip bias,  begin_approach on the
-//                   0 < |V| <= 10), timeout_s (60, (0, 3600]),           target tips, then until
+//                   0 < |V| <= 20), timeout_s (60, (0, 3600]),           target tips, then until
 //                   duration_s (0 = until idle, else exactly this long),  no tip is busy
 //                   speed_nm_per_s (engine's, (0, 1e5]), detect_fraction
 //                   (0.25, (0, 1)), coarse_step_nm (engine's, (0, 1e4]),

@@ -73,8 +73,8 @@ void SimulatedChipSpec::validate() const {
           "sample_rate_hz = " + num(sample_rate_hz) + " must be in [1e3, 1e7]");
   require(std::isfinite(initial_gap_nm) && initial_gap_nm > 0.0,
           "initial_gap_nm = " + num(initial_gap_nm) + " must be > 0");
-  require(std::isfinite(bias_V) && bias_V != 0.0 && std::abs(bias_V) <= 10.0,
-          "bias_V = " + num(bias_V) + " must be non-zero and within [-10, 10] V");
+  require(std::isfinite(bias_V) && bias_V != 0.0 && std::abs(bias_V) <= 20.0,
+          "bias_V = " + num(bias_V) + " must be non-zero and within [-20, 20] V (the bank's range)");
   require(std::isfinite(modulation_V) && modulation_V >= 0.0 && modulation_V <= 0.1,
           "modulation_V = " + num(modulation_V) + " must be in [0, 0.1] V");
   require(std::isfinite(modulation_nm) && modulation_nm <= 0.2,

@@ -76,8 +76,8 @@ TEST(NodeProcessCommands, MalformedCommandsAreRejectedWithAReasonAndChangeNothin
   }
   {
     auto c = command("setpoint", JobKind::set_parameters);
-    c.values = {{"cc_setpoint_A", 1e-9}, {"bias_V", 12.0}};
-    cases.push_back({c, "bias_V = 12 is out of range"});
+    c.values = {{"cc_setpoint_A", 1e-9}, {"bias_V", 25.0}};  // beyond the bank's +-20 V
+    cases.push_back({c, "bias_V = 25 is out of range"});
   }
   const double t_send = now_s();
   for (const auto& k : cases) orc.publish_raw(k.c);
