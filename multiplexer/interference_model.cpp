@@ -83,9 +83,7 @@ InterferenceModel::InterferenceModel(double sample_rate_hz, int harmonics, int i
   }
 }
 
-double InterferenceModel::fold(double x) const noexcept {
-  return std::abs(x - fs_ * std::nearbyint(x / fs_));
-}
+double InterferenceModel::fold(double x) const noexcept { return fold_hz(x, fs_); }
 
 double InterferenceModel::rejection_db(double offset_hz) const {
   const double d = fold(offset_hz);

@@ -22,6 +22,7 @@
 // Only two-tone products are modelled: three-tone products need two crosstalk paths at once and
 // sit a crosstalk factor (1e-3..1e-2) lower still.
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,11 @@ namespace stmarray::mux {
 // at modulation depth x = 2 kappa a; 0 for h = 1, +inf for x = 0 (unknown) and h > 1. Throws
 // std::invalid_argument for h < 1 or a depth that is negative or not finite.
 double harmonic_level_db(int harmonic, double depth);
+
+// Where a sampled signal at frequency_hz shows: |x - fs round(x / fs)|, in [0, fs/2].
+inline double fold_hz(double frequency_hz, double sample_rate_hz) noexcept {
+  return std::abs(frequency_hz - sample_rate_hz * std::nearbyint(frequency_hz / sample_rate_hz));
+}
 
 class InterferenceModel {
  public:
@@ -49,7 +55,7 @@ class InterferenceModel {
   double rejection_db(double offset_hz) const;
   // The smallest offset in [0, fs/2] with at least rejection_db of attenuation.
   double offset_for_rejection_hz(double rejection_db) const;
-  // fold(x) = |x - fs round(x / fs)|.
+  // fold(x) = |x - fs round(x / fs)| (fold_hz at this model's fs).
   double fold(double frequency_hz) const noexcept;
 
   struct Worst {

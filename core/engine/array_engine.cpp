@@ -132,12 +132,11 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
                  num_text(a_ref) + " nm at " + num_text(config_.lock_in.frequency_hz) +
                  " Hz, more than the " + num_text(kMaxModulation_nm) + " nm allowed (the paper's 0.8 mV moves "
                  "a piezotube tip 0.05 nm); give modulation_amplitude_nm for a depth at the tip"));
-    if (config_.modulation_amplitude_nm > 0.0 && !(a_ref <= modulation_reach_nm(k, frequency_hz_[k])))
-      throw std::invalid_argument(tip_msg(
-          k, "modulation_amplitude_nm = " + num_text(a_ref) + " nm needs more than the DAC headroom (" +
-                 num_text(kModulationHeadroom_V) + " V) at " + num_text(frequency_hz_[k]) +
-                 " Hz: this actuator reaches at most " + num_text(modulation_reach_nm(k, frequency_hz_[k])) +
-                 " nm"));
+    if (config_.modulation_amplitude_nm > 0.0) {
+      const std::string problem = modulation_problem(k, frequency_hz_[k], a_ref);
+      if (!problem.empty())
+        throw std::invalid_argument(tip_msg(k, "modulation_amplitude_nm = " + num_text(a_ref) + " nm " + problem));
+    }
     if (g > 0) modulation_V_[k] = std::min(a_ref / g, kModulationHeadroom_V);
     requested_mod_nm_[k] = a_ref;
   }
@@ -393,7 +392,7 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   // The deepest modulation of any tip sets how strong the junction's unmodelled harmonics are.
   // (Capped inside the request's range: by then the harmonics are as strong as the signal.)
   r.modulation_depth = std::min(
-      49.0, kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV) * tip_mod_nm_.maxCoeff());
+      49.0, nominal_two_kappa_per_nm() * tip_mod_nm_.maxCoeff());
   // Products need a second tone on a junction: a neighbour's, through the mechanical coupling.
   std::size_t most = 0;
   for (Eigen::Index k = 0; k < n_; ++k) most = std::max(most, bank_->neighbours(k).size());
@@ -408,7 +407,7 @@ void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
 
 loop::LoopGains ArrayEngine::designed_gains(Eigen::Index tip) const {
   check(tip);
-  const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+  const double two_kappa = nominal_two_kappa_per_nm();
   const double g = two_kappa * z_gain_nm_per_V_[tip];
   loop::LoopGains out;
   out.cc_ki_V_per_s = loop::design_ki_for_crossover(config_.cc_crossover_hz, g);
@@ -436,7 +435,7 @@ bool ArrayEngine::channel_is_shared(Eigen::Index tip) const {
 
 double ArrayEngine::predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const {
   check(tip);
-  const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+  const double two_kappa = nominal_two_kappa_per_nm();
   const double x = two_kappa * tip_mod_nm_[tip];
   const double pre_f = std::abs(bank_->current_response_V_per_A(channel_of_[tip], frequency_hz_[tip]));
   return setpoint_A * bessel_ratio(x) * pre_f * inv_gain_V_per_A_[channel_of_[tip]];

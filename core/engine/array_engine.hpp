@@ -21,6 +21,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <thread>
 #include <cstdint>
 #include <functional>
@@ -35,6 +36,7 @@
 #include "multiplexer/notch_bank.hpp"
 #include "multiplexer/oscillator_bank.hpp"
 #include "multiplexer/tone_dealing.hpp"
+#include "sim/units.hpp"
 #include "tips/tip_bank.hpp"
 
 namespace stmarray::engine {
@@ -226,7 +228,7 @@ class ArrayEngine {
   //   half a step, so any one component of it reads at most one step (LSB), moving the mate by
   //   LSB |G(f)|; its junction brings components at f_tip -+ k f_mate onto f_tip with weight
   //   I_k(x_mate). Loose where a resonance amplifies a sideband (a piezotube plan of 5-9 kHz
-  //   tones: ~30 dB against 54 dB measured); with dither the error is noise and this is +inf.
+  //   tones: ~18 dB against 54 dB measured); with dither the error is noise and this is +inf.
   // - adc_db: the channel's ADC error changes by at most a step when a tone comes or goes:
   //   -20 log10(2 LSB / the tip's tone at the ADC at its current set-point).
   // - coupling_db: a channel mate b whose coupled neighbour plays the tip's tone (the tip
@@ -418,6 +420,14 @@ class ArrayEngine {
   // the actuator's range.
   double modulation_reach_nm(Eigen::Index tip, double frequency_hz) const;
   double designed_crossover_hz(Eigen::Index tip) const;  // the di/dz loop's, for its LPF
+  // 2 kappa (1/nm) at the nominal barrier: the junction's decay the engine designs with.
+  double nominal_two_kappa_per_nm() const noexcept {
+    return kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+  }
+  // Why a modulation of a_nm at the tip at this tone cannot be had (over kMaxModulation_nm, or
+  // more than the DAC headroom gives where the actuator responds least along its range); empty
+  // if it can.
+  std::string modulation_problem(Eigen::Index tip, double frequency_hz, double a_nm) const;
   // Matched low-pass on the DC current for the barrier ratio (dedicated topologies).
   bool matched_dc_ = false;
   mux::BiquadCascadeBank dc_lpf_;

@@ -21,26 +21,23 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                                                  num_text(0.5 * fs_) + ") Hz, got " +
                                                  num_text(frequency_hz)));
   const bool keep_amplitude = amplitude_V < 0.0;
-  if (!keep_amplitude && !(amplitude_V <= kModulationHeadroom_V))  // NaN too
-    throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
+  if (std::isnan(amplitude_V))
+    throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be a number in [0, " +
                                                  num_text(kModulationHeadroom_V) +
-                                                 "] V (the DAC headroom the loops keep; < 0 keeps "
-                                                 "the present one), got " + num_text(amplitude_V)));
+                                                 "] V (< 0 keeps the present one), got NaN"));
+  double a_nm = 0.0;  // the new amplitude at the tip, if one is given
   if (!keep_amplitude) {
-    const double a_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
-    const double reach = modulation_reach_nm(tip, frequency_hz);
-    if (!(a_nm <= reach * (1.0 + 1e-9)))
-      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
-                                                   num_text(a_nm) + " nm here, but where the actuator responds "
-                                                   "least along its range that needs more than the DAC headroom (" +
-                                                   num_text(kModulationHeadroom_V) + " V): at most " +
-                                                   num_text(reach) + " nm at " + num_text(frequency_hz) + " Hz"));
-    // A little over the limit is an amplitude set in nm coming back through volts.
-    if (!(a_nm <= kMaxModulation_nm * (1.0 + 1e-9)))
-      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V moves the tip " +
-                                                   num_text(a_nm) + " nm at " + num_text(frequency_hz) +
-                                                   " Hz, more than the " + num_text(kMaxModulation_nm) +
-                                                   " nm allowed"));
+    // A little over a limit is an amplitude set in nm coming back through volts.
+    a_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+    const std::string problem = modulation_problem(tip, frequency_hz, a_nm / (1.0 + 1e-9));
+    if (!problem.empty())
+      throw std::invalid_argument(tip_msg(tip, "a modulation of " + num_text(amplitude_V) + " V (" +
+                                                   num_text(a_nm) + " nm at the tip here) " + problem));
+    // Beyond the reach already, unless the actuator does not respond at all here.
+    if (!(amplitude_V <= kModulationHeadroom_V))
+      throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
+                                                   num_text(kModulationHeadroom_V) + "] V (the DAC headroom "
+                                                   "the loops keep), got " + num_text(amplitude_V)));
   }
   if (frequency_hz == frequency_hz_[tip]) {
     // Only the amplitude: nothing to restart (the lock-in and notches keep the same tone). But
@@ -61,9 +58,8 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
     const double a_before = tip_mod_nm_[tip];
     if (didz && a_before > 0.0) {
       // Everything checked before anything changes.
-      const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
-      const double a_new = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
-      const double x_old = two_kappa * a_before, x_new = two_kappa * a_new;
+      const double two_kappa = nominal_two_kappa_per_nm();
+      const double x_old = two_kappa * a_before, x_new = two_kappa * a_nm;
       const double sp = loops_.didz_setpoint_A(tip) * std::cyl_bessel_i(1.0, x_new) / std::cyl_bessel_i(1.0, x_old);
       // At the gap the loop holds, the current peaks at i0 e^x (i0 = DC / I0(x)): beyond the
       // ADC the channel clips and every tip on it goes blind.
@@ -74,7 +70,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
       const double full_A = bank_->adc_full_scale_V() * inv_gain_V_per_A_[c];
       if (!(peak_A < 0.8 * full_A))
         throw std::invalid_argument(tip_msg(
-            tip, "a modulation of " + num_text(a_new) + " nm at the gap constant di/dz holds would take "
+            tip, "a modulation of " + num_text(a_nm) + " nm at the gap constant di/dz holds would take "
                  "the channel's current to ~" + num_text(peak_A) + " A at its peaks, past 80 % of the ADC's " +
                  num_text(full_A) + " A: the channel would clip"));
       loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
@@ -116,19 +112,27 @@ double ArrayEngine::modulation_reach_nm(Eigen::Index tip, double frequency_hz) c
   return kModulationHeadroom_V * least;
 }
 
+std::string ArrayEngine::modulation_problem(Eigen::Index tip, double frequency_hz, double a_nm) const {
+  if (!(a_nm <= kMaxModulation_nm))
+    return "is more than the " + num_text(kMaxModulation_nm) + " nm allowed at the tip";
+  const double reach = modulation_reach_nm(tip, frequency_hz);
+  if (!(a_nm <= reach))
+    return "needs more than the DAC headroom (" + num_text(kModulationHeadroom_V) + " V) where the actuator "
+           "responds least along its range: at " + num_text(frequency_hz) + " Hz it reaches at most " +
+           num_text(reach) + " nm";
+  return {};
+}
+
 void ArrayEngine::set_modulation_nm(Eigen::Index tip, double amplitude_nm) {
   check_idle(tip, "set_modulation_nm");
   if (!(amplitude_nm >= 0.0 && amplitude_nm <= kMaxModulation_nm))
     throw std::invalid_argument(tip_msg(tip, "modulation amplitude at the tip must be in [0, " +
                                                  num_text(kMaxModulation_nm) + "] nm, got " +
                                                  num_text(amplitude_nm)));
+  // set_modulation checks the reach (in nm: the amplitude comes back through volts exactly).
   const double g = std::abs(bank_->z_response_nm_per_V(tip, frequency_hz_[tip]));
-  const double reach = modulation_reach_nm(tip, frequency_hz_[tip]);
-  if (!(amplitude_nm <= reach))
-    throw std::invalid_argument(tip_msg(
-        tip, "a modulation of " + num_text(amplitude_nm) + " nm at " + num_text(frequency_hz_[tip]) +
-                 " Hz needs more than the DAC headroom (" + num_text(kModulationHeadroom_V) +
-                 " V) somewhere along the range: this tone reaches at most " + num_text(reach) + " nm"));
+  if (!(g > 0.0) && amplitude_nm > 0.0)
+    throw std::invalid_argument(tip_msg(tip, "the actuator does not respond at " + num_text(frequency_hz_[tip]) + " Hz"));
   set_modulation(tip, frequency_hz_[tip], amplitude_nm > 0.0 ? amplitude_nm / g : 0.0);
 }
 

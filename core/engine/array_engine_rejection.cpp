@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "core/engine/array_engine.hpp"
+#include "multiplexer/interference_model.hpp"
 #include "sim/units.hpp"
 
 namespace stmarray::engine {
@@ -27,11 +28,6 @@ double ArrayEngine::tone_tilt_db() const {
 }
 
 namespace {
-// f folded into [0, fs/2]: where a sampled signal at f shows.
-double folded_hz(double f, double fs) {
-  double r = std::fmod(std::abs(f), fs);
-  return r > 0.5 * fs ? fs - r : r;
-}
 double db_of(double ratio) {
   return ratio > 0.0 ? -20.0 * std::log10(ratio) : std::numeric_limits<double>::infinity();
 }
@@ -39,7 +35,7 @@ double db_of(double ratio) {
 
 RejectionFloors ArrayEngine::rejection_floors() const {
   RejectionFloors f;
-  const double two_kappa = kTwoKappa_per_nm_per_sqrt_eV * std::sqrt(config_.nominal_barrier_eV);
+  const double two_kappa = nominal_two_kappa_per_nm();
   const double dac = bank_->dac_lsb_V(), adc = bank_->adc_lsb_V();
   const double c = bank_->mechanical_coupling();
   double worst_dac = 0.0, worst_adc = 0.0, worst_coupling = 0.0;
@@ -65,7 +61,7 @@ RejectionFloors ArrayEngine::rejection_floors() const {
           for (int k = 1; k <= 4; ++k)
             for (double f : {f_v - k * f_m, f_v + k * f_m})
               moved += std::cyl_bessel_i(static_cast<double>(k), x_m) *
-                       std::abs(bank_->z_response_nm_per_V(m, folded_hz(f, fs_)));
+                       std::abs(bank_->z_response_nm_per_V(m, mux::fold_hz(f, fs_)));
           worst_dac = std::max(worst_dac, dac * moved * two_kappa / (2.0 * std::cyl_bessel_i(1.0, two_kappa * a_v)));
         }
       // The channel's ADC error changes by at most one step when a tone comes or goes, which
