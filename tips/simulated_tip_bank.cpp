@@ -543,14 +543,18 @@ std::complex<double> SimulatedTipBank::z_response_nm_per_V(Eigen::Index tip,
   return hv_.response(tip, frequency_hz) * actuators_.response_nm_per_V(tip, frequency_hz, op_drive);
 }
 
-std::complex<double> SimulatedTipBank::z_response_at_nm_per_V(Eigen::Index tip, double frequency_hz,
-                                                              double z_command_V) const {
-  check(tip);
+double SimulatedTipBank::static_drive_V(double z_command_V) const noexcept {
   // The HV amplifier's static output for the command, kept inside the usable range (a MEMS
   // range ends before pull-in, where no operating point exists).
   const double u = std::clamp(std::isfinite(z_command_V) ? z_command_V : 0.0, z_command_min_V(), z_command_max_V());
+  return config_.hv_amplifier.gain * u;
+}
+
+std::complex<double> SimulatedTipBank::z_response_at_nm_per_V(Eigen::Index tip, double frequency_hz,
+                                                              double z_command_V) const {
+  check(tip);
   return hv_.response(tip, frequency_hz) *
-         actuators_.response_nm_per_V(tip, frequency_hz, config_.hv_amplifier.gain * u);
+         actuators_.response_nm_per_V(tip, frequency_hz, static_drive_V(z_command_V));
 }
 
 double SimulatedTipBank::adc_lsb_V() const noexcept {
@@ -565,8 +569,7 @@ double SimulatedTipBank::adc_lsb_V() const noexcept {
 
 double SimulatedTipBank::static_compliance_gain(Eigen::Index tip, double z_command_V) const {
   check(tip);
-  const double u = std::clamp(std::isfinite(z_command_V) ? z_command_V : 0.0, z_command_min_V(), z_command_max_V());
-  const double k_eff = actuators_.effective_stiffness_N_per_m(tip, config_.hv_amplifier.gain * u);
+  const double k_eff = actuators_.effective_stiffness_N_per_m(tip, static_drive_V(z_command_V));
   return k_eff > 0.0 ? config_.actuator.stiffness_N_per_m / k_eff : 1.0;
 }
 

@@ -186,7 +186,8 @@ class SimulatedTipBank final : public TipBank {
  private:
   Eigen::Index check(Eigen::Index tip) const;
   void build_neighbours();
-  void check_coupling_stability() const;  // throws: coupling the sampled model cannot keep stable
+  void check_coupling_stability() const;
+  double static_drive_V(double z_command_V) const noexcept;  // HV output for a command held  // throws: coupling the sampled model cannot keep stable
   void build_calibration();
 
   SimulatedTipBankConfig config_;

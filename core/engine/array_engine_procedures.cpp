@@ -87,15 +87,17 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   // velocity constant (~2 pi f_c per nm of error): faster, it is driven into the surface (a
   // 3x3 MEMS grid at c 0.02 lost its centre tip). Cap the sweep so that all its neighbours'
   // pushes together move each of them at what its loop follows within kNeighbourError_nm.
+  const double u_lo = bank_->z_command_min_V(), u_hi = bank_->z_command_max_V();
   const double coupling = bank_->mechanical_coupling();
+  const double softening = coupling > 0.0 ? bank_->static_compliance_gain(tip, u_hi) : 1.0;
+  const std::vector<int> neighbours = bank_->neighbours(tip);
   double cap_nm_per_s = std::numeric_limits<double>::infinity();
-  if (coupling > 0.0 && !bank_->neighbours(tip).empty()) {
+  if (coupling > 0.0 && !neighbours.empty()) {
     constexpr double kNeighbourError_nm = 0.02;
     std::size_t most = 0;
-    for (int j : bank_->neighbours(tip)) most = std::max(most, bank_->neighbours(j).size());
+    for (int j : neighbours) most = std::max(most, bank_->neighbours(j).size());
     const double fc = tone ? designed_crossover_hz(tip) : config_.cc_crossover_hz;
-    cap_nm_per_s = kTwoPi * fc * kNeighbourError_nm /
-                   (coupling * static_cast<double>(most) * bank_->static_compliance_gain(tip, bank_->z_command_max_V()));
+    cap_nm_per_s = kTwoPi * fc * kNeighbourError_nm / (coupling * static_cast<double>(most) * softening);
   }
   if (tone && p.fast_speed_factor > 1.0) p.fast_speed_factor = std::max(1.0, std::min(p.fast_speed_factor, cap_nm_per_s / pace));
   if (!chosen && p.speed_V_per_s * gain > cap_nm_per_s) p.speed_V_per_s = cap_nm_per_s / gain;
@@ -111,7 +113,6 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
         v = v > gain / 100.0 ? speed_nm_per_s / v : 100.0 * p.speed_V_per_s;
     }
   }
-  const double u_lo = bank_->z_command_min_V(), u_hi = bank_->z_command_max_V();
   const double z_lo = bank_->static_extension_nm(tip, u_lo);
   const double range_nm = bank_->static_extension_nm(tip, u_hi) - z_lo;
   if (p.coarse_step_nm <= 0.0) p.coarse_step_nm = 0.6 * range_nm;
@@ -121,8 +122,7 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     // (c per neighbour, times the actuator's softening near its end: ~3.7 for the MEMS default).
     // Found beyond it, the tip steps closer and finds the surface again mid-range. At most
     // 0.35 of the range, so that a coarse step of 0.6 of it lands inside the window.
-    const double push = bank_->mechanical_coupling() * static_cast<double>(bank_->neighbours(tip).size()) *
-                        range_nm * bank_->static_compliance_gain(tip, u_hi);
+    const double push = coupling * static_cast<double>(neighbours.size()) * range_nm * softening;
     const double headroom = std::min(0.35 * range_nm, 0.1 * range_nm + push);
     const double target = z_lo + range_nm - headroom;
     double a = u_lo, b = u_hi;  // static extension grows with u

@@ -428,11 +428,16 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
               p.detection == Detection::tone
                   ? ln_didz_A[k] > ln_dz_sp_[k] + std::log(p.detect_fraction)
                   : ln_current_A[k] > ln_cc_sp_[k] + std::log(p.detect_fraction);
-          if (detected && u_[k] > p.max_engage_u_V) {
-            // Found, but at the end of the range: step closer and find it again mid-range.
-            u_[k] = retract_step_V_[k] > 0.0 ? u_[k] : u_min_;
+          // Back to full retraction (ramped from where the tip is where the actuators are
+          // coupled, so engaged neighbours can follow) before a coarse step.
+          const auto retract_for_coarse_step = [&] {
+            u_[k] = retract_step_V_[k] > 0.0 ? std::min(u_[k], u_max_) : u_min_;
             phase_[k] = kPhaseRetract;
             timer_[k] = samples_for(p.retract_wait_s, fs_);
+          };
+          if (detected && u_[k] > p.max_engage_u_V) {
+            // Found, but at the end of the range: step closer and find it again mid-range.
+            retract_for_coarse_step();
             event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_exceeded);
             event_sample_[k] = now;
           } else if (detected) {
@@ -461,13 +466,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
             }
             if (ln_current_A[k] < ln_fast_until_[k]) v *= p.fast_speed_factor;
             u_[k] += v * T;
-            if (u_[k] >= u_max_) {
-              // Nothing found: back to full retraction (ramped where the actuators are coupled,
-              // so engaged neighbours can follow) before the coarse step.
-              u_[k] = retract_step_V_[k] > 0.0 ? u_max_ : u_min_;
-              phase_[k] = kPhaseRetract;
-              timer_[k] = samples_for(p.retract_wait_s, fs_);
-            }
+            if (u_[k] >= u_max_) retract_for_coarse_step();  // nothing found
           }
         } else if (phase_[k] == kPhaseRetract) {
           if (retract_step_V_[k] > 0.0 && u_[k] > u_min_) {

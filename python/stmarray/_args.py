@@ -120,3 +120,18 @@ def _divisor_at_most(n: int, d: int) -> int:
             if n % c == 0:
                 return c
     return math.gcd(n, d)
+
+
+def _modulation(modulation_V, modulation_nm) -> tuple[float | None, float | None]:
+    """``modulation_V`` / ``modulation_nm``: one or neither; the one given, validated."""
+    if modulation_V is not None and modulation_nm is not None:
+        raise ValueError("give modulation_V or modulation_nm, not both (one sets the other)")
+    if modulation_V is not None:
+        return _real("modulation_V", modulation_V), None
+    if modulation_nm is not None:
+        nm = _real("modulation_nm", modulation_nm)
+        if not nm > 0:
+            raise ValueError(f"modulation_nm must be > 0, got {modulation_nm!r} "
+                             "(modulation_V=0 switches the modulation off)")
+        return None, nm
+    return None, None

@@ -15,6 +15,7 @@ from . import scan as _scan
 from .surfaces import Surface
 from ._args import (
     _INT32_MAX,
+    _modulation,
     _INT32_MIN,
     _INT64_MAX,
     _PIECE_BYTES,
@@ -50,8 +51,7 @@ class Array:
         self.surface = surface
         self.tips = _TipList(self)
         self.frequency_plan = None
-        self.rejection_db = None
-        self.rejection_floors = None
+        self._plan_no_longer_holds()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -199,15 +199,11 @@ class Array:
         li.lpf_order = _int("lpf_order", lpf_order, lo=_INT32_MIN, hi=_INT32_MAX)
         li.hpf_cutoff_hz = _real("hpf_cutoff_hz", hpf_cutoff_hz)
         ec.lock_in = li
-        if modulation_V is not None and modulation_nm is not None:
-            raise ValueError("give modulation_V or modulation_nm, not both (one sets the other)")
+        modulation_V, modulation_nm = _modulation(modulation_V, modulation_nm)
         if modulation_V is not None:
-            ec.modulation_amplitude_V = _real("modulation_V", modulation_V)
+            ec.modulation_amplitude_V = modulation_V
         elif modulation_nm is not None:
-            ec.modulation_amplitude_nm = _real("modulation_nm", modulation_nm)
-            if not ec.modulation_amplitude_nm > 0:
-                raise ValueError(f"modulation_nm must be > 0, got {modulation_nm!r} "
-                                 "(modulation_V=0 switches the modulation off)")
+            ec.modulation_amplitude_nm = modulation_nm
         elif actuator == "mems":
             ec.modulation_amplitude_nm = _core.PAPER_MODULATION_NM
         if cc_crossover_hz is not None:
@@ -251,6 +247,12 @@ class Array:
         from .connected import ConnectedArray
 
         return ConnectedArray.in_process(n_tips, nodes=nodes, **kwargs)
+
+    def _plan_no_longer_holds(self) -> None:
+        """A retune by hand or a new modulation depth: the plan's bounds no longer describe the
+        array (plan again for a figure)."""
+        self.rejection_db = None
+        self.rejection_floors = None
 
     # ------------------------------------------------------------------ basics
     @property

@@ -31,7 +31,7 @@ import numpy as np
 from . import _core
 from .progress import ProgressBar
 from .scan import ScanChannels, ScanResult, ScanTile
-from ._args import _INT32_MAX, _UINT64_MAX, _flag, _int, _positive, _real
+from ._args import _INT32_MAX, _UINT64_MAX, _flag, _int, _modulation, _positive, _real
 
 __all__ = ["ConnectedArray", "JobFailed"]
 
@@ -115,15 +115,12 @@ class ConnectedArray:
         spec.initial_gap_nm = _real("initial_gap_nm", initial_gap_nm)
         spec.bias_V = _real("bias_V", bias_V)
         spec.noise = _flag("noise", noise)
-        if modulation_V is not None and modulation_nm is not None:
-            raise ValueError("give modulation_V or modulation_nm, not both (one sets the other)")
+        modulation_V, modulation_nm = _modulation(modulation_V, modulation_nm)
         if modulation_V is not None:
-            spec.modulation_V = _real("modulation_V", modulation_V)
+            spec.modulation_V = modulation_V
             spec.modulation_nm = 0.0
         elif modulation_nm is not None:
-            spec.modulation_nm = _real("modulation_nm", modulation_nm)
-            if not spec.modulation_nm > 0:
-                raise ValueError(f"modulation_nm must be > 0, got {modulation_nm!r}")
+            spec.modulation_nm = modulation_nm
         spec.validate()
         bounds = [round(i * n_tips / nodes) for i in range(nodes + 1)]
         started = []

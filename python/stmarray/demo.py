@@ -8,7 +8,6 @@ switch-over figure (topography, current and ln(di/dz) against time).
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 

@@ -104,8 +104,7 @@ class TipView:
         before = self._array.engine.modulation_frequency_hz(self._k)
         self._array.engine.set_modulation(self._k, f)
         if f != before:
-            self._array.rejection_db = None
-            self._array.rejection_floors = None
+            self._array._plan_no_longer_holds()
 
     @property
     def modulation_V(self) -> float:
@@ -123,9 +122,7 @@ class TipView:
         before = self._array.engine.modulation_amplitude_V(self._k)
         self._array.engine.set_modulation_nm(self._k, _real("modulation_nm", amplitude_nm))
         if self._array.engine.modulation_amplitude_V(self._k) != before:
-            # The plan's bounds were for the modulation depth it was made with.
-            self._array.rejection_db = None
-            self._array.rejection_floors = None
+            self._array._plan_no_longer_holds()  # its bounds were for the old depth
 
     @property
     def channel(self) -> int:
