@@ -100,6 +100,7 @@ class ZActuatorBank {
   const Eigen::ArrayXd& displacement_nm() const noexcept { return z_nm_; }
   const Eigen::ArrayXd& velocity_nm_per_s() const noexcept { return v_nm_per_s_; }
   bool pulled_in(Eigen::Index tip) const noexcept { return pulled_in_[tip] != 0; }
+  const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& pulled_in_flags() const noexcept { return pulled_in_; }
   bool any_pulled_in() const noexcept;
   // Clear a tip's sticky pull-in flag (the engine does this after withdrawing the tip).
   void clear_pull_in(Eigen::Index tip);

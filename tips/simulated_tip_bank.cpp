@@ -526,9 +526,11 @@ void SimulatedTipBank::faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out
 
 void SimulatedTipBank::faults(Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& out, Eigen::Index begin,
                               Eigen::Index end) const noexcept {
-  for (Eigen::Index k = begin; k < end; ++k)
-    out[k] = actuators_.pulled_in(k) ? static_cast<std::uint8_t>(BankFault::pull_in)
-                                     : static_cast<std::uint8_t>(BankFault::none);
+  const std::uint8_t* __restrict pulled = actuators_.pulled_in_flags().data();
+  std::uint8_t* __restrict o = out.data();
+  constexpr auto kPullIn = static_cast<std::uint8_t>(BankFault::pull_in);
+  constexpr auto kNone = static_cast<std::uint8_t>(BankFault::none);
+  for (Eigen::Index k = begin; k < end; ++k) o[k] = pulled[k] != 0 ? kPullIn : kNone;
 }
 
 void SimulatedTipBank::clear_fault(Eigen::Index tip) {

@@ -122,8 +122,14 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
   bank_->faults(bank_fault_, t0, t1);
   loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
               coarse_nm_, t0, t1, ahead);
-  for (Eigen::Index k = t0; k < t1; ++k) {
-    if (coarse_nm_[k] != 0.0) bank_->coarse_step_nm(k, coarse_nm_[k]);
+  // Coarse steps are rare (approach only): look for one in SIMD lanes first.
+  const double* coarse = coarse_nm_.data();
+  std::int64_t any_coarse = 0;
+  for (Eigen::Index k = t0; k < t1; ++k) any_coarse |= coarse[k] != 0.0 ? 1 : 0;
+  if (any_coarse != 0) {
+    for (Eigen::Index k = t0; k < t1; ++k) {
+      if (coarse_nm_[k] != 0.0) bank_->coarse_step_nm(k, coarse_nm_[k]);
+    }
   }
 
   // Block accumulators (the recorded quantities).

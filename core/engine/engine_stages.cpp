@@ -12,11 +12,13 @@ constexpr double kLn2 = 0.69314718055994530942;
                                const double* __restrict mod_V, const double* __restrict sin,
                                double* __restrict envelope, double de,
                                double* __restrict u_cmd, long t0, long t1) noexcept {
+  // The flag widened to 64 bits first: with a byte beside doubles GCC 12 leaves the loop scalar.
   for (long k = t0; k < t1; ++k) {
+    const std::int64_t on = mod_on[k];
     const double e = envelope[k];
-    u_cmd[k] = u[k] + (mod_on[k] ? e * mod_V[k] * sin[k] : 0.0);
+    u_cmd[k] = u[k] + (on ? e * mod_V[k] * sin[k] : 0.0);
     const double up = e + de;
-    envelope[k] = mod_on[k] ? (up < 1.0 ? up : 1.0) : e;
+    envelope[k] = on ? (up < 1.0 ? up : 1.0) : e;
   }
 }
 
@@ -32,10 +34,11 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
     const double f = x - i;
     const double* row = response + static_cast<long>(P) * k;
     const double s = 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
+    const std::int64_t on = mod_on[k];
     const double e = envelope[k];
-    u_cmd[k] = u[k] + (mod_on[k] ? e * mod_V[k] * s * sin[k] : 0.0);
+    u_cmd[k] = u[k] + (on ? e * mod_V[k] * s * sin[k] : 0.0);
     const double up = e + de;
-    envelope[k] = mod_on[k] ? (up < 1.0 ? up : 1.0) : e;
+    envelope[k] = on ? (up < 1.0 ? up : 1.0) : e;
   }
 }
 
@@ -58,10 +61,9 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
                                const std::uint8_t* __restrict chan_sat, const int* __restrict ch,
                                double* __restrict lock_in_in, std::uint8_t* __restrict saturated,
                                long t0, long t1) noexcept {
-  for (long k = t0; k < t1; ++k) {
-    lock_in_in[k] = channel_V[ch[k]];
-    saturated[k] = chan_sat[ch[k]];
-  }
+  // Two loops: the doubles' gather vectorises, the bytes' does not.
+  for (long k = t0; k < t1; ++k) lock_in_in[k] = channel_V[ch[k]];
+  for (long k = t0; k < t1; ++k) saturated[k] = chan_sat[ch[k]];
 }
 
 [[gnu::noinline]] STMARRAY_WIDE_SIMD void logs(const double* __restrict x, const double* __restrict y,

@@ -29,7 +29,8 @@ bool ZLoopBank::step_steady_didz(const Eigen::ArrayXd& ln_didz_A, const MaskArra
   int trips = 0;
   for (Eigen::Index k = begin; k < end; ++k) {
     const int c = ln[k] - sp[k] > margin[k] ? cc[k] + 1 : 0;
-    const int b = sat[k] ? sc[k] + 1 : 0;
+    const int s = sat[k];  // widened first: bytes beside ints and doubles keep GCC 12 scalar
+    const int b = s ? sc[k] + 1 : 0;
     trips |= (c >= samples[k]) | (b >= kBlindSaturationSamples);
   }
   if (trips) return false;
