@@ -149,11 +149,20 @@ void BiquadCascadeBank::settle_lane(Eigen::Index lane, double constant_input) no
 void BiquadCascadeBank::step(Eigen::ArrayXd& inout) noexcept { step(inout, 0, lanes_); }
 
 namespace {
-// One block of kBlock lanes as a GCC/Clang vector (one AVX-512 register of doubles): loads and
-// stores are whole-register moves, so the compiler neither splits them into halves nor sends
-// the cascade's running x through the stack (which Eigen's fixed-size arrays did, with a
-// store-forwarding stall at every call).
-using Lanes = double __attribute__((vector_size(8 * BiquadCascadeBank::kBlock)));
+// The widest register of doubles the build targets, as a GCC/Clang vector: loads and stores are
+// whole-register moves, so the compiler neither sends the cascade's running x through the stack
+// (which Eigen's fixed-size arrays did, with a store-forwarding stall at every call) nor lowers a
+// vector wider than its registers piece by piece (an 8-double vector on AVX2 made this stage 7x
+// slower than on AVX-512). A block of kBlock lanes is kBlock / kWidth such registers.
+#if defined(__AVX512F__)
+constexpr Eigen::Index kWidth = 8;
+#elif defined(__AVX__)
+constexpr Eigen::Index kWidth = 4;
+#else
+constexpr Eigen::Index kWidth = 2;
+#endif
+static_assert(BiquadCascadeBank::kBlock % kWidth == 0, "a block is whole registers");
+using Lanes = double __attribute__((vector_size(8 * kWidth)));
 inline Lanes load(const double* p) noexcept {
   Lanes v;
   __builtin_memcpy(&v, p, sizeof v);
@@ -169,9 +178,12 @@ void BiquadCascadeBank::step_blocks(double* io, Eigen::Index block) noexcept {
   // the arithmetic is exactly step_lanes' (same operations in the same order, no contraction
   // into FMA), so a lane gives the same bits here as in a scalar remainder.
   constexpr Eigen::Index W = kBlock;
+  constexpr int P = static_cast<int>(W / kWidth);  // registers per block
   const Eigen::Index stride = static_cast<Eigen::Index>(max_sections_) * W;  // between blocks
-  Lanes x[G];
-  for (int g = 0; g < G; ++g) x[g] = load(io + (block + g) * W);
+  // Register r = g * P + j holds lanes [j kWidth, (j + 1) kWidth) of block g.
+  auto at = [&](int r) { return (r / P) * stride + (r % P) * kWidth; };
+  Lanes x[G * P];
+  for (int r = 0; r < G * P; ++r) x[r] = load(io + (block + r / P) * W + (r % P) * kWidth);
   double* s1 = s1_.data() + block * stride;
   double* s2 = s2_.data() + block * stride;
   const double* c = coef_.data() + block * stride * kCoefs;
@@ -181,27 +193,27 @@ void BiquadCascadeBank::step_blocks(double* io, Eigen::Index block) noexcept {
   for (int s = 0; s < active; ++s, s1 += W, s2 += W, c += kCoefs * W, uc += kCoefs) {
     if (uniform[s]) {
       const double b0 = uc[kB0], b1 = uc[kB1], b2 = uc[kB2], a1 = uc[kA1], a2 = uc[kA2];
-      for (int g = 0; g < G; ++g) {
-        double* p1 = s1 + g * stride;
-        double* p2 = s2 + g * stride;
-        const Lanes y = b0 * x[g] + load(p1);
-        store(p1, b1 * x[g] - a1 * y + load(p2));
-        store(p2, b2 * x[g] - a2 * y);
-        x[g] = y;
+      for (int r = 0; r < G * P; ++r) {
+        double* p1 = s1 + at(r);
+        double* p2 = s2 + at(r);
+        const Lanes y = b0 * x[r] + load(p1);
+        store(p1, b1 * x[r] - a1 * y + load(p2));
+        store(p2, b2 * x[r] - a2 * y);
+        x[r] = y;
       }
     } else {
-      for (int g = 0; g < G; ++g) {
-        double* p1 = s1 + g * stride;
-        double* p2 = s2 + g * stride;
-        const double* cg = c + g * stride * kCoefs;
-        const Lanes y = load(cg + kB0 * W) * x[g] + load(p1);
-        store(p1, load(cg + kB1 * W) * x[g] - load(cg + kA1 * W) * y + load(p2));
-        store(p2, load(cg + kB2 * W) * x[g] - load(cg + kA2 * W) * y);
-        x[g] = y;
+      for (int r = 0; r < G * P; ++r) {
+        double* p1 = s1 + at(r);
+        double* p2 = s2 + at(r);
+        const double* cg = c + (r / P) * stride * kCoefs + (r % P) * kWidth;
+        const Lanes y = load(cg + kB0 * W) * x[r] + load(p1);
+        store(p1, load(cg + kB1 * W) * x[r] - load(cg + kA1 * W) * y + load(p2));
+        store(p2, load(cg + kB2 * W) * x[r] - load(cg + kA2 * W) * y);
+        x[r] = y;
       }
     }
   }
-  for (int g = 0; g < G; ++g) store(io + (block + g) * W, x[g]);
+  for (int r = 0; r < G * P; ++r) store(io + (block + r / P) * W + (r % P) * kWidth, x[r]);
 }
 
 void BiquadCascadeBank::step_lanes(double* io, Eigen::Index begin, Eigen::Index end) noexcept {
