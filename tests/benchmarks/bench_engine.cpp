@@ -92,6 +92,40 @@ class FlatSurface final : public sim::Surface {
   }
 };
 
+// The machine's double-precision arithmetic peak, measured: twelve independent chains of
+// 8-wide multiplies (one AVX-512 register each where the build has AVX-512; the compiler splits
+// them into narrower registers elsewhere), enough to cover the multiply's latency on every
+// current x86 core. No memory traffic, no dependence between chains, so it runs at the FP
+// ports' throughput. The chains' product is returned so none of it can be dropped. Reported as
+// lane operations per second: the ceiling for any engine on this machine, whatever its code.
+struct Peak {
+  double lane_ops_per_s = 0.0;
+  double checksum = 0.0;
+};
+
+Peak measure_peak(double seconds) {
+  using Lanes = double __attribute__((vector_size(64)));
+  constexpr int kChains = 12;
+  constexpr int kLanes = 8;
+  constexpr std::int64_t kInner = 1 << 20;
+  Lanes a[kChains];
+  for (int i = 0; i < kChains; ++i) a[i] = Lanes{} + (1.0 + 1e-3 * i);
+  const Lanes m = Lanes{} + (1.0 - 1e-12);
+  Peak best;
+  const double t_end = thread_cpu_s() + seconds;
+  while (thread_cpu_s() < t_end) {
+    const double t0 = thread_cpu_s();
+    for (std::int64_t n = 0; n < kInner; ++n)
+      for (int i = 0; i < kChains; ++i) a[i] *= m;
+    const double t = thread_cpu_s() - t0;
+    best.lane_ops_per_s =
+        std::max(best.lane_ops_per_s, static_cast<double>(kChains) * kLanes * kInner / t);
+  }
+  for (int i = 0; i < kChains; ++i)
+    for (int l = 0; l < kLanes; ++l) best.checksum += a[i][l];
+  return best;
+}
+
 struct Timing {
   double thread_cpu = 1e300, process_cpu = 1e300, wall = 1e300;
   void keep_best(double t, double p, double w) {
@@ -342,6 +376,7 @@ int main(int argc, char** argv) {
   const double target_s = 0.4;
   const double fs = tips::SimulatedTipBankConfig{}.sample_rate_hz;
 
+  const Peak peak = measure_peak(smoke ? 0.05 : 0.5);
   const double t_start = wall_s();
   std::vector<CaseResult> cases;
   cases.reserve(2 * sizes.size());
@@ -401,6 +436,18 @@ int main(int argc, char** argv) {
       "N=4096/N=256 shared %.3f, dedicated %.3f (>= 0.8: %s / %s)\n",
       t_ratio, met(t_ratio, 25), t_rt_s, t_rt_d, met(t_rt_s, 3), met(t_rt_d, 3), t_scale_s,
       t_scale_d, met(t_scale_s, 0.8), met(t_scale_d, 0.8));
+  // What the targets leave per tip-sample at the machine's arithmetic peak, against what the
+  // engine spends now (both in peak-rate double lane operations; tests/benchmarks/README.md
+  // counts the ~300 that each tip-sample's arithmetic needs).
+  const double naive1024 = s1024 ? s1024->naive_tip_samples_per_s : NAN;
+  const double budget_25x = peak.lane_ops_per_s / (25.0 * naive1024);
+  const double budget_rt3 = peak.lane_ops_per_s / (3.0 * 1024.0 * fs / 2.0);
+  const double spent_1024 = s1024 ? peak.lane_ops_per_s / s1024->tip_samples_per_s : NAN;
+  std::printf(
+      "machine: double-precision peak %.3g lane ops/s (checksum %.3g); per tip-sample at N=1024 "
+      "shared the engine spends %.0f peak-rate lane ops; 25x naive leaves %.0f, 3x real time on 2 "
+      "cores %.0f\n",
+      peak.lane_ops_per_s, peak.checksum, spent_1024, budget_25x, budget_rt3);
   bool all_steady = true;
   for (const CaseResult& c : cases) all_steady = all_steady && c.steady;
   std::printf("steady state held in every case: %s; total %.0f s\n", all_steady ? "yes" : "NO",
@@ -429,6 +476,12 @@ int main(int argc, char** argv) {
     }
     std::fprintf(f, "  \"elapsed_s\": %s,\n  \"all_steady\": %s,\n", num(elapsed).c_str(),
                  all_steady ? "true" : "false");
+    std::fprintf(f,
+                 "  \"machine\": {\"peak_double_lane_ops_per_s\": %s, "
+                 "\"lane_ops_per_tip_sample_n1024_shared\": %s, "
+                 "\"lane_op_budget_25x_naive\": %s, \"lane_op_budget_3x_realtime_2_cores\": %s},\n",
+                 num(peak.lane_ops_per_s).c_str(), num(spent_1024).c_str(),
+                 num(budget_25x).c_str(), num(budget_rt3).c_str());
     std::fprintf(f, "  \"cases\": [\n");
     for (std::size_t i = 0; i < es.size(); ++i) {
       const Entry& e = es[i];
