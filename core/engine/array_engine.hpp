@@ -415,6 +415,11 @@ class ArrayEngine {
   // a tip's modulation on restarts it from 0 (arm_ramp), and it rises by ramp_step_ a sample.
   Eigen::ArrayXd envelope_;
   double ramp_step_ = 1.0;
+  // Per tip, the tone being faded out (V on the command, signed) and its step a sample, and
+  // whether the modulation was on last sample (stages::command): a tone switched off, or an
+  // amplitude changed, ramps over the same 1 / ramp_step_ samples instead of stepping.
+  Eigen::ArrayXd fade_V_, fade_step_V_;
+  MaskArray was_on_;
   void arm_ramp(Eigen::Index tip);
   // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along
   // the actuator's range.

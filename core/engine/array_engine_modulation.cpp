@@ -75,6 +75,11 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                  num_text(full_A) + " A: the channel would clip"));
       loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
     }
+    if (modulation_on_[tip]) {
+      // A tone sounding goes to its new amplitude over the ramp, not in a step (stages::command).
+      fade_V_[tip] += envelope_[tip] * (modulation_V_[tip] - amplitude_V);
+      fade_step_V_[tip] = std::abs(fade_V_[tip]) * ramp_step_;
+    }
     modulation_V_[tip] = amplitude_V;
     update_calibration(tip);
     requested_mod_nm_[tip] = tip_mod_nm_[tip];

@@ -92,13 +92,15 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
   const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
   if (trajectory) trajectory->positions(sample_ + ahead, t0, t1, x_nm_, y_nm_);
   const int* ch = channel_of_.data();
+  const stages::ToneRamp ramp{envelope_.data(), fade_V_.data(), fade_step_V_.data(),
+                              was_on_.data(), ramp_step_};
   if (mod_response_.empty())
     stages::command(u_.data(), modulation_on_.data(), modulation_V_.data(), osc_.sin().data(),
-                    envelope_.data(), ramp_step_, u_cmd_.data(), t0, t1);
+                    ramp, u_cmd_.data(), t0, t1);
   else
     stages::command_scaled(u_.data(), modulation_on_.data(), modulation_V_.data(),
                            osc_.sin().data(), mod_response_.data(), bank_->z_command_min_V(),
-                           bank_->z_command_max_V(), envelope_.data(), ramp_step_, u_cmd_.data(), t0, t1);
+                           bank_->z_command_max_V(), ramp, u_cmd_.data(), t0, t1);
 
   if (bank_->supports_shards())
     bank_->step_shard(t0, t1, c0, c1, u_cmd_, x_nm_, y_nm_, channel_V_, ahead);

@@ -8,23 +8,53 @@ namespace {
 constexpr double kLn2 = 0.69314718055994530942;
 }  // namespace
 
+namespace {
+// One tip's tone amplitude this sample (the envelope's part, on or not, plus the fade) and the
+// ramps' next state; shared by command and command_scaled, so both give the same bits.
+struct ToneStep {
+  double on_part, fade;
+};
+inline ToneStep tone_step(std::int64_t on, std::int64_t was, double e, double a, double f,
+                          double fade_step, double de, double& e_next, double& f_next,
+                          double& step_next) noexcept {
+  const bool off_now = was != 0 && on == 0;
+  const double fs = off_now ? f + a : f;
+  const double st = off_now ? (fs < 0.0 ? -fs : fs) * de : fade_step;
+  const double down = fs - st, up = fs + st;
+  f_next = fs > 0.0 ? (down > 0.0 ? down : 0.0) : (up < 0.0 ? up : 0.0);
+  step_next = st;
+  const double e_up = e + de;
+  e_next = on ? (e_up < 1.0 ? e_up : 1.0) : e;
+  return {on ? a : 0.0, fs};
+}
+}  // namespace
+
 [[gnu::noinline]] void command(const double* __restrict u, const std::uint8_t* __restrict mod_on,
                                const double* __restrict mod_V, const double* __restrict sin,
-                               double* __restrict envelope, double de,
-                               double* __restrict u_cmd, long t0, long t1) noexcept {
-  // The flag widened to 64 bits first: with a byte beside doubles GCC 12 leaves the loop scalar.
+                               const ToneRamp& ramp, double* __restrict u_cmd, long t0,
+                               long t1) noexcept {
+  double* __restrict envelope = ramp.envelope;
+  double* __restrict fade = ramp.fade_V;
+  double* __restrict fade_step = ramp.fade_step_V;
+  std::uint8_t* __restrict was_on = ramp.was_on;
+  const double de = ramp.de;
+  // The flags widened to 64 bits first: with bytes beside doubles GCC 12 leaves the loop scalar.
   for (long k = t0; k < t1; ++k) {
-    const std::int64_t on = mod_on[k];
-    const double e = envelope[k];
-    u_cmd[k] = u[k] + (on ? e * mod_V[k] * sin[k] : 0.0);
-    const double up = e + de;
-    envelope[k] = on ? (up < 1.0 ? up : 1.0) : e;
+    const std::int64_t on = mod_on[k], was = was_on[k];
+    double e_next, f_next, st_next;
+    const ToneStep t = tone_step(on, was, envelope[k], envelope[k] * mod_V[k], fade[k],
+                                 fade_step[k], de, e_next, f_next, st_next);
+    u_cmd[k] = u[k] + (t.on_part + t.fade) * sin[k];
+    envelope[k] = e_next;
+    fade[k] = f_next;
+    fade_step[k] = st_next;
+    was_on[k] = static_cast<std::uint8_t>(on != 0 ? 1 : 0);
   }
 }
 
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
                     const double* sin, const double* response, double u_lo, double u_hi,
-                    double* envelope, double de, double* u_cmd, long t0, long t1) noexcept {
+                    const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept {
   constexpr int P = kModScalePoints;
   const double to_x = (P - 1) / (u_hi - u_lo);
   for (long k = t0; k < t1; ++k) {
@@ -34,11 +64,16 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
     const double f = x - i;
     const double* row = response + static_cast<long>(P) * k;
     const double s = 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
-    const std::int64_t on = mod_on[k];
-    const double e = envelope[k];
-    u_cmd[k] = u[k] + (on ? e * mod_V[k] * s * sin[k] : 0.0);
-    const double up = e + de;
-    envelope[k] = on ? (up < 1.0 ? up : 1.0) : e;
+    const std::int64_t on = mod_on[k], was = ramp.was_on[k];
+    double e_next, f_next, st_next;
+    const ToneStep t = tone_step(on, was, ramp.envelope[k], ramp.envelope[k] * mod_V[k],
+                                 ramp.fade_V[k], ramp.fade_step_V[k], ramp.de, e_next, f_next,
+                                 st_next);
+    u_cmd[k] = u[k] + (t.on_part + t.fade) * s * sin[k];
+    ramp.envelope[k] = e_next;
+    ramp.fade_V[k] = f_next;
+    ramp.fade_step_V[k] = st_next;
+    ramp.was_on[k] = static_cast<std::uint8_t>(on != 0 ? 1 : 0);
   }
 }
 

@@ -12,15 +12,29 @@ namespace stmarray::engine::stages {
 
 inline constexpr double kLnFloor = -690.0;  // ln of ~1e-300 A: "no signal"
 
-// u_cmd = u + (mod_on ? e a sin : 0), then e = mod_on ? min(1, e + de) : e: the envelope e
-// (per tip, 1 unless a procedure switched the modulation on, see ArrayEngine::arm_ramp)
+// Each tip's tone on the z command, per sample:
+//   u_cmd = u + ((mod_on ? e a : 0) + f) sin,   e = mod_on ? min(1, e + de) : e
+// The envelope e (1 unless a procedure switched the modulation on, see ArrayEngine::arm_ramp)
 // ramps a tone in over 1 / de samples instead of stepping it on, which rings an actuator's
 // resonance (a piezotube's Q 15 at 4 kHz threw 0.15-0.2 nm modulations into the surface).
-// 1 * x is x exactly: a tip never ramped gives the same bits as without the envelope.
+// The fade f ramps out what a step would have cut: when mod_on falls (was_on set, mod_on
+// clear) f takes the tone's e a, and every change of amplitude adds the difference
+// (ArrayEngine::set_modulation); f then moves to 0 by fade_step = |f| de a sample. A tone
+// stopped at once above a piezotube's resonance (58 mV at 23.7 kHz) rang it into the surface,
+// clipped the shared preamp and blinded every mate.
+// 1 * x and x + 0 are x exactly: a tip never ramped or faded gives the same bits as without
+// either.
+struct ToneRamp {
+  double* envelope;
+  double* fade_V;
+  double* fade_step_V;
+  std::uint8_t* was_on;
+  double de;
+};
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
-             double* envelope, double de, double* u_cmd, long t0, long t1) noexcept;
+             const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept;
 
-// The same with a scaled by s(u) = 1 / r(u), r linear between kModScalePoints values per tip
+// The same with (e a + f) scaled by s(u) = 1 / r(u), r linear between kModScalePoints values per tip
 // (row k of `response`, evenly over [u_lo, u_hi]): r is the actuator's response at the tone
 // relative to where the tip was calibrated, so an actuator whose nm per V varies along its
 // range keeps the same modulation at the tip wherever the loop holds it. An electrostatic
@@ -30,7 +44,7 @@ void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, c
 inline constexpr int kModScalePoints = 33;
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
                     const double* sin, const double* response, double u_lo, double u_hi,
-                    double* envelope, double de, double* u_cmd, long t0, long t1) noexcept;
+                    const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept;
 
 // Per channel: saturation flag and ln|i| (A) of the notch-filtered signal (kLnFloor below
 // 1e-300 A).

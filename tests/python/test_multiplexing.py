@@ -401,3 +401,30 @@ def test_a_refused_modulation_change_in_didz_changes_nothing_and_the_reach_holds
     m.tips[0].hold()
     with pytest.raises(ValueError, match="reaches at most"):
         m.tips[0].modulation_nm = 0.19
+
+
+def test_a_tone_switched_off_fades_out_instead_of_ringing_its_tip_into_a_shared_channel():
+    # 8 tips on one preamp, tones 10-30 kHz (above the 4 kHz piezotube resonance, so ~58 mV on
+    # the command): stopped at once, tip 6's tone rang it from 0.94 to 0.42 nm within 0.1 ms,
+    # the current clipped the preamp and every mate was withdrawn as channel_blinded.
+    def make():
+        array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=8, seed=7,
+                                   initial_gap_nm=1.5, lpf_cutoff_hz=120)
+        array.plan_frequencies(band_hz=(10e3, 30e3), lpf_cutoff_hz=120)
+        array.approach(progress=False)
+        array.run(0.05)
+        return array
+    off, on = make(), make()
+    off.engine.hold(6, False)
+    on.engine.hold(6, True)
+    rec_off, rec_on = off.run(0.05, decimation=10), on.run(0.05, decimation=10)
+    assert rec_off.gap_nm[6].min() > 0.8  # the tip itself does not ring down into the surface
+    mates = [k for k in range(8) if k != 6]
+    assert [off.tips[k].status for k in mates] == ["tracking"] * 7
+    # The mates' gaps follow their twins' within a few pm (they moved ~50 pm, then blinded).
+    assert np.abs(rec_off.gap_nm[mates] - rec_on.gap_nm[mates]).max() < 5e-3
+    # The public route (hold, then modulation off) fades the same way.
+    off.tips[2].hold()
+    off.tips[2].modulation_nm = 0.0
+    off.run(0.05)
+    assert [off.tips[k].status for k in (0, 1, 3, 4, 5, 7)] == ["tracking"] * 6
