@@ -26,7 +26,17 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                                                  num_text(kModulationHeadroom_V) +
                                                  "] V (< 0 keeps the present one), got NaN"));
   double a_nm = 0.0;  // the new amplitude at the tip, if one is given
-  if (!keep_amplitude) {
+  if (keep_amplitude) {
+    // The same volts at another tone move the tip another depth (a piezotube's resonance,
+    // a MEMS tip's roll-off): checked like a new amplitude.
+    const double kept_nm = modulation_V_[tip] * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+    const std::string problem = modulation_problem(tip, frequency_hz, kept_nm / (1.0 + 1e-9));
+    if (!problem.empty())
+      throw std::invalid_argument(tip_msg(
+          tip, "its modulation of " + num_text(modulation_V_[tip]) + " V would be " + num_text(kept_nm) +
+                   " nm at the tip at " + num_text(frequency_hz) + " Hz: " + problem +
+                   "; give the amplitude at the tip as well (set_modulation_nm, or modulation_nm)"));
+  } else {
     // A little over a limit is an amplitude set in nm coming back through volts.
     a_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
     const std::string problem = modulation_problem(tip, frequency_hz, a_nm / (1.0 + 1e-9));

@@ -55,9 +55,12 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   p.setpoint_A = setpoint_A;
   if (channel_is_shared(tip)) {
     require_separable(tip, lock_in_.params(tip));
-    if (!(tip_mod_nm_[tip] > 0))
-      throw std::invalid_argument(tip_msg(tip, "a shared channel needs a modulation amplitude > 0 "
-                                               "to detect tunnelling from the tip's own tone"));
+    if (!(tip_mod_nm_[tip] >= kMinToneDetectionModulation_nm))
+      throw std::invalid_argument(tip_msg(
+          tip, "a shared channel detects tunnelling from the tip's own tone, which needs a modulation "
+               "of at least " + num_text(kMinToneDetectionModulation_nm) + " nm at the tip; it has " +
+               num_text(tip_mod_nm_[tip]) + " nm (below it the tone drowns in the channel's noise: "
+               "1e-6 nm drove both tips of a channel into the surface, 1e-5 nm engaged them 2 nm away)"));
     p.detection = loop::Detection::tone;
     p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
   }

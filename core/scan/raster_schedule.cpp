@@ -10,6 +10,8 @@
 namespace stmarray::scan {
 
 namespace {
+// ~3 years at 100 kHz: sample counts stay exact in doubles and far from int64's end.
+constexpr double kMaxJobSamples = 1e13;
 std::int64_t ceil_to(double samples, std::int64_t unit) {
   const auto n = static_cast<std::int64_t>(std::ceil(samples / static_cast<double>(unit) - 1e-9));
   return std::max<std::int64_t>(0, n) * unit;
@@ -28,6 +30,17 @@ RasterSchedule::RasterSchedule(const ScanJobSpec& spec, double fs, std::int64_t 
   if (spp < 0.5)
     throw std::invalid_argument("raster schedule: a pixel lasts " + std::to_string(spp) +
                                 " samples; scan slower or use larger pixels");
+  // The whole job's samples, counted before any integer holds them: a speed near zero made
+  // llround overflow and the scan ran at one sample a pixel, ~1e5 nm/s.
+  const double job_samples = spp * 2.0 * static_cast<double>(spec_.pixels) *
+                             static_cast<double>(spec_.lines_per_tile()) *
+                             static_cast<double>(spec_.n_tiles());
+  if (!(job_samples <= kMaxJobSamples))
+    throw std::invalid_argument("raster schedule: at " + std::to_string(spec_.speed_nm_per_s) +
+                                " nm/s the scan lines alone would take ~" +
+                                std::to_string(job_samples / fs) + " s simulated (" +
+                                std::to_string(job_samples) + " samples, more than " +
+                                std::to_string(kMaxJobSamples) + "); scan faster");
   spp_ = std::max<std::int64_t>(1, std::llround(spp));
   x_rest_nm_ = 0.5 * spec_.pixel_nm() / static_cast<double>(spp_);
   const std::int64_t P = spec_.pixels;

@@ -385,7 +385,8 @@ void bind_engine(py::module_& m) {
       .def("requested_modulation_nm", &E::requested_modulation_nm, py::arg("tip"))
       .def("channel_is_shared", &E::channel_is_shared, py::arg("tip"))
       .def("set_lateral_nm", &E::set_lateral_nm, py::arg("tip"), py::arg("x_nm"), py::arg("y_nm"))
-      .def("z_gain_nm_per_V", &E::z_gain_nm_per_V, py::arg("tip"))
+      .def("z_gain_nm_per_V", [](const E& e, Eigen::Index k) { return e.z_gain_nm_per_V(tip_index(e, k)); },
+           py::arg("tip"))
       .def("mode", [](const E& e, Eigen::Index k) { return e.loops().mode(tip_index(e, k)); }, py::arg("tip"))
       .def("status", [](const E& e, Eigen::Index k) { return e.loops().status(tip_index(e, k)); }, py::arg("tip"))
       .def("last_event", [](const E& e, Eigen::Index k) { return e.loops().last_event(tip_index(e, k)); }, py::arg("tip"))

@@ -88,8 +88,14 @@ Outcome run_case(bool sample_by_sample, int threads, int chunk_tips, int max_blo
   ec.min_tips_per_thread = ec.min_tips_per_thread_sample_by_sample = 8;
   ec.chunk_tips = chunk_tips;
   ec.max_block_samples = max_block;
+  // A MEMS tip takes the paper's depth at the tip (0.8 mV would move it 1.4 pm, too little for a
+  // shared channel's tone detection).
+  if (scenario == 1) ec.modulation_amplitude_nm = engine::kPaperModulation_nm;
   engine::ArrayEngine eng(bank, ec);
-  for (Eigen::Index k = 0; k < cfg.n_tips; ++k) eng.set_modulation(k, 2000.0 + 750.0 * static_cast<double>(k % 4));
+  // Four tones per channel, the fourth above the piezotube's 4 kHz resonance (at 4250 Hz the
+  // default 0.8 mV would move a tip 0.25 nm, past the 0.2 nm allowed).
+  const double tones_hz[] = {2000.0, 2750.0, 3500.0, 4750.0};
+  for (Eigen::Index k = 0; k < cfg.n_tips; ++k) eng.set_modulation(k, tones_hz[k % 4]);
   EXPECT_EQ(eng.effective_threads(sample_by_sample, 73), threads);
   for (Eigen::Index k = 0; k < cfg.n_tips; ++k) eng.begin_approach(k, 0.5e-9, -2.5);
 
