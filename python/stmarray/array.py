@@ -37,6 +37,11 @@ from .tips import TipView, _TipList
 
 __all__ = ["Array", "ApproachReport", "Record", "SwitchOverReport", "TipView"]
 
+# The approach's fine ramp at most (the current-detection speed the engine designs for), and a
+# scan's lateral speed at most (core/scan ScanJobSpec).
+_MAX_APPROACH_SPEED_NM_PER_S = 400.0
+_MAX_SCAN_SPEED_NM_PER_S = 1e5
+
 
 class Array:
     """An array of tips driven by one sample-synchronous engine.
@@ -281,6 +286,8 @@ class Array:
                             f"{type(tips).__name__} {tips!r}")
         else:
             items = list(tips)
+            if not items:
+                raise ValueError("tips is empty: give at least one tip (tips=None means every tip)")
         out: list[int] = []
         seen: set[int] = set()
         for t in items:
@@ -416,6 +423,21 @@ class Array:
         finally:
             bar.close()
         return rec
+
+    def _check_line(self, length_nm: float, speed_nm_per_s: float, x0: float, y0: float) -> None:
+        """A line scan for run(): within every tip's scanner field, as scan() keeps its tiles
+        (x and y from 0 to field_nm), and no faster than a scan may go."""
+        if speed_nm_per_s > _MAX_SCAN_SPEED_NM_PER_S:
+            raise ValueError(f"line_speed_nm_per_s must be at most {_MAX_SCAN_SPEED_NM_PER_S:g} nm/s (as for "
+                             f"scan), got {speed_nm_per_s!r}")
+        geometry = getattr(self, "geometry", None)
+        field = getattr(geometry, "field_nm", None)
+        if field is None:
+            return
+        tol = 1e-12 * field
+        if not (-tol <= x0 and x0 + length_nm <= field + tol and -tol <= y0 <= field + tol):
+            raise ValueError(f"the line from ({x0:g}, {y0:g}) nm, {length_nm:g} nm along x, leaves the "
+                             f"scanner field: each tip reaches x and y in [0, {field:g}] nm")
 
     def _decimation(self, record_rate_hz: float | None, decimation: int | None) -> int:
         if decimation is not None and record_rate_hz is not None:
@@ -605,6 +627,10 @@ class Array:
         progress = _progress(progress)
         strict = _flag("strict", strict)
         speed = None if speed_nm_per_s is None else _positive("speed_nm_per_s", speed_nm_per_s)
+        if speed is not None and speed > _MAX_APPROACH_SPEED_NM_PER_S:
+            raise ValueError(f"speed_nm_per_s must be at most {_MAX_APPROACH_SPEED_NM_PER_S:g} nm/s, got "
+                             f"{speed_nm_per_s!r}: faster, the tip is past the detection threshold before "
+                             "the current reaches the loop (a tip at 1e4 nm/s crashed)")
         detect_fraction = _real("detect_fraction", detect_fraction)
         if not 0 < detect_fraction <= 1:
             raise ValueError(f"detect_fraction must be in (0, 1], got {detect_fraction!r}")
@@ -813,6 +839,7 @@ class Array:
         line = _line_args(line_length_nm, line_speed_nm_per_s)
         if line is not None:
             x0, y0 = _point("line_origin_nm", (0.0, 0.0) if line_origin_nm is None else line_origin_nm)
+            self._check_line(line[0], line[1], x0, y0)
             line = line + (x0, y0)
         elif line_origin_nm is not None:
             raise ValueError("line_origin_nm applies to a line scan: give line_length_nm and "
@@ -861,6 +888,19 @@ class Array:
         rise of ln(signal) per nm by hand (for surfaces the check cannot sample).
         """
         # Types here; ranges are the job's own check (spec.validate, with the reason).
+        tile_nm = _real("tile_nm", tile_nm, finite=False)
+        speed_nm_per_s = _real("speed_nm_per_s", speed_nm_per_s, finite=False)
+        overlap = _real("overlap", overlap, finite=False)
+        line_settle_s, tile_settle_s, tile_move_speed_nm_per_s, feature_ln_slope_per_nm = (
+            None if v is None else _real(name, v, finite=False)
+            for name, v in (("line_settle_s", line_settle_s), ("tile_settle_s", tile_settle_s),
+                            ("tile_move_speed_nm_per_s", tile_move_speed_nm_per_s),
+                            ("feature_ln_slope_per_nm", feature_ln_slope_per_nm)))
+        if not isinstance(job_id, str):
+            raise TypeError(f"job_id must be a str, got {type(job_id).__name__} {job_id!r}")
+        if on_line is not None and not callable(on_line):
+            raise TypeError(f"on_line must be a callable taking each finished line's record, or None, got "
+                            f"{type(on_line).__name__} {on_line!r}")
         pixels = _int("pixels", pixels, lo=_INT32_MIN, hi=_INT32_MAX)
         if lines is not None:
             lines = _int("lines", lines, lo=_INT32_MIN, hi=_INT32_MAX)

@@ -7,6 +7,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from . import _core
+from ._args import _INT32_MAX, _int
 
 
 class LockInResult(NamedTuple):
@@ -39,7 +40,7 @@ class LockIn:
             sample_rate_hz=float(sample_rate_hz),
             frequency_hz=float(frequency_hz),
             lpf_cutoff_hz=float(lpf_cutoff_hz),
-            lpf_order=int(lpf_order),
+            lpf_order=_int("lpf_order", lpf_order, lo=0, hi=_INT32_MAX),
             hpf_cutoff_hz=float(hpf_cutoff_hz),
             lpf_kind=lpf_kind,
         )
@@ -80,7 +81,8 @@ class NotchBank:
         if np.isscalar(frequencies_hz):
             frequencies_hz = [float(frequencies_hz)]
         self._impl = _core.NotchBank(
-            float(sample_rate_hz), [float(f) for f in frequencies_hz], int(harmonics),
+            float(sample_rate_hz), [float(f) for f in frequencies_hz],
+            _int("harmonics", harmonics, lo=0, hi=_INT32_MAX),
             float(bandwidth_hz), float(depth_db)
         )
 

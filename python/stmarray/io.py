@@ -18,6 +18,7 @@ bit-identical.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import re
 from typing import Mapping
@@ -72,6 +73,8 @@ def write_gsf(
         OSError: the file cannot be written.
     """
     data = _as_image(array, "write_gsf: array")
+    if isinstance(pixel_nm, (bool, np.bool_)) or not isinstance(pixel_nm, numbers.Real):
+        raise ValueError(f"write_gsf: pixel_nm must be a number (nm), got {type(pixel_nm).__name__} {pixel_nm!r}")
     px = float(pixel_nm)
     if not (math.isfinite(px) and px > 0):
         raise ValueError(f"write_gsf: pixel_nm must be a positive, finite size in nm; got {pixel_nm!r}")

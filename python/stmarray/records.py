@@ -72,14 +72,23 @@ class Record:
         return [_core.ZMode(int(v)).name for v in self.mode[tip]]
 
     def concat(self, other: "Record") -> "Record":
-        """Join two consecutive records of the same tips along time. Records of different
-        decimations join too (``time_s`` stays exact); ``decimation`` is then the first's."""
+        """Join two consecutive records of the same tips along time: ``other`` must start after
+        this one ends and carry the same fields (a record with the simulation's truth, e.g.
+        ``gap_nm``, joins only another with it). Records of different decimations join too
+        (``time_s`` stays exact); ``decimation`` is then the first's."""
+        if not isinstance(other, Record):
+            raise TypeError(f"concat joins another Record, got {type(other).__name__} {other!r}")
         if other.n_tips != self.n_tips:
             raise ValueError(f"cannot join records of {self.n_tips} and {other.n_tips} tips")
+        if len(self.time_s) and len(other.time_s) and not other.time_s[0] > self.time_s[-1]:
+            raise ValueError(f"records join in time order: the other starts at {other.time_s[0]:.9g} s, "
+                             f"not after this one's last block at {self.time_s[-1]:.9g} s")
         kw = {}
         for name in _RECORD_FIELDS:
             a, b = getattr(self, name), getattr(other, name)
-            kw[name] = None if a is None or b is None else np.concatenate([a, b], axis=1)
+            if (a is None) != (b is None):
+                raise ValueError(f"cannot join a record with {name} and one without it")
+            kw[name] = None if a is None else np.concatenate([a, b], axis=1)
         return Record(time_s=np.concatenate([self.time_s, other.time_s]), decimation=self.decimation,
                       cancelled=self.cancelled or other.cancelled, **kw)
 

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 import operator
 import os
 import re
@@ -52,6 +53,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import _core
+from ._args import _flag, _int as _count, _positive, _real
 from .io import _pair, write_gsf
 from .progress import ProgressBar
 
@@ -111,10 +113,9 @@ class Tile:
         h = _image(height_nm, "Tile: height_nm")
         if h.shape[0] < 2 or h.shape[1] < 2:
             raise ValueError(f"Tile: height_nm is {h.shape[0]}x{h.shape[1]}; need at least 2x2 pixels")
-        try:
-            px = float(pixel_nm)
-        except (TypeError, ValueError):
-            raise ValueError(f"Tile: pixel_nm must be a number (nm), got {pixel_nm!r}") from None
+        if isinstance(pixel_nm, (bool, np.bool_)) or not isinstance(pixel_nm, numbers.Real):
+            raise ValueError(f"Tile: pixel_nm must be a number (nm), got {type(pixel_nm).__name__} {pixel_nm!r}")
+        px = float(pixel_nm)
         if not (math.isfinite(px) and px > 0):
             raise ValueError(f"Tile: pixel_nm must be a positive, finite pixel size in nm; got {pixel_nm!r}")
         origin = _pair(origin_nm, "Tile: origin_nm")
@@ -403,6 +404,12 @@ def stitch(
         else:
             t._core.id = t.id
 
+    if options is not None and not isinstance(options, _core.stitch.StitchOptions):
+        raise TypeError(f"stitch: options must be a StitchOptions (stmarray._core.stitch.StitchOptions) or None, "
+                        f"got {type(options).__name__}")
+    if progress is not None and not isinstance(progress, bool) and not callable(progress):
+        raise TypeError(f"stitch: progress must be True, False, None or a callable taking a fraction, got "
+                        f"{type(progress).__name__} {progress!r}")
     opt = _core.stitch.StitchOptions() if options is None else copy.copy(options)
     fields = dict(radius_fraction_of_period=radius_fraction_of_period, fallback_radius_px=fallback_radius_px,
                   ambiguity_ratio=ambiguity_ratio, min_peak_margin=min_peak_margin, min_peak_ncc=min_peak_ncc,
@@ -414,11 +421,23 @@ def stitch(
                   level=level, threads=threads, prior_uncertainty_k=prior_uncertainty_k,
                   refine_margin_px=refine_margin_px, max_shear=max_shear, shear_floor_px=shear_floor_px)
     for name, value in fields.items():
-        if value is not None:
-            setattr(opt, name, value)
+        if value is None:
+            continue
+        # The option's own type decides: a flag takes a bool, a number no bool and no str, a
+        # count a whole number (pybind11 would take True for 1 and '1' nowhere, with its own words).
+        current = getattr(opt, name)
+        if isinstance(current, bool):
+            value = _flag(name, value)
+        elif isinstance(current, int):
+            value = _count(name, value)
+        elif isinstance(current, float):
+            value = _real(name, value, finite=False)
+        setattr(opt, name, value)
     if search_radius_nm is not None:
-        r = np.broadcast_to(np.asarray(search_radius_nm, dtype=float), (2,))
-        opt.search_radius_nm = r.copy()
+        r = _pair_of_reals("search_radius_nm", search_radius_nm)
+        if not all(math.isfinite(v) and v > 0 for v in r):
+            raise ValueError(f"stitch: search_radius_nm must be positive and finite, got {search_radius_nm!r}")
+        opt.search_radius_nm = np.array(r)
     if prior_uncertainty_nm is not None:
         u = np.broadcast_to(np.asarray(prior_uncertainty_nm, dtype=float), (2,))
         if not (np.all(np.isfinite(u)) and np.all(u >= 0)):
@@ -427,8 +446,11 @@ def stitch(
         opt.prior_uncertainty_nm = u.copy()
     blend = opt.blend
     if mosaic_pixel_nm is not None:
-        blend.pixel_nm = mosaic_pixel_nm
+        blend.pixel_nm = _positive("mosaic_pixel_nm", mosaic_pixel_nm)  # nan failed after the stitch
     if feather_px is not None:
+        feather_px = _real("feather_px", feather_px)
+        if feather_px < 0:
+            raise ValueError(f"stitch: feather_px must be >= 0, got {feather_px!r}")
         blend.feather_px = feather_px
     opt.blend = blend
     opt.make_mosaic = True
@@ -442,6 +464,19 @@ def stitch(
         if bar is not None:
             bar.close()
     return Mosaic(result, tiles)
+
+
+def _pair_of_reals(name: str, value) -> tuple[float, float]:
+    """One number for both axes, or (x, y)."""
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        v = _real(name, value, finite=False)
+        return (v, v)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+        raise TypeError(f"stitch: {name} must be a number or (x, y), got {type(value).__name__} {value!r}")
+    items = list(value)
+    if len(items) != 2:
+        raise ValueError(f"stitch: {name} must be a number or (x, y), got {len(items)} values")
+    return (_real(name, items[0], finite=False), _real(name, items[1], finite=False))
 
 
 class Mosaic:
@@ -508,10 +543,39 @@ class Mosaic:
         """
         path = os.fspath(path)
         stem = path[:-4] if path.lower().endswith(".gsf") else path
+        if not os.path.basename(stem):
+            raise ValueError(f"save: {path!r} names a directory; give a file name (e.g. 'out/mosaic.gsf')")
+        tiles = _flag("tiles", tiles)
+        units = dict(channel_units or {})
+        for name, value in dict(seeds or {}).items():
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
+                raise ValueError(f"seeds[{name!r}] must be an integer in [0, 2**64), got {value!r}")
+        for name, unit in units.items():
+            if not isinstance(unit, str) or "\n" in unit or "\r" in unit:
+                raise ValueError(f"channel_units[{name!r}] must be a one-line str, got {unit!r}")
         parent = os.path.dirname(stem)
         if parent:
             os.makedirs(parent, exist_ok=True)
-        units = dict(channel_units or {})
+        # Everything the sidecar holds (metadata, seeds) is checked by writing it first, beside
+        # the final name; an old sidecar goes before any file of the new set is written, and the
+        # new one takes its name last: a failed save leaves no sidecar that describes the wrong
+        # files, and a complete sidecar still means a complete set.
+        sidecar = stem + ".json"
+        pending = sidecar + ".pending"
+        _core.stitch.write_stitch_sidecar(pending, self._result, metadata, seeds)
+        try:
+            if os.path.exists(sidecar):
+                os.remove(sidecar)
+            written = self._write_gsf_set(stem, units, tiles)
+            os.replace(pending, sidecar)
+        except BaseException:
+            if os.path.exists(pending):
+                os.remove(pending)
+            raise
+        written.append(sidecar)
+        return written
+
+    def _write_gsf_set(self, stem: str, units: dict, tiles: bool) -> list[str]:
         written = [
             write_gsf(stem + ".gsf", self.height * np.float32(1e-9), pixel_nm=self.pixel_nm,
                       origin_nm=self.origin_nm, title="mosaic height", z_units="m"),
@@ -532,8 +596,6 @@ class Mosaic:
                     written.append(write_gsf(f"{base}_{name}.gsf", img, pixel_nm=tile.pixel_nm,
                                              origin_nm=tr.translation_nm, title=f"tile {tr.id} {name}",
                                              z_units=units.get(name, _units_of(name)), extra=extra))
-        _core.stitch.write_stitch_sidecar(stem + ".json", self._result, metadata, seeds)
-        written.append(stem + ".json")
         return written
 
     def plot(self, path: str | os.PathLike | None = None, *, channel: str = "height", show_flags: bool = True,

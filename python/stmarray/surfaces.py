@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Iterable
+
+import numpy as np
+
 from . import _core
+from ._args import _UINT64_MAX, _int, _real
 
 
 class Surface:
@@ -63,13 +69,17 @@ class Surface:
         straight step at ``step_x_nm``) or "none" (None / False). Any other field of
         ``Si100SurfaceParams`` can be given by name (e.g. ``row_corrugation_nm=0.03``).
         """
-        size = (float(size_nm), float(size_nm)) if isinstance(size_nm, (int, float)) else tuple(map(float, size_nm))
+        if isinstance(size_nm, numbers.Real) and not isinstance(size_nm, (bool, np.bool_)):
+            size = (_real("size_nm", size_nm),) * 2
+        elif isinstance(size_nm, (str, bytes)) or not isinstance(size_nm, Iterable):
+            raise TypeError(f"size_nm must be a positive number or (x, y) pair, got {type(size_nm).__name__} "
+                            f"{size_nm!r}")
+        else:
+            size = tuple(_real("size_nm", v) for v in size_nm)
         if len(size) != 2 or not all(v > 0 for v in size):
             raise ValueError(f"size_nm must be a positive number or (x, y) pair, got {size_nm!r}")
         p = _core.Si100SurfaceParams()
-        if int(seed) < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
-        p.seed = int(seed)
+        p.seed = _int("seed", seed, lo=0, hi=_UINT64_MAX)  # 1.5 had given seed 1's surface
         kinds = {"vicinal": _core.Si100Steps.vicinal, True: _core.Si100Steps.vicinal,
                  "single": _core.Si100Steps.single_straight, "none": _core.Si100Steps.none,
                  None: _core.Si100Steps.none, False: _core.Si100Steps.none}

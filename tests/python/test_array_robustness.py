@@ -516,3 +516,111 @@ def test_durations_in_float32_and_empty_runs_join_like_any_other():
     assert empty.gap_nm is not None and empty.gap_nm.shape == (2, 0)
     joined = empty.concat(a.run(0.002))
     assert joined.gap_nm is not None and joined.gap_nm.shape == (2, 2)
+
+
+# QA round: inputs that crashed, ran wrong or wrote half ---------------------------------------
+def test_the_raw_engine_checks_the_tip_of_z_gain():
+    e = sa.Array.simulated(n_tips=2, seed=1).engine
+    assert e.z_gain_nm_per_V(1) > 0
+    for k in (2, -1, 10**6):  # had read out of bounds (10**6: a segfault)
+        with pytest.raises(IndexError, match="out of range"):
+            e.z_gain_nm_per_V(k)
+
+
+def test_a_new_tone_that_would_move_the_tip_past_the_limit_is_refused():
+    a = sa.Array.simulated(n_tips=1, seed=1)
+    with pytest.raises(ValueError, match="0.2 nm allowed"):
+        a.tips[0].frequency_hz = 4e3  # the piezotube's resonance: 0.8 mV is 0.56 nm there
+    assert a.tips[0].frequency_hz == 2e3 and a.tips[0].modulation_nm < 0.2
+    b = sa.Array.simulated(n_tips=1, seed=1, actuator="mems")
+    with pytest.raises(ValueError, match="nm at the tip"):
+        b.tips[0].frequency_hz = 25e3
+
+
+def test_empty_tip_selections_are_refused_not_taken_for_every_tip():
+    a = sa.Array.simulated(n_tips=2, seed=1, initial_gap_nm=2)
+    for call in (lambda: a.approach(tips=[], progress=False),
+                 lambda: a.scan(tips=[], tile_nm=2, pixels=8, speed_nm_per_s=10, progress=False),
+                 lambda: a.withdraw(tips=[])):
+        with pytest.raises(ValueError, match="tips is empty"):
+            call()
+    assert a.time_s == 0.0
+
+
+def test_approach_and_line_scans_refuse_speeds_and_places_they_cannot_keep():
+    a = sa.Array.simulated(n_tips=1, seed=1, initial_gap_nm=50)
+    with pytest.raises(ValueError, match="at most 400"):
+        a.approach(speed_nm_per_s=1e4, progress=False)  # had crashed the tip
+    with pytest.raises(ValueError, match="scanner field"):
+        a.run(0.01, line_length_nm=5, line_speed_nm_per_s=10, line_origin_nm=(1e9, 1e9))
+    with pytest.raises(ValueError, match="scanner field"):
+        a.run(0.01, line_length_nm=1e6, line_speed_nm_per_s=1e4)
+    with pytest.raises(ValueError, match="at most 100000"):
+        a.run(0.01, line_length_nm=5, line_speed_nm_per_s=1e9)
+    assert a.time_s == 0.0
+    a.run(0.001, line_length_nm=5, line_speed_nm_per_s=10, line_origin_nm=(1.0, 2.0))
+
+
+def test_a_scan_too_slow_to_count_is_refused_before_anything_moves():
+    a = sa.Array.simulated(n_tips=1, seed=1, initial_gap_nm=2)
+    a.approach(progress=False)
+    t = a.time_s
+    for speed in (1e-14, 1e-15):  # had overflowed into one sample a pixel (1e5 nm/s and more)
+        with pytest.raises(ValueError, match="scan faster"):
+            a.scan(progress=False, tile_nm=2, pixels=2, speed_nm_per_s=speed)
+    assert a.time_s == t
+
+
+def test_scan_arguments_are_checked_for_type_before_the_scan_starts():
+    a = sa.Array.simulated(n_tips=1, seed=1, initial_gap_nm=2)
+    a.approach(progress=False)
+    t = a.time_s
+    bad = [dict(tile_nm=True), dict(tile_nm="2"), dict(line_settle_s=True), dict(job_id=None),
+           dict(on_line=5)]
+    for kw in bad:
+        with pytest.raises(TypeError):
+            a.scan(progress=False, pixels=8, speed_nm_per_s=10, **{"tile_nm": 2, **kw})
+    assert a.time_s == t  # on_line=5 had scanned 0.5 s before it failed
+
+
+def test_a_tone_too_shallow_to_detect_on_a_shared_channel_is_refused_at_approach():
+    a = sa.Array.simulated(n_tips=2, seed=1, channels="shared", tips_per_channel=2, initial_gap_nm=3,
+                           modulation_nm=1e-6)
+    a.plan_frequencies()
+    with pytest.raises(ValueError, match="at least 0.003 nm"):
+        a.approach(progress=False)  # had driven both tips into the surface
+    assert a.time_s == 0.0
+
+
+def test_records_join_only_in_time_order_and_with_the_same_fields():
+    a = sa.Array.simulated(n_tips=2, seed=1, noise=False)
+    r1, r2 = a.run(0.01), a.run(0.01)
+    assert r1.concat(r2).time_s.size == 20
+    with pytest.raises(ValueError, match="time order"):
+        r2.concat(r1)
+    with pytest.raises(ValueError, match="time order"):
+        r1.concat(r1)
+    with pytest.raises(TypeError, match="another Record"):
+        r1.concat(5)
+    r3 = a.run(0.01)
+    r3.gap_nm = None  # a record without the simulation's truth (e.g. from a hardware bank)
+    with pytest.raises(ValueError, match="gap_nm"):
+        r2.concat(r3)
+
+
+def test_counts_and_seeds_are_not_truncated_or_coerced():
+    # 1.5 had given seed 1's surface, order 2.5 order 2, True order 1, 2.7 harmonics 2.
+    with pytest.raises(ValueError, match="whole number"):
+        sa.Surface.si100_h(seed=1.5)
+    with pytest.raises(TypeError, match="bool"):
+        sa.Surface.si100_h(seed=True)
+    with pytest.raises(TypeError, match="size_nm"):
+        sa.Surface.si100_h(size_nm="50")
+    assert sa.Surface.si100_h(size_nm=np.float32(50), seed=np.int64(2)).size_nm == (50.0, 50.0)
+    with pytest.raises(ValueError, match="whole number"):
+        sa.dsp.LockIn(lpf_order=2.5)
+    with pytest.raises(TypeError, match="bool"):
+        sa.dsp.LockIn(lpf_order=True)
+    with pytest.raises(ValueError, match="whole number"):
+        sa.dsp.NotchBank(harmonics=2.7)
+    assert sa.dsp.LockIn(lpf_order=4.0).lpf_order == 4

@@ -325,11 +325,13 @@ def test_a_shared_channel_approach_from_microns_away_ramps_fast_until_the_channe
 
 def test_an_asked_approach_speed_on_a_shared_channel_ramps_only_until_the_channel_sees_current():
     # 1000 nm/s with tone detection had driven every tip to 0.16 nm (all channel_blinded): the
-    # lock-in settles far slower than the tip moves. The speed asked for now ramps only until
-    # the channel carries current (capped at 400 nm/s), the tone's pace after.
+    # lock-in settles far slower than the tip moves. The speed asked for (now at most 400 nm/s)
+    # ramps only until the channel carries current, the tone's pace after.
     a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1, initial_gap_nm=600)
     a.plan_frequencies()
-    report = a.approach(speed_nm_per_s=1000, progress=False)
+    with pytest.raises(ValueError, match="at most 400"):
+        a.approach(speed_nm_per_s=1000, progress=False)
+    report = a.approach(speed_nm_per_s=400, progress=False)
     assert report.ok
     assert min(a.bank.min_gap_nm(k) for k in range(4)) > 0.75
 

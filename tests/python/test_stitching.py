@@ -9,6 +9,7 @@ nominal one plus an error uniform in +-0.2 period per axis (under a quarter peri
 """
 
 import json
+import math
 import os
 import threading
 import time
@@ -375,3 +376,39 @@ def test_options_progress_repr_and_gil():
     print(f"C++ stitch {total * 1e3:.1f} ms, {len(ticks)} ticks, longest gap {gaps.max() * 1e3:.1f} ms")
     assert total > 0.03
     assert gaps.max() < 0.5 * total
+
+
+def test_a_save_that_fails_leaves_the_set_already_there_untouched(stitched, tmp_path):
+    mosaic, _ = stitched[0]
+    stem = tmp_path / "o" / "m"
+    mosaic.save(str(stem) + ".gsf", metadata={"run": 1})
+    before = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o")}
+    bad = [dict(metadata={"run": 2, "bad": object()}), dict(seeds={"s": -1}), dict(seeds={"s": 1.5}),
+           dict(channel_units={"didz_A_per_m": "A\n/m"})]
+    other, _ = stitched[1]  # another mosaic: its files differ from the set on disk
+    for kw in bad:  # had written the new height files first, under the old sidecar
+        with pytest.raises((ValueError, TypeError)):
+            other.save(str(stem) + ".gsf", **kw)
+        after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o")}
+        assert after == before
+    with pytest.raises(ValueError, match="directory"):
+        mosaic.save(str(tmp_path / "o") + os.sep)
+
+
+def test_stitch_options_are_checked_for_type_and_range_before_the_stitch(stitched):
+    tiles = stitched[0][0].tiles
+    cases = [(dict(mosaic_pixel_nm=math.nan), ValueError), (dict(mosaic_pixel_nm=math.inf), ValueError),
+             (dict(feather_px=math.nan), ValueError), (dict(feather_px=-1), ValueError),
+             (dict(progress=5), TypeError), (dict(progress="yes"), TypeError),
+             (dict(options={"blend": 1}), TypeError), (dict(search_radius_nm=(1, 2, 3)), ValueError),
+             (dict(search_radius_nm="1"), TypeError), (dict(windows_per_pair=True), TypeError),
+             (dict(windows_per_pair=1.5), ValueError), (dict(threads=1.5), ValueError)]
+    for kw, exc in cases:
+        with pytest.raises(exc):
+            sa.stitch(tiles, **kw)
+    with pytest.raises(ValueError, match="pixel_nm must be a number"):
+        sa.Tile(np.zeros((4, 4)), pixel_nm=True, origin_nm=(0, 0))
+    with pytest.raises(ValueError, match="pixel_nm must be a number"):
+        sa.Tile(np.zeros((4, 4)), pixel_nm="0.1", origin_nm=(0, 0))
+    ok = sa.stitch(tiles, search_radius_nm=(1.0, 1.0), feather_px=0, windows_per_pair=2)
+    assert len(ok.transforms) == len(tiles) and ok.summary is not None
