@@ -11,7 +11,7 @@
 namespace stmarray::loop {
 
 namespace {
-constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2;
+constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2, kPhaseHoldoff = 4;
 constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
 constexpr std::uint8_t kPhaseSoft = 1, kPhaseRamp = 2;  // withdrawn: soft phase, rate-limited ramp
 
@@ -99,7 +99,9 @@ void ApproachParams::validate() const {
   require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
           "approach: coarse_step_nm must be > 0, got " + num_text(coarse_step_nm));
   require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
-  require(retract_wait_s >= 0 && coarse_step_s >= 0, "approach: waits must be >= 0 s");
+  require(retract_wait_s >= 0 && coarse_step_s >= 0 && detect_holdoff_s >= 0 &&
+              std::isfinite(detect_holdoff_s) && detect_holdoff_s <= 10.0,
+          "approach: waits must be >= 0 s (and the detection hold-off at most 10 s)");
 }
 
 void SwitchOverParams::validate() const {
@@ -218,7 +220,14 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   // (rate-limited retraction): a held tip jumping back there would throw its neighbours off
   // their surfaces, so it sweeps on from where it is held. Nothing lies between: a surface closer
   // than that would already be touching it, and is detected at once.
-  if (u_[k] > u_min_ && retract_step_V_[k] <= 0.0) u_[k] = u_min_;
+  if (u_[k] > u_min_ && retract_step_V_[k] <= 0.0) {
+    u_[k] = u_min_;
+    const std::int64_t wait = samples_for(p.detect_holdoff_s, fs_);
+    if (wait > 0) {
+      phase_[k] = kPhaseHoldoff;
+      timer_[k] = wait;
+    }
+  }
 }
 
 void ZLoopBank::begin_switch_over(Eigen::Index k, const SwitchOverParams& p) {
@@ -486,7 +495,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
               timer_[k] = samples_for(p.coarse_step_s, fs_);
             }
           }
-        } else {  // coarse step in progress
+        } else {  // a coarse step in progress, or the hold-off after the start's jump back
           u_[k] = u_min_;
           if (--timer_[k] <= 0) phase_[k] = kPhaseExtend;
         }

@@ -116,6 +116,12 @@ struct ApproachParams {
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
   int max_coarse_steps = 40;
   double retract_wait_s = 2e-3;       // let the actuator settle retracted before a coarse step
+  // A tip that starts the approach by jumping back to full retraction (begin_approach) waits
+  // this long there before its sweep may detect anything: what it reads until then is from
+  // where it was (a tip held tunnelling, its lock-in still full, had engaged di/dz at once,
+  // 2.5 nm from the surface, and walked back over tens of ms). The engine sets it to the
+  // signal's settling: the lock-in's for tone detection. 0 = none.
+  double detect_holdoff_s = 0.0;
   double coarse_step_s = 5e-3;        // time one coarse step occupies
   void validate() const;
 };

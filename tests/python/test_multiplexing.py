@@ -430,3 +430,27 @@ def test_a_tone_switched_off_fades_out_instead_of_ringing_its_tip_into_a_shared_
     off.tips[2].modulation_nm = 0.0
     off.run(0.05)
     assert [off.tips[k].status for k in (0, 1, 3, 4, 5, 7)] == ["tracking"] * 6
+
+
+def test_a_held_tunnelling_tip_approached_again_engages_at_the_surface_not_where_it_jumped_back():
+    # The approach starts from full retraction; the held tip's lock-in still read tunnelling, so
+    # it engaged di/dz at once 2.5 nm from the surface and walked back over tens of ms. It now
+    # waits out the lock-in's settling at full retraction before it may detect anything.
+    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=13, initial_gap_nm=2.5)
+    a.plan_frequencies(band_hz=(2e3, 9e3), lpf_cutoff_hz=150, lpf_order=6)
+    a.approach(progress=False)
+    a.tips[0].hold()
+    for k in (1, 2, 3):
+        a.tips[k].withdraw()
+    a.run(0.2)
+    held_gap = a.bank.gap_nm[0]
+    assert held_gap < 1.0
+    t0 = a.time_s
+    a.engine.begin_approach([0, 1], 0.5e-9, -2.5, [sa._core.ApproachParams() for _ in range(2)])
+    rec = sa.Record._from_core(a.engine.run(20000, decimation=10, until_idle=True), 10)
+    assert a.tips[0].last_event == "tunnelling_detected" and a.tips[0].mode == "constant_didz"
+    at = np.searchsorted(rec.time_s, a.engine.event_time_s(0))
+    assert a.engine.event_time_s(0) > t0  # not on the first sample, from its old reading
+    assert rec.gap_nm[0, at] < 1.2        # found at the surface, not where it jumped back to
+    a.run(0.05)
+    assert abs(a.bank.gap_nm[0] - held_gap) < 0.05
