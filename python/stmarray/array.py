@@ -279,6 +279,8 @@ class Array:
         n = self.n_tips
         if tips is None:
             return list(range(n))
+        if isinstance(tips, np.ndarray) and tips.ndim == 0:
+            tips = tips.item()  # a 0-d array is its one value
         if isinstance(tips, (numbers.Integral, TipView)):
             items = [tips]
         elif isinstance(tips, (str, bytes)) or not isinstance(tips, Iterable):

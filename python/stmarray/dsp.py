@@ -78,7 +78,7 @@ class NotchBank:
         bandwidth_hz: float = 100.0,
         depth_db: float = 60.0,
     ) -> None:
-        if np.isscalar(frequencies_hz):
+        if np.ndim(frequencies_hz) == 0:  # a number, or a 0-d array
             frequencies_hz = [float(frequencies_hz)]
         self._impl = _core.NotchBank(
             float(sample_rate_hz), [float(f) for f in frequencies_hz],

@@ -624,3 +624,9 @@ def test_counts_and_seeds_are_not_truncated_or_coerced():
     with pytest.raises(ValueError, match="whole number"):
         sa.dsp.NotchBank(harmonics=2.7)
     assert sa.dsp.LockIn(lpf_order=4.0).lpf_order == 4
+
+
+def test_zero_dimensional_arrays_are_taken_as_their_value():
+    a = sa.Array.simulated(n_tips=2, seed=1)
+    a.withdraw(tips=np.array(1))
+    assert sa.dsp.NotchBank(frequencies_hz=np.array(2e3)).frequencies_hz == [2e3]
