@@ -534,6 +534,13 @@ class Array:
           dithers (``noise=False``), and the tip's own tone returned, at zero offset, by a
           mechanically coupled channel mate whose own modulation scales it. Withdrawing a
           coupled mate takes its whole return away: mechanical crosstalk, reported apart.
+
+          It bounds the steady state, averaged: the mean reading over a window long against the
+          LPF's settling, once a change has settled. A tone switched off or on fades over 5 ms
+          (so its step does not ring the actuator), and the loops answer that within a few of
+          their time constants: for tens of ms the mates move more than the bound (fm to pm).
+          Where an undithered ADC sets the bound (``noise=False``), its error is a zero-mean
+          fluctuation: 0.25 s means scattered 7 dB either side of it, 2 s means stayed below it.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
