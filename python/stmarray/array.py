@@ -540,7 +540,7 @@ class Array:
           (so its step does not ring the actuator), and the loops answer that within a few of
           their time constants: for tens of ms the mates move more than the bound (fm to pm).
           Where an undithered ADC sets the bound (``noise=False``), its error is a zero-mean
-          fluctuation: 0.25 s means scattered 7 dB either side of it, 2 s means stayed below it.
+          fluctuation: 3 of 10 means over 0.25 s fell up to 7 dB short of it, every 2 s mean met it.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
