@@ -172,7 +172,14 @@ void bind_engine(py::module_& m) {
       .def_property_readonly("n_tips", &mux::ChannelTopology::n_tips)
       .def_property_readonly("n_channels", &mux::ChannelTopology::n_channels)
       .def_property_readonly("channel_of_tip", &mux::ChannelTopology::channel_of_tip)
-      .def("tips_on", &mux::ChannelTopology::tips_on, py::arg("channel"))
+      .def("tips_on",
+           [](const mux::ChannelTopology& t, Eigen::Index c) {
+             if (c < 0 || c >= t.n_channels())
+               throw py::index_error("channel " + std::to_string(c) + " is out of range: this topology has " +
+                                     std::to_string(t.n_channels()) + " channels");
+             return t.tips_on(c);
+           },
+           py::arg("channel"))
       .def("__repr__", &mux::ChannelTopology::describe);
 
   using XT = tips::CrosstalkParams;

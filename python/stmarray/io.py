@@ -42,6 +42,12 @@ def _as_image(array, what: str) -> np.ndarray:
                          f"along x); got a {a.ndim}-D array of shape {a.shape}")
     if a.shape[0] < 1 or a.shape[1] < 1:
         raise ValueError(f"{what} is empty (shape {a.shape}); need at least 1x1 pixels")
+    if a.dtype.kind == "f" and a.dtype.itemsize > 4:
+        finite = a[np.isfinite(a)]
+        big = np.abs(finite).max() if finite.size else 0.0
+        if big > np.finfo(np.float32).max:
+            raise ValueError(f"{what} holds {big:g}, beyond the float32 a GSF file stores "
+                             f"(|x| <= {np.finfo(np.float32).max:.4g}); it would be written as inf")
     return np.ascontiguousarray(a, dtype=np.float32)
 
 

@@ -630,3 +630,14 @@ def test_zero_dimensional_arrays_are_taken_as_their_value():
     a = sa.Array.simulated(n_tips=2, seed=1)
     a.withdraw(tips=np.array(1))
     assert sa.dsp.NotchBank(frequencies_hz=np.array(2e3)).frequencies_hz == [2e3]
+
+
+def test_gsf_refuses_values_float32_cannot_hold_and_topologies_check_their_channel(tmp_path):
+    with pytest.raises(ValueError, match="float32"):
+        sa.io.write_gsf(tmp_path / "big.gsf", np.full((2, 2), 1e300), pixel_nm=0.1)  # had become inf
+    assert not (tmp_path / "big.gsf").exists()
+    sa.io.write_gsf(tmp_path / "ok.gsf", np.array([[np.nan, 1.0], [2.0, -3e38]]), pixel_nm=0.1)
+    topo = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=2, seed=1).bank.topology
+    assert list(topo.tips_on(1)) == [2, 3]
+    with pytest.raises(IndexError, match="out of range"):
+        topo.tips_on(9)
