@@ -307,7 +307,10 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   if (same_lock_in(p, lock_in_.params(tip))) return;
   require_retunable(tip, "reconfigure its lock-in");
   lock_in_.configure(tip, p);
-  osc_.set_frequency(tip, p.frequency_hz);
+  if (p.frequency_hz != frequency_hz_[tip])
+    retune_tone(tip, p.frequency_hz);
+  else
+    osc_.set_frequency(tip, p.frequency_hz);
   frequency_hz_[tip] = p.frequency_hz;
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);
@@ -366,7 +369,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       const mux::LockInParams& p = next[static_cast<std::size_t>(k)];
       const double a_nm = requested_mod_nm_[k];  // not what an earlier plan may have capped
       lock_in_.configure(k, p);
-      osc_.set_frequency(k, p.frequency_hz);
+      retune_tone(k, p.frequency_hz);
       frequency_hz_[k] = p.frequency_hz;
       const double g = std::abs(bank_->z_response_nm_per_V(k, p.frequency_hz));
       if (a_nm > 0 && g > 0) modulation_V_[k] = std::min(a_nm / g, kModulationHeadroom_V);

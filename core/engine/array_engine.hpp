@@ -425,6 +425,7 @@ class ArrayEngine {
   Eigen::ArrayXd fade_V_, fade_step_V_;
   MaskArray was_on_;
   void arm_ramp(Eigen::Index tip);
+  void retune_tone(Eigen::Index tip, double frequency_hz);  // the oscillator, ending any fade
   // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along
   // the actuator's range.
   double modulation_reach_nm(Eigen::Index tip, double frequency_hz) const;

@@ -85,8 +85,10 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                  num_text(full_A) + " A: the channel would clip"));
       loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
     }
-    if (modulation_on_[tip]) {
+    if (modulation_on_[tip] && !didz) {
       // A tone sounding goes to its new amplitude over the ramp, not in a step (stages::command).
+      // Not under constant di/dz: its set-point follows at once, and a ramped amplitude left the
+      // loop chasing the difference for longer (a piezotube's gap moved 54 pm, not 37).
       fade_V_[tip] += envelope_[tip] * (modulation_V_[tip] - amplitude_V);
       fade_step_V_[tip] = std::abs(fade_V_[tip]) * ramp_step_;
     }
@@ -100,11 +102,21 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
   require_retunable(tip, "change its modulation");
   if (!keep_amplitude) modulation_V_[tip] = amplitude_V;
   lock_in_.configure(tip, p);
-  osc_.set_frequency(tip, frequency_hz);
+  retune_tone(tip, frequency_hz);
   frequency_hz_[tip] = frequency_hz;
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);
   requested_mod_nm_[tip] = tip_mod_nm_[tip];
+}
+
+void ArrayEngine::retune_tone(Eigen::Index tip, double frequency_hz) {
+  // The fade of an earlier tone runs on the tip's oscillator: carried to the new frequency, a
+  // 58 mV fade at 23.7 kHz became 58 mV at the 4 kHz resonance and drove the tip 12 nm into
+  // the surface. It ends here. (A tone still sounding steps from the old frequency to the new:
+  // retune a tip held with its modulation off, after its fade, for no step at all.)
+  fade_V_[tip] = 0.0;
+  fade_step_V_[tip] = 0.0;
+  osc_.set_frequency(tip, frequency_hz);
 }
 
 double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {

@@ -137,7 +137,7 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   }
   // A tip that jumps back to start reads where it was until its signal settles (the lock-in's
   // step response to 10 %, for tone detection; the actuator's retract wait for the current).
-  if (p.detect_holdoff_s <= 0.0) p.detect_holdoff_s = tone ? lpf_settle_time_s(tip) : p.retract_wait_s;
+  if (p.detect_holdoff_s < 0.0) p.detect_holdoff_s = tone ? lpf_settle_time_s(tip) : p.retract_wait_s;
   p.validate();
   return p;
 }

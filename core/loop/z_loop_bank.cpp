@@ -99,9 +99,10 @@ void ApproachParams::validate() const {
   require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
           "approach: coarse_step_nm must be > 0, got " + num_text(coarse_step_nm));
   require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
-  require(retract_wait_s >= 0 && coarse_step_s >= 0 && detect_holdoff_s >= 0 &&
-              std::isfinite(detect_holdoff_s) && detect_holdoff_s <= 10.0,
-          "approach: waits must be >= 0 s (and the detection hold-off at most 10 s)");
+  require(retract_wait_s >= 0 && coarse_step_s >= 0 && std::isfinite(detect_holdoff_s) &&
+              detect_holdoff_s <= 10.0,
+          "approach: waits must be >= 0 s (the detection hold-off finite, at most 10 s; < 0 is none "
+          "here, the engine's own choice when given to ArrayEngine::begin_approach)");
 }
 
 void SwitchOverParams::validate() const {
@@ -222,7 +223,7 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   // than that would already be touching it, and is detected at once.
   if (u_[k] > u_min_ && retract_step_V_[k] <= 0.0) {
     u_[k] = u_min_;
-    const std::int64_t wait = samples_for(p.detect_holdoff_s, fs_);
+    const std::int64_t wait = p.detect_holdoff_s > 0.0 ? samples_for(p.detect_holdoff_s, fs_) : 0;
     if (wait > 0) {
       phase_[k] = kPhaseHoldoff;
       timer_[k] = wait;

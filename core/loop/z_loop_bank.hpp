@@ -120,8 +120,8 @@ struct ApproachParams {
   // this long there before its sweep may detect anything: what it reads until then is from
   // where it was (a tip held tunnelling, its lock-in still full, had engaged di/dz at once,
   // 2.5 nm from the surface, and walked back over tens of ms). The engine sets it to the
-  // signal's settling: the lock-in's for tone detection. 0 = none.
-  double detect_holdoff_s = 0.0;
+  // signal's settling: the lock-in's for tone detection (< 0, the default). 0 = none.
+  double detect_holdoff_s = -1.0;
   double coarse_step_s = 5e-3;        // time one coarse step occupies
   void validate() const;
 };

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -12,6 +13,11 @@ namespace stmarray::scan {
 namespace {
 // ~3 years at 100 kHz: sample counts stay exact in doubles and far from int64's end.
 constexpr double kMaxJobSamples = 1e13;
+std::string num(double x) {
+  std::ostringstream o;
+  o << x;
+  return o.str();
+}
 std::int64_t ceil_to(double samples, std::int64_t unit) {
   const auto n = static_cast<std::int64_t>(std::ceil(samples / static_cast<double>(unit) - 1e-9));
   return std::max<std::int64_t>(0, n) * unit;
@@ -36,11 +42,10 @@ RasterSchedule::RasterSchedule(const ScanJobSpec& spec, double fs, std::int64_t 
                              static_cast<double>(spec_.lines_per_tile()) *
                              static_cast<double>(spec_.n_tiles());
   if (!(job_samples <= kMaxJobSamples))
-    throw std::invalid_argument("raster schedule: at " + std::to_string(spec_.speed_nm_per_s) +
-                                " nm/s the scan lines alone would take ~" +
-                                std::to_string(job_samples / fs) + " s simulated (" +
-                                std::to_string(job_samples) + " samples, more than " +
-                                std::to_string(kMaxJobSamples) + "); scan faster");
+    throw std::invalid_argument("raster schedule: at " + num(spec_.speed_nm_per_s) +
+                                " nm/s the scan lines alone would take ~" + num(job_samples / fs) +
+                                " s simulated (" + num(job_samples) + " samples, more than " +
+                                num(kMaxJobSamples) + "); scan faster");
   spp_ = std::max<std::int64_t>(1, std::llround(spp));
   x_rest_nm_ = 0.5 * spec_.pixel_nm() / static_cast<double>(spp_);
   const std::int64_t P = spec_.pixels;

@@ -305,6 +305,7 @@ void bind_engine(py::module_& m) {
       .def_readwrite("coarse_step_nm", &loop::ApproachParams::coarse_step_nm)
       .def_readwrite("max_coarse_steps", &loop::ApproachParams::max_coarse_steps)
       .def_readwrite("retract_wait_s", &loop::ApproachParams::retract_wait_s)
+      .def_readwrite("detect_holdoff_s", &loop::ApproachParams::detect_holdoff_s)
       .def_readwrite("coarse_step_s", &loop::ApproachParams::coarse_step_s);
   py::class_<loop::SwitchOverParams>(m, "SwitchOverParams")
       .def(py::init<>())

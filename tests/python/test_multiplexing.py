@@ -454,3 +454,21 @@ def test_a_held_tunnelling_tip_approached_again_engages_at_the_surface_not_where
     assert rec.gap_nm[0, at] < 1.2        # found at the surface, not where it jumped back to
     a.run(0.05)
     assert abs(a.bank.gap_nm[0] - held_gap) < 0.05
+
+
+def test_a_retune_ends_a_fading_tone_instead_of_playing_it_at_the_new_frequency():
+    # The fade runs on the tip's oscillator: retuned to 4 kHz (the piezotube's resonance) within
+    # its 5 ms, a 58 mV fade from 23.7 kHz drove the tip 12 nm into the surface and blinded all
+    # seven mates.
+    a = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=8, seed=7,
+                           initial_gap_nm=1.5, lpf_cutoff_hz=120)
+    a.plan_frequencies(band_hz=(10e3, 30e3), lpf_cutoff_hz=120)
+    a.approach(progress=False)
+    a.run(0.05)
+    a.tips[6].hold()
+    a.tips[6].modulation_nm = 0.0
+    a.run(0.001, decimation=10)
+    a.tips[6].frequency_hz = 4000.0
+    rec = a.run(0.05, decimation=10)
+    assert rec.gap_nm[6].min() > 0.5
+    assert [a.tips[k].status for k in range(8) if k != 6] == ["tracking"] * 7
