@@ -1,7 +1,9 @@
 #include "core/dds/orchestrator.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <random>
 #include <set>
 #include <stdexcept>
 
@@ -96,7 +98,22 @@ double Orchestrator::now_s() noexcept {
   return duration<double>(steady_clock::now().time_since_epoch()).count();
 }
 
-Orchestrator::Orchestrator(const OrchestratorOptions& options) : options_(options) {
+namespace {
+// A token for this orchestrator's job ids. Nodes answer a job id they have seen with its old
+// status (a resend), so ids must not repeat across orchestrators: a second session's
+// "job-1-withdraw" had been answered "done" by nodes that never ran it.
+std::string session_token() {
+  std::random_device rd;
+  const auto t = static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  const std::uint64_t r = (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^ (t * 0x9E3779B97F4A7C15ULL);
+  static const char* hex = "0123456789abcdef";
+  std::string out;
+  for (int i = 0; i < 12; ++i) out += hex[(r >> (4 * i)) & 0xF];
+  return out;
+}
+}  // namespace
+
+Orchestrator::Orchestrator(const OrchestratorOptions& options) : options_(options), session_(session_token()) {
   options_.validate();
   domain_ = options_.config_xml.empty()
                 ? std::make_unique<Domain>(options_.loopback)
@@ -188,7 +205,7 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
                                         const std::string& scan_job) {
   std::string job_id = request.job_id;
   if (job_id.empty())
-    job_id = "job-" + std::to_string(++job_counter_) + "-" + to_string(request.kind);
+    job_id = "job-" + session_ + "-" + std::to_string(++job_counter_) + "-" + to_string(request.kind);
   if (jobs_.count(job_id))
     throw std::invalid_argument("submit: job_id '" + job_id + "' was already used");
 

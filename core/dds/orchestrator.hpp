@@ -219,6 +219,7 @@ class Orchestrator {
   std::map<std::string, TelemetryStats> telemetry_stats_;
   std::uint64_t unexpected_lines_ = 0;
   std::uint64_t job_counter_ = 0;
+  std::string session_;  // in every job id this orchestrator makes up (session_token)
   std::uint64_t version_ = 0;  // bumped on every change (waiters)
 
   std::atomic<bool> stop_{false};

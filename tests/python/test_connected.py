@@ -103,3 +103,26 @@ def test_in_process_modulation_arguments_are_checked_before_any_node_starts():
         sa.Array.simulated_nodes(2, modulation_V=1e-3, modulation_nm=0.01)
     with pytest.raises(ValueError, match="modulation_nm"):
         sa.Array.simulated_nodes(2, modulation_nm=-0.01)
+
+
+def test_a_second_client_session_runs_its_jobs_instead_of_getting_the_first_ones_answers():
+    # Job ids had restarted at job-1 in every orchestrator, and nodes answer a job id they have
+    # seen with its old status: a second session's withdraw came back "done" with the tips still
+    # in constant current, and its runs advanced nothing. (One domain per process: the second
+    # session is another process.)
+    with sa.Array.simulated_nodes(2, nodes=1, seed=4, initial_gap_nm=2.0) as first:
+        assert first.withdraw()["phase"] == "done"
+        assert first.approach()["phase"] == "done"
+        script = (
+            "import stmarray as sa\n"
+            f"arr = sa.Array.connect(domain_id={first.domain_id}, tag={first.tag!r}, nodes=1, timeout_s=20)\n"
+            "w = arr.withdraw()\n"
+            "arr.run(0.01)\n"
+            "print(w['job_id'], w['phase'], list(map(int, arr.telemetry('node-0')['mode'])))\n")
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+        out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
+        assert out.returncode == 0, out.stderr
+        job_id, phase, modes = out.stdout.strip().split(" ", 2)
+        assert phase == "done" and job_id != "job-1-withdraw"
+        assert modes == str([int(sa.ZMode.withdrawn)] * 2)
+        assert list(first.telemetry("node-0")["mode"]) == [int(sa.ZMode.withdrawn)] * 2
