@@ -197,11 +197,33 @@ class ConnectedArray:
 
     # ------------------------------------------------------------------ jobs
     def _tips(self, tips) -> list[int]:
+        """``tips=``: None (every tip: the empty list the orchestrator takes for all), a tip id or
+        an iterable of them; an empty selection is refused, not taken for every tip."""
         if tips is None:
             return []
+        if isinstance(tips, np.ndarray) and tips.ndim == 0:
+            tips = tips.item()
         if isinstance(tips, (numbers.Integral, float)) and not isinstance(tips, (bool, np.bool_)):
             tips = [tips]
-        return [_int("tips", t, lo=0, hi=_INT32_MAX) for t in tips]
+        if isinstance(tips, (str, bytes)) or not hasattr(tips, "__iter__"):
+            raise TypeError(f"tips must be a tip id or an iterable of tip ids, got {type(tips).__name__} {tips!r}")
+        out = [_int("tips", t, lo=0, hi=_INT32_MAX) for t in tips]
+        if not out:
+            raise ValueError("tips is empty: give at least one tip (tips=None means every tip)")
+        return out
+
+    @staticmethod
+    def _nodes(nodes) -> list[str]:
+        if nodes is None:
+            return []
+        if isinstance(nodes, str):
+            nodes = [nodes]  # one node id, not its letters
+        out = list(nodes)
+        if not all(isinstance(n, str) for n in out):
+            raise TypeError(f"nodes must be node ids (str), got {nodes!r}")
+        if not out:
+            raise ValueError("nodes is empty: give at least one node id (nodes=None means every node)")
+        return out
 
     def _wait(self, job_id: str, label: str, timeout_s: float, progress, strict: bool = True) -> dict:
         bar = ProgressBar(label, enabled=progress)
@@ -218,8 +240,8 @@ class ConnectedArray:
 
     def _run(self, kind: str, label: str, values: dict, *, tips=None, nodes=None, timeout_s: float,
              progress=None, strict: bool = True) -> dict:
-        job_id = self.orchestrator.submit(kind, {k: float(v) for k, v in values.items()},
-                                          tips=self._tips(tips), nodes=list(nodes or []))
+        job_id = self.orchestrator.submit(kind, {k: _real(k, v, finite=False) for k, v in values.items()},
+                                          tips=self._tips(tips), nodes=self._nodes(nodes))
         return self._wait(job_id, label, timeout_s, progress, strict)
 
     def approach(self, setpoint_A: float = 0.5e-9, bias_V: float | None = None, *, tips=None, nodes=None,
@@ -262,11 +284,14 @@ class ConnectedArray:
 
     def withdraw(self, tips=None) -> dict | None:
         """Withdraw tips (default: all, on every alive node); cancels running jobs."""
+        self._tips(tips)  # a bad selection raises; only "no alive node" is not an error here
         try:
             return self._run("withdraw", "withdraw", {}, tips=tips, timeout_s=10.0, progress=False,
                              strict=False)
-        except ValueError:
-            return None  # no alive node
+        except ValueError as e:
+            if "no alive node" in str(e):
+                return None
+            raise
 
     def synchronise(self, timeout_s: float = 60.0) -> int:
         """Run every alive node up to the latest engine sample among them; returns it."""
@@ -284,10 +309,21 @@ class ConnectedArray:
         protocol: ``stmarray.stitch(result.tiles)``); ``result.missing`` lists (tip_id, tile) of
         the rest (a node was lost, a job was rejected), see :meth:`rescan_missing`.
         """
-        tx, ty = (tiles_per_tip, 1) if isinstance(tiles_per_tip, (int, np.integer)) else tiles_per_tip
+        if isinstance(tiles_per_tip, numbers.Integral) and not isinstance(tiles_per_tip, (bool, np.bool_)):
+            tiles_per_tip = (tiles_per_tip, 1)
+        if isinstance(tiles_per_tip, (str, bytes)) or not hasattr(tiles_per_tip, "__iter__") \
+                or len(list(tiles_per_tip)) != 2:
+            raise ValueError(f"tiles_per_tip must be an int or (x, y) tiles, got {tiles_per_tip!r}")
+        tx, ty = (_int(f"tiles_per_tip[{i}]", v, lo=-_INT32_MAX, hi=_INT32_MAX) for i, v in enumerate(tiles_per_tip))
+        if not isinstance(job_id, str):
+            raise TypeError(f"job_id must be a str, got {type(job_id).__name__} {job_id!r}")
         job_id = self.orchestrator.submit_scan(
-            float(tile_nm), int(pixels), int(lines or 0), float(speed_nm_per_s), float(overlap), int(tx), int(ty),
-            float(line_settle_s), float(tile_settle_s), float(tile_move_speed_nm_per_s),
+            _real("tile_nm", tile_nm, finite=False), _int("pixels", pixels, lo=-_INT32_MAX, hi=_INT32_MAX),
+            _int("lines", lines or 0, lo=-_INT32_MAX, hi=_INT32_MAX),
+            _real("speed_nm_per_s", speed_nm_per_s, finite=False), _real("overlap", overlap, finite=False),
+            tx, ty, _real("line_settle_s", line_settle_s, finite=False),
+            _real("tile_settle_s", tile_settle_s, finite=False),
+            _real("tile_move_speed_nm_per_s", tile_move_speed_nm_per_s, finite=False),
             tips=self._tips(tips), job_id=job_id)
         job = self._wait(job_id, "scan", timeout_s, progress, strict=strict)
         return self.scan_result(job_id, job=job)

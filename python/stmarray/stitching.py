@@ -468,6 +468,8 @@ def stitch(
 
 def _pair_of_reals(name: str, value) -> tuple[float, float]:
     """One number for both axes, or (x, y)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
     if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
         v = _real(name, value, finite=False)
         return (v, v)

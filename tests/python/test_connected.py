@@ -126,3 +126,23 @@ def test_a_second_client_session_runs_its_jobs_instead_of_getting_the_first_ones
         assert phase == "done" and job_id != "job-1-withdraw"
         assert modes == str([int(sa.ZMode.withdrawn)] * 2)
         assert list(first.telemetry("node-0")["mode"]) == [int(sa.ZMode.withdrawn)] * 2
+
+
+def test_connected_arrays_refuse_empty_selections_and_coerced_numbers():
+    with sa.Array.simulated_nodes(2, nodes=1, seed=4, initial_gap_nm=2.0) as arr:
+        for call in (lambda: arr.approach(tips=[]), lambda: arr.withdraw(tips=[]),
+                     lambda: arr.scan(tips=[], tile_nm=2, pixels=8), lambda: arr.approach(nodes=[])):
+            with pytest.raises(ValueError, match="empty"):
+                call()  # had acted on every tip
+        with pytest.raises(ValueError, match="not hosted"):
+            arr.withdraw(tips=[99])  # had returned None
+        for kw in (dict(tile_nm="2"), dict(tile_nm=True), dict(pixels=2.5), dict(job_id=5),
+                   dict(tiles_per_tip=(1.9, 1))):
+            with pytest.raises((TypeError, ValueError)):
+                arr.scan(**{"tile_nm": 2, "pixels": 8, **kw})
+        for kw in (dict(bias_V=True), dict(bias_V="-2")):
+            with pytest.raises(TypeError):
+                arr.set_parameters(**kw)
+        with pytest.raises(TypeError):
+            arr.approach(setpoint_A="5e-10")
+        assert arr.approach(nodes="node-0")["phase"] == "done"  # one node id, not its letters

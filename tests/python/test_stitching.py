@@ -410,5 +410,5 @@ def test_stitch_options_are_checked_for_type_and_range_before_the_stitch(stitche
         sa.Tile(np.zeros((4, 4)), pixel_nm=True, origin_nm=(0, 0))
     with pytest.raises(ValueError, match="pixel_nm must be a number"):
         sa.Tile(np.zeros((4, 4)), pixel_nm="0.1", origin_nm=(0, 0))
-    ok = sa.stitch(tiles, search_radius_nm=(1.0, 1.0), feather_px=0, windows_per_pair=2)
+    ok = sa.stitch(tiles, search_radius_nm=np.array(1.0), feather_px=0, windows_per_pair=2)
     assert len(ok.transforms) == len(tiles) and ok.summary is not None
