@@ -234,6 +234,9 @@ NodeJob parse_node_job(const JobCommandMsg& cmd, const NodeLimits& limits) {
     case JobKind::set_parameters: {
       Values v(cmd.values, "set_parameters", false);
       SetParametersJob s;
+      const double check = v.get("check_only", 0.0, 0.0, 1.0, false);
+      if (check != 0.0 && check != 1.0) reject("set_parameters: check_only must be 0 or 1");
+      s.check_only = check == 1.0;
       const double nyquist = 0.5 * limits.sample_rate_hz;
       struct Range {
         const char* key;

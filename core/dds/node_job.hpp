@@ -88,6 +88,9 @@ struct WithdrawJob {
 
 struct SetParametersJob {
   std::vector<KeyValue> values;  // validated keys and values, in command order
+  // Apply everything and put it back (the first phase of a change across nodes: the client
+  // applies it only once every node has accepted it). Key "check_only" = 1.
+  bool check_only = false;
 };
 
 struct RunJob {

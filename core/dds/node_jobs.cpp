@@ -333,6 +333,24 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
     loop::LoopGains gains;
   };
   std::vector<Before> before;
+  // Puts back what was applied, newest first.
+  const auto put_back = [&] {
+    const auto restore = [](auto&& set) {
+      try {
+        set();
+      } catch (const std::exception&) {  // a value that was in place is valid; never expected
+      }
+    };
+    for (auto b = before.rbegin(); b != before.rend(); ++b) {
+      // The modulation first: in constant di/dz a new amplitude rescales the set-point, which
+      // is then put back as it was.
+      restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
+      restore([&] { eng.bank().set_bias_V(b->k, b->bias_V); });
+      restore([&] { eng.loops().set_cc_setpoint_A(b->k, b->cc_sp_A); });
+      restore([&] { eng.loops().set_didz_setpoint_A(b->k, b->didz_sp_A); });
+      restore([&] { eng.set_gains(b->k, b->gains); });
+    }
+  };
   try {
     for (std::size_t i = 0; i < job.tips.size(); ++i) {
       const int k = job.tips[i];
@@ -354,29 +372,21 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
       if (gains_changed) eng.set_gains(k, gains[i]);
     }
   } catch (const std::exception& e) {
-    const auto restore = [](auto&& set) {
-      try {
-        set();
-      } catch (const std::exception&) {  // a value that was in place is valid; never expected
-      }
-    };
-    for (auto b = before.rbegin(); b != before.rend(); ++b) {
-      // The modulation first: in constant di/dz a new amplitude rescales the set-point, which
-      // is then put back as it was.
-      restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
-      restore([&] { eng.bank().set_bias_V(b->k, b->bias_V); });
-      restore([&] { eng.loops().set_cc_setpoint_A(b->k, b->cc_sp_A); });
-      restore([&] { eng.loops().set_didz_setpoint_A(b->k, b->didz_sp_A); });
-      restore([&] { eng.set_gains(b->k, b->gains); });
-    }
+    put_back();
+    // The engine names the tip by its index on this node: said once, as the global tip id.
+    const int k = before.back().k;
+    std::string why = e.what();
+    const std::string local = "tip " + std::to_string(k) + ": ";
+    if (why.rfind(local, 0) == 0) why.erase(0, local.size());
     publish_status(status, JobState::failed,
-                   "set_parameters: tip " + std::to_string(limits_.first_tip + before.back().k) + ": " +
-                       e.what() + " (nothing changed)");
+                   "set_parameters: tip " + std::to_string(limits_.first_tip + k) + ": " + why +
+                       " (nothing changed)");
     return;
   }
+  if (p.check_only) put_back();
   status.progress = 1.0;
   status.items_done = status.items_total = static_cast<std::uint32_t>(job.tips.size());
-  publish_status(status, JobState::done);
+  publish_status(status, JobState::done, p.check_only ? "checked (nothing changed)" : "");
 }
 
 // --- stop --------------------------------------------------------------------------------------

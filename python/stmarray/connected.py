@@ -276,9 +276,16 @@ class ConnectedArray:
         return self._run("run", "run", {"duration_s": seconds}, timeout_s=3600.0, progress=progress)
 
     def set_parameters(self, *, tips=None, nodes=None, **values: float) -> dict:
-        """Set loop and tip parameters, e.g. ``bias_V=-1.5, didz_ki_V_per_s=0.8`` (all or nothing)."""
+        """Set loop and tip parameters, e.g. ``bias_V=-1.5, didz_ki_V_per_s=0.8``, all or nothing
+        across every node: each node first checks the change (applies it and puts it back), and
+        only when all have accepted it is it applied. A refusal raises JobFailed with the nodes'
+        reasons and nothing changed anywhere (one node refusing had left the others changed)."""
         if not values:
             raise ValueError("give at least one parameter, e.g. bias_V=-2.0")
+        if "check_only" in values:
+            raise ValueError("check_only is set_parameters' own first phase, not a parameter")
+        self._run("set_parameters", "set parameters (check)", {**values, "check_only": 1.0}, tips=tips,
+                  nodes=nodes, timeout_s=30.0, progress=False)
         return self._run("set_parameters", "set parameters", values, tips=tips, nodes=nodes, timeout_s=30.0,
                          progress=False)
 

@@ -146,3 +146,20 @@ def test_connected_arrays_refuse_empty_selections_and_coerced_numbers():
         with pytest.raises(TypeError):
             arr.approach(setpoint_A="5e-10")
         assert arr.approach(nodes="node-0")["phase"] == "done"  # one node id, not its letters
+
+
+def test_a_parameter_change_one_node_refuses_changes_no_node():
+    # All or nothing had held on each node only: node-1 took the new set-point while node-0
+    # refused the change, and the message said "nothing changed".
+    with sa.Array.simulated_nodes(4, nodes=2, seed=3, pitch_nm=4.0, field_nm=20.0, grid_cols=2) as arr:
+        arr.approach()
+        arr.switch_to_didz(settle_s=0.2, average_s=0.1, nodes=["node-0"])
+        with pytest.raises(sa.connected.JobFailed, match="modulation off") as err:
+            arr.set_parameters(cc_setpoint_A=1e-9, modulation_V=0.0)
+        assert "tip 0: tip 0" not in str(err.value)
+        arr.run(0.1)
+        current_nA = np.asarray(arr.telemetry("node-1")["current_A"]) * 1e9
+        assert np.allclose(current_nA, -0.5, atol=0.02)  # still the old set-point
+        assert arr.set_parameters(cc_setpoint_A=1e-9, nodes=["node-1"])["phase"] == "done"
+        arr.run(0.1)
+        assert np.allclose(np.asarray(arr.telemetry("node-1")["current_A"]) * 1e9, -1.0, atol=0.04)
