@@ -134,9 +134,14 @@ void TileAssembler::reopen(const std::vector<TileKey>& keys, const std::string& 
 }
 
 std::vector<TileKey> TileAssembler::missing() const {
+  // Incomplete, or complete with pixels where the tip was not tracking (NaN): either way the
+  // tile holds no image yet, and a re-run (reopen) scans it again. Tiles of withdrawn tips had
+  // counted as delivered, so rescan_missing could never recover them.
   std::vector<TileKey> out;
   for (const auto& t : tiles_)
-    if (!t.complete(layout_.lines)) out.push_back({t.tip_id, t.tile});
+    if (!t.complete(layout_.lines) || !t.forward.topography_nm.allFinite() ||
+        !t.backward.topography_nm.allFinite())
+      out.push_back({t.tip_id, t.tile});
   return out;
 }
 

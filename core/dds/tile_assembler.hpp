@@ -10,7 +10,8 @@
 //   stale       another job owns the tile (a re-run replaced it, or a re-run scanned a tile that
 //               was already complete): dropped, counted
 //   unexpected  tip or tile outside the layout, or a line of the wrong shape: dropped, counted
-// A tile is complete when all `lines` rows arrived in both directions; missing() lists the rest.
+// A tile is complete when all `lines` rows arrived in both directions; missing() lists the rest,
+// and the complete tiles holding pixels where the tip was not tracking (NaN).
 // Geometry: nominal_origin_nm is the nominal centre of pixel (0, 0), (x_start_nm, y_start_nm) of
 // line 0 (equal to scan::ScanTile::nominal_origin_nm of an in-process run). Images are
 // io::Image (row = line, column = pixel), NaN where nothing arrived. Not thread-safe: the
@@ -89,7 +90,7 @@ class TileAssembler {
 
   const ScanLayout& layout() const noexcept { return layout_; }
   const AssembledTile* find(std::int32_t tip_id, int tile) const;
-  std::vector<TileKey> missing() const;  // incomplete tiles, ascending
+  std::vector<TileKey> missing() const;  // incomplete tiles and tiles with NaN pixels, ascending
   AssemblyCounts counts() const;
   // Complete tiles with finite heights as stitcher input: height = forward topography, channels
   // "current_A", "didz_A_per_m" (forward), tip = tip_id, id = tip_id * n_tiles + tile.

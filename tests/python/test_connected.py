@@ -163,3 +163,17 @@ def test_a_parameter_change_one_node_refuses_changes_no_node():
         assert arr.set_parameters(cc_setpoint_A=1e-9, nodes=["node-1"])["phase"] == "done"
         arr.run(0.1)
         assert np.allclose(np.asarray(arr.telemetry("node-1")["current_A"]) * 1e9, -1.0, atol=0.04)
+
+
+def test_tiles_of_tips_that_were_not_tracking_stay_missing_until_rescanned():
+    # They had counted as delivered (all NaN), so rescan_missing returned [] and stitch failed.
+    with sa.Array.simulated_nodes(4, nodes=2, seed=3, pitch_nm=4.0, field_nm=20.0, grid_cols=2) as arr:
+        arr.approach(nodes=["node-0"])  # node-1's tips 2 and 3 stay withdrawn
+        first = arr.scan(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=0.5)
+        assert sorted(first.missing) == [(2, 0), (3, 0)]
+        assert sorted(t.tip_id for t in first.tiles) == [0, 1] and all(t.valid for t in first.tiles)
+        sa.stitch(first.tiles)
+        arr.approach(nodes=["node-1"])
+        again = arr.rescan_missing(first.job_id)
+        assert again.missing == []
+        assert sorted(t.tip_id for t in again.tiles) == [0, 1, 2, 3] and all(t.valid for t in again.tiles)
