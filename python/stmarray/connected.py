@@ -348,7 +348,14 @@ class ConnectedArray:
     def scan_result(self, job_id: str, *, job: dict | None = None) -> ScanResult:
         """The tiles of scan ``job_id`` assembled so far, as a ScanResult."""
         job = job or self.orchestrator.job(job_id)
-        counts = self.orchestrator.scan_counts(job_id)
+        try:
+            counts = self.orchestrator.scan_counts(job_id)
+        except IndexError:
+            # No tiles were laid out: the job was malformed (the nodes' reasons say why) and
+            # refused before any tile existed. pixels=0 had raised this IndexError instead.
+            if job["phase"] == "done":
+                raise
+            raise JobFailed(f"scan job {job_id}", job) from None
         missing = set(self.missing_tiles(job_id))
         tiles = []
         per_tip = None

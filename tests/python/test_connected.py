@@ -177,3 +177,12 @@ def test_tiles_of_tips_that_were_not_tracking_stay_missing_until_rescanned():
         again = arr.rescan_missing(first.job_id)
         assert again.missing == []
         assert sorted(t.tip_id for t in again.tiles) == [0, 1, 2, 3] and all(t.valid for t in again.tiles)
+
+
+def test_a_malformed_scan_raises_with_the_nodes_reason():
+    with sa.Array.simulated_nodes(2, nodes=1, seed=4, initial_gap_nm=2.0) as arr:
+        arr.approach()
+        with pytest.raises(sa.connected.JobFailed, match="pixels = 0 is out of range"):
+            arr.scan(tile_nm=2, pixels=0)  # had raised IndexError: scan_counts: no tiles
+        with pytest.raises(sa.connected.JobFailed, match="tile_nm must be in"):
+            arr.scan(tile_nm=-4, pixels=8)
