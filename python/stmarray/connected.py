@@ -46,6 +46,20 @@ class JobFailed(RuntimeError):
         self.job = job
 
 
+def _node_spec(nodes) -> int | list[str]:
+    """``nodes=``: a count of alive nodes (>= 1), or node ids (one id as a str)."""
+    if isinstance(nodes, str):
+        return [nodes]
+    if isinstance(nodes, numbers.Integral) and not isinstance(nodes, (bool, np.bool_)):
+        return _int("nodes", nodes, lo=1, hi=_INT32_MAX)
+    if isinstance(nodes, (bytes, bool, np.bool_)) or not hasattr(nodes, "__iter__"):
+        raise TypeError(f"nodes must be a count of nodes or node ids, got {type(nodes).__name__} {nodes!r}")
+    out = list(nodes)
+    if not out or not all(isinstance(n, str) for n in out):
+        raise ValueError(f"nodes must be a count >= 1 or a non-empty list of node ids (str), got {nodes!r}")
+    return out
+
+
 def _dds():
     dds = getattr(_core, "dds", None)
     if dds is None:
@@ -75,6 +89,11 @@ class ConnectedArray:
         domain_id = _int("domain_id", domain_id)
         if not 0 <= domain_id <= 230:
             raise ValueError(f"domain_id must be in [0, 230], got {domain_id}")
+        if not isinstance(tag, str):
+            raise TypeError(f"tag must be a str, got {type(tag).__name__} {tag!r}")
+        _positive("timeout_s", timeout_s)  # before joining: nan and -1 had waited "nan s"
+        if nodes is not None:
+            nodes = _node_spec(nodes)
         orc = dds.Orchestrator(domain_id, tag, lease_s=_positive("lease_s", lease_s))
         arr = cls(orc, domain_id=domain_id, tag=tag, lease_s=lease_s)
         if nodes is not None:
@@ -161,12 +180,15 @@ class ConnectedArray:
 
     # ------------------------------------------------------------------ nodes
     def wait_for_nodes(self, nodes, *, timeout_s: float = 30.0) -> list[dict]:
-        count = int(nodes) if isinstance(nodes, (int, np.integer)) else len(list(nodes))
+        """Wait for ``nodes``: a count of alive nodes, or node ids (one id as a str)."""
+        timeout_s = _positive("timeout_s", timeout_s)
+        nodes = _node_spec(nodes)
+        count = nodes if isinstance(nodes, int) else len(nodes)
         if not self.orchestrator.wait_for_nodes(count, float(timeout_s)):
             seen = [n["node_id"] for n in self.nodes if n["state"] == "alive"]
             raise TimeoutError(f"{count} nodes expected on domain {self.domain_id} (tag {self.tag!r}), "
                                f"{len(seen)} alive after {timeout_s} s: {seen}")
-        if not isinstance(nodes, (int, np.integer)):
+        if not isinstance(nodes, int):
             alive = {n["node_id"] for n in self.nodes if n["state"] == "alive"}
             missing = [n for n in nodes if n not in alive]
             if missing:

@@ -186,3 +186,14 @@ def test_a_malformed_scan_raises_with_the_nodes_reason():
             arr.scan(tile_nm=2, pixels=0)  # had raised IndexError: scan_counts: no tiles
         with pytest.raises(sa.connected.JobFailed, match="tile_nm must be in"):
             arr.scan(tile_nm=-4, pixels=8)
+
+
+def test_connect_checks_its_arguments_before_joining():
+    domain = 1 + (os.getpid() * 17 + 5) % 200
+    for kw, exc in ((dict(timeout_s=-1), ValueError), (dict(timeout_s=float("nan")), ValueError),
+                    (dict(tag=None), TypeError), (dict(nodes=2.7), TypeError), (dict(nodes=[]), ValueError),
+                    (dict(nodes=0), ValueError)):
+        with pytest.raises(exc):
+            sa.Array.connect(domain_id=domain, **{"tag": "pytest-args", **kw})
+    with pytest.raises(TimeoutError, match=r"\['nA'\] are not alive|1 nodes expected"):
+        sa.Array.connect(domain_id=domain, tag="pytest-args", nodes="nA", timeout_s=0.5)  # one id, not 2
