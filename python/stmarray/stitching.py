@@ -558,47 +558,51 @@ class Mosaic:
         parent = os.path.dirname(stem)
         if parent:
             os.makedirs(parent, exist_ok=True)
-        # Everything the sidecar holds (metadata, seeds) is checked by writing it first, beside
-        # the final name; an old sidecar goes before any file of the new set is written, and the
-        # new one takes its name last: a failed save leaves no sidecar that describes the wrong
-        # files, and a complete sidecar still means a complete set.
+        # The whole set is written beside its final names first (".pending"): the sidecar first,
+        # which checks everything it holds (metadata, seeds). Only once every file is written
+        # does the old sidecar go, the new files take their names, and the new sidecar last. A
+        # save that fails while writing (bad metadata, a full disk, a name taken by a directory)
+        # leaves the set that was there as it was; one that fails while renaming leaves no
+        # sidecar, so no sidecar ever describes files it did not write.
         sidecar = stem + ".json"
-        pending = sidecar + ".pending"
-        _core.stitch.write_stitch_sidecar(pending, self._result, metadata, seeds)
+        staged: list[str] = []
+        _core.stitch.write_stitch_sidecar(sidecar + ".pending", self._result, metadata, seeds)
         try:
-            if os.path.exists(sidecar):
-                os.remove(sidecar)
-            written = self._write_gsf_set(stem, units, tiles)
-            os.replace(pending, sidecar)
+            self._write_gsf_set(stem, units, tiles, staged)
         except BaseException:
-            if os.path.exists(pending):
-                os.remove(pending)
+            for final in staged + [sidecar]:
+                if os.path.exists(final + ".pending"):
+                    os.remove(final + ".pending")
             raise
-        written.append(sidecar)
-        return written
+        if os.path.exists(sidecar):
+            os.remove(sidecar)
+        for final in staged:
+            os.replace(final + ".pending", final)
+        os.replace(sidecar + ".pending", sidecar)
+        return staged + [sidecar]
 
-    def _write_gsf_set(self, stem: str, units: dict, tiles: bool) -> list[str]:
-        written = [
-            write_gsf(stem + ".gsf", self.height * np.float32(1e-9), pixel_nm=self.pixel_nm,
-                      origin_nm=self.origin_nm, title="mosaic height", z_units="m"),
-            write_gsf(stem + "_weight.gsf", self.weight, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-                      title="mosaic weight", z_units=""),
-        ]
+    def _write_gsf_set(self, stem: str, units: dict, tiles: bool, staged: list[str]) -> None:
+        """Every GSF file of the set, each to its final name + ".pending" (appended to ``staged``)."""
+        def put(final: str, image, **kw) -> None:
+            write_gsf(final + ".pending", image, **kw)
+            staged.append(final)
+
+        put(stem + ".gsf", self.height * np.float32(1e-9), pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
+            title="mosaic height", z_units="m")
+        put(stem + "_weight.gsf", self.weight, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
+            title="mosaic weight", z_units="")
         for name, img in self.channels.items():
-            written.append(write_gsf(f"{stem}_{name}.gsf", img, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-                                     title=f"mosaic {name}", z_units=units.get(name, _units_of(name))))
+            put(f"{stem}_{name}.gsf", img, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
+                title=f"mosaic {name}", z_units=units.get(name, _units_of(name)))
         if tiles:
             for tile, tr in zip(self.tiles, self.transforms):
                 extra = {"Id": tr.id, "Tip": tr.tip, "Scale": repr(tr.scale), "RotationRad": repr(tr.rotation_rad)}
                 base = f"{stem}_tile{tr.id}"
-                written.append(write_gsf(base + "_height.gsf", tile.height_nm * np.float32(1e-9),
-                                         pixel_nm=tile.pixel_nm, origin_nm=tr.translation_nm,
-                                         title=f"tile {tr.id} height", z_units="m", extra=extra))
+                put(base + "_height.gsf", tile.height_nm * np.float32(1e-9), pixel_nm=tile.pixel_nm,
+                    origin_nm=tr.translation_nm, title=f"tile {tr.id} height", z_units="m", extra=extra)
                 for name, img in tile.channels.items():
-                    written.append(write_gsf(f"{base}_{name}.gsf", img, pixel_nm=tile.pixel_nm,
-                                             origin_nm=tr.translation_nm, title=f"tile {tr.id} {name}",
-                                             z_units=units.get(name, _units_of(name)), extra=extra))
-        return written
+                    put(f"{base}_{name}.gsf", img, pixel_nm=tile.pixel_nm, origin_nm=tr.translation_nm,
+                        title=f"tile {tr.id} {name}", z_units=units.get(name, _units_of(name)), extra=extra)
 
     def plot(self, path: str | os.PathLike | None = None, *, channel: str = "height", show_flags: bool = True,
              show_tiles: bool = False, cmap: str = "afmhot", title: str | None = None, dpi: int = 150,

@@ -393,6 +393,13 @@ def test_a_save_that_fails_leaves_the_set_already_there_untouched(stitched, tmp_
         assert after == before
     with pytest.raises(ValueError, match="directory"):
         mosaic.save(str(tmp_path / "o") + os.sep)
+    # A file that cannot be written in the middle of the set (its name taken by a directory).
+    os.mkdir(str(stem) + "_didz_A_per_m.gsf.pending")
+    with pytest.raises(OSError):
+        other.save(str(stem) + ".gsf")
+    os.rmdir(str(stem) + "_didz_A_per_m.gsf.pending")
+    after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o")}
+    assert after == before  # the old set, and no .pending left behind
 
 
 def test_stitch_options_are_checked_for_type_and_range_before_the_stitch(stitched):
