@@ -111,7 +111,15 @@ class ConnectedArray:
         """A simulated array split over ``nodes`` in-process nodes (contiguous tip ranges).
 
         ``modulation_V`` / ``modulation_nm``: as :meth:`stmarray.Array.simulated` (one or
-        neither; default 0.8 mV on a piezotube, 0.05 nm at the tip on a MEMS actuator)."""
+        neither; default 0.8 mV on a piezotube, 0.05 nm at the tip on a MEMS actuator).
+
+        What to expect against :meth:`stmarray.Array.simulated`: any split over nodes gives the
+        same bits as one node (every tip draws from its own seeded streams), but not the same
+        bits as a local array of the same seed. A node steps its tips in its own runs, which
+        the orchestrator starts and aligns (``synchronise``), so procedures end on different
+        samples: a 4-tip scan measured pm apart (tile means within 0.04 pm). The defaults differ
+        too, for the demo's sake: ``seed`` 1 (0 locally), ``initial_gap_nm`` 20 (600 locally),
+        ``field_nm`` 100. Give them explicitly to compare the two."""
         dds = _dds()
         n_tips, nodes = _int("n_tips", n_tips, lo=1, hi=65536), _int("nodes", nodes)
         if n_tips < 1 or not 1 <= nodes <= n_tips:
