@@ -77,8 +77,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);
   envelope_ = Eigen::ArrayXd::Ones(n_);
-  fade_V_ = fade_step_V_ = Eigen::ArrayXd::Zero(n_);
-  was_on_ = MaskArray::Zero(n_);
+  fade_V_ = fade_step_V_ = was_on_ = Eigen::ArrayXd::Zero(n_);
   ramp_step_ = config_.modulation_ramp_s > 0.0 ? 1.0 / (config_.modulation_ramp_s * fs_) : 1.0;
   u_ = Eigen::ArrayXd::Constant(n_, bank_->z_command_min_V());
   u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = coarse_nm_ = zeros;

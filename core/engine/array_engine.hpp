@@ -422,8 +422,7 @@ class ArrayEngine {
   // Per tip, the tone being faded out (V on the command, signed) and its step a sample, and
   // whether the modulation was on last sample (stages::command): a tone switched off, or an
   // amplitude changed, ramps over the same 1 / ramp_step_ samples instead of stepping.
-  Eigen::ArrayXd fade_V_, fade_step_V_;
-  MaskArray was_on_;
+  Eigen::ArrayXd fade_V_, fade_step_V_, was_on_;
   void arm_ramp(Eigen::Index tip);
   void retune_tone(Eigen::Index tip, double frequency_hz);  // the oscillator, ending any fade
   // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along

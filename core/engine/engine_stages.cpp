@@ -14,10 +14,10 @@ namespace {
 struct ToneStep {
   double on_part, fade;
 };
-inline ToneStep tone_step(std::int64_t on, std::int64_t was, double e, double a, double f,
+inline ToneStep tone_step(std::int64_t on, double was, double e, double a, double f,
                           double fade_step, double de, double& e_next, double& f_next,
                           double& step_next) noexcept {
-  const bool off_now = was != 0 && on == 0;
+  const bool off_now = was != 0.0 && on == 0;
   const double fs = off_now ? f + a : f;
   const double st = off_now ? (fs < 0.0 ? -fs : fs) * de : fade_step;
   const double down = fs - st, up = fs + st;
@@ -29,18 +29,19 @@ inline ToneStep tone_step(std::int64_t on, std::int64_t was, double e, double a,
 }
 }  // namespace
 
-[[gnu::noinline]] void command(const double* __restrict u, const std::uint8_t* __restrict mod_on,
-                               const double* __restrict mod_V, const double* __restrict sin,
-                               const ToneRamp& ramp, double* __restrict u_cmd, long t0,
-                               long t1) noexcept {
-  double* __restrict envelope = ramp.envelope;
-  double* __restrict fade = ramp.fade_V;
-  double* __restrict fade_step = ramp.fade_step_V;
-  std::uint8_t* __restrict was_on = ramp.was_on;
-  const double de = ramp.de;
-  // The flags widened to 64 bits first: with bytes beside doubles GCC 12 leaves the loop scalar.
+namespace {
+// command's loop, with every array a restrict parameter (restrict locals copied from the
+// ToneRamp's members do not let GCC 12 vectorise it).
+[[gnu::noinline]] void command_lanes(const double* __restrict u, const std::uint8_t* __restrict mod_on,
+                                     const double* __restrict mod_V, const double* __restrict sin,
+                                     double* __restrict envelope, double* __restrict fade,
+                                     double* __restrict fade_step, double* __restrict was_on,
+                                     double de, double* __restrict u_cmd, long t0, long t1) noexcept {
+  // The flag widened to 64 bits first, and the last sample's kept as a double: with bytes
+  // beside doubles GCC 12 leaves the loop scalar.
   for (long k = t0; k < t1; ++k) {
-    const std::int64_t on = mod_on[k], was = was_on[k];
+    const std::int64_t on = mod_on[k];
+    const double was = was_on[k];
     double e_next, f_next, st_next;
     const ToneStep t = tone_step(on, was, envelope[k], envelope[k] * mod_V[k], fade[k],
                                  fade_step[k], de, e_next, f_next, st_next);
@@ -48,8 +49,49 @@ inline ToneStep tone_step(std::int64_t on, std::int64_t was, double e, double a,
     envelope[k] = e_next;
     fade[k] = f_next;
     fade_step[k] = st_next;
-    was_on[k] = static_cast<std::uint8_t>(on != 0 ? 1 : 0);
+    was_on[k] = on != 0 ? 1.0 : 0.0;
   }
+}
+
+// Nothing fading and no flag changed since the last sample (the steady state): the same bits
+// from fewer streams (with f = 0, (e a + 0) sin is e a sin).
+[[gnu::noinline]] bool steady_tones(const std::uint8_t* __restrict mod_on, const double* __restrict fade,
+                                    const double* __restrict was_on, long t0, long t1) noexcept {
+  std::int64_t changed = 0;
+  for (long k = t0; k < t1; ++k) {
+    const std::int64_t on = mod_on[k];
+    const double was = was_on[k];
+    changed |= ((fade[k] != 0.0) | ((on != 0) != (was != 0.0))) ? 1 : 0;
+  }
+  return changed == 0;
+}
+
+[[gnu::noinline]] void steady_command(const double* __restrict u, const std::uint8_t* __restrict mod_on,
+                                      const double* __restrict mod_V, const double* __restrict sin,
+                                      double* __restrict envelope, double de, double* __restrict u_cmd,
+                                      long t0, long t1) noexcept {
+  // Everything computed, then selected: written with the products inside the conditional, GCC
+  // 12 does not vectorise it.
+  for (long k = t0; k < t1; ++k) {
+    const std::int64_t on = mod_on[k];
+    const double e = envelope[k];
+    const double a = e * mod_V[k];
+    const double tone = (on ? a : 0.0) + 0.0;
+    u_cmd[k] = u[k] + tone * sin[k];
+    const double e_up = e + de;
+    const double capped = e_up < 1.0 ? e_up : 1.0;
+    envelope[k] = on ? capped : e;
+  }
+}
+}  // namespace
+
+void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
+             const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept {
+  if (steady_tones(mod_on, ramp.fade_V, ramp.was_on, t0, t1))
+    steady_command(u, mod_on, mod_V, sin, ramp.envelope, ramp.de, u_cmd, t0, t1);
+  else
+    command_lanes(u, mod_on, mod_V, sin, ramp.envelope, ramp.fade_V, ramp.fade_step_V, ramp.was_on,
+                  ramp.de, u_cmd, t0, t1);
 }
 
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
@@ -64,7 +106,8 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
     const double f = x - i;
     const double* row = response + static_cast<long>(P) * k;
     const double s = 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
-    const std::int64_t on = mod_on[k], was = ramp.was_on[k];
+    const std::int64_t on = mod_on[k];
+    const double was = ramp.was_on[k];
     double e_next, f_next, st_next;
     const ToneStep t = tone_step(on, was, ramp.envelope[k], ramp.envelope[k] * mod_V[k],
                                  ramp.fade_V[k], ramp.fade_step_V[k], ramp.de, e_next, f_next,
@@ -73,7 +116,7 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
     ramp.envelope[k] = e_next;
     ramp.fade_V[k] = f_next;
     ramp.fade_step_V[k] = st_next;
-    ramp.was_on[k] = static_cast<std::uint8_t>(on != 0 ? 1 : 0);
+    ramp.was_on[k] = on != 0 ? 1.0 : 0.0;
   }
 }
 

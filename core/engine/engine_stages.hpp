@@ -28,7 +28,7 @@ struct ToneRamp {
   double* envelope;
   double* fade_V;
   double* fade_step_V;
-  std::uint8_t* was_on;
+  double* was_on;  // 1 or 0 (a double, so the stage vectorises)
   double de;
 };
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,

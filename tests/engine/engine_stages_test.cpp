@@ -15,9 +15,9 @@ namespace {
 
 struct Tones {
   explicit Tones(int n) : u(n, 0.25), sin(n, 0.0), mod_V(n, 0.05), envelope(n, 1.0), fade(n, 0.0),
-                          step(n, 0.0), u_cmd(n, 0.0), on(n, 1), was(n, 1) {}
-  std::vector<double> u, sin, mod_V, envelope, fade, step, u_cmd;
-  std::vector<std::uint8_t> on, was;
+                          step(n, 0.0), u_cmd(n, 0.0), was(n, 1.0), on(n, 1) {}
+  std::vector<double> u, sin, mod_V, envelope, fade, step, u_cmd, was;
+  std::vector<std::uint8_t> on;
   stages::ToneRamp ramp(double de) { return {envelope.data(), fade.data(), step.data(), was.data(), de}; }
   void run(double de, long sample) {
     for (std::size_t k = 0; k < sin.size(); ++k) sin[k] = std::sin(0.3 * static_cast<double>(sample) + 0.7 * k);
