@@ -333,6 +333,17 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
     loop::LoopGains gains;
   };
   std::vector<Before> before;
+  // What the job touches: only that is put back (set_gains re-presets the PI integrator, so
+  // putting back gains nobody changed had moved every checked tip by pm).
+  bool touches_modulation = false, touches_bias = false, touches_setpoints = false, touches_gains = false;
+  for (const auto& kv : p.values) {
+    touches_modulation |= kv.key == "modulation_frequency_hz" || kv.key == "modulation_V" || kv.key == "modulation_nm";
+    touches_bias |= kv.key == "bias_V";
+    touches_setpoints |= kv.key == "cc_setpoint_A" || kv.key == "didz_setpoint_A";
+    touches_gains |= kv.key == "cc_ki_V_per_s" || kv.key == "didz_ki_V_per_s" || kv.key == "omega_c_rad_s";
+  }
+  // In constant di/dz a new amplitude rescales the set-point: put that back too.
+  touches_setpoints |= touches_modulation;
   // Puts back what was applied, newest first.
   const auto put_back = [&] {
     const auto restore = [](auto&& set) {
@@ -344,11 +355,13 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
     for (auto b = before.rbegin(); b != before.rend(); ++b) {
       // The modulation first: in constant di/dz a new amplitude rescales the set-point, which
       // is then put back as it was.
-      restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
-      restore([&] { eng.bank().set_bias_V(b->k, b->bias_V); });
-      restore([&] { eng.loops().set_cc_setpoint_A(b->k, b->cc_sp_A); });
-      restore([&] { eng.loops().set_didz_setpoint_A(b->k, b->didz_sp_A); });
-      restore([&] { eng.set_gains(b->k, b->gains); });
+      if (touches_modulation) restore([&] { eng.set_modulation(b->k, b->f_hz, b->mod_V); });
+      if (touches_bias) restore([&] { eng.bank().set_bias_V(b->k, b->bias_V); });
+      if (touches_setpoints) {
+        restore([&] { eng.loops().set_cc_setpoint_A(b->k, b->cc_sp_A); });
+        restore([&] { eng.loops().set_didz_setpoint_A(b->k, b->didz_sp_A); });
+      }
+      if (touches_gains) restore([&] { eng.set_gains(b->k, b->gains); });
     }
   };
   try {

@@ -424,7 +424,8 @@ std::string Orchestrator::rescan_missing(const std::string& scan_job) {
     per_node[host].first.insert(k.tip_id);
     per_node[host].second.insert(k.tile);
   }
-  const std::string job_id = scan_job + "-rerun-" + std::to_string(++st.reruns);
+  std::string job_id = scan_job + "-rerun-" + std::to_string(++st.reruns);
+  while (jobs_.count(job_id)) job_id = scan_job + "-rerun-" + std::to_string(++st.reruns);  // a user's id
   std::vector<KeyValue> base;
   for (const auto& kv : st.values)
     if (kv.key != "tile") base.push_back(kv);

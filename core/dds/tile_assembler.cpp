@@ -104,7 +104,7 @@ LineVerdict TileAssembler::add(const ScanLineMsg& line) {
     ++counts_.duplicates;
     return LineVerdict::duplicate;
   }
-  const bool was_complete = t.complete(layout_.lines);
+  const bool was_complete = delivered(t);
   have[static_cast<std::size_t>(r)] = 1;
   (fwd ? t.forward_lines : t.backward_lines) += 1;
   TileImages& img = fwd ? t.forward : t.backward;
@@ -119,7 +119,7 @@ LineVerdict TileAssembler::add(const ScanLineMsg& line) {
     t.start_time_s = line.start_time_s;
   }
   ++counts_.added;
-  if (!was_complete && t.complete(layout_.lines)) ++counts_.complete_tiles;
+  if (!was_complete && delivered(t)) ++counts_.complete_tiles;
   return LineVerdict::added;
 }
 
@@ -127,7 +127,10 @@ void TileAssembler::reopen(const std::vector<TileKey>& keys, const std::string& 
   for (const TileKey& k : keys) {
     if (find(k.tip_id, k.tile) == nullptr) continue;
     AssembledTile& t = slot(k.tip_id, k.tile);
-    if (t.complete(layout_.lines)) --counts_.complete_tiles;
+    if (delivered(t)) --counts_.complete_tiles;
+    // Its lines are scanned again: count them once (a re-run of a tile with NaN pixels had
+    // taken `added` past the lines expected).
+    counts_.added -= static_cast<std::uint64_t>(t.forward_lines + t.backward_lines);
     reset(t, layout_.lines, layout_.pixels);
     t.owner_job = job_id;
   }
@@ -139,10 +142,13 @@ std::vector<TileKey> TileAssembler::missing() const {
   // counted as delivered, so rescan_missing could never recover them.
   std::vector<TileKey> out;
   for (const auto& t : tiles_)
-    if (!t.complete(layout_.lines) || !t.forward.topography_nm.allFinite() ||
-        !t.backward.topography_nm.allFinite())
-      out.push_back({t.tip_id, t.tile});
+    if (!delivered(t)) out.push_back({t.tip_id, t.tile});
   return out;
+}
+
+bool TileAssembler::delivered(const AssembledTile& t) const {
+  return t.complete(layout_.lines) && t.forward.topography_nm.allFinite() &&
+         t.backward.topography_nm.allFinite();
 }
 
 AssemblyCounts TileAssembler::counts() const { return counts_; }

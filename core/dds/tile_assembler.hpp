@@ -76,8 +76,8 @@ struct TileKey {
 
 struct AssemblyCounts {
   std::uint64_t added = 0, duplicates = 0, stale = 0, unexpected = 0;
-  int complete_tiles = 0, total_tiles = 0;
-  std::uint64_t lines_expected = 0;  // 2 x lines x tiles x tips
+  int complete_tiles = 0, total_tiles = 0;  // complete: every line, no NaN pixel (not missing())
+  std::uint64_t lines_expected = 0;  // 2 x lines x tiles x tips; a re-run's lines replace, not add
 };
 
 class TileAssembler {
@@ -98,6 +98,8 @@ class TileAssembler {
 
  private:
   AssembledTile& slot(std::int32_t tip_id, int tile);
+  // Complete, and no pixel where the tip was not tracking: what counts_.complete_tiles counts.
+  bool delivered(const AssembledTile& t) const;
   ScanLayout layout_;
   std::map<std::int32_t, int> tip_index_;
   std::vector<AssembledTile> tiles_;  // [tip_index * n_tiles + tile]

@@ -156,6 +156,10 @@ void ZLoopBank::configure_pi(Eigen::Index k, double ki) {
 void ZLoopBank::set_gains(Eigen::Index k, const LoopGains& g) {
   check(k);
   g.validate();
+  const LoopGains& now = gains_[k];
+  if (g.cc_ki_V_per_s == now.cc_ki_V_per_s && g.didz_ki_V_per_s == now.didz_ki_V_per_s &&
+      g.omega_c_rad_s == now.omega_c_rad_s)
+    return;  // the same gains: the running integrator is left as it is
   gains_[k] = g;
   // Reconfigure the running controller without a bump: keep u, re-preset the integrator.
   const ZMode m = mode(k);

@@ -25,6 +25,7 @@ import itertools
 import math
 import numbers
 import os
+import time
 
 import numpy as np
 
@@ -47,16 +48,20 @@ class JobFailed(RuntimeError):
 
 
 def _node_spec(nodes) -> int | list[str]:
-    """``nodes=``: a count of alive nodes (>= 1), or node ids (one id as a str)."""
-    if isinstance(nodes, str):
-        return [nodes]
+    """``nodes=``: a count of alive nodes (>= 1), or node ids (one id as a str; no repeats)."""
+    if isinstance(nodes, np.ndarray) and nodes.ndim == 0:
+        nodes = nodes.item()
+    if isinstance(nodes, (str, np.str_)):
+        return [str(nodes)]
     if isinstance(nodes, numbers.Integral) and not isinstance(nodes, (bool, np.bool_)):
         return _int("nodes", nodes, lo=1, hi=_INT32_MAX)
     if isinstance(nodes, (bytes, bool, np.bool_)) or not hasattr(nodes, "__iter__"):
         raise TypeError(f"nodes must be a count of nodes or node ids, got {type(nodes).__name__} {nodes!r}")
-    out = list(nodes)
+    out = [str(n) if isinstance(n, np.str_) else n for n in nodes]
     if not out or not all(isinstance(n, str) for n in out):
         raise ValueError(f"nodes must be a count >= 1 or a non-empty list of node ids (str), got {nodes!r}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"nodes lists a node more than once: {nodes!r}")
     return out
 
 
@@ -191,16 +196,24 @@ class ConnectedArray:
         """Wait for ``nodes``: a count of alive nodes, or node ids (one id as a str)."""
         timeout_s = _positive("timeout_s", timeout_s)
         nodes = _node_spec(nodes)
-        count = nodes if isinstance(nodes, int) else len(nodes)
+        if not isinstance(nodes, int):
+            # The named nodes themselves, not as many nodes as names (another node found first
+            # had failed the check at once).
+            deadline = time.monotonic() + timeout_s
+            while True:
+                alive = {n["node_id"] for n in self.nodes if n["state"] == "alive"}
+                missing = [n for n in nodes if n not in alive]
+                if not missing:
+                    return self.nodes
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(f"nodes {missing} are not alive on domain {self.domain_id} (tag "
+                                       f"{self.tag!r}) after {timeout_s} s; alive: {sorted(alive)}")
+                time.sleep(0.02)
+        count = nodes
         if not self.orchestrator.wait_for_nodes(count, float(timeout_s)):
             seen = [n["node_id"] for n in self.nodes if n["state"] == "alive"]
             raise TimeoutError(f"{count} nodes expected on domain {self.domain_id} (tag {self.tag!r}), "
                                f"{len(seen)} alive after {timeout_s} s: {seen}")
-        if not isinstance(nodes, int):
-            alive = {n["node_id"] for n in self.nodes if n["state"] == "alive"}
-            missing = [n for n in nodes if n not in alive]
-            if missing:
-                raise TimeoutError(f"nodes {missing} are not alive")
         return self.nodes
 
     @property
@@ -244,16 +257,13 @@ class ConnectedArray:
 
     @staticmethod
     def _nodes(nodes) -> list[str]:
+        """A job's ``nodes=``: None (every node), one node id, or node ids; an empty list is refused."""
         if nodes is None:
             return []
-        if isinstance(nodes, str):
-            nodes = [nodes]  # one node id, not its letters
-        out = list(nodes)
-        if not all(isinstance(n, str) for n in out):
-            raise TypeError(f"nodes must be node ids (str), got {nodes!r}")
-        if not out:
-            raise ValueError("nodes is empty: give at least one node id (nodes=None means every node)")
-        return out
+        spec = _node_spec(nodes)
+        if isinstance(spec, int):
+            raise TypeError(f"nodes must be node ids (str) here, not a count: got {nodes!r}")
+        return spec
 
     def _wait(self, job_id: str, label: str, timeout_s: float, progress, strict: bool = True) -> dict:
         bar = ProgressBar(label, enabled=progress)
@@ -344,7 +354,10 @@ class ConnectedArray:
 
         Returns a :class:`stmarray.scan.ScanResult` of the tiles that arrived complete (tile
         protocol: ``stmarray.stitch(result.tiles)``); ``result.missing`` lists (tip_id, tile) of
-        the rest (a node was lost, a job was rejected), see :meth:`rescan_missing`.
+        the rest (a node was lost, a job was rejected, a tip was not tracking), see
+        :meth:`rescan_missing`. ``job_id``: none (default) for one unique to this session; an id
+        given must be new to every node, since nodes answer an id they have seen (from any
+        session) with its old status instead of running it.
         """
         if isinstance(tiles_per_tip, numbers.Integral) and not isinstance(tiles_per_tip, (bool, np.bool_)):
             tiles_per_tip = (tiles_per_tip, 1)
@@ -369,10 +382,16 @@ class ConnectedArray:
         return [tuple(k) for k in self.orchestrator.missing_tiles(job_id)]
 
     def rescan_missing(self, job_id: str, *, timeout_s: float = 3600.0, progress: bool | None = None) -> ScanResult:
-        """Re-run only the tiles of ``job_id`` still missing (their nodes must be alive again)."""
+        """Re-run only the tiles of ``job_id`` still missing: those that never arrived, and those
+        with pixels where the tip was not tracking (their nodes must be alive and their tips
+        tracking again). A re-run that does not finish raises JobFailed with the nodes' reasons
+        (``scan_result(job_id)`` still gives what has arrived); it had returned the old result,
+        so a loop until nothing is missing never ended while a tip stayed withdrawn."""
         rerun = self.orchestrator.rescan_missing(job_id)
         if rerun:
-            self._wait(rerun, "re-scan", timeout_s, progress, strict=False)
+            job = self._wait(rerun, "re-scan", timeout_s, progress, strict=False)
+            if job["phase"] != "done":
+                raise JobFailed(f"re-scan job {rerun} of {job_id}", job)
         return self.scan_result(job_id)
 
     def scan_result(self, job_id: str, *, job: dict | None = None) -> ScanResult:

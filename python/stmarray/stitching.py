@@ -574,11 +574,17 @@ class Mosaic:
                 if os.path.exists(final + ".pending"):
                     os.remove(final + ".pending")
             raise
-        if os.path.exists(sidecar):
-            os.remove(sidecar)
-        for final in staged:
-            os.replace(final + ".pending", final)
-        os.replace(sidecar + ".pending", sidecar)
+        try:
+            if os.path.exists(sidecar):
+                os.remove(sidecar)
+            for final in staged:
+                os.replace(final + ".pending", final)
+            os.replace(sidecar + ".pending", sidecar)
+        except BaseException:
+            for final in staged + [sidecar]:  # what is not in place yet
+                if os.path.exists(final + ".pending"):
+                    os.remove(final + ".pending")
+            raise
         return staged + [sidecar]
 
     def _write_gsf_set(self, stem: str, units: dict, tiles: bool, staged: list[str]) -> None:

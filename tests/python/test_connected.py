@@ -197,3 +197,35 @@ def test_connect_checks_its_arguments_before_joining():
             sa.Array.connect(domain_id=domain, **{"tag": "pytest-args", **kw})
     with pytest.raises(TimeoutError, match=r"\['nA'\] are not alive|1 nodes expected"):
         sa.Array.connect(domain_id=domain, tag="pytest-args", nodes="nA", timeout_s=0.5)  # one id, not 2
+
+
+def test_a_refused_parameter_change_leaves_every_node_bit_for_bit_as_it_was():
+    # The check phase put back every setting, gains included, and re-presetting the PI moved
+    # the tips of the node that had accepted by pm.
+    def scan(refuse):
+        with sa.Array.simulated_nodes(4, nodes=2, seed=3, pitch_nm=4.0, field_nm=20.0, grid_cols=2) as arr:
+            arr.approach()
+            arr.switch_to_didz(settle_s=0.2, average_s=0.1, nodes=["node-0"])
+            if refuse:
+                with pytest.raises(sa.connected.JobFailed):
+                    arr.set_parameters(bias_V=-2.0, modulation_V=0.0)
+            return arr.scan(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=0.5)
+    a, b = scan(True), scan(False)
+    assert len(a.tiles) == len(b.tiles) == 4
+    for s, t in zip(a.tiles, b.tiles):
+        assert np.array_equal(s.forward.topography_nm, t.forward.topography_nm)
+
+
+def test_rescanning_tiles_of_a_tip_still_withdrawn_raises_with_the_reason():
+    with sa.Array.simulated_nodes(2, nodes=1, seed=3, pitch_nm=4.0, field_nm=20.0, grid_cols=2) as arr:
+        arr.approach()
+        arr.withdraw(tips=[1])
+        first = arr.scan(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=0.5)
+        assert first.missing == [(1, 0)]
+        assert first.counts["complete_tiles"] == 1
+        with pytest.raises(sa.connected.JobFailed, match="re-scan"):
+            arr.rescan_missing(first.job_id)  # had returned the old result: a loop never ended
+        arr.approach(tips=[1])
+        again = arr.rescan_missing(first.job_id)
+        assert again.missing == [] and again.counts["complete_tiles"] == 2
+        assert again.lines_done == again.lines_total

@@ -400,6 +400,13 @@ def test_a_save_that_fails_leaves_the_set_already_there_untouched(stitched, tmp_
     os.rmdir(str(stem) + "_didz_A_per_m.gsf.pending")
     after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o")}
     assert after == before  # the old set, and no .pending left behind
+    # A name taken when the set is renamed into place: no sidecar, no .pending left.
+    os.remove(str(stem) + "_weight.gsf")
+    os.mkdir(str(stem) + "_weight.gsf")
+    with pytest.raises(OSError):
+        other.save(str(stem) + ".gsf")
+    left = os.listdir(tmp_path / "o")
+    assert not any(f.endswith(".pending") for f in left) and "m.json" not in left
 
 
 def test_stitch_options_are_checked_for_type_and_range_before_the_stitch(stitched):
