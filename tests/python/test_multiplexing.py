@@ -405,18 +405,21 @@ def test_a_refused_modulation_change_in_didz_changes_nothing_and_the_reach_holds
         m.tips[0].modulation_nm = 0.19
 
 
+def _eight_tones_above_the_resonance():
+    # 8 tips on one preamp, tones 10-30 kHz: above the 4 kHz piezotube resonance, so ~58 mV on
+    # the command for 0.05 nm at the tip. Approached and tracking.
+    array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=8, seed=7,
+                               initial_gap_nm=1.5, lpf_cutoff_hz=120)
+    array.plan_frequencies(band_hz=(10e3, 30e3), lpf_cutoff_hz=120)
+    array.approach(progress=False)
+    array.run(0.05)
+    return array
+
+
 def test_a_tone_switched_off_fades_out_instead_of_ringing_its_tip_into_a_shared_channel():
-    # 8 tips on one preamp, tones 10-30 kHz (above the 4 kHz piezotube resonance, so ~58 mV on
-    # the command): stopped at once, tip 6's tone rang it from 0.94 to 0.42 nm within 0.1 ms,
-    # the current clipped the preamp and every mate was withdrawn as channel_blinded.
-    def make():
-        array = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=8, seed=7,
-                                   initial_gap_nm=1.5, lpf_cutoff_hz=120)
-        array.plan_frequencies(band_hz=(10e3, 30e3), lpf_cutoff_hz=120)
-        array.approach(progress=False)
-        array.run(0.05)
-        return array
-    off, on = make(), make()
+    # Stopped at once, tip 6's tone rang it from 0.94 to 0.42 nm within 0.1 ms, the current
+    # clipped the preamp and every mate was withdrawn as channel_blinded.
+    off, on = _eight_tones_above_the_resonance(), _eight_tones_above_the_resonance()
     off.engine.hold(6, False)
     on.engine.hold(6, True)
     rec_off, rec_on = off.run(0.05, decimation=10), on.run(0.05, decimation=10)
@@ -460,11 +463,7 @@ def test_a_retune_ends_a_fading_tone_instead_of_playing_it_at_the_new_frequency(
     # The fade runs on the tip's oscillator: retuned to 4 kHz (the piezotube's resonance) within
     # its 5 ms, a 58 mV fade from 23.7 kHz drove the tip 12 nm into the surface and blinded all
     # seven mates.
-    a = sa.Array.simulated(n_tips=8, channels="shared", tips_per_channel=8, seed=7,
-                           initial_gap_nm=1.5, lpf_cutoff_hz=120)
-    a.plan_frequencies(band_hz=(10e3, 30e3), lpf_cutoff_hz=120)
-    a.approach(progress=False)
-    a.run(0.05)
+    a = _eight_tones_above_the_resonance()
     a.tips[6].hold()
     a.tips[6].modulation_nm = 0.0
     a.run(0.001, decimation=10)
