@@ -6,9 +6,7 @@ namespace stmarray::engine::stages {
 
 namespace {
 constexpr double kLn2 = 0.69314718055994530942;
-}  // namespace
 
-namespace {
 // One tip's tone amplitude this sample (the envelope's part, on or not, plus the fade) and the
 // ramps' next state; shared by command and command_scaled, so both give the same bits.
 struct ToneStep {
@@ -27,9 +25,7 @@ inline ToneStep tone_step(std::int64_t on, double was, double e, double a, doubl
   e_next = on ? (e_up < 1.0 ? e_up : 1.0) : e;
   return {on ? a : 0.0, fs};
 }
-}  // namespace
 
-namespace {
 // command's loop, with every array a restrict parameter (restrict locals copied from the
 // ToneRamp's members do not let GCC 12 vectorise it).
 [[gnu::noinline]] void command_lanes(const double* __restrict u, const std::uint8_t* __restrict mod_on,
