@@ -55,9 +55,11 @@ inline constexpr double kModulationHeadroom_V = 0.1;
 // no plan covers (a MEMS tip at 0.28 nm crashed on its switch-over).
 inline constexpr double kMaxModulation_nm = 0.2;
 // The least modulation at the tip with which a tip on a shared channel approaches (it detects
-// tunnelling from its own tone): 3 pm, a sixteenth of the paper's, engaged every tip of 4 per
-// channel, piezotube and MEMS, over 3 seeds; 1 pm left a MEMS tip short of its set-point.
-inline constexpr double kMinToneDetectionModulation_nm = 3e-3;
+// tunnelling from its own tone): 1 pm. Below it the tone drowns: at 1e-5 nm tips engaged 2 nm
+// from the surface, at 1e-6 nm they were driven into it. 3 pm engaged every tip of 4 per
+// channel, piezotube and MEMS, over 3 seeds; at 1 pm a MEMS tip was left short of its
+// set-point, and the demo's piezotube tip at 1.5 pm (0.8 mV above the resonance) engages.
+inline constexpr double kMinToneDetectionModulation_nm = 1e-3;
 // The smallest |bias| an approach accepts: below it the junction (77.5 uS at contact) carries
 // too little current for a nA-scale set-point at any gap outside contact.
 inline constexpr double kMinApproachBias_V = 1e-3;

@@ -587,7 +587,7 @@ def test_a_tone_too_shallow_to_detect_on_a_shared_channel_is_refused_at_approach
     a = sa.Array.simulated(n_tips=2, seed=1, channels="shared", tips_per_channel=2, initial_gap_nm=3,
                            modulation_nm=1e-6)
     a.plan_frequencies()
-    with pytest.raises(ValueError, match="at least 0.003 nm"):
+    with pytest.raises(ValueError, match="at least 0.001 nm"):
         a.approach(progress=False)  # had driven both tips into the surface
     assert a.time_s == 0.0
 

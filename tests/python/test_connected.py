@@ -229,3 +229,13 @@ def test_rescanning_tiles_of_a_tip_still_withdrawn_raises_with_the_reason():
         again = arr.rescan_missing(first.job_id)
         assert again.missing == [] and again.counts["complete_tiles"] == 2
         assert again.lines_done == again.lines_total
+
+
+def test_the_demo_job_runs_end_to_end_in_quick_mode(tmp_path):
+    # make demo's own path (16 shared tips on two DDS nodes, approach by tone, scan, stitch);
+    # a refusal tightened past the demo's 1.5 pm tone had broken it with every test passing.
+    from stmarray import demo
+    r = demo.run_array_demo(str(tmp_path), quick=True, progress=False)
+    assert r["tiles"] == 16 and r["missing_tiles"] == 0
+    assert r["pairs"] > 0 and r["mosaic_px"][0] > 32  # quick tiles are too small to register
+    assert all(os.path.exists(f) for f in r["files"])
