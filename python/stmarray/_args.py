@@ -49,6 +49,22 @@ def _real(name: str, value, *, finite: bool = True) -> float:
     return v
 
 
+def _number_or_pair(name: str, value) -> tuple[float, float]:
+    """One number for both axes (a 0-d array too), or (x, y); no bools or strings, ranges to
+    the caller."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        v = _real(name, value, finite=False)
+        return (v, v)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+        raise TypeError(f"{name} must be a number or (x, y), got {type(value).__name__} {value!r}")
+    items = list(value)
+    if len(items) != 2:
+        raise ValueError(f"{name} must be a number or (x, y), got {len(items)} values")
+    return (_real(name, items[0], finite=False), _real(name, items[1], finite=False))
+
+
 def _positive(name: str, value) -> float:
     v = _real(name, value, finite=False)
     if not (v > 0 and math.isfinite(v)):

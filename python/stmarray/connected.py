@@ -331,14 +331,11 @@ class ConnectedArray:
 
     def withdraw(self, tips=None) -> dict | None:
         """Withdraw tips (default: all, on every alive node); cancels running jobs."""
-        self._tips(tips)  # a bad selection raises; only "no alive node" is not an error here
-        try:
-            return self._run("withdraw", "withdraw", {}, tips=tips, timeout_s=10.0, progress=False,
-                             strict=False)
-        except ValueError as e:
-            if "no alive node" in str(e):
-                return None
-            raise
+        self._tips(tips)  # a bad selection raises even with no node left
+        if not any(n["state"] == "alive" for n in self.nodes):
+            return None  # nothing left to withdraw
+        return self._run("withdraw", "withdraw", {}, tips=tips, timeout_s=10.0, progress=False,
+                         strict=False)
 
     def synchronise(self, timeout_s: float = 60.0) -> int:
         """Run every alive node up to the latest engine sample among them; returns it."""

@@ -53,7 +53,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import _core
-from ._args import _flag, _int as _count, _positive, _real
+from ._args import _flag, _int as _count, _number_or_pair, _positive, _real
 from .io import _pair, write_gsf
 from .progress import ProgressBar
 
@@ -434,7 +434,7 @@ def stitch(
             value = _real(name, value, finite=False)
         setattr(opt, name, value)
     if search_radius_nm is not None:
-        r = _pair_of_reals("search_radius_nm", search_radius_nm)
+        r = _number_or_pair("search_radius_nm", search_radius_nm)
         if not all(math.isfinite(v) and v > 0 for v in r):
             raise ValueError(f"stitch: search_radius_nm must be positive and finite, got {search_radius_nm!r}")
         opt.search_radius_nm = np.array(r)
@@ -464,21 +464,6 @@ def stitch(
         if bar is not None:
             bar.close()
     return Mosaic(result, tiles)
-
-
-def _pair_of_reals(name: str, value) -> tuple[float, float]:
-    """One number for both axes, or (x, y)."""
-    if isinstance(value, np.ndarray) and value.ndim == 0:
-        value = value.item()
-    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
-        v = _real(name, value, finite=False)
-        return (v, v)
-    if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
-        raise TypeError(f"stitch: {name} must be a number or (x, y), got {type(value).__name__} {value!r}")
-    items = list(value)
-    if len(items) != 2:
-        raise ValueError(f"stitch: {name} must be a number or (x, y), got {len(items)} values")
-    return (_real(name, items[0], finite=False), _real(name, items[1], finite=False))
 
 
 class Mosaic:

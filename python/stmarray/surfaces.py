@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import numbers
-from collections.abc import Iterable
-
-import numpy as np
+import math
 
 from . import _core
-from ._args import _UINT64_MAX, _int, _real
+from ._args import _UINT64_MAX, _int, _number_or_pair
 
 
 class Surface:
@@ -69,14 +66,8 @@ class Surface:
         straight step at ``step_x_nm``) or "none" (None / False). Any other field of
         ``Si100SurfaceParams`` can be given by name (e.g. ``row_corrugation_nm=0.03``).
         """
-        if isinstance(size_nm, numbers.Real) and not isinstance(size_nm, (bool, np.bool_)):
-            size = (_real("size_nm", size_nm),) * 2
-        elif isinstance(size_nm, (str, bytes)) or not isinstance(size_nm, Iterable):
-            raise TypeError(f"size_nm must be a positive number or (x, y) pair, got {type(size_nm).__name__} "
-                            f"{size_nm!r}")
-        else:
-            size = tuple(_real("size_nm", v) for v in size_nm)
-        if len(size) != 2 or not all(v > 0 for v in size):
+        size = _number_or_pair("size_nm", size_nm)
+        if not all(v > 0 and math.isfinite(v) for v in size):
             raise ValueError(f"size_nm must be a positive number or (x, y) pair, got {size_nm!r}")
         p = _core.Si100SurfaceParams()
         p.seed = _int("seed", seed, lo=0, hi=_UINT64_MAX)  # 1.5 had given seed 1's surface

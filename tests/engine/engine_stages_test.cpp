@@ -38,6 +38,23 @@ TEST(ToneOnCommand, NeverRampedGivesExactlyTheTone) {
   }
 }
 
+TEST(ToneOnCommand, ATipFadingElsewhereInTheRangeLeavesTheOthersBitsAsTheSteadyPath) {
+  // One fading tip sends the whole range down the fading path instead of the steady one: the
+  // other tips must give the same bits on either.
+  Tones steady(37), mixed(37);
+  mixed.fade[5] = 0.01;
+  mixed.step[5] = 0.0002;
+  for (long n = 0; n < 10; ++n) {
+    steady.run(0.01, n);
+    mixed.run(0.01, n);
+    for (std::size_t k = 0; k < steady.u.size(); ++k) {
+      if (k == 5) continue;
+      EXPECT_EQ(mixed.u_cmd[k], steady.u_cmd[k]) << "tip " << k << ", sample " << n;
+    }
+  }
+  EXPECT_NE(mixed.u_cmd[5], steady.u_cmd[5]);
+}
+
 TEST(ToneOnCommand, SwitchedOffFadesOutLinearlyOverTheRamp) {
   Tones t(11);
   const double de = 1.0 / 50.0;
