@@ -235,7 +235,7 @@ Reader<Msg>::Reader(const Topic<Msg>& topic) : Reader(topic, topic.qos_options()
 
 template <class Msg>
 Reader<Msg>::Reader(const Topic<Msg>& topic, const QosOptions& options) {
-  const QosPtr qos = make_qos_ptr(TopicTraits<Msg>::profile, options);
+  const QosPtr qos = make_qos_ptr(TopicTraits<Msg>::profile, options, QosSide::reader);
   reader_ = check_dds(dds_create_reader(topic.participant(), topic.handle(), qos.get(), nullptr),
                       "dds_create_reader");
   try {
@@ -313,6 +313,7 @@ std::size_t Reader<Msg>::take_samples(std::vector<Sample<Msg>>& out) {
     s.valid_data = info.valid_data;
     s.instance_state = to_instance_state(info.instance_state);
     s.source_time_ns = info.source_timestamp;
+    s.publication = info.publication_handle;
   });
   return out.size() - before;
 }
@@ -322,6 +323,22 @@ bool Reader<Msg>::wait_for_data(double timeout_s) const {
   const dds_return_t n = check_dds(
       dds_waitset_wait(data_waitset_, nullptr, 0, to_duration(timeout_s)), "dds_waitset_wait");
   return n > 0;
+}
+
+template <class Msg>
+std::vector<std::uint64_t> Reader<Msg>::matched_publication_handles() const {
+  // The count can grow between the two calls; ask again until the array holds them all.
+  std::vector<dds_instance_handle_t> handles(8);
+  for (;;) {
+    const dds_return_t n = check_dds(
+        dds_get_matched_publications(reader_, handles.data(), handles.size()),
+        "dds_get_matched_publications");
+    if (static_cast<std::size_t>(n) <= handles.size()) {
+      handles.resize(static_cast<std::size_t>(n));
+      return {handles.begin(), handles.end()};
+    }
+    handles.resize(static_cast<std::size_t>(n) + 8);
+  }
 }
 
 template <class Msg>

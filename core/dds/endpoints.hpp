@@ -92,6 +92,7 @@ struct Sample {
   bool valid_data = false;  // false for an instance state change without data
   InstanceState instance_state = InstanceState::alive;
   std::int64_t source_time_ns = 0;  // writer's clock at write(), ns since the Unix epoch
+  std::uint64_t publication = 0;    // the writer's instance handle (matched_publication_handles)
 };
 
 template <class Msg>
@@ -136,6 +137,8 @@ class Writer {
   void unregister_instance(const Msg& key);
   // Mark msg's instance disposed (readers see InstanceState::disposed).
   void dispose(const Msg& key);
+  // Deletes the writer now (readers see it unmatched); nothing may be written after.
+  void close() noexcept { release(); }
 
   MatchedStatus matched_subscriptions() const;
   bool wait_for_subscriptions(std::int32_t at_least, double timeout_s) const;
@@ -176,6 +179,8 @@ class Reader {
   bool wait_for_data(double timeout_s) const;
 
   MatchedStatus matched_publications() const;
+  // The instance handles of the writers matched now (Sample::publication names one of them).
+  std::vector<std::uint64_t> matched_publication_handles() const;
   bool wait_for_publications(std::int32_t at_least, double timeout_s) const;
   LivelinessStatus liveliness() const;
   bool wait_for_alive_writers_at_least(std::int32_t n, double timeout_s) const;

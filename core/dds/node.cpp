@@ -347,6 +347,9 @@ void Node::finish_shutdown() {
   (void)endpoints_->line_writer.wait_for_acks(1.0);
   endpoints_->node_writer.dispose(info_);
   (void)endpoints_->node_writer.wait_for_acks(1.0);
+  // Gone from the readers' matched writers at once: when another node announced the same id
+  // and disposed the instance first, this dispose changes nothing they could see.
+  endpoints_->node_writer.close();
 }
 
 }  // namespace stmarray::dds

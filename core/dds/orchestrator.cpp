@@ -21,6 +21,8 @@ const char* to_string(NodeState s) noexcept {
       return "lost";
     case NodeState::left:
       return "left";
+    case NodeState::conflict:
+      return "conflict";
   }
   return "unknown";
 }

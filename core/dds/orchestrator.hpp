@@ -57,13 +57,18 @@ struct OrchestratorOptions {
   void validate() const;
 };
 
-enum class NodeState : std::uint8_t { alive, lost, left };
+// conflict: more than one live node announces the same node_id. Commands go out by node id,
+// so every one of them would take every job; no job is sent to the id until one is left.
+enum class NodeState : std::uint8_t { alive, lost, left, conflict };
 const char* to_string(NodeState state) noexcept;
 
 struct NodeRecord {
   NodeInfoMsg info;
   NodeState state = NodeState::alive;
-  std::string reason;              // why lost / left
+  std::string reason;              // why lost / left / in conflict
+  // The matched NodeInfo writers that announced this id, by writer instance handle: one for
+  // a healthy node, none once it left, more than one in conflict.
+  std::map<std::uint64_t, NodeInfoMsg> announcers;
   double changed_at_s = 0;         // steady clock (seconds) of the last state change
   int incarnations = 1;            // times this node_id came (back) alive
   std::int64_t engine_sample = 0;  // latest reported by a status
@@ -187,6 +192,10 @@ class Orchestrator {
 
   void loop();
   void take_node_info();
+  std::string conflict_reason(const std::string& node_id, const NodeRecord& record) const;
+  void mark_gone(const std::string& node_id, NodeRecord& record, double now);
+  void settle_announcers(const std::string& node_id, NodeRecord& record,
+                         const std::vector<std::uint64_t>& matched, double now);
   void take_status();
   void take_lines();
   void take_telemetry();

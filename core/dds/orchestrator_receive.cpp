@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <set>
 #include <stdexcept>
 
@@ -64,10 +65,82 @@ void Orchestrator::fail_jobs_of(const std::string& node_id, const std::string& r
       }
 }
 
+namespace {
+
+// "pid 123 started 456 on host-a": who announced, for a conflict's reason.
+std::string announcer_name(const NodeInfoMsg& info) {
+  std::string v = info.software_version;
+  const auto p = v.find(" pid ");
+  if (p != std::string::npos) v = v.substr(p + 1);
+  return v + " on " + (info.hostname.empty() ? std::string("?") : info.hostname);
+}
+
+}  // namespace
+
+std::string Orchestrator::conflict_reason(const std::string& id, const NodeRecord& r) const {
+  std::string who;
+  for (const auto& [pub, info] : r.announcers) who += (who.empty() ? "" : "; ") + announcer_name(info);
+  return "node_id '" + id + "' is announced by " + std::to_string(r.announcers.size()) +
+         " nodes at once (" + who +
+         "): commands go out by node id, so every one of them would take every job. Give each "
+         "node its own --node-id. A node restarted before its old incarnation's liveliness lease (" +
+         num(options_.qos.liveliness_lease_s) + " s) ran out shows here until it does";
+}
+
+// A node whose last announcer went: left if it said goodbye, else lost; its jobs fail.
+void Orchestrator::mark_gone(const std::string& id, NodeRecord& r, double t) {
+  // Cyclone reports a writer lost through its lease as disposed too (auto-dispose on
+  // unregister), so a clean stop is told apart by the node's goodbye status.
+  if (r.said_goodbye) {
+    r.state = NodeState::left;
+    r.reason = "node " + id + " left (clean shutdown, tips withdrawn)";
+  } else {
+    r.state = NodeState::lost;
+    r.reason = "node " + id + " lost: no sign of life within its liveliness lease (" +
+               num(options_.qos.liveliness_lease_s) + " s)";
+  }
+  r.changed_at_s = t;
+  fail_jobs_of(id, r.reason);
+}
+
+// Forgets announcers whose writers are no longer matched. A conflict with one announcer left
+// ends, and that node is the id's new incarnation (the id's jobs failed when the conflict
+// began); a node with none left is gone. The instance's dispose usually tells first, but not
+// always: once one of two announcers disposed the instance, the other's end changes nothing
+// in it.
+void Orchestrator::settle_announcers(const std::string& id, NodeRecord& r,
+                                     const std::vector<std::uint64_t>& matched, double t) {
+  const bool had = !r.announcers.empty();
+  for (auto a = r.announcers.begin(); a != r.announcers.end();)
+    a = std::find(matched.begin(), matched.end(), a->first) == matched.end() ? r.announcers.erase(a)
+                                                                            : std::next(a);
+  if (r.state == NodeState::alive) {
+    if (had && r.announcers.empty()) mark_gone(id, r, t);
+    return;
+  }
+  if (r.state != NodeState::conflict) return;
+  if (r.announcers.size() > 1) {
+    r.reason = conflict_reason(id, r);
+  } else if (r.announcers.empty()) {
+    mark_gone(id, r, t);
+  } else {
+    r.info = r.announcers.begin()->second;
+    r.state = NodeState::alive;
+    r.reason.clear();
+    ++r.incarnations;
+    r.engine_sample = 0;
+    r.said_goodbye = false;
+    r.changed_at_s = t;
+  }
+}
+
 void Orchestrator::take_node_info() {
   auto& samples = endpoints_->node_samples;
   samples.clear();
-  if (endpoints_->node_reader.take_samples(samples) == 0) return;
+  endpoints_->node_reader.take_samples(samples);
+  // Asked after the take: a writer whose sample was taken had been matched before it, so it is
+  // listed unless it is gone already.
+  const std::vector<std::uint64_t> matched = endpoints_->node_reader.matched_publication_handles();
   std::lock_guard<std::mutex> lock(mutex_);
   const double t = now_s();
   for (const auto& s : samples) {
@@ -78,10 +151,22 @@ void Orchestrator::take_node_info() {
         NodeRecord r;
         r.info = s.data;
         r.changed_at_s = t;
+        r.announcers[s.publication] = s.data;
         nodes_.emplace(id, std::move(r));
         continue;
       }
       NodeRecord& r = it->second;
+      r.announcers[s.publication] = s.data;
+      settle_announcers(id, r, matched, t);
+      if (r.announcers.size() > 1) {
+        if (r.state == NodeState::alive) fail_jobs_of(id, conflict_reason(id, r));
+        if (r.state != NodeState::conflict) {
+          r.state = NodeState::conflict;
+          r.changed_at_s = t;
+        }
+        r.reason = conflict_reason(id, r);
+        continue;
+      }
       const bool new_incarnation = r.info.software_version != s.data.software_version;
       if (new_incarnation) {
         if (r.state == NodeState::alive)
@@ -98,24 +183,27 @@ void Orchestrator::take_node_info() {
       r.info = s.data;
       continue;
     }
-    if (it == nodes_.end() || it->second.state != NodeState::alive) continue;
+    if (it == nodes_.end() || s.instance_state == InstanceState::alive) continue;
     NodeRecord& r = it->second;
-    if (s.instance_state == InstanceState::alive) continue;
-    // Cyclone reports a writer lost through its lease as disposed too (auto-dispose on
-    // unregister), so a clean stop is told apart by the node's goodbye status.
-    if (r.said_goodbye) {
-      r.state = NodeState::left;
-      r.reason = "node " + id + " left (clean shutdown, tips withdrawn)";
-    } else {
-      r.state = NodeState::lost;
-      r.reason = "node " + id + " lost: no sign of life within its liveliness lease (" +
-                 num(options_.qos.liveliness_lease_s) + " s)";
+    if (r.state != NodeState::alive && r.state != NodeState::conflict) continue;
+    // The end of a writer that no longer speaks for the id (an old incarnation's late
+    // unregister) says nothing about the node that does.
+    if (s.publication != 0 && !r.announcers.empty() && r.announcers.count(s.publication) == 0)
+      continue;
+    if (r.state == NodeState::conflict) {
+      r.announcers.erase(s.publication);  // one of them went; whoever is left decides
+      settle_announcers(id, r, matched, t);
+      continue;
     }
-    r.changed_at_s = t;
-    fail_jobs_of(id, r.reason);
+    r.announcers.erase(s.publication);
+    mark_gone(id, r, t);
   }
-  ++version_;
-  changed_.notify_all();
+  // Writers no longer matched end conflicts and nodes without a sample.
+  for (auto& [id, r] : nodes_) settle_announcers(id, r, matched, t);
+  if (!samples.empty()) {
+    ++version_;
+    changed_.notify_all();
+  }
 }
 
 void Orchestrator::take_status() {

@@ -52,7 +52,7 @@ void QosOptions::validate() const {
   }
 }
 
-dds_qos_t* make_qos(QosProfile profile, const QosOptions& options) {
+dds_qos_t* make_qos(QosProfile profile, const QosOptions& options, QosSide side) {
   options.validate();
   dds_qos_t* qos = dds_create_qos();
   if (qos == nullptr) throw std::bad_alloc();
@@ -85,7 +85,10 @@ dds_qos_t* make_qos(QosProfile profile, const QosOptions& options) {
       break;
     case QosProfile::node_info:
       dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, blocking);
-      dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 1);
+      // Kept to one sample per instance, a reader merges the announcements of two nodes
+      // started under one node_id and never sees the second; kept to a few, it gets both.
+      dds_qset_history(qos, DDS_HISTORY_KEEP_LAST,
+                       side == QosSide::reader ? kNodeInfoReaderDepth : 1);
       dds_qset_durability(qos, DDS_DURABILITY_TRANSIENT_LOCAL);
       break;
   }

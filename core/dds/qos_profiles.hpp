@@ -9,7 +9,8 @@
 //   scan_line     reliable      keep-all         volatile         bounded reader cache
 //                                                                 (scan_line_max_samples)
 //   telemetry     best-effort   keep-last depth  volatile         never blocks the writer
-//   node_info     reliable      keep-last 1      transient-local  late joiners get it
+//   node_info     reliable      keep-last 1      transient-local  late joiners get it; readers
+//                               (readers: 8)                      keep a few per instance
 //   litho_record  reliable      keep-all         volatile
 //
 // Every profile also carries liveliness AUTOMATIC with lease liveliness_lease_s (default 1 s):
@@ -33,7 +34,7 @@ enum class QosProfile : std::uint8_t {
   status,        // reliable, keep-all
   scan_line,     // reliable, keep-all, large resource limits
   telemetry,     // best-effort, keep-last telemetry_depth (1..8)
-  node_info,     // reliable, transient-local, keep-last 1
+  node_info,     // reliable, transient-local, keep-last 1 (readers keep-last 8)
   litho_record,  // reliable, keep-all
 };
 
@@ -49,17 +50,25 @@ struct QosOptions {
   void validate() const;
 };
 
+// The side a QoS object is for. Profiles are the same on both sides except node_info's
+// history: a writer keeps its latest announcement, a reader a few per node_id, so that two
+// nodes announcing one id both reach it (Orchestrator: NodeState::conflict).
+enum class QosSide : std::uint8_t { writer, reader };  // topics take the writer's
+inline constexpr std::int32_t kNodeInfoReaderDepth = 8;
+
 // A new QoS object for `profile`; the caller owns it (dds_delete_qos, or use QosPtr).
 // Throws std::invalid_argument if options are out of range.
-dds_qos_t* make_qos(QosProfile profile, const QosOptions& options);
+dds_qos_t* make_qos(QosProfile profile, const QosOptions& options,
+                    QosSide side = QosSide::writer);
 
 struct QosDeleter {
   void operator()(dds_qos_t* qos) const noexcept;
 };
 using QosPtr = std::unique_ptr<dds_qos_t, QosDeleter>;
 
-inline QosPtr make_qos_ptr(QosProfile profile, const QosOptions& options) {
-  return QosPtr(make_qos(profile, options));
+inline QosPtr make_qos_ptr(QosProfile profile, const QosOptions& options,
+                           QosSide side = QosSide::writer) {
+  return QosPtr(make_qos(profile, options, side));
 }
 
 }  // namespace stmarray::dds

@@ -68,6 +68,9 @@ py::dict node_dict(const NodeRecord& r) {
   d["hostname"] = r.info.hostname;
   d["sample_rate_hz"] = r.info.sample_rate_hz;
   d["software_version"] = r.info.software_version;
+  std::vector<std::string> by;  // more than one: the id is in conflict
+  for (const auto& [pub, info] : r.announcers) by.push_back(info.software_version);
+  d["announced_by"] = by;
   d["incarnations"] = r.incarnations;
   d["engine_sample"] = r.engine_sample;
   return d;

@@ -207,18 +207,31 @@ class ConnectedArray:
                     return self.nodes
                 if time.monotonic() >= deadline:
                     raise TimeoutError(f"nodes {missing} are not alive on domain {self.domain_id} (tag "
-                                       f"{self.tag!r}) after {timeout_s} s; alive: {sorted(alive)}")
+                                       f"{self.tag!r}) after {timeout_s} s; alive: {sorted(alive)}"
+                                       + self._not_alive_reasons(missing))
                 time.sleep(0.02)
         count = nodes
         if not self.orchestrator.wait_for_nodes(count, float(timeout_s)):
             seen = [n["node_id"] for n in self.nodes if n["state"] == "alive"]
             raise TimeoutError(f"{count} nodes expected on domain {self.domain_id} (tag {self.tag!r}), "
-                               f"{len(seen)} alive after {timeout_s} s: {seen}")
+                               f"{len(seen)} alive after {timeout_s} s: {seen}"
+                               + self._not_alive_reasons())
         return self.nodes
+
+    def _not_alive_reasons(self, ids=None) -> str:
+        """'; node-b: <reason>' for seen nodes that are not alive (among ``ids`` if given)."""
+        out = [f"{n['node_id']}: {n['reason']}" for n in self.nodes
+               if n["state"] != "alive" and (ids is None or n["node_id"] in ids)]
+        return "".join("; " + r for r in out)
 
     @property
     def nodes(self) -> list[dict]:
-        """Every node seen: id, state (alive / lost / left), reason, tip ids and positions."""
+        """Every node seen: id, state, reason, tip ids and positions.
+
+        state is alive, lost, left, or conflict: more than one node announces that node_id
+        (``announced_by`` lists them). Commands go out by node id, so no job is sent to an id
+        in conflict until one of its nodes is gone.
+        """
         return self.orchestrator.nodes()
 
     @property

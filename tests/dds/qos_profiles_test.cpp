@@ -43,8 +43,9 @@ struct Policies {
   int32_t max_samples_per_instance = 0;
 };
 
-Policies read_back(QosProfile profile, const QosOptions& options = {}) {
-  const QosPtr qos = make_qos_ptr(profile, options);
+Policies read_back(QosProfile profile, const QosOptions& options = {},
+                   QosSide side = QosSide::writer) {
+  const QosPtr qos = make_qos_ptr(profile, options, side);
   Policies p;
   EXPECT_TRUE(dds_qget_reliability(qos.get(), &p.reliability, &p.max_blocking_ns));
   EXPECT_TRUE(dds_qget_history(qos.get(), &p.history, &p.depth));
@@ -98,6 +99,27 @@ TEST(QosProfiles, NodeInfoIsTransientLocalKeepLastOne) {
   EXPECT_EQ(p.history, DDS_HISTORY_KEEP_LAST);
   EXPECT_EQ(p.depth, 1);
   EXPECT_EQ(p.durability, DDS_DURABILITY_TRANSIENT_LOCAL);
+}
+
+TEST(QosProfiles, NodeInfoReadersKeepAFewPerInstanceAndTheRestIsTheWritersProfile) {
+  // Two nodes announcing one node_id must both reach a reader (node_id_conflict_test.cpp).
+  const Policies w = read_back(QosProfile::node_info);
+  const Policies r = read_back(QosProfile::node_info, {}, QosSide::reader);
+  EXPECT_EQ(r.history, DDS_HISTORY_KEEP_LAST);
+  EXPECT_EQ(r.depth, kNodeInfoReaderDepth);
+  EXPECT_GT(r.depth, 1);
+  EXPECT_EQ(r.reliability, w.reliability);
+  EXPECT_EQ(r.durability, w.durability);
+  EXPECT_EQ(r.lease_ns, w.lease_ns);
+  for (QosProfile profile : {QosProfile::command, QosProfile::status, QosProfile::scan_line,
+                             QosProfile::telemetry, QosProfile::litho_record}) {
+    SCOPED_TRACE(to_string(profile));
+    const Policies a = read_back(profile);
+    const Policies b = read_back(profile, {}, QosSide::reader);
+    EXPECT_EQ(a.history, b.history);
+    EXPECT_EQ(a.depth, b.depth);
+    EXPECT_EQ(a.max_samples, b.max_samples);
+  }
 }
 
 TEST(QosProfiles, EveryProfileHasAutomaticLivelinessWithTheConfiguredLease) {

@@ -86,6 +86,50 @@ def test_cli_node_driven_through_array_connect():
             proc.wait()
 
 
+def _cli_node(domain, tag, node_id, first_tip):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    return subprocess.Popen(
+        [sys.executable, "-m", "stmarray", "node", "--domain", str(domain), "--tag", tag, "--node-id", node_id,
+         "--n-tips-total", "4", "--first-tip", str(first_tip), "--tips", "2", "--initial-gap-nm", "20",
+         "--pitch-nm", "4", "--field-nm", "20", "--seed", "9"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+
+
+def test_two_nodes_started_under_one_node_id_are_flagged_until_one_is_gone():
+    # Commands go out by node id: both nodes had taken every job, unnoticed.
+    domain = 1 + (os.getpid() * 19 + 3) % 200
+    tag = f"pytest-dup-{os.getpid()}"
+    procs = [_cli_node(domain, tag, "dup", 0), _cli_node(domain, tag, "dup", 2)]
+    try:
+        for p in procs:
+            assert "ready dup" in p.stdout.readline()
+        arr = sa.Array.connect(domain_id=domain, tag=tag)
+        deadline = time.time() + 20
+        while time.time() < deadline and not (arr.nodes and arr.nodes[0]["state"] == "conflict"):
+            time.sleep(0.02)
+        (node,) = arr.nodes
+        assert node["state"] == "conflict", node
+        assert len(node["announced_by"]) == 2
+        assert "announced by 2 nodes" in node["reason"] and "--node-id" in node["reason"]
+        assert arr.tip_ids == []
+        with pytest.raises(TimeoutError, match="announced by 2 nodes"):
+            arr.wait_for_nodes(["dup"], timeout_s=0.3)
+        with pytest.raises(TimeoutError, match="announced by 2 nodes"):
+            arr.wait_for_nodes(1, timeout_s=0.3)
+        procs[0].send_signal(signal.SIGTERM)
+        assert procs[0].wait(timeout=10) == 0
+        arr.wait_for_nodes(["dup"], timeout_s=10)
+        (node,) = arr.nodes
+        assert node["state"] == "alive" and len(node["announced_by"]) == 1
+        assert arr.tip_ids == [2, 3]  # the node that is left
+        assert arr.approach()["phase"] == "done"
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
 def test_in_process_arguments_are_not_coerced():
     for kwargs, exc, match in [
         (dict(n_tips=2.5), ValueError, "n_tips"),
