@@ -271,10 +271,12 @@ void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
     if (k != tip && refuses(k, false)) throw std::logic_error(say(k));
 }
 
-void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p) const {
+void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p,
+                                    SeparableFrom from) const {
   // Only the tones separate the tips of a shared channel: a mate's tone inside this tip's
   // lock-in passband (or this tone inside the mate's) would be read as di/dz. Refuse a tone
-  // closer to a mate's than the LPFs reject by kMinSeparationDb.
+  // closer to a mate's than the LPFs reject by kMinSeparationDb. Engaging a tip checks every
+  // mate; a retune of a sounding tone, the mates whose loops read their lock-ins now.
   constexpr double kMinSeparationDb = 20.0;
   const auto rejection_db = [&](const mux::LockInParams& q, double offset_hz) {
     const double g = std::abs(mux::cascade_response(
@@ -283,6 +285,10 @@ void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p
   };
   for (int j : bank_->topology().tips_on(channel_of_[tip])) {
     if (j == tip) continue;
+    const loop::ZMode mj = loops_.mode(j);
+    const bool reads_lock_in = mj == loop::ZMode::constant_didz || mj == loop::ZMode::approaching ||
+                               mj == loop::ZMode::switching_over;
+    if (from == SeparableFrom::engaged_mates && !reads_lock_in) continue;
     const double offset = std::abs(p.frequency_hz - frequency_hz_[j]);
     const double r = std::min(rejection_db(p, offset), rejection_db(lock_in_.params(j), offset));
     if (r < kMinSeparationDb) {
@@ -292,11 +298,21 @@ void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p
                               num_text(frequency_hz_[j]) +
                               " Hz on the same current channel, where the lock-in LPFs reject it by only " +
                               num_text(r) + " dB (at least " + num_text(kMinSeparationDb) + " dB needed)";
-      throw std::invalid_argument(tip_msg(tip, "a tone at " + num_text(p.frequency_hz) + " Hz " + where +
-                                                   ": the two tips could not be told apart; retune "
-                                                   "(plan_frequencies) before engaging it"));
+      const std::string what =
+          from == SeparableFrom::every_mate
+              ? ": the two tips could not be told apart; retune (plan_frequencies) before engaging it"
+              : ": tip " + std::to_string(j) + " is " + loop::to_string(mj) +
+                    " and its loop would read this tone as its own di/dz; pick another "
+                    "frequency, or hold or withdraw tip " + std::to_string(j) + " first";
+      throw std::invalid_argument(
+          tip_msg(tip, "a tone at " + num_text(p.frequency_hz) + " Hz " + where + what));
     }
   }
+}
+
+// A tip's tone sounds (its modulation is on, at an amplitude above 0).
+bool ArrayEngine::tone_sounds(Eigen::Index tip) const {
+  return modulation_on_[tip] != 0 && modulation_V_[tip] > 0.0;
 }
 
 void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params) {
@@ -305,6 +321,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   p.validate(fs_);
   if (same_lock_in(p, lock_in_.params(tip))) return;
   require_retunable(tip, "reconfigure its lock-in");
+  if (tone_sounds(tip)) require_separable(tip, p, SeparableFrom::engaged_mates);
   lock_in_.configure(tip, p);
   if (p.frequency_hz != frequency_hz_[tip])
     retune_tone(tip, p.frequency_hz);

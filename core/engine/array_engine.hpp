@@ -350,7 +350,11 @@ class ArrayEngine {
   std::vector<std::pair<SettleKey, double>> settle_cache_;
   void refresh_notches(int channel);
   void require_retunable(Eigen::Index tip, const char* what) const;  // throws if retuning hurts a loop
-  void require_separable(Eigen::Index tip, const mux::LockInParams& p) const;  // throws on a colliding tone
+  enum class SeparableFrom : std::uint8_t { every_mate, engaged_mates };
+  // Throws on a tone too close to a mate's (every mate, or those reading their lock-ins).
+  void require_separable(Eigen::Index tip, const mux::LockInParams& p,
+                         SeparableFrom from = SeparableFrom::every_mate) const;
+  bool tone_sounds(Eigen::Index tip) const;
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
   // current or switching over from it: a second tip tunnelling on the channel would corrupt it.
   void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;

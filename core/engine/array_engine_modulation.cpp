@@ -66,6 +66,8 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
                    ": its loop reads the lock-in amplitude the modulation makes; hold the tip (or "
                    "switch it to constant current) first"));
     const double a_before = tip_mod_nm_[tip];
+    if (modulation_on_[tip] && !(modulation_V_[tip] > 0.0) && amplitude_V > 0.0)
+      require_separable(tip, lock_in_.params(tip), SeparableFrom::engaged_mates);  // a tone starts
     if (didz && a_before > 0.0) {
       // Everything checked before anything changes.
       const double two_kappa = nominal_two_kappa_per_nm();
@@ -100,6 +102,10 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
   mux::LockInParams p = lock_in_.params(tip);
   p.frequency_hz = frequency_hz;
   require_retunable(tip, "change its modulation");
+  // A held tip's tone keeps sounding: moved onto an engaged mate's, that mate's loop reads it
+  // as its own (a piezotube mate moved 45 pm).
+  if (modulation_on_[tip] && (keep_amplitude ? modulation_V_[tip] : amplitude_V) > 0.0)
+    require_separable(tip, p, SeparableFrom::engaged_mates);
   if (!keep_amplitude) modulation_V_[tip] = amplitude_V;
   lock_in_.configure(tip, p);
   retune_tone(tip, frequency_hz);

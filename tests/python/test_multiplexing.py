@@ -471,3 +471,28 @@ def test_a_retune_ends_a_fading_tone_instead_of_playing_it_at_the_new_frequency(
     rec = a.run(0.05, decimation=10)
     assert rec.gap_nm[6].min() > 0.5
     assert [a.tips[k].status for k in range(8) if k != 6] == ["tracking"] * 7
+
+
+def test_a_sounding_tone_cannot_be_retuned_onto_an_engaged_mates_tone():
+    # A held tip keeps its tone on: moved onto a mate's tone, the mate's loop read both tips and
+    # moved 45 pm, still "tracking"; only engaging the held tip again was refused.
+    a = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, initial_gap_nm=3.0, seed=1,
+                           noise=False, quantization=False)
+    a.plan_frequencies(band_hz=(10e3, 19e3), lpf_cutoff_hz=150)
+    a.approach(progress=False)
+    a.tips[0].hold()
+    before = [t.frequency_hz for t in a.tips]
+    with pytest.raises(ValueError, match=r"tip 1's tone too.*tip 1 is constant_didz"):
+        a.tips[0].frequency_hz = before[1]
+    with pytest.raises(ValueError, match=r"Hz from tip 2's .*tip 2 is constant_didz"):
+        a.tips[0].frequency_hz = before[2] + 20.0  # inside tip 2's passband
+    assert [t.frequency_hz for t in a.tips] == before  # nothing changed
+    a.tips[0].frequency_hz = before[0] + 0.5 * (before[1] - before[0])  # clear of both: allowed
+    a.tips[2].withdraw()
+    a.run(0.1)
+    a.tips[0].frequency_hz = before[2]  # tip 2 reads nothing now
+    a.tips[0].withdraw()
+    a.run(0.1)  # the tone fades out as the tip retracts
+    a.tips[0].frequency_hz = before[1]  # its tone is off: nothing hears it
+    assert a.tips[0].frequency_hz == before[1]
+    assert a.tips[1].mode == "constant_didz" and a.tips[1].status == "tracking"
