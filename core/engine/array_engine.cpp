@@ -4,6 +4,7 @@
 #include "core/engine/engine_stages.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -144,6 +145,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   for (Eigen::Index k = 0; k < n_; ++k) {
     update_calibration(k);
     loops_.set_gains(k, designed_gains(k));
+    schedule_gains(k);
     configure_matched_lpf(k);
   }
   // With mechanical coupling c, a tip retracting by d moves its neighbours by c d. A trip steps
@@ -424,6 +426,27 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
 void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
   check_idle(tip, "set_gains");
   loops_.set_gains(tip, gains);
+}
+
+void ArrayEngine::schedule_gains(Eigen::Index k) {
+  // The gains are designed at the actuator's largest nm per V (stable everywhere); where it
+  // moves less per volt, the schedule raises them by g_max / g(u), so the loops keep their
+  // designed crossover along the range. An electrostatic actuator's g grows with the voltage:
+  // near full retraction it is ~60x below its peak, and a loop designed at the peak took
+  // 0.26 s instead of 5 ms to follow a set-point step. The boost is capped where g(u) -> 0.
+  // An actuator with one g everywhere gets no schedule (and the same bits as without).
+  constexpr int P = loop::PiBank::kSchedulePoints;
+  static_assert(P == stages::kModScalePoints, "one sensitivity grid for both tables");
+  constexpr double kMaxGainBoost = 100.0;
+  const std::vector<double> g = sensitivity_grid(k);
+  const double g_max = z_gain_nm_per_V_[k];
+  if (!(g_max > 0.0)) return;
+  std::array<double, P> s{};
+  for (int i = 0; i < P; ++i) {
+    const double gi = g[static_cast<std::size_t>(i)];
+    s[static_cast<std::size_t>(i)] = gi > g_max / kMaxGainBoost ? g_max / gi : kMaxGainBoost;
+  }
+  loops_.set_gain_schedule(k, s.data());
 }
 
 loop::LoopGains ArrayEngine::designed_gains(Eigen::Index tip) const {

@@ -355,6 +355,7 @@ class ArrayEngine {
   void require_separable(Eigen::Index tip, const mux::LockInParams& p,
                          SeparableFrom from = SeparableFrom::every_mate) const;
   bool tone_sounds(Eigen::Index tip) const;
+  void schedule_gains(Eigen::Index tip);  // the loops' gain schedule along the command range
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
   // current or switching over from it: a second tip tunnelling on the channel would corrupt it.
   void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;

@@ -1,5 +1,6 @@
 #include "core/loop/pi_bank.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -45,8 +46,54 @@ PiParams PiBank::params(Eigen::Index k) const {
   return p;
 }
 
+void PiBank::set_schedule(Eigen::Index k, double u_lo_V, double u_hi_V, const double* factors) {
+  if (k < 0 || k >= size()) throw std::out_of_range("PiBank: tip index out of range");
+  if (!(std::isfinite(u_lo_V) && std::isfinite(u_hi_V) && u_lo_V < u_hi_V))
+    throw std::invalid_argument("PiBank: a gain schedule needs u_lo < u_hi, both finite");
+  bool ones = true;
+  for (int i = 0; i < kSchedulePoints; ++i) {
+    if (!(factors[i] > 0.0 && factors[i] <= 1e4))
+      throw std::invalid_argument("PiBank: gain schedule factors must be in (0, 1e4], got " +
+                                  num_text(factors[i]));
+    ones = ones && factors[i] == 1.0;
+  }
+  if (schedule_.size() == 0) {
+    schedule_ = Eigen::ArrayXd::Ones(size() * kSchedulePoints);
+    sched_lo_ = Eigen::ArrayXd::Zero(size());
+    sched_inv_step_ = Eigen::ArrayXd::Zero(size());
+    scaled_ = Eigen::ArrayXd::Zero(size());
+    has_schedule_ = Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>::Zero(size());
+  }
+  for (int i = 0; i < kSchedulePoints; ++i) schedule_[k * kSchedulePoints + i] = factors[i];
+  sched_lo_[k] = u_lo_V;
+  sched_inv_step_[k] = (kSchedulePoints - 1) / (u_hi_V - u_lo_V);
+  has_schedule_[k] = ones ? 0 : 1;
+  any_schedule_ = (has_schedule_ != 0).any();
+}
+
+double PiBank::schedule_factor(Eigen::Index k, double u_V) const noexcept {
+  if (!any_schedule_ || !has_schedule_[k]) return 1.0;
+  // Clamped to the table; linear between its points.
+  const double x = std::min(std::max((u_V - sched_lo_[k]) * sched_inv_step_[k], 0.0),
+                            static_cast<double>(kSchedulePoints - 1));
+  const int i = std::min(static_cast<int>(x), kSchedulePoints - 2);
+  const double w = x - i;
+  const double* row = schedule_.data() + k * kSchedulePoints;
+  return row[i] + w * (row[i + 1] - row[i]);
+}
+
+const double* PiBank::scheduled_error(const Eigen::ArrayXd& error, const Eigen::ArrayXd& u_V,
+                                      Eigen::Index begin, Eigen::Index end) noexcept {
+  if (!any_schedule_) return error.data();
+  for (Eigen::Index k = begin; k < end; ++k)
+    scaled_[k] = has_schedule_[k] ? error[k] * schedule_factor(k, u_V[k]) : error[k];
+  return scaled_.data();
+}
+
 void PiBank::preset(Eigen::Index k, double u_V, double e0) noexcept {
   // u[n] = I[n-1] + ki T (e0 + e[n-1])/2 + kp e0 with e[n-1] := e0  ->  I[n-1] = u - (ki T + kp) e0
+  // (e0 as the update will take it: scheduled at u).
+  e0 *= schedule_factor(k, u_V);
   prev_error_[k] = e0;
   integral_[k] = u_V - (2.0 * ki_T_half_[k] + kp_[k]) * e0;
   saturated_[k] = 0;
@@ -88,14 +135,14 @@ void pi_update(const double* __restrict err, const std::uint8_t* __restrict acti
 
 void PiBank::step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
                   Eigen::ArrayXd& u_V, Eigen::Index begin, Eigen::Index end) noexcept {
-  pi_update<true>(error.data(), active.data(), ki_T_half_.data(), kp_.data(), u_min_.data(),
+  pi_update<true>(scheduled_error(error, u_V, begin, end), active.data(), ki_T_half_.data(), kp_.data(), u_min_.data(),
                   u_max_.data(), integral_.data(), prev_error_.data(), saturated_.data(), u_V.data(),
                   begin, end);
 }
 
 void PiBank::step_all(const Eigen::ArrayXd& error, Eigen::ArrayXd& u_V, Eigen::Index begin,
                       Eigen::Index end) noexcept {
-  pi_update<false>(error.data(), nullptr, ki_T_half_.data(), kp_.data(), u_min_.data(),
+  pi_update<false>(scheduled_error(error, u_V, begin, end), nullptr, ki_T_half_.data(), kp_.data(), u_min_.data(),
                    u_max_.data(), integral_.data(), prev_error_.data(), saturated_.data(),
                    u_V.data(), begin, end);
 }

@@ -15,6 +15,12 @@
 // (no stored excess to unwind).
 //
 // Units: e is dimensionless (a difference of natural logs), k_i in V/s, u in V, T = 1/fs.
+//
+// Gain scheduling (optional, per tip): the error is multiplied by s(u) before the update, u the
+// tip's previous output and s linear between points set evenly over [u_lo, u_hi]. Both gains
+// scale together (the PI zero stays at w_c). A plant whose gain varies along the range (an
+// electrostatic actuator's nm per V grows with the voltage) then keeps one crossover wherever
+// the loop holds it. Tips without a schedule take e unchanged (bits as without the feature).
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -38,6 +44,11 @@ class PiBank {
   PiParams params(Eigen::Index k) const;
   // Bumpless start: the next step with error e0 outputs exactly u.
   void preset(Eigen::Index k, double u_V, double e0) noexcept;
+  // s(u) for tip k: kSchedulePoints finite factors in (0, 1e4] over [u_lo, u_hi]; all ones
+  // removes it. Throws std::invalid_argument on anything else.
+  static constexpr int kSchedulePoints = 33;
+  void set_schedule(Eigen::Index k, double u_lo_V, double u_hi_V, const double* factors);
+  double schedule_factor(Eigen::Index k, double u_V) const noexcept;  // 1 without a schedule
   // One sample for the tips whose active[k] != 0; inactive tips keep their state and output.
   void step(const Eigen::ArrayXd& error, const Eigen::Array<std::uint8_t, Eigen::Dynamic, 1>& active,
             Eigen::ArrayXd& u_V) noexcept;
@@ -53,8 +64,17 @@ class PiBank {
   double integral(Eigen::Index k) const noexcept { return integral_[k]; }
 
  private:
+  // The error each tip's update takes: err itself, or err s(u) into scaled_ when any tip has
+  // a schedule.
+  const double* scheduled_error(const Eigen::ArrayXd& error, const Eigen::ArrayXd& u_V,
+                                Eigen::Index begin, Eigen::Index end) noexcept;
+
   double period_s_ = 1e-5;
   Eigen::ArrayXd ki_T_half_, kp_, u_min_, u_max_, integral_, prev_error_;
+  // Schedules: row k of schedule_ (kSchedulePoints) over [sched_lo_[k], sched_hi_[k]].
+  bool any_schedule_ = false;
+  Eigen::ArrayXd schedule_, sched_lo_, sched_inv_step_, scaled_;
+  Eigen::Array<std::uint8_t, Eigen::Dynamic, 1> has_schedule_;
   Eigen::Array<std::uint8_t, Eigen::Dynamic, 1> saturated_;
 };
 

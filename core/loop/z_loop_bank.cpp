@@ -168,6 +168,13 @@ void ZLoopBank::set_gains(Eigen::Index k, const LoopGains& g) {
   pi_.preset(k, u_[k], error_[k]);
 }
 
+void ZLoopBank::set_gain_schedule(Eigen::Index k, const double* factors) {
+  check(k);
+  // A running controller takes the new schedule without a bump: keep u, re-preset.
+  pi_.set_schedule(k, u_min_, u_max_, factors);
+  pi_.preset(k, u_[k], error_[k]);
+}
+
 void ZLoopBank::set_safety(Eigen::Index k, const SafetyParams& p) {
   check(k);
   p.validate();

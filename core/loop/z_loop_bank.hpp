@@ -148,6 +148,13 @@ class ZLoopBank {
   // --- per-tip settings (between steps; validate and throw) ---
   void set_gains(Eigen::Index k, const LoopGains& gains);
   const LoopGains& gains(Eigen::Index k) const { return gains_.at(k); }
+  // Scales both loops' gains by s(u) along the command range (PiBank::set_schedule:
+  // PiBank::kSchedulePoints factors over [u_min, u_max]); all ones removes it. The gains above
+  // are those at s = 1.
+  void set_gain_schedule(Eigen::Index k, const double* factors);
+  double gain_schedule_factor(Eigen::Index k, double u_V) const noexcept {
+    return pi_.schedule_factor(k, u_V);
+  }
   void set_safety(Eigen::Index k, const SafetyParams& p);
   SafetyParams safety(Eigen::Index k) const;
   // The tip shares its current channel with others: when the channel clips for long enough, the

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <complex>
 
@@ -108,6 +109,81 @@ TEST(PiBank, RejectsBadParameters) {
   EXPECT_THROW(pi.configure(3, PiParams{}), std::out_of_range);
   EXPECT_THROW(design_ki_for_crossover(0.0, 1.0), std::invalid_argument);
   EXPECT_NEAR(design_ki_for_crossover(100.0, 2 * M_PI), 100.0, 1e-12);
+}
+
+TEST(PiBank, AGainScheduleScalesBothGainsAtTheTipsOwnOutput) {
+  // A constant schedule of 3 is the same controller as ki 3x (the zero stays at w_c); within
+  // one step the factor follows u linearly between the points.
+  constexpr int P = PiBank::kSchedulePoints;
+  std::array<double, P> three{};
+  three.fill(3.0);
+  PiBank scheduled = one(0.5), tripled = one(1.5);
+  scheduled.set_schedule(0, -10.0, 10.0, three.data());
+  scheduled.preset(0, 0.2, 0.01);
+  tripled.preset(0, 0.2, 0.01);
+  Eigen::ArrayXd a = Eigen::ArrayXd::Constant(1, 0.2), b = a, err(1);
+  MaskArray active = MaskArray::Ones(1);
+  for (int i = 0; i < 2000; ++i) {
+    err[0] = 0.02 * std::sin(0.01 * i);
+    scheduled.step(err, active, a);
+    tripled.step(err, active, b);
+    ASSERT_NEAR(a[0], b[0], 1e-13 * (1.0 + std::abs(b[0]))) << "sample " << i;
+  }
+  // Linear between points: 1 at u = -10, rising by 1 per point (0.625 V apart).
+  std::array<double, P> ramp{};
+  for (int i = 0; i < P; ++i) ramp[static_cast<std::size_t>(i)] = 1.0 + i;
+  PiBank r = one(1.0);
+  r.set_schedule(0, -10.0, 10.0, ramp.data());
+  EXPECT_DOUBLE_EQ(r.schedule_factor(0, -10.0), 1.0);
+  EXPECT_DOUBLE_EQ(r.schedule_factor(0, -10.0 + 0.625 * 2.5), 3.5);
+  EXPECT_DOUBLE_EQ(r.schedule_factor(0, 10.0), 33.0);
+  EXPECT_DOUBLE_EQ(r.schedule_factor(0, 50.0), 33.0);  // clamped to the table
+  EXPECT_DOUBLE_EQ(r.schedule_factor(0, -50.0), 1.0);
+}
+
+TEST(PiBank, AScheduleOfOnesGivesTheBitsOfNoScheduleAndPresetStaysBumpless) {
+  constexpr int P = PiBank::kSchedulePoints;
+  std::array<double, P> ones{}, ramp{};
+  ones.fill(1.0);
+  for (int i = 0; i < P; ++i) ramp[static_cast<std::size_t>(i)] = 0.5 + 0.25 * i;
+  PiBank plain(2, kFs), with(2, kFs);
+  for (PiBank* pi : {&plain, &with})
+    for (int k = 0; k < 2; ++k) pi->configure(k, PiParams{0.8, 1e4, -10, 10});
+  with.set_schedule(0, -10.0, 10.0, ramp.data());
+  with.set_schedule(0, -10.0, 10.0, ones.data());  // removed again
+  with.set_schedule(1, -10.0, 10.0, ones.data());
+  Eigen::ArrayXd u1 = Eigen::ArrayXd::Constant(2, 1.0), u2 = u1, err(2);
+  MaskArray active = MaskArray::Ones(2);
+  for (int i = 0; i < 500; ++i) {
+    err << 0.01 * std::cos(0.03 * i), -0.02;
+    plain.step_all(err, u1, 0, 2);
+    with.step_all(err, u2, 0, 2);
+    ASSERT_EQ(u1[0], u2[0]);
+    ASSERT_EQ(u1[1], u2[1]);
+  }
+  // Bumpless with a schedule: the first output after preset is u exactly.
+  PiBank s = one(0.8);
+  s.set_schedule(0, -10.0, 10.0, ramp.data());
+  s.preset(0, 2.7, 0.05);
+  Eigen::ArrayXd u = Eigen::ArrayXd::Constant(1, 2.7), e = Eigen::ArrayXd::Constant(1, 0.05);
+  MaskArray on = MaskArray::Ones(1);
+  s.step(e, on, u);
+  EXPECT_NEAR(u[0], 2.7, 1e-15);
+}
+
+TEST(PiBank, AGainScheduleRefusesWhatIsNoSchedule) {
+  constexpr int P = PiBank::kSchedulePoints;
+  std::array<double, P> f{};
+  f.fill(1.0);
+  PiBank pi = one(1.0);
+  EXPECT_THROW(pi.set_schedule(1, -1, 1, f.data()), std::out_of_range);
+  EXPECT_THROW(pi.set_schedule(0, 1, -1, f.data()), std::invalid_argument);
+  EXPECT_THROW(pi.set_schedule(0, -1, NAN, f.data()), std::invalid_argument);
+  for (double bad : {0.0, -1.0, double(NAN), double(INFINITY), 2e4}) {
+    f[5] = bad;
+    EXPECT_THROW(pi.set_schedule(0, -1, 1, f.data()), std::invalid_argument) << bad;
+  }
+  EXPECT_DOUBLE_EQ(pi.schedule_factor(0, 0.0), 1.0);  // nothing was set
 }
 
 }  // namespace

@@ -213,3 +213,28 @@ def test_records_join_only_the_same_tips_and_keep_their_decimation_on_disk(tmp_p
     assert int(saved["decimation"]) == 100 and not bool(saved["cancelled"])
     with pytest.warns(UserWarning, match="records at"):
         array.run(0.01, record_rate_hz=7e4)  # every sample: 1e5 Hz, not 7e4
+
+
+@pytest.mark.parametrize("actuator, gap_nm, shared", [
+    ("piezotube", 3.0, False), ("mems", 3.0, False), ("mems", 300.0, False), ("mems", 3.0, True)])
+def test_the_didz_loop_keeps_its_designed_speed_wherever_the_actuator_holds_the_tip(actuator, gap_nm, shared):
+    # An electrostatic actuator moves ~60x less per volt near full retraction than at its peak,
+    # where the gains are designed: unscheduled, a MEMS loop took 262 ms (t63) to follow a 10 %
+    # set-point step after a 3 nm approach, against the piezotube's 5 ms.
+    kw = dict(channels="shared", tips_per_channel=2) if shared else {}
+    a = sa.Array.simulated(n_tips=2, actuator=actuator, seed=3, initial_gap_nm=gap_nm, pitch_nm=10.0,
+                           noise=False, quantization=False, **kw)
+    if shared:
+        a.plan_frequencies(band_hz=(10e3, 19e3), lpf_cutoff_hz=300)
+    a.approach(progress=False)
+    if not shared:
+        a.switch_to_didz(progress=False)
+    a.run(0.3)
+    sp = a.tips[0].didz_setpoint_A
+    a.tips[0].didz_setpoint_A = 1.1 * sp
+    r = a.run(0.1, record_rate_hz=10e3)
+    done = 1 - np.log(r.didz_raw_A[0] / (1.1 * sp)) / np.log(1 / 1.1)  # 0 before, 1 there
+    t63_ms = 1e3 * (r.time_s[np.argmax(done > 0.632)] - r.time_s[0])
+    assert 1.0 < t63_ms < 10.0
+    assert abs(done[-1] - 1) < 0.01
+    assert r.didz_raw_A[1, -1] == pytest.approx(a.tips[1].didz_setpoint_A, rel=1e-3)  # its mate holds
