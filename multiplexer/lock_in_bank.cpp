@@ -33,6 +33,22 @@ void LockInParams::validate(double sample_rate_hz) const {
   check_band("frequency_hz", frequency_hz, sample_rate_hz, false);
   check_band("lpf_cutoff_hz", lpf_cutoff_hz, sample_rate_hz, false);
   check_band("hpf_cutoff_hz", hpf_cutoff_hz, sample_rate_hz, true);
+  // The mixer puts the tone's second harmonic at 2f on the output, the LPF's to remove; with its
+  // cutoff at f or above it passes (a 5 kHz LPF on a 2 kHz tone read ripple 1.7x the mean and a
+  // barrier of 174 eV). An AC-coupling HPF at the tone or above takes the tone out with the DC.
+  if (!(lpf_cutoff_hz < 0.5 * frequency_hz)) {
+    std::ostringstream m;
+    m << "LockInParams: lpf_cutoff_hz = " << lpf_cutoff_hz << " Hz must be below half the tone ("
+      << frequency_hz << " Hz): the LPF removes the mixer's ripple at twice the tone, "
+      << 2.0 * frequency_hz << " Hz";
+    throw std::invalid_argument(m.str());
+  }
+  if (!(hpf_cutoff_hz < 0.5 * frequency_hz)) {
+    std::ostringstream m;
+    m << "LockInParams: hpf_cutoff_hz = " << hpf_cutoff_hz << " Hz must be below half the tone ("
+      << frequency_hz << " Hz): the AC-coupling HPF removes the DC and must pass the tone";
+    throw std::invalid_argument(m.str());
+  }
   if (lpf_order < 1 || lpf_order > 8) {
     std::ostringstream m;
     m << "LockInParams: lpf_order = " << lpf_order << " is invalid; valid orders are 1..8";

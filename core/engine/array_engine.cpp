@@ -425,6 +425,23 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
 
 void ArrayEngine::set_gains(Eigen::Index tip, const loop::LoopGains& gains) {
   check_idle(tip, "set_gains");
+  gains.validate();
+  // Far past any loop a sampled controller behind a lock-in could hold: refused, not run (1e9
+  // V/s engaged one tip and blinded its whole shared channel).
+  const double limit_hz = 0.1 * fs_;
+  const double g = nominal_two_kappa_per_nm() * z_gain_nm_per_V_[tip];
+  const loop::LoopGains designed = designed_gains(tip);
+  const auto check_ki = [&](const char* name, double ki, double designed_ki) {
+    const double crossover_hz = ki * g / kTwoPi;
+    if (crossover_hz > limit_hz)
+      throw std::invalid_argument(tip_msg(
+          tip, std::string(name) + " = " + num_text(ki) + " V/s puts the loop's crossover at " +
+                   num_text(crossover_hz) + " Hz, past fs / 10 = " + num_text(limit_hz) +
+                   " Hz, where no sampled loop stays stable; the designed gain is " +
+                   num_text(designed_ki) + " V/s"));
+  };
+  check_ki("cc_ki_V_per_s", gains.cc_ki_V_per_s, designed.cc_ki_V_per_s);
+  check_ki("didz_ki_V_per_s", gains.didz_ki_V_per_s, designed.didz_ki_V_per_s);
   loops_.set_gains(tip, gains);
 }
 

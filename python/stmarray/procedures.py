@@ -113,7 +113,7 @@ class ArrayProcedures:
         # ln units, above ln 2 over the last settle block).
         engaged = [self.engine.mode(k) in (_core.ZMode.constant_current, _core.ZMode.constant_didz)
                    and self.engine.status(k) == _core.TipStatus.tracking
-                   and abs(settle.error[k, -1]) < math.log(2.0) for k in idx]
+                   and bool(abs(settle.error[k, -1]) < math.log(2.0)) for k in idx]
         report = ApproachReport(
             tips=idx,
             engaged=engaged,
@@ -129,8 +129,17 @@ class ArrayProcedures:
             for k, m, st, e, late in zip(idx, report.mode, report.status, engaged, timed_out):
                 if e:
                     continue
+                in_loop = m in ("constant_current", "constant_didz")
                 if late:
                     bad.append(f"tip {k}: still approaching when timeout_s={timeout_s!r} ran out, withdrawn")
+                elif in_loop and st == "tracking":
+                    e_ln = float(settle.error[k, -1])
+                    bad.append(f"tip {k}: {m}/{st} but still far from its set-point 50 ms after engaging "
+                               f"(|ln error| {abs(e_ln):.3g} >= ln 2 = 0.693: a slow loop, or a set-point "
+                               f"it cannot reach); left in {m}")
+                elif in_loop and st == "saturated":
+                    bad.append(f"tip {k}: {m}/{st}: its loop output sits on a limit of the actuator's "
+                               f"range (out of reach, e.g. pulled by a coupled neighbour); left in {m}")
                 else:
                     bad.append(f"tip {k}: {m}/{st} (last event {self.engine.last_event(k).name})")
             msg = "approach did not engage every tip: " + "; ".join(bad)

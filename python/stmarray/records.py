@@ -115,7 +115,8 @@ class Record:
 @dataclass
 class ApproachReport:
     """Outcome of :meth:`Array.approach` per tip. ``engaged``: in a loop (constant current or
-    di/dz) and tracking, i.e. not on a limit of its output."""
+    di/dz), tracking (not on a limit of its output), and within ln 2 of its set-point 50 ms
+    after engaging."""
 
     tips: list[int]
     engaged: list[bool]

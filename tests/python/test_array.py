@@ -238,3 +238,47 @@ def test_the_didz_loop_keeps_its_designed_speed_wherever_the_actuator_holds_the_
     assert 1.0 < t63_ms < 10.0
     assert abs(done[-1] - 1) < 0.01
     assert r.didz_raw_A[1, -1] == pytest.approx(a.tips[1].didz_setpoint_A, rel=1e-3)  # its mate holds
+
+
+def test_lock_in_filters_that_cannot_demodulate_the_tone_and_runaway_gains_are_refused():
+    # A 5 kHz LPF on a 2 kHz tone had switched over on ripple 1.7x the mean (barrier 174 eV).
+    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 5000 Hz must be below half the tone"):
+        sa.Array.simulated(lpf_cutoff_hz=5000, frequency_hz=2000)
+    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 1000 Hz must be below half the tone"):
+        sa.Array.simulated(lpf_cutoff_hz=1000, frequency_hz=2000)
+    with pytest.raises(ValueError, match=r"hpf_cutoff_hz = 3000 Hz must be below half the tone"):
+        sa.Array.simulated(hpf_cutoff_hz=3000, frequency_hz=2000)
+    a = sa.Array.simulated(lpf_cutoff_hz=999, frequency_hz=2000)  # just inside
+    with pytest.raises(ValueError, match=r"below half the tone"):
+        a.tips[0].frequency_hz = 1500.0
+    assert a.tips[0].frequency_hz == 2000.0
+    designed = a.tips[0].gains.didz_ki_V_per_s
+    with pytest.raises(ValueError, match=r"didz_ki_V_per_s = 1e\+09 V/s puts the loop's crossover at .* past fs / 10"):
+        a.tips[0].set_gains(didz_ki_V_per_s=1e9)
+    with pytest.raises(ValueError, match=r"cc_ki_V_per_s = .* past fs / 10"):
+        a.tips[0].set_gains(cc_ki_V_per_s=1e6)
+    assert a.tips[0].gains.didz_ki_V_per_s == designed
+    a.tips[0].set_gains(didz_ki_V_per_s=20 * designed)  # aggressive, but a loop one may try
+    assert a.tips[0].gains.didz_ki_V_per_s == 20 * designed
+
+
+def test_an_approach_that_engages_a_loop_far_from_its_set_point_says_so(monkeypatch):
+    # Every tip had reported constant_didz/tracking in the error with no reason given: the hidden
+    # check was the loop's ln error over the settle block.
+    a = sa.Array.simulated(n_tips=2, initial_gap_nm=3.0, seed=1)
+    original = type(a)._run
+
+    def far_off(self, *args, label, **kwargs):
+        rec = original(self, *args, label=label, **kwargs)
+        if label == "settle":
+            rec.error[0, -1] = 0.9  # as a loop still settling would leave it
+        return rec
+
+    monkeypatch.setattr(type(a), "_run", far_off)
+    with pytest.raises(RuntimeError, match=r"tip 0: constant_current/tracking but still far from its set-point "
+                                           r".*\|ln error\| 0\.9 >= ln 2.*left in constant_current") as e:
+        a.approach(progress=False)
+    assert "tip 1" not in str(e.value)
+    assert e.value.report.engaged == [False, True]
+    assert all(type(x) is bool for x in e.value.report.engaged)
+    assert a.tips[0].mode == "constant_current"  # left engaged, as the message says
