@@ -421,7 +421,9 @@ void bind_engine(py::module_& m) {
       .def("run", &run_engine, py::arg("samples"), py::arg("decimation") = 100,
            py::arg("progress") = py::none(), py::arg("truth") = true, py::arg("until_idle") = false,
            py::arg("line_scan") = py::none(),
-           "Advance the engine; returns a dict of NumPy arrays shaped (blocks, n_tips) of block means.");
+           "Advance the engine by `samples`; returns a dict of NumPy arrays shaped (blocks, n_tips) "
+           "of the means of the samples // decimation whole blocks. A trailing partial block is "
+           "stepped but not recorded (Array.run refuses such a duration instead).");
 }
 
 }  // namespace stmarray::python

@@ -120,7 +120,10 @@ class Array(ArrayProcedures):
         floats, flags (noise, quantization) True or False; anything else raises TypeError or
         ValueError naming the parameter.
         Chip geometry (see :func:`stmarray.scan.chip_geometry`): tips on a grid of ``grid_cols``
-        columns ``pitch_nm`` apart, each scanner reaching ``field_nm``; ``calibration_errors``
+        columns ``pitch_nm`` apart, each scanner reaching ``field_nm``. The default grid_cols is
+        ceil(sqrt(first_tip_id + n_tips)), so an array that is part of a larger chip (tips from
+        ``first_tip_id`` on) should be given the chip's grid_cols to put its tips where the
+        whole chip's are; ``calibration_errors``
         (True or a dict of spreads) seeds per-tip scale, rotation, offset, drift and creep from
         ``calibration_seed`` (default ``seed``), kept as ground truth in ``array.geometry``.
         threads: up to this many threads step the array, each owning whole channels, but only
