@@ -253,6 +253,9 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
     c.scan = request.scan;
     c.values = request.values;
     c.issued_time_ns = wall_ns();
+    // What the wire refuses is refused here, before the job is recorded: a job kept after its
+    // first write threw was re-sent (and refused, on stderr) on every later loop.
+    validate(c);
     NodeJobRecord n;
     n.node_id = node_id;
     n.tips = tips;

@@ -34,7 +34,7 @@ from .progress import ProgressBar
 from .scan import ScanChannels, ScanResult, ScanTile
 from ._args import _INT32_MAX, _UINT64_MAX, _flag, _int, _modulation, _positive, _real
 
-__all__ = ["ConnectedArray", "JobFailed"]
+__all__ = ["ConnectedArray", "JobFailed", "JobRejected"]
 
 _counter = itertools.count()
 
@@ -45,6 +45,11 @@ class JobFailed(RuntimeError):
     def __init__(self, what: str, job: dict) -> None:
         super().__init__(f"{what} {job['phase']}: {job['reason'] or 'timeout'}")
         self.job = job
+
+
+class JobRejected(JobFailed, ValueError):
+    """A node refused the job as given (its arguments), before doing anything: raised whatever
+    ``strict`` says, like the ValueError a local array raises for the same arguments."""
 
 
 def _node_spec(nodes) -> int | list[str]:
@@ -287,6 +292,8 @@ class ConnectedArray:
             raise
         finally:
             bar.close()
+        if job["phase"] == "rejected":
+            raise JobRejected(f"{label} job {job_id}", job)
         if strict and job["phase"] != "done":
             raise JobFailed(f"{label} job {job_id}", job)
         return job
@@ -396,7 +403,10 @@ class ConnectedArray:
         with pixels where the tip was not tracking (their nodes must be alive and their tips
         tracking again). A re-run that does not finish raises JobFailed with the nodes' reasons
         (``scan_result(job_id)`` still gives what has arrived); it had returned the old result,
-        so a loop until nothing is missing never ended while a tip stayed withdrawn."""
+        so a loop until nothing is missing never ended while a tip stayed withdrawn.
+
+        The result's ``state`` and ``reason`` stay those of the scan ``job_id``; ``missing`` and
+        ``tips_failed`` (tips with a tile still missing) say what the re-runs left."""
         rerun = self.orchestrator.rescan_missing(job_id)
         if rerun:
             job = self._wait(rerun, "re-scan", timeout_s, progress, strict=False)
@@ -437,7 +447,8 @@ class ConnectedArray:
             samples_per_pixel=0, effective_speed_nm_per_s=float("nan"), start_time_s=float("nan"),
             end_time_s=float("nan"), state=job["phase"], reason=job["reason"],
             lines_done=int(counts["added"]), lines_total=int(counts["lines_expected"]),
-            tips_failed=sum(int(n["tips_failed"]) for n in job["nodes"]), cancelled=False)
+            # Tips with a tile still missing (a lost node reports none; a re-scan repairs them).
+            tips_failed=len({tip for tip, _ in missing}), cancelled=False)
         result.missing = sorted(missing)
         result.counts = counts
         return result

@@ -223,6 +223,24 @@ def test_tiles_of_tips_that_were_not_tracking_stay_missing_until_rescanned():
         assert sorted(t.tip_id for t in again.tiles) == [0, 1, 2, 3] and all(t.valid for t in again.tiles)
 
 
+def test_a_scan_every_node_rejects_raises_and_a_locally_refused_one_is_not_kept(capfd):
+    # tile_nm past the field and zero tiles had come back quietly as state 'rejected'; an
+    # overlap the wire refuses had been kept and re-sent, refused on stderr, by every later job.
+    with sa.Array.simulated_nodes(2, nodes=1, seed=7, pitch_nm=3.0, field_nm=16.0) as arr:
+        arr.approach()
+        for bad, match in ((dict(tile_nm=100.0), "field"), (dict(tiles_per_tip=(0, 1)), "tiles")):
+            with pytest.raises(sa.connected.JobRejected, match=match) as e:
+                arr.scan(**{**dict(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=0.3), **bad})
+            assert isinstance(e.value, ValueError) and e.value.job["phase"] == "rejected"
+        with pytest.raises(ValueError, match="overlap"):
+            arr.scan(tile_nm=4.0, pixels=16, speed_nm_per_s=200.0, overlap=1.0)
+        capfd.readouterr()
+        good = arr.scan(tile_nm=4.0, pixels=8, speed_nm_per_s=200.0)
+        assert good.state == "done" and good.missing == []
+        time.sleep(1.2)  # past the orchestrator's re-send interval
+        assert "overlap" not in capfd.readouterr().err
+
+
 def test_a_malformed_scan_raises_with_the_nodes_reason():
     with sa.Array.simulated_nodes(2, nodes=1, seed=4, initial_gap_nm=2.0) as arr:
         arr.approach()
@@ -273,6 +291,7 @@ def test_rescanning_tiles_of_a_tip_still_withdrawn_raises_with_the_reason():
         again = arr.rescan_missing(first.job_id)
         assert again.missing == [] and again.counts["complete_tiles"] == 2
         assert again.lines_done == again.lines_total
+        assert first.tips_failed == 1 and again.tips_failed == 0  # had stayed 1
 
 
 def test_the_demo_job_runs_end_to_end_in_quick_mode(tmp_path):
