@@ -52,6 +52,14 @@ class JobRejected(JobFailed, ValueError):
     ``strict`` says, like the ValueError a local array raises for the same arguments."""
 
 
+class _Closed:
+    """Stands in for the orchestrator of a closed ConnectedArray."""
+
+    def __getattr__(self, name):
+        raise RuntimeError("this ConnectedArray is closed (its DDS participant is gone); "
+                           "Array.connect again to reach the nodes")
+
+
 def _node_spec(nodes) -> int | list[str]:
     """``nodes=``: a count of alive nodes (>= 1), or node ids (one id as a str; no repeats)."""
     if isinstance(nodes, np.ndarray) and nodes.ndim == 0:
@@ -106,8 +114,13 @@ class ConnectedArray:
             nodes = _node_spec(nodes)
         orc = dds.Orchestrator(domain_id, tag, lease_s=_positive("lease_s", lease_s))
         arr = cls(orc, domain_id=domain_id, tag=tag, lease_s=lease_s)
+        del orc
         if nodes is not None:
-            arr.wait_for_nodes(nodes, timeout_s=timeout_s)
+            try:
+                arr.wait_for_nodes(nodes, timeout_s=timeout_s)
+            except BaseException:
+                arr.close()  # frees the domain: a retry in this process can join it again
+                raise
         return arr
 
     @classmethod
@@ -179,16 +192,31 @@ class ConnectedArray:
         except Exception:
             for n in started:
                 n.stop()
+            started.clear()  # the raise keeps this frame: nothing in it may keep a domain
+            node = n = None
             raise
         arr = cls(orc, domain_id=domain_id, tag=tag, nodes=started, lease_s=lease_s)
-        arr.wait_for_nodes(nodes, timeout_s=30.0)
+        del orc, started, node
+        try:
+            arr.wait_for_nodes(nodes, timeout_s=30.0)
+        except BaseException:
+            arr.close()
+            raise
         return arr
 
     def close(self) -> None:
-        """Stop the in-process nodes (they withdraw their tips first)."""
+        """Stop the in-process nodes (they withdraw their tips first) and leave the domain, so
+        that this process can join it again; nodes in other processes keep running. Anything
+        but close() on a closed array raises RuntimeError."""
         for n in self._local_nodes:
             n.stop()
         self._local_nodes = []
+        # The last reference: the orchestrator stops its thread and deletes its participant.
+        self.orchestrator = _Closed()
+
+    @property
+    def closed(self) -> bool:
+        return isinstance(self.orchestrator, _Closed)
 
     def __enter__(self) -> "ConnectedArray":
         return self
@@ -454,6 +482,8 @@ class ConnectedArray:
         return result
 
     def __repr__(self) -> str:
+        if self.closed:
+            return f"ConnectedArray(domain {self.domain_id}, closed)"
         states = ", ".join(f"{n['node_id']}:{n['state']}" for n in self.nodes)
         return f"ConnectedArray(domain {self.domain_id}, {self.n_tips} tips on [{states}])"
 

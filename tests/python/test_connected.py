@@ -302,3 +302,22 @@ def test_the_demo_job_runs_end_to_end_in_quick_mode(tmp_path):
     assert r["tiles"] == 16 and r["missing_tiles"] == 0
     assert r["pairs"] > 0 and r["mosaic_px"][0] > 32  # quick tiles are too small to register
     assert all(os.path.exists(f) for f in r["files"])
+
+
+def test_close_leaves_the_domain_so_the_process_can_join_it_again():
+    # close() had freed nothing: a second connection to the domain in this process failed
+    # (dds_create_domain: Precondition Not Met) until the first array was garbage-collected.
+    domain = 1 + (os.getpid() * 23 + 11) % 200
+    with sa.Array.simulated_nodes(2, nodes=1, seed=2, domain_id=domain) as arr:
+        assert arr.run(0.01)["phase"] == "done"
+    assert arr.closed and "closed" in repr(arr)
+    with pytest.raises(RuntimeError, match="closed"):
+        arr.nodes
+    arr.close()  # again: nothing to do
+    with sa.Array.simulated_nodes(2, nodes=1, seed=2, domain_id=domain) as again:
+        assert again.tip_ids == [0, 1]
+    plain = sa.Array.connect(domain_id=domain, tag="pytest-close")
+    plain.close()
+    with pytest.raises(TimeoutError):
+        sa.Array.connect(domain_id=domain, tag="pytest-close", nodes=1, timeout_s=0.2)
+    sa.Array.connect(domain_id=domain, tag="pytest-close").close()  # the failed one left too
