@@ -266,9 +266,23 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
 
   if (request.kind == JobKind::scan) {
     if (scan_job.empty()) {
-      // A new scan: its tiles are every target tip's tiles.
+      // A new scan: its tiles are every target tip's tiles. A scan of every tip also lays out
+      // the tiles of the tips of lost nodes, as missing from the start (rescan_missing once the
+      // node is back), and fails their part: it had covered the alive tips only and said
+      // nothing of the others. A node that left (a clean shutdown) was taken out on purpose.
       ScanLayout layout;
       layout.job_id = job_id;
+      if (request.tips.empty() && request.nodes.empty()) {
+        for (const auto& [id, r] : nodes_) {
+          if (r.state != NodeState::lost && r.state != NodeState::conflict) continue;
+          layout.tip_ids.insert(layout.tip_ids.end(), r.info.tip_ids.begin(), r.info.tip_ids.end());
+          NodeJobRecord n;
+          n.node_id = id;
+          n.phase = JobPhase::failed;
+          n.reason = "not sent: " + r.reason;
+          rec.nodes.push_back(n);
+        }
+      }
       for (const auto& [node_id, tips] : route) {
         if (!tips.empty()) {
           layout.tip_ids.insert(layout.tip_ids.end(), tips.begin(), tips.end());

@@ -95,6 +95,29 @@ TEST(NodeLoss, KilledNodeIsLostWithinTheLeaseAndOnlyItsMissingTilesAreRerun) {
   EXPECT_EQ(missing, expect_missing);
   EXPECT_THROW(orc.rescan_missing(id), std::runtime_error);  // node-b is not back yet
 
+  // A scan of every tip while node-b is lost: its tips' tiles are laid out, missing, and its
+  // part fails with the reason; it had covered the alive tips only, silently.
+  {
+    scan::ScanJobSpec quick = slow_scan();
+    quick.pixels = quick.lines = 8;
+    quick.tiles_x = quick.tiles_y = 1;
+    quick.speed_nm_per_s = 600.0;
+    const JobRecord q = orc.wait(orc.submit(scan_request(quick)), 60.0);
+    ASSERT_TRUE(q.finished());
+    EXPECT_EQ(q.phase(), JobPhase::failed);
+    ASSERT_EQ(q.nodes.size(), 3u);
+    for (const auto& n : q.nodes) {
+      if (n.node_id == "node-b") {
+        EXPECT_EQ(n.phase, JobPhase::failed);
+        EXPECT_NE(n.reason.find("not sent"), std::string::npos) << n.reason;
+        EXPECT_NE(n.reason.find("lost"), std::string::npos) << n.reason;
+      } else {
+        EXPECT_EQ(n.phase, JobPhase::done) << n.node_id << ": " << n.reason;
+      }
+    }
+    EXPECT_EQ(orc.missing_tiles(q.job_id), (std::vector<TileKey>{{2, 0}, {3, 0}}));
+  }
+
   // Restart node-b: same id, same tips, a fresh engine; approach it and re-run what is missing.
   const double t_restart = now_s();
   procs[1] = std::make_unique<test::NodeProcess>(test::node_args(loopback, "node-b", spec, 2, 2));
