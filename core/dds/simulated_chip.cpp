@@ -1,5 +1,6 @@
 #include "core/dds/simulated_chip.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
@@ -192,8 +193,16 @@ SimulatedChip::SimulatedChip(const SimulatedChipSpec& spec, int first, int count
     const std::vector<int> tone = mux::deal_tones(
         spec_.chip_topology(), tips::grid_neighbours(0, spec_.n_tips_total, spec_.grid_cols_resolved()),
         static_cast<int>(tones.size()));
-    for (int k = 0; k < count; ++k)
-      engine_->set_modulation(k, tones[static_cast<std::size_t>(tone[static_cast<std::size_t>(first + k)])]);
+    for (int k = 0; k < count; ++k) {
+      // The depth at the tip is kept, as a local plan keeps it (ArrayEngine::apply_frequency_plan):
+      // the volts kept instead had put 1.5 pm on a piezotube tip at a tone above its resonance.
+      const double f = tones[static_cast<std::size_t>(tone[static_cast<std::size_t>(first + k)])];
+      const double a_nm = engine_->requested_modulation_nm(k);
+      const double g = std::abs(bank_->z_response_nm_per_V(k, f));
+      const double v = g > 0.0 && a_nm > 0.0 ? std::min(a_nm / g, engine::kModulationHeadroom_V)
+                                             : engine_->modulation_amplitude_V(k);
+      engine_->set_modulation(k, f, v);
+    }
   }
 }
 

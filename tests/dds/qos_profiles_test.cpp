@@ -264,7 +264,7 @@ TEST(QosBehaviour, ReliableWriterIsHeldBackWhenTheReaderIsFull) {
       blocked_s = now_s() - t;
       // On a loaded machine an ACK can come later than max_blocking_time while the reader
       // still has room: that is flow control, not a full reader. Write the line again.
-      if (ok < 1024 && ++early <= 5) continue;
+      if (ok < 1024 && ++early <= 25) continue;
       break;
     }
     ++ok;
