@@ -6,7 +6,7 @@
 //   --domain N              DDS domain id, [0, 230] (required)
 //   --tag TAG               discovery tag; participants with another tag ignore this node
 //   --config FILE           a Cyclone XML configuration (one node per host) instead of loopback
-//   --seed S --n-tips-total N --first-tip A --tips COUNT (0 = to the end of the array)
+//   --seed S --n-tips-total N --first-tip A --tips COUNT (>= 1; omitted: to the end)
 //   --grid-cols C --pitch-nm P --field-nm F --calibration-errors
 //   --channels dedicated|shared --tips-per-channel K
 //   --surface corrugated|si100 --surface-seed S --actuator piezotube|mems
@@ -14,7 +14,9 @@
 //   --telemetry-rate-hz R --lease-s L --participant-lease-s L
 //   --die-with-parent       (Linux) exit when the process that started the node exits
 //
-// Errors throw std::invalid_argument with the option and what is valid.
+// Errors throw std::invalid_argument with the option and what is valid; integers out of their
+// field's range are refused, never truncated. node_usage() is the --help text: every option with
+// its units, range and default (taken from a default NodeConfig).
 
 #include <string>
 #include <vector>
