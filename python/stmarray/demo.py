@@ -34,13 +34,17 @@ def _fill_invalid_lines(height: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
-                   progress: bool | None = None) -> dict:
+                   domain_id: int | None = None, progress: bool | None = None) -> dict:
     """The main job: a 16-tip simulated array on in-process DDS nodes scans and stitches.
 
     16 tips on a 4x4 chip, four per preamp (each with its own tone), split over two nodes that
     talk to the orchestrator over Cyclone DDS on loopback. Approach (each tip detects tunnelling
     from its own tone), constant di/dz, one tile per tip where neighbouring tips' tiles overlap,
-    stitch, and write the mosaic as GSF + JSON sidecar + PNG.
+    stitch, and write the mosaic as GSF + JSON sidecar + PNG. The chip has piezotube actuators
+    (0.8 mV modulation on z): its tones and loops are set up for them, and on MEMS actuators
+    (``actuator="mems"`` elsewhere) half its tips lose tracking in the scan.
+    ``domain_id``: the DDS domain the nodes and the orchestrator meet on (default: one derived
+    from the process id, as :meth:`stmarray.connected.ConnectedArray.in_process`).
     """
     from .connected import ConnectedArray
     from .stitching import Tile, stitch
@@ -54,7 +58,8 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
     pitch_nm = tile_nm * (1.0 - overlap)
     arr = ConnectedArray.in_process(16, nodes=2, channels="shared", tips_per_channel=4,
                                     surface="si100", surface_seed=seed, pitch_nm=pitch_nm,
-                                    field_nm=2 * tile_nm, grid_cols=4, initial_gap_nm=20.0, seed=seed)
+                                    field_nm=2 * tile_nm, grid_cols=4, initial_gap_nm=20.0, seed=seed,
+                                    domain_id=domain_id)
     try:
         arr.approach(setpoint_A=0.5e-9, bias_V=-2.5, progress=progress)
         arr.switch_to_didz(progress=progress)
@@ -79,6 +84,8 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
     flags = list(mosaic.flags)
     used = [r for r, f in zip(mosaic.residuals_px, flags) if f == "ok"]
     return {
+        "actuator": "piezotube",
+        "modulation": _array_modulation(),
         "tiles": len(tiles),
         "missing_tiles": len(result.missing),
         "filled_invalid_lines": filled,
@@ -96,8 +103,16 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
     }
 
 
+def _array_modulation() -> str:
+    """The array job's modulation: its chip's default on piezotubes, the paper's 0.8 mV on z."""
+    from . import _core
+
+    return f"{_core.dds.SimulatedChipSpec().modulation_V * 1e3:g} mV on z"
+
+
 def print_array_summary(s: dict) -> None:
-    print("stmarray demo: 16 simulated tips (4 per shared preamp) on 2 in-process DDS nodes")
+    print(f"stmarray demo: 16 simulated tips (4 per shared preamp, {s['actuator']} actuators, "
+          f"modulation {s['modulation']}) on 2 in-process DDS nodes")
     print(f"  tiles               {s['tiles']} scanned, {s['missing_tiles']} missing, "
           f"{s['filled_invalid_lines']} untracked lines filled")
     print(f"  stitching           {s['pairs']} overlapping pairs, {s['pairs_used']} registered; "
@@ -120,6 +135,9 @@ def run_switchover_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = Fa
     t_switch = array.time_s
     # The switch-over itself happens with the tip parked, so its z transient is measured cleanly.
     sw = array.switch_to_didz(progress=progress, record_rate_hz=2000)
+    modulation_hz = array.engine.modulation_frequency_hz(0)
+    modulation_mV = array.engine.modulation_amplitude_V(0) * 1e3
+    modulation_pm = array.engine.tip_modulation_nm(0) * 1e3
     parked = array.run(0.15, record_rate_hz=2000, progress=progress)
     dz = array.run(image_s, record_rate_hz=2000, progress=progress, **line)
     wall = time.perf_counter() - wall0
@@ -138,6 +156,10 @@ def run_switchover_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = Fa
     ccw = (t <= t_switch)
     corrugation_nm = float(np.ptp(rec.height_nm[0][ccw]))
     summary = {
+        "actuator": actuator,
+        "modulation_hz": modulation_hz,
+        "modulation_mV": modulation_mV,
+        "modulation_at_tip_pm": modulation_pm,
         "approach_s": approach.duration_s,
         "coarse_steps": approach.coarse_steps[0],
         "cc_current_nA": float(np.mean(np.abs(cc.current_A[0]))) * 1e9,
@@ -190,7 +212,11 @@ def _plot(rec, swap_s: float, t_switch: float, path: str) -> None:
 
 
 def print_summary(s: dict) -> None:
-    print("stmarray demo: one simulated tip, paper defaults (0.5 nA, -2.5 V, 2 kHz, 0.8 mV)")
+    # What this run used: 0.8 mV is the paper's modulation on a piezotube; a MEMS actuator moves
+    # ~35x less per volt, so it is given the same 0.05 nm at the tip instead.
+    print(f"stmarray demo: one simulated tip on a {s['actuator']} actuator, set-point 0.5 nA at -2.5 V")
+    print(f"  modulation          {s['modulation_hz'] / 1e3:g} kHz, {s['modulation_mV']:.3g} mV on z, "
+          f"{s['modulation_at_tip_pm']:.3g} pm at the tip")
     print(f"  approach            {s['approach_s']:.3f} s simulated, {s['coarse_steps']} coarse steps")
     print(f"  constant current    |i| = {s['cc_current_nA']:.4f} nA")
     print(f"  di/dz set-point     {s['didz_setpoint_raw_nA']:.4f} nA raw lock-in (paper {s['paper_setpoint_nA']})")
