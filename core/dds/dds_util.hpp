@@ -1,6 +1,7 @@
 #pragma once
 // Small helpers the DDS room's source files share (internal: not part of the API).
 #include <chrono>
+#include <concepts>
 #include <cstdint>
 #include <cstdio>
 #include <string>
@@ -18,6 +19,11 @@ inline std::string num(double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.6g", v);
   return buf;
+}
+// Counts, ids and indices in full (6 significant digits would print 2147483647 as 2.14748e+09).
+template <std::integral T>
+std::string num(T v) {
+  return std::to_string(v);
 }
 
 }  // namespace stmarray::dds::detail

@@ -1,6 +1,7 @@
 #include "core/scan/scan_job.hpp"
 
 #include <cmath>
+#include <concepts>
 #include <cstdio>
 #include <stdexcept>
 #include <string>
@@ -12,6 +13,11 @@ std::string num(double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.6g", v);
   return buf;
+}
+// Counts and indices in full: "%.6g" would print pixels = 2147483647 as 2.14748e+09.
+template <std::integral T>
+std::string num(T v) {
+  return std::to_string(v);
 }
 void require(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument("scan job: " + what);

@@ -136,6 +136,17 @@ def test_invalid_jobs_raise_with_the_reason_and_withdrawn_tips_give_nan_lines(sc
     assert only.state == "failed" and "not tracking" in only.reason
 
 
+def test_scan_job_errors_print_counts_as_integers():
+    # "%.6g" had given "pixels must be in [2, 16384], got 2.14748e+09".
+    array = sa.Array.simulated(n_tips=1, seed=1)
+    for kw, message in ((dict(pixels=2**31 - 1), "pixels must be in [2, 16384], got 2147483647"),
+                        (dict(pixels=8, lines=2**31 - 1), "got 2147483647"),
+                        (dict(pixels=8, tiles_per_tip=(1, 1234567)), "got 1 x 1234567")):
+        with pytest.raises(ValueError) as e:
+            array.scan(tile_nm=2.0, speed_nm_per_s=20.0, progress=False, **kw)
+        assert str(e.value).endswith(message), str(e.value)
+
+
 def test_example_02_quick_mode(tmp_path):
     out = tmp_path / "ex02"
     env = dict(os.environ, STMARRAY_EXAMPLE_QUICK="1")
