@@ -26,11 +26,19 @@ bool is_identifier(const std::string& k) {
   return true;
 }
 
+bool is_blank(char c) { return c == ' ' || c == '\t'; }
+
 void check_value(const std::string& key, const std::string& v) {
   if (v.find('\n') != std::string::npos || v.find('\0') != std::string::npos ||
       v.find('\r') != std::string::npos) {
     throw std::invalid_argument("GSF: value of '" + key +
                                 "' contains a line break or NUL; header values must be one line");
+  }
+  // Readers (this one and Gwyddion's) strip the blanks around "=", so they would not come back.
+  if (!v.empty() && (is_blank(v.front()) || is_blank(v.back()))) {
+    throw std::invalid_argument("GSF: value of '" + key + "' ('" + v +
+                                "') starts or ends with a space or tab, which GSF readers "
+                                "strip (it would read back without them); strip it first");
   }
 }
 

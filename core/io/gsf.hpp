@@ -12,7 +12,8 @@
 // float32 data are written byte-exact, so write → read returns the identical array.
 // Writes are atomic (temporary file + rename): a reader never sees a half-written file.
 // Errors: std::invalid_argument for metadata that would make an invalid file (non-positive or
-// non-finite sizes, keys that are not identifiers, values containing a newline or NUL);
+// non-finite sizes, keys that are not identifiers, values containing a newline or NUL, or
+// values starting or ending with a space or tab, which readers strip);
 // std::runtime_error naming the file and the problem for unreadable or malformed files.
 #pragma once
 

@@ -14,6 +14,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <map>
@@ -64,8 +65,10 @@ py::array image_to_numpy(Image&& im) {
       heap->data(), owner);
 }
 
-// Python value → io::Json, for the caller's scan parameters in the sidecar.
-io::Json to_json(py::handle h, int depth = 0) {
+// Python value → io::Json, for the caller's scan parameters in the sidecar. `where` names the
+// value in errors ("metadata['speeds'][2]"). NaN and infinities are refused: JSON cannot spell
+// them and io::Json would write null, so the sidecar would silently hold something else.
+io::Json to_json(py::handle h, const std::string& where = "metadata", int depth = 0) {
   if (depth > 64) throw std::invalid_argument("metadata is nested more than 64 levels deep");
   if (h.is_none()) return io::Json(nullptr);
   if (py::isinstance<py::bool_>(h)) return io::Json(h.cast<bool>());
@@ -78,10 +81,17 @@ io::Json to_json(py::handle h, int depth = 0) {
       if (!PyErr_Occurred()) return io::Json(u);
       PyErr_Clear();
     }
-    throw std::invalid_argument("metadata integer " + py::str(h).cast<std::string>() +
+    throw std::invalid_argument(where + " = " + py::str(h).cast<std::string>() +
                                 " does not fit in 64 bits");
   }
-  if (py::isinstance<py::float_>(h)) return io::Json(h.cast<double>());
+  if (py::isinstance<py::float_>(h)) {
+    const double v = h.cast<double>();
+    if (!std::isfinite(v))
+      throw std::invalid_argument(where + " = " + py::str(h).cast<std::string>() +
+                                  ": JSON has no NaN or infinity (it would be written as null); "
+                                  "pass None for a missing value, or a string");
+    return io::Json(v);
+  }
   if (py::isinstance<py::str>(h)) return io::Json(h.cast<std::string>());
   if (py::isinstance<py::dict>(h)) {
     io::Json o = io::Json::object();
@@ -89,20 +99,24 @@ io::Json to_json(py::handle h, int depth = 0) {
       if (!py::isinstance<py::str>(kv.first))
         throw std::invalid_argument("metadata keys must be strings, got " +
                                     py::repr(kv.first).cast<std::string>());
-      o[kv.first.cast<std::string>()] = to_json(kv.second, depth + 1);
+      const std::string key = kv.first.cast<std::string>();
+      o[key] =
+          to_json(kv.second, where + "[" + py::repr(kv.first).cast<std::string>() + "]", depth + 1);
     }
     return o;
   }
   if (py::isinstance<py::list>(h) || py::isinstance<py::tuple>(h)) {
     io::Json a = io::Json::array();
-    for (auto item : h) a.push_back(to_json(item, depth + 1));
+    std::size_t i = 0;
+    for (auto item : h)
+      a.push_back(to_json(item, where + "[" + std::to_string(i++) + "]", depth + 1));
     return a;
   }
   // NumPy scalars and arrays, pathlib paths
-  if (py::hasattr(h, "tolist")) return to_json(h.attr("tolist")(), depth + 1);
+  if (py::hasattr(h, "tolist")) return to_json(h.attr("tolist")(), where, depth + 1);
   if (py::hasattr(h, "__fspath__"))
     return io::Json(py::str(h.attr("__fspath__")()).cast<std::string>());
-  throw std::invalid_argument("metadata value of type " +
+  throw std::invalid_argument(where + ": a value of type " +
                               py::str(h.get_type().attr("__name__")).cast<std::string>() +
                               " cannot be written to JSON; use None, bool, int, float, str, "
                               "list, tuple, dict or NumPy values");

@@ -71,11 +71,13 @@ def write_gsf(
             are the field's edges, half a pixel further out.
         title: the Title line.
         z_units: units of the values ("m" for heights in metres, "A", "" for unitless, ...).
-        extra: further header keys (identifiers) and values (one line each).
+        extra: further header keys (identifiers) and values (one line each, as ``str(value)``).
 
     Raises:
         ValueError: not a 2-D real array, a non-positive or non-finite pixel size, a key that is not
-            an identifier or repeats a standard key, a value with a line break.
+            an identifier or repeats a standard key, a value (title, units, extra) with a line
+            break, or one that starts or ends with a space or tab (GSF readers, Gwyddion's too,
+            strip those: ``"  v  "`` would read back as ``"v"``).
         OSError: the file cannot be written.
     """
     data = _as_image(array, "write_gsf: array")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,10 +93,22 @@ class Record:
         return Record(time_s=np.concatenate([self.time_s, other.time_s]), decimation=self.decimation,
                       cancelled=self.cancelled or other.cancelled, **kw)
 
-    def save_npz(self, path: str) -> None:
+    def save_npz(self, path: str | os.PathLike) -> str:
+        """Write ``time_s``, ``decimation``, ``cancelled`` and every channel there is to a
+        compressed .npz file; returns the path written (NumPy adds ".npz" to a name without it).
+
+        Raises ValueError for a directory: NumPy would write ``<directory>.npz`` beside it.
+        """
+        path = os.fspath(path)
+        if os.path.isdir(path) or not os.path.basename(path):
+            raise ValueError(f"save_npz: {path!r} is a directory; give a file name "
+                             f"(e.g. {os.path.join(path, 'record.npz')!r})")
+        if not path.endswith(".npz"):
+            path += ".npz"
         arrays = {n: getattr(self, n) for n in _RECORD_FIELDS if getattr(self, n) is not None}
         np.savez_compressed(path, time_s=self.time_s, decimation=np.int64(self.decimation),
                             cancelled=np.bool_(self.cancelled), **arrays)
+        return path
 
     @classmethod
     def _from_core(cls, d: dict, decimation: int) -> "Record":

@@ -177,5 +177,23 @@ TEST(Gsf, InvalidMetadataIsRejectedBeforeWriting) {
   EXPECT_THROW(encode_gsf(Image(0, 3), GsfMeta{}), std::invalid_argument);
 }
 
+TEST(Gsf, ValuesThatWouldNotReadBackAreRefused) {
+  // The reader strips the blanks around '=' (as Gwyddion does): "  v  " would read back "v".
+  const Image im = Image::Zero(1, 1);
+  GsfMeta m;
+  for (const char* v : {"  v  ", " v", "v ", "v\t", "\tv"}) {
+    m.extra = {{"K", v}};
+    EXPECT_THROW(encode_gsf(im, m), std::invalid_argument) << "'" << v << "'";
+  }
+  m.extra = {};
+  m.title = "title ";
+  EXPECT_THROW(encode_gsf(im, m), std::invalid_argument);
+  m.title = "inner  spaces stay";
+  m.extra = {{"K", "a = b"}, {"Empty", ""}};
+  const GsfField f = decode_gsf(encode_gsf(im, m));
+  EXPECT_EQ(f.meta.title, "inner  spaces stay");
+  EXPECT_EQ(f.meta.extra, m.extra);
+}
+
 }  // namespace
 }  // namespace stmarray::io
