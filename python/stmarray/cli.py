@@ -67,9 +67,8 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                            "(default: 7)")
     demo.add_argument("--quick", action="store_true", help="shorter run (for tests)")
     demo.add_argument("--actuator", choices=["piezotube", "mems"], default="piezotube",
-                      help="z actuator of the single-tip demo's tip: modulation 0.8 mV on a "
-                           "piezotube, 0.05 nm at the tip on a MEMS actuator; the 16-tip array "
-                           "job has piezotubes (default: piezotube)")
+                      help="z actuators of the tips: modulation 0.8 mV on a piezotube's z, "
+                           "0.05 nm at the tip on a MEMS actuator (default: piezotube)")
     demo.add_argument("--single-tip", action="store_true",
                       help="the single-tip switch-over demo instead of the 16-tip array job")
     demo.add_argument("--domain", type=_domain, default=None, metavar="N",
@@ -109,10 +108,6 @@ def _run_node(args: list[str]) -> int:
 def _run_demo(demo: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.single_tip and args.domain is not None:
         demo.error("argument --domain: the single-tip demo runs no DDS nodes")
-    if not args.single_tip and args.actuator != "piezotube":
-        # Refused rather than ignored: the array job's tones and loops are set up for piezotubes.
-        demo.error(f"argument --actuator: {args.actuator!r} needs --single-tip; the 16-tip array "
-                   "job has piezotube actuators (on MEMS ones half its tips lose tracking)")
     _check_out_dir(demo, args.out)
     from .demo import print_array_summary, print_summary, run_array_demo, run_switchover_demo
 
@@ -123,7 +118,7 @@ def _run_demo(demo: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             print_summary(summary)
         else:
             summary = run_array_demo(args.out, seed=args.seed, quick=args.quick,
-                                     domain_id=args.domain)
+                                     domain_id=args.domain, actuator=args.actuator)
             print_array_summary(summary)
     except KeyboardInterrupt:
         print("stmarray demo: interrupted", file=sys.stderr)

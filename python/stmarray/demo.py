@@ -34,15 +34,16 @@ def _fill_invalid_lines(height: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
-                   domain_id: int | None = None, progress: bool | None = None) -> dict:
+                   domain_id: int | None = None, actuator: str = "piezotube",
+                   progress: bool | None = None) -> dict:
     """The main job: a 16-tip simulated array on in-process DDS nodes scans and stitches.
 
     16 tips on a 4x4 chip, four per preamp (each with its own tone), split over two nodes that
     talk to the orchestrator over Cyclone DDS on loopback. Approach (each tip detects tunnelling
     from its own tone), constant di/dz, one tile per tip where neighbouring tips' tiles overlap,
-    stitch, and write the mosaic as GSF + JSON sidecar + PNG. The chip has piezotube actuators
-    (0.8 mV modulation on z): its tones and loops are set up for them, and on MEMS actuators
-    (``actuator="mems"`` elsewhere) half its tips lose tracking in the scan.
+    stitch, and write the mosaic as GSF + JSON sidecar + PNG. ``actuator``: "piezotube"
+    (default; the paper's 0.8 mV on z at 2 kHz, 50 pm at the tip, kept at every planned tone)
+    or "mems" (50 pm at the tip).
     ``domain_id``: the DDS domain the nodes and the orchestrator meet on (default: one derived
     from the process id, as :meth:`stmarray.connected.ConnectedArray.in_process`).
     """
@@ -59,7 +60,7 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
     arr = ConnectedArray.in_process(16, nodes=2, channels="shared", tips_per_channel=4,
                                     surface="si100", surface_seed=seed, pitch_nm=pitch_nm,
                                     field_nm=2 * tile_nm, grid_cols=4, initial_gap_nm=20.0, seed=seed,
-                                    domain_id=domain_id)
+                                    domain_id=domain_id, actuator=actuator)
     try:
         arr.approach(setpoint_A=0.5e-9, bias_V=-2.5, progress=progress)
         arr.switch_to_didz(progress=progress)
@@ -84,8 +85,8 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
     flags = list(mosaic.flags)
     used = [r for r, f in zip(mosaic.residuals_px, flags) if f == "ok"]
     return {
-        "actuator": "piezotube",
-        "modulation": _array_modulation(),
+        "actuator": actuator,
+        "modulation": _array_modulation(actuator),
         "tiles": len(tiles),
         "missing_tiles": len(result.missing),
         "filled_invalid_lines": filled,
@@ -103,11 +104,15 @@ def run_array_demo(out_dir: str = "out", *, seed: int = 7, quick: bool = False,
     }
 
 
-def _array_modulation() -> str:
-    """The array job's modulation: its chip's default on piezotubes, the paper's 0.8 mV on z."""
+def _array_modulation(actuator: str) -> str:
+    """The array job's modulation: the chip's defaults (the paper's 0.8 mV on a piezotube's z at
+    2 kHz, 50 pm at a MEMS tip), kept as a depth at the tip when the tones are planned."""
     from . import _core
 
-    return f"{_core.dds.SimulatedChipSpec().modulation_V * 1e3:g} mV on z"
+    if actuator == "mems":
+        return "50 pm at the tip at every tone"
+    return (f"{_core.dds.SimulatedChipSpec().modulation_V * 1e3:g} mV on z at 2 kHz, "
+            "the same depth at the tip at every planned tone")
 
 
 def print_array_summary(s: dict) -> None:

@@ -42,12 +42,10 @@ def test_single_tip_demo_usage_errors_exit_2_without_a_traceback(capsys, tmp_pat
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--actuator", "mems"], "argument --actuator: 'mems' needs --single-tip"),
     (["--domain", "231"], "argument --domain: must be an integer in [0, 230], got 231"),
     (["--domain", "x"], "argument --domain: expects an integer, got 'x'"),
 ])
 def test_array_demo_refuses_options_it_would_ignore_or_cannot_use(capsys, tmp_path, argv, message):
-    # The array job's chip has piezotubes: --actuator mems was silently dropped.
     line = _usage_error(capsys, ["demo", "--quick", "--out", str(tmp_path), *argv])
     assert message in line
 
@@ -123,3 +121,15 @@ def test_a_node_that_cannot_start_says_so_in_one_line_with_status_1(capsys, tmp_
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert err.splitlines()[-1].startswith("stmarray node: error: ")
+
+
+@needs_dds
+def test_the_array_demo_runs_on_mems_actuators_too(capsys, tmp_path):
+    # Half its tips had lost tracking on MEMS actuators (unscheduled loops, and the DDS chip's
+    # tones planned at 1.5 pm), so --actuator was refused without --single-tip.
+    domain = 1 + (os.getpid() * 29 + 7) % 200
+    assert cli.main(["demo", "--quick", "--actuator", "mems", "--domain", str(domain),
+                     "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "mems actuators" in out and "50 pm at the tip" in out
+    assert "16 scanned, 0 missing" in out
