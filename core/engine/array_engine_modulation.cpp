@@ -1,9 +1,11 @@
 // ArrayEngine: the modulation of each tip (its tone and its amplitude, on the z command and at
 // the tip) and the limits on it. Configuration is in array_engine.cpp.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "core/engine/array_engine.hpp"
 #include "core/engine/engine_stages.hpp"
@@ -85,18 +87,50 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
             tip, "a modulation of " + num_text(a_nm) + " nm at the gap constant di/dz holds would take "
                  "the channel's current to ~" + num_text(peak_A) + " A at its peaks, past 80 % of the ADC's " +
                  num_text(full_A) + " A: the channel would clip"));
+      const double sp_old = loops_.didz_setpoint_A(tip);
       loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
+      // The amplitude moves over the tone ramp (below: a step rings an actuator's resonance
+      // into the channel) and the lock-in reads it through its LPFs. A set-point stepped with
+      // it left the loop chasing the difference (a piezotube tip moved 37 pm when its
+      // modulation doubled). So the set-point glides as the reading will, at a fixed gap: the
+      // first harmonic follows I1(2 kappa a) as a ramps linearly from a_old to a_new over the
+      // ramp's N samples, and the lock-in passes its changes through the LPFs' step response h.
+      const std::vector<double> h = lock_in_step_response(tip);
+      const auto n_ramp = static_cast<std::size_t>(std::max(1.0, std::round(1.0 / ramp_step_)));
+      std::vector<double> rise(n_ramp);  // the first harmonic's change in each ramp sample
+      double prev = sp_old;
+      for (std::size_t m = 0; m < n_ramp; ++m) {
+        const double r = static_cast<double>(m + 1) / static_cast<double>(n_ramp);
+        const double c = sp_old * std::cyl_bessel_i(1.0, x_old + (x_new - x_old) * r) /
+                         std::cyl_bessel_i(1.0, x_old);
+        rise[m] = c - prev;
+        prev = c;
+      }
+      rise.back() += sp - prev;  // ends exactly on the set-point
+      std::vector<double> path(h.size() + n_ramp);
+      const double floor_A = 1e-3 * std::min(sp_old, sp);
+      for (std::size_t i = 0; i < path.size(); ++i) {
+        double y = sp_old;
+        for (std::size_t m = 0; m < n_ramp && m <= i; ++m)
+          y += rise[m] * (i - m < h.size() ? h[i - m] : 1.0);
+        path[i] = std::log(std::max(y, floor_A));
+      }
+      loops_.glide_didz_setpoint(tip, std::move(path));
     }
-    if (modulation_on_[tip] && !didz) {
-      // A tone sounding goes to its new amplitude over the ramp, not in a step (stages::command).
-      // Not under constant di/dz: its set-point follows at once, and a ramped amplitude left the
-      // loop chasing the difference for longer (a piezotube's gap moved 54 pm, not 37).
-      fade_V_[tip] += envelope_[tip] * (modulation_V_[tip] - amplitude_V);
-      fade_step_V_[tip] = std::abs(fade_V_[tip]) * ramp_step_;
-    }
+    // A tone sounding goes to its new amplitude over the ramp, not in a step (stages::command);
+    // under constant di/dz the set-point glides with it (above). The fade is in the volts of
+    // the new calibration: an electrostatic actuator's command is scaled by s(u) from a table
+    // that update_calibration renormalises where the tip is now, and a fade kept in the old
+    // table's volts jumped a MEMS tip's modulation by 1/s at the first sample (21 pm).
+    const double v_old = modulation_V_[tip], s_old = modulation_scale(tip);
     modulation_V_[tip] = amplitude_V;
     update_calibration(tip);
     requested_mod_nm_[tip] = tip_mod_nm_[tip];
+    if (modulation_on_[tip]) {
+      const double e = envelope_[tip], s_new = modulation_scale(tip);
+      fade_V_[tip] = (e * v_old + fade_V_[tip]) * (s_old / s_new) - e * amplitude_V;
+      fade_step_V_[tip] = std::abs(fade_V_[tip]) * ramp_step_;
+    }
     return;
   }
   mux::LockInParams p = lock_in_.params(tip);
@@ -172,6 +206,46 @@ void ArrayEngine::set_modulation_nm(Eigen::Index tip, double amplitude_nm) {
 double ArrayEngine::tip_modulation_nm(Eigen::Index tip) const {
   check(tip);
   return tip_mod_nm_[tip];
+}
+
+double ArrayEngine::modulation_scale(Eigen::Index tip) const {
+  // stages::command_scaled's s(u) at the tip's present command: 1 / r(u), r linear in its row.
+  if (mod_response_.empty()) return 1.0;
+  constexpr int P = stages::kModScalePoints;
+  const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
+  const double x = std::min(std::max((u_[tip] - lo) * (P - 1) / (hi - lo), 0.0), P - 1.0);
+  const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
+  const double f = x - i;
+  const double* row = mod_response_.data() + static_cast<std::size_t>(tip) * P;
+  return 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
+}
+
+std::vector<double> ArrayEngine::lock_in_step_response(Eigen::Index tip) const {
+  // The tip's LPF cascade driven by a unit step from rest, sample by sample (the lock-in's own
+  // sections), until it stays within 1e-9 of 1 for a millisecond (at most 1 s).
+  const mux::LockInParams& p = lock_in_.params(tip);
+  std::vector<mux::Biquad> sections = mux::design_lowpass(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_);
+  std::vector<std::array<double, 4>> z(sections.size(), {0.0, 0.0, 0.0, 0.0});  // x1 x2 y1 y2
+  const auto n_max = static_cast<std::size_t>(std::llround(fs_));
+  const auto quiet = static_cast<std::size_t>(std::max(1.0, std::round(1e-3 * fs_)));
+  std::vector<double> h;
+  std::size_t calm = 0;
+  while (h.size() < n_max && calm < quiet) {
+    double x = 1.0;
+    for (std::size_t j = 0; j < sections.size(); ++j) {
+      const mux::Biquad& b = sections[j];
+      auto& s = z[j];
+      const double y = b.b0 * x + b.b1 * s[0] + b.b2 * s[1] - b.a1 * s[2] - b.a2 * s[3];
+      s[1] = s[0];
+      s[0] = x;
+      s[3] = s[2];
+      s[2] = y;
+      x = y;
+    }
+    h.push_back(x);
+    calm = std::abs(x - 1.0) < 1e-9 ? calm + 1 : 0;
+  }
+  return h;
 }
 
 double ArrayEngine::requested_modulation_nm(Eigen::Index tip) const {

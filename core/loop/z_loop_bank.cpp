@@ -136,6 +136,8 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   timer_ = event_sample_ = count_ = Eigen::Array<std::int64_t, Eigen::Dynamic, 1>::Zero(n);
   coarse_steps_ = crash_count_ = sat_count_ = Eigen::ArrayXi::Zero(n);
   for (Eigen::Index k = 0; k < n; ++k) configure_pi(k, gains_[k].cc_ki_V_per_s);
+  glide_path_.assign(static_cast<std::size_t>(n), {});
+  glide_next_.assign(static_cast<std::size_t>(n), 0);
 }
 
 void ZLoopBank::check(Eigen::Index k) const {
@@ -202,6 +204,44 @@ void ZLoopBank::set_didz_setpoint_A(Eigen::Index k, double sp) {
   require(std::isfinite(sp) && sp > 0 && sp < 1e-6,
           "di/dz set-point (raw lock-in amplitude) must be in (0, 1 uA), got " + num_text(sp));
   ln_dz_sp_[k] = std::log(sp);
+  glide_path_[static_cast<std::size_t>(k)].clear();
+}
+
+void ZLoopBank::glide_didz_setpoint(Eigen::Index k, std::vector<double> ln_path) {
+  check(k);
+  if (mode(k) != ZMode::constant_didz)
+    throw std::logic_error("glide_didz_setpoint: tip " + std::to_string(k) + " is " +
+                           to_string(mode(k)) + ", not constant_didz");
+  require(!ln_path.empty(), "glide_didz_setpoint: the path is empty");
+  for (double v : ln_path)
+    require(std::isfinite(v) && v < std::log(1e-6),
+            "glide_didz_setpoint: ln set-points must be finite, below ln(1 uA), got " + num_text(v));
+  const auto i = static_cast<std::size_t>(k);
+  glide_path_[i] = std::move(ln_path);
+  glide_next_[i] = 0;
+  any_glide_ = true;
+}
+
+void ZLoopBank::step_glides(Eigen::Index begin, Eigen::Index end) noexcept {
+  for (Eigen::Index k = begin; k < end; ++k) {
+    auto& path = glide_path_[static_cast<std::size_t>(k)];
+    if (path.empty()) continue;
+    if (mode(k) != ZMode::constant_didz) {
+      ln_dz_sp_[k] = path.back();  // where it was going
+      path.clear();
+      continue;
+    }
+    std::size_t& next = glide_next_[static_cast<std::size_t>(k)];
+    ln_dz_sp_[k] = path[next++];
+    if (next == path.size()) path.clear();
+  }
+}
+
+void ZLoopBank::settle_glides() noexcept {
+  if (!any_glide_) return;
+  bool any = false;
+  for (const auto& p : glide_path_) any = any || !p.empty();
+  any_glide_ = any;
 }
 
 double ZLoopBank::cc_setpoint_A(Eigen::Index k) const {
@@ -210,6 +250,7 @@ double ZLoopBank::cc_setpoint_A(Eigen::Index k) const {
 }
 double ZLoopBank::didz_setpoint_A(Eigen::Index k) const {
   check(k);
+  if (gliding(k)) return std::exp(glide_path_[static_cast<std::size_t>(k)].back());
   return std::exp(ln_dz_sp_[k]);
 }
 
@@ -384,6 +425,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
                      Eigen::ArrayXd& u_V, MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm,
                      Eigen::Index begin, Eigen::Index end, std::int64_t ahead) noexcept {
   const std::int64_t now = sample_ + ahead;
+  if (any_glide_) step_glides(begin, end);
   if (step_steady_didz(ln_didz_A, channel_saturated, bank_fault, u_V, modulation_on,
                        coarse_request_nm, begin, end))
     return;

@@ -167,9 +167,16 @@ class ZLoopBank {
   // a small step and a slow ramp their loops follow. rate_V_per_s = 0 (default): jump at once.
   void set_retraction(Eigen::Index k, double fast_V, double rate_V_per_s);
   void set_cc_setpoint_A(Eigen::Index k, double setpoint_A);
-  void set_didz_setpoint_A(Eigen::Index k, double setpoint_A);
+  void set_didz_setpoint_A(Eigen::Index k, double setpoint_A);  // ends a glide
   double cc_setpoint_A(Eigen::Index k) const;
-  double didz_setpoint_A(Eigen::Index k) const;
+  double didz_setpoint_A(Eigen::Index k) const;  // a glide's destination while it glides
+  // Moves a tip's di/dz set-point along ln_path (ln A, one value per sample, from the next
+  // step on), then keeps its last value: what the lock-in will read while its filters follow
+  // a change the tip makes at a fixed gap (ArrayEngine::set_modulation, an amplitude changed
+  // in constant di/dz). Only in constant_didz (else std::logic_error); a glide ends early when
+  // the tip leaves that mode or its set-point is set.
+  void glide_didz_setpoint(Eigen::Index k, std::vector<double> ln_path);
+  bool gliding(Eigen::Index k) const noexcept { return !glide_path_[static_cast<std::size_t>(k)].empty(); }
 
   // --- procedures ---
   void begin_approach(Eigen::Index k, const ApproachParams& p);
@@ -205,8 +212,14 @@ class ZLoopBank {
             const MaskArray& channel_saturated, const MaskArray& bank_fault, Eigen::ArrayXd& u_V,
             MaskArray& modulation_on, Eigen::ArrayXd& coarse_request_nm, Eigen::Index begin,
             Eigen::Index end, std::int64_t ahead = 0) noexcept;
-  void end_sample() noexcept { ++sample_; }
-  void advance(std::int64_t samples) noexcept { sample_ += samples; }
+  void end_sample() noexcept {
+    ++sample_;
+    settle_glides();
+  }
+  void advance(std::int64_t samples) noexcept {
+    sample_ += samples;
+    settle_glides();
+  }
 
   ZMode mode(Eigen::Index k) const noexcept { return static_cast<ZMode>(mode_[k]); }
   TipStatus status(Eigen::Index k) const noexcept { return static_cast<TipStatus>(status_[k]); }
@@ -251,6 +264,13 @@ class ZLoopBank {
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
   std::int64_t sample_ = 0;
+  // Set-point glides (glide_didz_setpoint): per tip the path and the next index; any_glide_
+  // says whether a step needs to look, and is only cleared between steps (settle_glides).
+  std::vector<std::vector<double>> glide_path_;
+  std::vector<std::size_t> glide_next_;
+  bool any_glide_ = false;
+  void step_glides(Eigen::Index begin, Eigen::Index end) noexcept;
+  void settle_glides() noexcept;
 };
 
 }  // namespace stmarray::loop

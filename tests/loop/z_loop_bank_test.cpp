@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 
 namespace stmarray::loop {
 namespace {
@@ -99,6 +100,52 @@ TEST(ZLoopBank, SwitchOverTakesTheMeanLnAmplitudeAndSwapsWithoutABump) {
   EXPECT_NEAR(std::log(h.loops.didz_setpoint_A(0)), std::log(0.5e-9) + h.plant.ln_ratio, 1e-6);
   h.run(20000);
   EXPECT_NEAR(h.u[0], u_before, 1e-6);  // no bump: the plant sits at the same gap
+}
+
+TEST(ZLoopBank, ADidzSetPointGlidesAlongItsPathOneValuePerSampleThenStays) {
+  Harness h;
+  h.plant.base_nm = 500.0;
+  ApproachParams p;
+  p.speed_V_per_s = 8.0;
+  p.coarse_step_nm = 300.0;
+  h.loops.begin_approach(0, p);
+  h.run(5 * 100000);
+  ASSERT_EQ(h.loops.mode(0), ZMode::constant_current);
+  EXPECT_THROW(h.loops.glide_didz_setpoint(0, {std::log(1e-10)}), std::logic_error);  // not in di/dz
+  SwitchOverParams sp;
+  sp.settle_s = 0.01;
+  sp.average_s = 0.01;
+  h.loops.begin_switch_over(0, sp);
+  h.run(3000);
+  ASSERT_EQ(h.loops.mode(0), ZMode::constant_didz);
+  const double ln0 = std::log(h.loops.didz_setpoint_A(0));
+  std::vector<double> path;
+  for (int i = 0; i < 50; ++i) path.push_back(ln0 + 0.002 * (i + 1));
+  EXPECT_THROW(h.loops.glide_didz_setpoint(0, {}), std::invalid_argument);
+  EXPECT_THROW(h.loops.glide_didz_setpoint(0, {ln0, NAN}), std::invalid_argument);
+  h.loops.glide_didz_setpoint(0, path);
+  EXPECT_TRUE(h.loops.gliding(0));
+  EXPECT_DOUBLE_EQ(std::log(h.loops.didz_setpoint_A(0)), path.back());  // where it goes
+  for (int i = 0; i < 50; ++i) {
+    h.run(1);
+    // The error the loop acted on this sample: the path's value against the reading.
+    EXPECT_NEAR(h.loops.error()[0], path[static_cast<std::size_t>(i)] - h.ln_a[0], 1e-12) << i;
+  }
+  EXPECT_FALSE(h.loops.gliding(0));
+  h.run(1);
+  EXPECT_NEAR(h.loops.error()[0], path.back() - h.ln_a[0], 1e-12);  // it stays at the end
+  // Setting the set-point ends a glide; so does leaving constant di/dz (at its destination).
+  h.loops.glide_didz_setpoint(0, path);
+  h.loops.set_didz_setpoint_A(0, std::exp(ln0));
+  EXPECT_FALSE(h.loops.gliding(0));
+  h.run(1);
+  EXPECT_NEAR(h.loops.error()[0], ln0 - h.ln_a[0], 1e-12);
+  h.loops.glide_didz_setpoint(0, path);
+  h.run(3);
+  h.loops.hold(0);
+  h.run(1);
+  EXPECT_FALSE(h.loops.gliding(0));
+  EXPECT_DOUBLE_EQ(std::log(h.loops.didz_setpoint_A(0)), path.back());
 }
 
 TEST(ZLoopBank, SwitchOverRefusedOutsideConstantCurrent) {

@@ -282,3 +282,35 @@ def test_an_approach_that_engages_a_loop_far_from_its_set_point_says_so(monkeypa
     assert e.value.report.engaged == [False, True]
     assert all(type(x) is bool for x in e.value.report.engaged)
     assert a.tips[0].mode == "constant_current"  # left engaged, as the message says
+
+
+@pytest.mark.parametrize("actuator, shared, factor", [
+    ("piezotube", False, 2.0), ("piezotube", False, 0.5), ("mems", False, 2.0), ("piezotube", True, 1.5)])
+def test_an_amplitude_change_in_constant_didz_leaves_the_gap_where_it_was(actuator, shared, factor):
+    # The set-point had stepped with the amplitude while the lock-in reads it through its LPFs:
+    # doubling a piezotube tip's modulation moved it 37 pm before the loop caught up.
+    kw = dict(channels="shared", tips_per_channel=2) if shared else {}
+
+    def gap(change):
+        a = sa.Array.simulated(n_tips=2, actuator=actuator, seed=2, initial_gap_nm=3.0, noise=False,
+                               quantization=False, pitch_nm=10.0, **kw)
+        if shared:
+            a.plan_frequencies(band_hz=(10e3, 19e3), lpf_cutoff_hz=300)
+        a.approach(progress=False)
+        if not shared:
+            a.switch_to_didz(progress=False)
+        a.run(0.3)
+        sp = a.tips[0].didz_setpoint_A
+        if change:
+            a.tips[0].modulation_nm = a.tips[0].modulation_nm * factor
+            assert a.tips[0].didz_setpoint_A != sp  # the destination, at once
+        # Blocks of about whole periods of the tone, so they average the modulation out.
+        periods = 1e5 / a.tips[0].frequency_hz
+        d = round(round(200 / periods) * periods)
+        return a.run(d * 100 / 1e5, decimation=d).gap_nm, a
+    (base, _), (moved, a) = gap(False), gap(True)
+    dz_pm = 1e3 * (moved - base)
+    assert np.abs(dz_pm[0]).max() < 2.0  # was 37 pm for 2x (now ~0.8)
+    assert abs(dz_pm[0, -1]) < 0.3
+    assert np.abs(dz_pm[1]).max() < 0.5  # the other tip
+    assert a.tips[0].mode == "constant_didz" and a.tips[0].status == "tracking"
