@@ -292,7 +292,10 @@ void ArrayEngine::require_separable(Eigen::Index tip, const mux::LockInParams& p
                                mj == loop::ZMode::switching_over;
     if (from == SeparableFrom::engaged_mates && !reads_lock_in) continue;
     const double offset = std::abs(p.frequency_hz - frequency_hz_[j]);
-    const double r = std::min(rejection_db(p, offset), rejection_db(lock_in_.params(j), offset));
+    // Engaging reads both lock-ins; a mate reads this tone through its own LPFs only.
+    const double r = from == SeparableFrom::engaged_mates
+                         ? rejection_db(lock_in_.params(j), offset)
+                         : std::min(rejection_db(p, offset), rejection_db(lock_in_.params(j), offset));
     if (r < kMinSeparationDb) {
       const std::string where =
           offset == 0.0 ? "is tip " + std::to_string(j) + "'s tone too, on the same current channel"

@@ -487,6 +487,12 @@ def test_a_sounding_tone_cannot_be_retuned_onto_an_engaged_mates_tone():
     with pytest.raises(ValueError, match=r"Hz from tip 2's .*tip 2 is constant_didz"):
         a.tips[0].frequency_hz = before[2] + 20.0  # inside tip 2's passband
     assert [t.frequency_hz for t in a.tips] == before  # nothing changed
+    # Its own lock-in, which nothing reads while it is held, may be widened: the mates read its
+    # tone through their own filters (this had been refused by its own filter's rejection).
+    p = a.engine.lock_in_params(0)
+    p.lpf_cutoff_hz = 1000.0
+    a.engine.set_lock_in(0, p)
+    assert a.engine.lock_in_params(0).lpf_cutoff_hz == 1000.0
     a.tips[0].frequency_hz = before[0] + 0.5 * (before[1] - before[0])  # clear of both: allowed
     a.tips[2].withdraw()
     a.run(0.1)
@@ -496,3 +502,7 @@ def test_a_sounding_tone_cannot_be_retuned_onto_an_engaged_mates_tone():
     a.tips[0].frequency_hz = before[1]  # its tone is off: nothing hears it
     assert a.tips[0].frequency_hz == before[1]
     assert a.tips[1].mode == "constant_didz" and a.tips[1].status == "tracking"
+    # Nor may the silent tone then be switched on there (a mate had been driven 2.1 nm out).
+    with pytest.raises(ValueError, match=r"tip 1's tone too.*tip 1 is constant_didz"):
+        a.engine.hold(0, True)
+    assert a.tips[0].mode == "withdrawn"
