@@ -246,7 +246,15 @@ class ArrayEngine {
   // Conservative (worst-case phases, every step of error on the one frequency); +inf where the
   // bank does not quantize or nothing is coupled.
   RejectionFloors rejection_floors() const;
+  // Refused (std::invalid_argument) when a loop's margins fall below 20 deg / 1.5x.
   void set_gains(Eigen::Index tip, const loop::LoopGains& gains);
+  struct LoopMargins {
+    double phase_margin_deg = 180.0, gain_margin = 1e300, crossover_hz = 0.0;
+  };
+  // A tip's di/dz (didz) or constant-current loop with these gains, from the model's responses:
+  // PI x 2 kappa x the actuator (at its largest nm per V) x the lock-in LPFs or the preamp x one
+  // sample's delay. Phase margin at the first crossover; gain margin at every -180 deg.
+  LoopMargins loop_margins(Eigen::Index tip, double ki_V_per_s, double omega_c_rad_s, bool didz) const;
   // Default gains designed for this tip's plant: k_i = 2 pi f_x / (2 kappa |dz/du|).
   loop::LoopGains designed_gains(Eigen::Index tip) const;
   void set_threads(int threads);

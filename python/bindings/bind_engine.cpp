@@ -360,7 +360,22 @@ void bind_engine(py::module_& m) {
       .def("set_modulation_nm", &E::set_modulation_nm, py::arg("tip"), py::arg("amplitude_nm"))
       .def("set_lock_in", &E::set_lock_in, py::arg("tip"), py::arg("params"))
       .def("lock_in_params", [](const E& e, Eigen::Index k) { return e.lock_ins().params(tip_index(e, k)); }, py::arg("tip"))
-      .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"))
+      .def("set_gains", &E::set_gains, py::arg("tip"), py::arg("gains"),
+           "Refused when the loop's phase margin falls below 20 deg or its gain margin below 1.5x "
+           "(loop_margins).")
+      .def(
+          "loop_margins",
+          [](const E& e, Eigen::Index k, double ki, double omega_c, bool didz) {
+            const auto m = e.loop_margins(tip_index(e, k), ki, omega_c, didz);
+            py::dict d;
+            d["phase_margin_deg"] = m.phase_margin_deg;
+            d["gain_margin"] = m.gain_margin;
+            d["crossover_hz"] = m.crossover_hz;
+            return d;
+          },
+          py::arg("tip"), py::arg("ki_V_per_s"), py::arg("omega_c_rad_s"), py::arg("didz"),
+          "Phase margin (deg) at the first crossover, gain margin (x) and crossover (Hz) of a tip's "
+          "di/dz (didz=True) or constant-current loop with these gains, from the model's responses.")
       .def("apply_frequency_plan", &E::apply_frequency_plan, py::arg("plan"))
       .def("frequency_plan_request", &E::frequency_plan_request,
            py::arg("disjoint_neighbour_channels") = false)

@@ -247,11 +247,11 @@ TEST(Node, MalformedCommandsAreRejectedWithAReasonAndChangeNothing) {
   EXPECT_EQ(rig.node->counters().jobs_rejected, cases.size());
 
   // A valid set_parameters does change the node (so the comparison above could fail).
-  auto ok = orc.run(set_parameters_request({{"bias_V", -1.0}, {"didz_ki_V_per_s", 2.0}, {"modulation_nm", 0.03}}), 10.0);
+  auto ok = orc.run(set_parameters_request({{"bias_V", -1.0}, {"didz_ki_V_per_s", 0.45}, {"modulation_nm", 0.03}}), 10.0);
   ASSERT_EQ(ok.phase(), JobPhase::done) << ok.reason();
   const ChipState after = snapshot(*rig.node);
   EXPECT_EQ(after.bias_V, (std::vector<double>{-1.0, -1.0}));
-  EXPECT_EQ(after.ki, (std::vector<double>{2.0, 2.0}));
+  EXPECT_EQ(after.ki, (std::vector<double>{0.45, 0.45}));  // stable: 1.26x the designed gain
   for (double a : after.modulation_nm) EXPECT_NEAR(a, 0.03, 1e-12);
   EXPECT_EQ(after.sample, before.sample);
 }

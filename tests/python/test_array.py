@@ -252,14 +252,21 @@ def test_lock_in_filters_that_cannot_demodulate_the_tone_and_runaway_gains_are_r
     with pytest.raises(ValueError, match=r"below half the tone"):
         a.tips[0].frequency_hz = 1500.0
     assert a.tips[0].frequency_hz == 2000.0
-    designed = a.tips[0].gains.didz_ki_V_per_s
-    with pytest.raises(ValueError, match=r"didz_ki_V_per_s = 1e\+09 V/s puts the loop's crossover at .* past fs / 10"):
-        a.tips[0].set_gains(didz_ki_V_per_s=1e9)
-    with pytest.raises(ValueError, match=r"cc_ki_V_per_s = .* past fs / 10"):
-        a.tips[0].set_gains(cc_ki_V_per_s=1e6)
+    g = a.tips[0].gains
+    designed = g.didz_ki_V_per_s
+    # Loops the sampled controller cannot hold: 1e9 V/s had blinded a shared channel, and 3x the
+    # designed di/dz gain (or omega_c 100 rad/s, a huge proportional gain) crashed a tip.
+    for kw, match in ((dict(didz_ki_V_per_s=1e9), "didz_ki_V_per_s = 1e\\+09 V/s"),
+                      (dict(didz_ki_V_per_s=3 * designed), "di/dz loop a phase margin of -"),
+                      (dict(omega_c_rad_s=100.0), "phase margin"),
+                      (dict(cc_ki_V_per_s=30 * g.cc_ki_V_per_s), "constant-current loop a phase margin")):
+        with pytest.raises(ValueError, match=match):
+            a.tips[0].set_gains(**kw)
     assert a.tips[0].gains.didz_ki_V_per_s == designed
-    a.tips[0].set_gains(didz_ki_V_per_s=20 * designed)  # aggressive, but a loop one may try
-    assert a.tips[0].gains.didz_ki_V_per_s == 20 * designed
+    m = a.engine.loop_margins(0, designed, g.omega_c_rad_s, True)
+    assert 40 < m["phase_margin_deg"] < 70 and m["gain_margin"] > 2 and 20 < m["crossover_hz"] < 200
+    a.tips[0].set_gains(didz_ki_V_per_s=1.4 * designed)  # faster, still stable
+    assert a.tips[0].gains.didz_ki_V_per_s == 1.4 * designed
 
 
 def test_an_approach_that_engages_a_loop_far_from_its_set_point_says_so(monkeypatch):
