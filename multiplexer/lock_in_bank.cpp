@@ -58,6 +58,23 @@ void LockInParams::validate(double sample_rate_hz) const {
     throw std::invalid_argument(
         "LockInParams: lpf_kind is invalid; valid kinds are butterworth and rc_cascade");
   }
+  {
+    // The cutoff rule alone let a first-order LPF at 990 Hz read a 2 kHz tone's ripple (a
+    // barrier of 122 eV): the LPF itself must take the ripple down by kMinRippleRejectionDb.
+    constexpr double kMinRippleRejectionDb = 20.0;
+    const double g = std::abs(cascade_response(
+        design_lowpass(lpf_kind, lpf_order, lpf_cutoff_hz, sample_rate_hz), 2.0 * frequency_hz,
+        sample_rate_hz));
+    const double db = g > 0.0 ? -20.0 * std::log10(g) : 400.0;
+    if (!(db >= kMinRippleRejectionDb)) {
+      std::ostringstream m;
+      m << "LockInParams: an order-" << lpf_order << " LPF at " << lpf_cutoff_hz
+        << " Hz rejects the mixer's ripple at twice the tone (" << 2.0 * frequency_hz << " Hz) by "
+        << db << " dB, less than the " << kMinRippleRejectionDb
+        << " dB needed: lower lpf_cutoff_hz or raise lpf_order";
+      throw std::invalid_argument(m.str());
+    }
+  }
 }
 
 LockInBank::LockInBank(Eigen::Index n_tips, double sample_rate_hz, const LockInParams& initial)

@@ -221,6 +221,7 @@ TEST(LockInBank, SettleTimeMatchesTheSimulatedLpfStepAndScalesWithCutoff) {
     for (int order : {1, 4, 8}) {
       for (double fc : {300.0, 600.0}) {
         LockInParams p;
+        p.frequency_hz = 10e3;  // a tone whose 2f ripple even a first-order 600 Hz LPF rejects
         p.lpf_kind = kind;
         p.lpf_order = order;
         p.lpf_cutoff_hz = fc;
