@@ -147,10 +147,91 @@ TEST(GlobalSolve, TenThousandTilesWithinOneSecond) {
   const auto t0 = std::chrono::steady_clock::now();
   const SolveResult r = solve_global(P.tiles, P.n_tips, P.pairs, SolveOptions{});
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("[global solve] 10^4 tiles, %zu pairs, %d tips: %.3f s, %d rounds\n", P.pairs.size(),
-              P.n_tips, s, r.rounds);
+  std::printf("[global solve] 10^4 tiles, %zu pairs, %d tips: %.3f s, %d rounds, %d steps\n",
+              P.pairs.size(), P.n_tips, s, r.rounds, r.gauss_newton_steps);
   EXPECT_LT(s, 2.0);  // the benchmark checks ≤ 1 s on an idle machine; this guards regressions
   EXPECT_LT(rms_after_similarity(P, r), 0.1);
+}
+
+// One tip, n × n tiles of 200 px at 0.1 nm (20 % overlap) exactly at their nominal places with
+// scale s; every window's u_j carries Gaussian noise of noise_px, its information says σ_px.
+Problem one_tip_grid(int n, double s, double noise_px, unsigned seed, double sigma_px = 0.05) {
+  Problem P;
+  P.n_tips = 1;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0, 1);
+  const double px = 0.1, step = 160 * px;
+  for (int y = 0; y < n; ++y)
+    for (int x = 0; x < n; ++x) {
+      P.tiles.push_back(SolveTile{Eigen::Vector2d(x * step, y * step), px, 0});
+      TileTransform tr;
+      tr.scale = s;
+      tr.translation_nm = P.tiles.back().nominal_nm;
+      P.truth.push_back(tr);
+    }
+  const Eigen::Matrix2d info = Eigen::Matrix2d::Identity() / (sigma_px * sigma_px);
+  auto add = [&](int i, int j, bool horizontal) {
+    SolvePair p{i, j, {}, true};
+    for (int w = 0; w < 3; ++w) {
+      const Eigen::Vector2d ui =
+          horizontal ? Eigen::Vector2d(180, 33 + 66 * w) : Eigen::Vector2d(33 + 66 * w, 180);
+      const Eigen::Vector2d uj = P.truth[j].to_tile(P.truth[i].to_mosaic(ui, px), px) +
+                                 noise_px * Eigen::Vector2d(g(rng), g(rng));
+      p.windows.push_back(SolveWindow{ui, uj, info});
+    }
+    P.pairs.push_back(p);
+  };
+  for (int y = 0; y < n; ++y)
+    for (int x = 0; x < n; ++x) {
+      if (x + 1 < n) add(y * n + x, y * n + x + 1, true);
+      if (y + 1 < n) add(y * n + x, (y + 1) * n + x, false);
+    }
+  return P;
+}
+
+TEST(GlobalSolve, NoisyMatchesLeaveScaleAndPositionsUnbiased) {
+  // The noise sits in the measured points u_j. A residual whose noise term scales with the
+  // unknown scale lets least squares shrink the scale to shrink the noise (by 0.06 % here; the
+  // stitcher's windows are more confident and it was 0.6 %). One tip's overlaps all show the
+  // same displacement, so only the priors fix its scale: the data give T_k = T̄ + a·D_k, and
+  // the nominal positions N_k (spread Σ|N_k − N̄|² = s²·ΣD²) pull a to s with weight
+  // I = ΣD²/σ_T², the scale prior to 1 with 1/σ_s²: a = 1 + (s − 1)·I/(I + 1/σ_s²).
+  // Noise must not move the mean of that (200 seeds, within 3 standard errors; the spread is
+  // ~5e-5), nor the tiles' absolute positions by more than 0.03 px on average.
+  const SolveOptions o;
+  for (double s_true : {1.0, 1.003}) {
+    const Problem exact = one_tip_grid(3, s_true, 0.0, 99);
+    const SolveResult r0 = solve_global(exact.tiles, 1, exact.pairs, o);
+    Eigen::Vector2d mean_nominal(0, 0);
+    for (const SolveTile& t : exact.tiles) mean_nominal += t.nominal_nm / exact.tiles.size();
+    double spread_nm2 = 0;
+    for (const SolveTile& t : exact.tiles)
+      spread_nm2 += (t.nominal_nm - mean_nominal).squaredNorm();
+    const double info = spread_nm2 / (s_true * s_true) / (o.prior_sigma_nm * o.prior_sigma_nm);
+    const double ws = 1.0 / (o.scale_prior_sigma * o.scale_prior_sigma);
+    EXPECT_NEAR(r0.scale[0], 1.0 + (s_true - 1.0) * info / (info + ws), 1e-7);
+
+    double sum = 0, sum2 = 0, pos_err_px = 0;
+    const int seeds = 200;
+    for (int seed = 0; seed < seeds; ++seed) {
+      const Problem P = one_tip_grid(3, s_true, 0.05, 100 + seed);
+      const SolveResult r = solve_global(P.tiles, 1, P.pairs, o);
+      const double e = r.scale[0] - r0.scale[0];
+      sum += e;
+      sum2 += e * e;
+      for (std::size_t k = 0; k < P.tiles.size(); ++k)
+        pos_err_px += (r.translation_nm[k] - r0.translation_nm[k]).norm() / 0.1 /
+                      (seeds * static_cast<double>(P.tiles.size()));
+    }
+    const double mean = sum / seeds, sd = std::sqrt(std::max(0.0, sum2 / seeds - mean * mean));
+    std::printf(
+        "[global solve] true scale %.3f: noise-free solve %.6f (priors' share %.1f %%); 0.05 px "
+        "noise: mean scale change %.1e (sd %.1e), mean |T change| %.4f px\n",
+        s_true, r0.scale[0], 100 * ws / (info + ws), mean, sd, pos_err_px);
+    EXPECT_LT(std::abs(mean), 3 * sd / std::sqrt(seeds));
+    EXPECT_LT(sd, 2e-4);
+    EXPECT_LT(pos_err_px, 0.03);
+  }
 }
 
 TEST(GlobalSolve, ValidatesInput) {
