@@ -12,6 +12,12 @@ namespace stmarray::stitch {
 
 namespace {
 
+// Rounding slack, px: a tile's last pixel centre lands on (n − 1)·pixel only up to a few ulps
+// of its coordinates (30·0.1/0.1 = 29.999…), and flooring that, or testing u ≤ n − 1 strictly,
+// would drop the tile's last row or column. 1e-6 px is far above the rounding of coordinates
+// up to 10⁶ px and far below any position that means something.
+constexpr double kEdgeSlackPx = 1e-6;
+
 struct Placed {
   int c0, r0, c1, r1;                 // mosaic pixel bounding box (inclusive)
   Eigen::Matrix2d inv;                // mosaic nm → tile px (linear part)
@@ -58,8 +64,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
       }
   }
   m.origin_nm = Eigen::Vector2d(lo_x, lo_y);
-  const long cols = static_cast<long>(std::floor((hi_x - lo_x) / px)) + 1;
-  const long rows = static_cast<long>(std::floor((hi_y - lo_y) / px)) + 1;
+  const long cols = static_cast<long>(std::floor((hi_x - lo_x) / px + kEdgeSlackPx)) + 1;
+  const long rows = static_cast<long>(std::floor((hi_y - lo_y) / px + kEdgeSlackPx)) + 1;
   if (cols * rows > (1L << 28))
     throw std::invalid_argument("blend_mosaic: mosaic of " + std::to_string(cols) + "x" +
                                 std::to_string(rows) + " pixels is too large; raise pixel_nm");
@@ -121,8 +127,12 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
         float* out_h = m.height_nm.data() + static_cast<Eigen::Index>(r) * cols;
         float* out_w = m.weight.data() + static_cast<Eigen::Index>(r) * cols;
         for (int c = p.c0; c <= p.c1; ++c) {
-          const double ux = u0.x() + (c - p.c0) * du.x(), uy = u0.y() + (c - p.c0) * du.y();
-          if (!inside_linear(t.height_nm, ux, uy)) continue;
+          double ux = u0.x() + (c - p.c0) * du.x(), uy = u0.y() + (c - p.c0) * du.y();
+          if (ux < -kEdgeSlackPx || uy < -kEdgeSlackPx || ux > wmax_x + kEdgeSlackPx ||
+              uy > wmax_y + kEdgeSlackPx)
+            continue;
+          ux = std::clamp(ux, 0.0, wmax_x);  // within the slack: the edge pixel itself
+          uy = std::clamp(uy, 0.0, wmax_y);
           const float dx = static_cast<float>(std::min(ux, wmax_x - ux) + 0.5);
           const float dy = static_cast<float>(std::min(uy, wmax_y - uy) + 0.5);
           const float w = std::min(1.f, dx * inv_f) * std::min(1.f, dy * inv_f);

@@ -5,8 +5,10 @@
 // so weights fall linearly to the tile edges over F = feather_px pixels, and seams vanish
 // where tiles overlap. z̃_k is the levelled height (tile.hpp); extra channels present in every
 // tile are blended with the same weights, unlevelled. Samples are cubic (bilinear in the
-// outermost pixel ring). The mosaic pixel (0, 0) centre sits at origin_nm; pixels not covered
-// by any tile are 0 with weight 0. Parallel over bands of mosaic rows (no shared writes).
+// outermost pixel ring). The mosaic pixel (0, 0) centre sits at origin_nm; the grid spans every
+// tile's corner pixel centres, a point within 1e-6 px of a tile's edge counting as inside (so
+// rounding never drops a tile's last row or column: one tile gives a mosaic of its own shape,
+// weight > 0 everywhere); pixels not covered by any tile are 0 with weight 0. Parallel over bands of mosaic rows (no shared writes).
 #pragma once
 
 #include <map>

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 namespace stmarray::stitch {
 namespace {
 
@@ -52,6 +54,38 @@ TEST(Blend, UncoveredPixelsHaveZeroWeight) {
   EXPECT_EQ(m.height_nm(m.weight.rows() - 1, 0), 0.f);
   EXPECT_GT(m.weight(0, 0), 0.f);
   EXPECT_THROW(blend_mosaic(tiles, {tr[0]}, BlendOptions{}), std::invalid_argument);
+}
+
+TEST(Blend, OneTileGivesItsOwnGridWhateverTheRounding) {
+  // (hi − lo)/pixel for a tile of n pixels is n − 1 only up to rounding: 30·0.1/0.1 comes out
+  // as 29.999…, and flooring it dropped the tile's last row (31x45 at origin (2, 3) gave a
+  // 30x45 mosaic); the last column's u = cols − 1 + 1e-15 failed the strict inside test.
+  std::mt19937_64 rng(2024);
+  std::uniform_real_distribution<double> origin(-50.0, 50.0);
+  std::uniform_int_distribution<int> side(2, 70);
+  const double pixels[] = {0.06, 0.0625, 0.1, 0.125, 0.3, 0.0537};
+  int checked = 0;
+  for (int k = 0; k < 600; ++k) {
+    const int rows = side(rng), cols = side(rng);
+    Tile t;
+    t.height_nm = Image::Constant(rows, cols, 1.f);
+    t.pixel_nm = pixels[k % 6];
+    // origins on a 1 pm grid, as typed or read from a file, and arbitrary doubles
+    t.nominal_origin_nm = Eigen::Vector2d(origin(rng), origin(rng));
+    if (k % 2 == 0) t.nominal_origin_nm = (t.nominal_origin_nm * 1000).array().round() / 1000;
+    std::vector<TileTransform> tr(1);
+    tr[0].translation_nm = t.nominal_origin_nm;
+    const Mosaic m = blend_mosaic({t}, tr, BlendOptions{});
+    ASSERT_EQ(m.height_nm.rows(), rows)
+        << "pixel " << t.pixel_nm << " origin " << t.nominal_origin_nm.transpose();
+    ASSERT_EQ(m.height_nm.cols(), cols)
+        << "pixel " << t.pixel_nm << " origin " << t.nominal_origin_nm.transpose();
+    ASSERT_TRUE((m.weight > 0).all())
+        << "pixel " << t.pixel_nm << " origin " << t.nominal_origin_nm.transpose();
+    ASSERT_LT((m.height_nm - 1.f).abs().maxCoeff(), 1e-6f);
+    ++checked;
+  }
+  EXPECT_EQ(checked, 600);
 }
 
 }  // namespace

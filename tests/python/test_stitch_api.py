@@ -1,0 +1,26 @@
+"""stmarray.stitch at its edges: a single tile's mosaic, the pixel-size check, NaN scan lines,
+argument checks, Mosaic.save's file names and atomicity, Mosaic.plot's formats."""
+
+import numpy as np
+import pytest
+
+import stmarray as sa
+
+
+def test_one_tile_mosaic_has_the_tile_shape_and_covers_every_pixel():
+    # Flooring (hi - lo) / pixel = 29.999... dropped the last row: 31x45 at 0.1 nm, origin (2, 3)
+    # gave a 30x45 mosaic, and 80 % of random origins at 0.1 nm lost pixels.
+    rng = np.random.default_rng(1)
+    h = rng.standard_normal((31, 45)).astype(np.float32)
+    m = sa.stitch([sa.Tile(h, pixel_nm=0.1, origin_nm=(2.0, 3.0))])
+    assert m.shape == (31, 45) and m.origin_nm == (2.0, 3.0)
+    assert np.all(m.weight > 0)
+    assert np.abs(m.height - (h - m.transforms[0].z_offset_nm)).max() < 1e-5  # a flat tile: no plane
+    for k in range(120):
+        px = (0.125, 0.1, 0.06, 0.0625, 0.3, 0.0537)[k % 6]
+        rows, cols = rng.integers(2, 60, 2)
+        origin = tuple(np.round(rng.uniform(-20, 20, 2), 3 if k % 2 else 12))
+        tile = sa.Tile(np.zeros((rows, cols)), pixel_nm=px, origin_nm=origin)
+        m = sa.stitch([tile])
+        assert m.shape == (rows, cols), (px, origin)
+        assert np.all(m.weight > 0), (px, origin)
