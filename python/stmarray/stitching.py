@@ -54,7 +54,7 @@ import numpy as np
 
 from . import _core
 from ._args import _flag, _int as _count, _number_or_pair, _positive, _real
-from .io import _pair, write_gsf
+from .io import _pair
 from .progress import ProgressBar
 
 __all__ = ["Mosaic", "PairMatch", "StitchSummary", "Tile", "TileTransform", "WindowMatch", "prior_uncertainty_for",
@@ -62,9 +62,6 @@ __all__ = ["Mosaic", "PairMatch", "StitchSummary", "Tile", "TileTransform", "Win
 
 _CHANNEL_NAME = re.compile(r"^[A-Za-z0-9_]+$")
 _RESERVED_CHANNELS = ("height", "weight")
-# Units from the project's naming convention (quantity_unit), for the GSF ZUnits of channels.
-_UNIT_SUFFIXES = (("_A_per_m", "A/m"), ("_eV", "eV"), ("_nm", "nm"), ("_pA", "pA"), ("_nA", "nA"),
-                  ("_A", "A"), ("_V", "V"), ("_S", "S"), ("_hz", "Hz"), ("_Hz", "Hz"))
 
 
 def _int(value, what: str) -> int:
@@ -519,81 +516,29 @@ class Mosaic:
              tiles: bool = False) -> list[str]:
         """Write the mosaic as Gwyddion files plus a JSON sidecar; returns the paths written.
 
-        For ``path = "out/mosaic.gsf"`` (or "out/mosaic"): ``mosaic.gsf`` (height, in metres),
-        ``mosaic_weight.gsf``, ``mosaic_<channel>.gsf`` for every channel, with ``tiles=True``
-        also ``mosaic_tile<id>_height.gsf`` / ``mosaic_tile<id>_<channel>.gsf`` (raw tiles placed
-        by their solved translation; scale and rotation in the extra keys), and last
+        For ``path = "out/mosaic.gsf"`` (or the stem "out/mosaic"): ``mosaic.gsf`` (height, in
+        metres), ``mosaic_weight.gsf``, ``mosaic_<channel>.gsf`` for every channel, with
+        ``tiles=True`` also ``mosaic_tile<id>_height.gsf`` / ``mosaic_tile<id>_<channel>.gsf`` (raw
+        tiles placed by their solved translation; scale and rotation in the extra keys), and last
         ``mosaic.json`` (scan parameters ``metadata``, ``seeds``, mosaic geometry, summary,
-        per-tile transforms, per-pair flags and residuals). Every file is written atomically and
-        the sidecar last, so a complete sidecar means a complete set. Channel units come from
-        ``channel_units`` or the channel name's unit suffix (``didz_A_per_m`` -> "A/m").
+        per-tile transforms, per-pair flags and residuals). Missing folders are made. Channel
+        units come from ``channel_units`` or the channel name's unit suffix (``didz_A_per_m`` ->
+        "A/m").
+
+        All or nothing: every name is checked before anything is written, the whole set is
+        written beside its final names, and only then do the files take their names, the
+        sidecar last. A save that fails (bad metadata, a full disk, a name taken by a directory)
+        leaves the set already there as it was; only an OS error during the final renames
+        leaves a set without sidecar, so a sidecar always means a complete set.
+
+        Raises:
+            ValueError: a folder as ``path``, invalid seeds, units or metadata.
+            IsADirectoryError: a name of the set is taken by a directory.
+            OSError: a file cannot be written.
         """
-        path = os.fspath(path)
-        stem = path[:-4] if path.lower().endswith(".gsf") else path
-        if not os.path.basename(stem):
-            raise ValueError(f"save: {path!r} names a directory; give a file name (e.g. 'out/mosaic.gsf')")
-        tiles = _flag("tiles", tiles)
-        units = dict(channel_units or {})
-        for name, value in dict(seeds or {}).items():
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
-                raise ValueError(f"seeds[{name!r}] must be an integer in [0, 2**64), got {value!r}")
-        for name, unit in units.items():
-            if not isinstance(unit, str) or "\n" in unit or "\r" in unit:
-                raise ValueError(f"channel_units[{name!r}] must be a one-line str, got {unit!r}")
-        parent = os.path.dirname(stem)
-        if parent:
-            os.makedirs(parent, exist_ok=True)
-        # The whole set is written beside its final names first (".pending"): the sidecar first,
-        # which checks everything it holds (metadata, seeds). Only once every file is written
-        # does the old sidecar go, the new files take their names, and the new sidecar last. A
-        # save that fails while writing (bad metadata, a full disk, a name taken by a directory)
-        # leaves the set that was there as it was; one that fails while renaming leaves no
-        # sidecar, so no sidecar ever describes files it did not write.
-        sidecar = stem + ".json"
-        staged: list[str] = []
-        _core.stitch.write_stitch_sidecar(sidecar + ".pending", self._result, metadata, seeds)
-        try:
-            self._write_gsf_set(stem, units, tiles, staged)
-        except BaseException:
-            for final in staged + [sidecar]:
-                if os.path.exists(final + ".pending"):
-                    os.remove(final + ".pending")
-            raise
-        try:
-            if os.path.exists(sidecar):
-                os.remove(sidecar)
-            for final in staged:
-                os.replace(final + ".pending", final)
-            os.replace(sidecar + ".pending", sidecar)
-        except BaseException:
-            for final in staged + [sidecar]:  # what is not in place yet
-                if os.path.exists(final + ".pending"):
-                    os.remove(final + ".pending")
-            raise
-        return staged + [sidecar]
+        from ._mosaic_save import save_mosaic
 
-    def _write_gsf_set(self, stem: str, units: dict, tiles: bool, staged: list[str]) -> None:
-        """Every GSF file of the set, each to its final name + ".pending" (appended to ``staged``)."""
-        def put(final: str, image, **kw) -> None:
-            write_gsf(final + ".pending", image, **kw)
-            staged.append(final)
-
-        put(stem + ".gsf", self.height * np.float32(1e-9), pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-            title="mosaic height", z_units="m")
-        put(stem + "_weight.gsf", self.weight, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-            title="mosaic weight", z_units="")
-        for name, img in self.channels.items():
-            put(f"{stem}_{name}.gsf", img, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-                title=f"mosaic {name}", z_units=units.get(name, _units_of(name)))
-        if tiles:
-            for tile, tr in zip(self.tiles, self.transforms):
-                extra = {"Id": tr.id, "Tip": tr.tip, "Scale": repr(tr.scale), "RotationRad": repr(tr.rotation_rad)}
-                base = f"{stem}_tile{tr.id}"
-                put(base + "_height.gsf", tile.height_nm * np.float32(1e-9), pixel_nm=tile.pixel_nm,
-                    origin_nm=tr.translation_nm, title=f"tile {tr.id} height", z_units="m", extra=extra)
-                for name, img in tile.channels.items():
-                    put(f"{base}_{name}.gsf", img, pixel_nm=tile.pixel_nm, origin_nm=tr.translation_nm,
-                        title=f"tile {tr.id} {name}", z_units=units.get(name, _units_of(name)), extra=extra)
+        return save_mosaic(self, path, metadata=metadata, seeds=seeds, channel_units=channel_units, tiles=tiles)
 
     def plot(self, path: str | os.PathLike | None = None, *, channel: str = "height", show_flags: bool = True,
              show_tiles: bool = False, cmap: str = "afmhot", title: str | None = None, dpi: int = 150,
@@ -622,13 +567,6 @@ class Mosaic:
                 f"{rows * self.pixel_nm:.1f} nm, {len(self.tiles)} tiles, {s.pairs} pairs: ok {s.ok}, "
                 f"ambiguous {s.ambiguous}, no_match {s.no_match}, low_overlap {s.low_overlap}, outlier "
                 f"{s.outlier}, sheared {s.sheared}; residual RMS {s.residual_rms_px:.3f} px, channels {sorted(self.channels)})")
-
-
-def _units_of(name: str) -> str:
-    for suffix, unit in _UNIT_SUFFIXES:
-        if name.endswith(suffix):
-            return unit
-    return ""
 
 
 def prior_uncertainty_for(calibration, *, time_s: float, field_nm: float | None = None) -> float:

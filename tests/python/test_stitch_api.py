@@ -24,3 +24,32 @@ def test_one_tile_mosaic_has_the_tile_shape_and_covers_every_pixel():
         m = sa.stitch([tile])
         assert m.shape == (rows, cols), (px, origin)
         assert np.all(m.weight > 0), (px, origin)
+
+
+def _overlapping_pair(with_channel=False, offset=0.0):
+    rng = np.random.default_rng(3)
+    h = rng.standard_normal((40, 60))
+    tiles = []
+    for k, x0 in enumerate((0.0, 3.0)):
+        part = h[:, 30 * k:30 * k + 30] + offset
+        chans = {"didz_A_per_m": np.ones(part.shape)} if with_channel else None
+        tiles.append(sa.Tile(part, pixel_nm=0.1, origin_nm=(x0, 0.0), id=k, channels=chans))
+    return sa.stitch(tiles, estimate_similarity=False)
+
+
+def _listing(folder):
+    return {p.name: (p.read_bytes() if p.is_file() else "<dir>") for p in sorted(folder.iterdir())}
+
+
+def test_a_save_whose_final_name_is_a_directory_changes_nothing(tmp_path):
+    # The old sidecar was deleted and m.gsf, m_weight.gsf renamed over before the rename onto
+    # the directory failed: the docstring promises the previous set stays as it was.
+    old, new = _overlapping_pair(), _overlapping_pair(with_channel=True, offset=1.0)
+    old.save(tmp_path / "m.gsf")
+    (tmp_path / "m_didz_A_per_m.gsf").mkdir()
+    before = _listing(tmp_path)
+    with pytest.raises(IsADirectoryError, match="m_didz_A_per_m.gsf"):
+        new.save(tmp_path / "m.gsf")
+    assert _listing(tmp_path) == before  # the old set, nothing pending left behind
+    (tmp_path / "m_didz_A_per_m.gsf").rmdir()
+    assert len(new.save(tmp_path / "m.gsf")) == 4  # height, weight, channel, sidecar

@@ -400,13 +400,15 @@ def test_a_save_that_fails_leaves_the_set_already_there_untouched(stitched, tmp_
     os.rmdir(str(stem) + "_didz_A_per_m.gsf.pending")
     after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o")}
     assert after == before  # the old set, and no .pending left behind
-    # A name taken when the set is renamed into place: no sidecar, no .pending left.
+    # A final name taken by a directory is found before anything is written (it used to fail
+    # while renaming, after the old sidecar was gone): the set on disk stays as it is.
     os.remove(str(stem) + "_weight.gsf")
     os.mkdir(str(stem) + "_weight.gsf")
-    with pytest.raises(OSError):
+    before = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o") if f != "m_weight.gsf"}
+    with pytest.raises(IsADirectoryError):
         other.save(str(stem) + ".gsf")
-    left = os.listdir(tmp_path / "o")
-    assert not any(f.endswith(".pending") for f in left) and "m.json" not in left
+    after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o") if f != "m_weight.gsf"}
+    assert after == before and os.path.isdir(str(stem) + "_weight.gsf")
 
 
 def test_stitch_options_are_checked_for_type_and_range_before_the_stitch(stitched):
