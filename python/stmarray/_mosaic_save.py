@@ -2,9 +2,12 @@
 
 Names, for ``path`` "out/mosaic.gsf" (".gsf" in any case) or the stem "out/mosaic":
 mosaic.gsf (height, m), mosaic_weight.gsf, mosaic_<channel>.gsf, with tiles
-mosaic_tile<id>_height.gsf / mosaic_tile<id>_<channel>.gsf, and mosaic.json.
+mosaic_tile<id>_height.gsf / mosaic_tile<id>_<channel>.gsf, and mosaic.json. A path ending in
+another file type's extension (.png, .json, .npz, ...) is refused: it is a mix-up with
+Mosaic.plot or the sidecar, and the set would be named "c.png.gsf", "c.png.json". Any other dot
+belongs to the stem ("run.v2" -> run.v2.gsf).
 
-Order: every name is checked first (none may be a directory); then the
+Order: every name is checked first (none may be a directory, the folder must be one); then the
 whole set is written beside its final names (".pending"), the sidecar first, which checks what
 it holds (metadata, seeds); only then does the old sidecar go, the files take their names and
 the new sidecar comes last. So a save that fails before the renames leaves the set that was
@@ -27,6 +30,10 @@ from .io import write_gsf
 # Units from the project's naming convention (quantity_unit), for the GSF ZUnits of channels.
 _UNIT_SUFFIXES = (("_A_per_m", "A/m"), ("_eV", "eV"), ("_nm", "nm"), ("_pA", "pA"), ("_nA", "nA"),
                   ("_A", "A"), ("_V", "V"), ("_S", "S"), ("_hz", "Hz"), ("_Hz", "Hz"))
+# Extensions of files that a mosaic's set is not: images, documents, NumPy, text, the sidecar.
+_OTHER_EXTENSIONS = frozenset({".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".gif", ".webp", ".pdf",
+                               ".svg", ".eps", ".ps", ".json", ".npy", ".npz", ".csv", ".txt", ".gwy"})
+
 
 def units_of(name: str) -> str:
     for suffix, unit in _UNIT_SUFFIXES:
@@ -36,11 +43,27 @@ def units_of(name: str) -> str:
 
 
 def gsf_stem(path: str) -> str:
-    """The set's stem for ``path`` (module docstring); ValueError for a folder."""
+    """The set's stem for ``path`` (module docstring); ValueError for a folder or another type."""
     stem = path[:-4] if path.lower().endswith(".gsf") else path
     if not os.path.basename(stem):
         raise ValueError(f"save: {path!r} names a directory; give a file name (e.g. 'out/mosaic.gsf')")
+    ext = os.path.splitext(stem)[1]
+    if ext.lower() in _OTHER_EXTENSIONS:
+        raise ValueError(f"save: {path!r} ends in {ext!r}, but save writes Gwyddion files (.gsf) and a .json "
+                         f"sidecar; give 'name.gsf' or the stem 'name' (for a picture: Mosaic.plot({path!r}))")
     return stem
+
+
+def _check_folder(folder: str, path: str) -> None:
+    """The nearest existing ancestor of ``folder`` must be a folder (makedirs would say "File exists")."""
+    here = os.path.abspath(folder)
+    while not os.path.exists(here):
+        parent = os.path.dirname(here)
+        if parent == here:
+            return
+        here = parent
+    if not os.path.isdir(here):
+        raise NotADirectoryError(f"save: '{here}' is a file, not a folder, so it cannot hold {path!r}")
 
 
 def _gsf_files(mosaic, stem: str, units: Mapping[str, str], tiles: bool
@@ -89,6 +112,8 @@ def save_mosaic(mosaic, path, *, metadata=None, seeds=None, channel_units=None, 
         twice = sorted({f for f in finals if finals.count(f) > 1})
         raise ValueError(f"save: the set would write {twice} twice (a channel named like a tile file?)")
     parent = os.path.dirname(stem)
+    if parent:
+        _check_folder(parent, path)
     for name in finals + [f + ".pending" for f in finals]:
         if os.path.isdir(name):
             raise IsADirectoryError(f"save: {name!r} is a directory, and the set needs that name for a file; "

@@ -521,9 +521,11 @@ class Mosaic:
         ``tiles=True`` also ``mosaic_tile<id>_height.gsf`` / ``mosaic_tile<id>_<channel>.gsf`` (raw
         tiles placed by their solved translation; scale and rotation in the extra keys), and last
         ``mosaic.json`` (scan parameters ``metadata``, ``seeds``, mosaic geometry, summary,
-        per-tile transforms, per-pair flags and residuals). Missing folders are made. Channel
-        units come from ``channel_units`` or the channel name's unit suffix (``didz_A_per_m`` ->
-        "A/m").
+        per-tile transforms, per-pair flags and residuals). A path ending in another file type's
+        extension (".png", ".json", ".npz", ...) is refused (ValueError) rather than giving
+        "c.png.gsf"; other dots belong to the stem ("run.v2" -> "run.v2.gsf"). Missing folders are
+        made. Channel units come from ``channel_units`` or the channel name's unit suffix
+        (``didz_A_per_m`` -> "A/m").
 
         All or nothing: every name is checked before anything is written, the whole set is
         written beside its final names, and only then do the files take their names, the
@@ -532,8 +534,10 @@ class Mosaic:
         leaves a set without sidecar, so a sidecar always means a complete set.
 
         Raises:
-            ValueError: a folder as ``path``, invalid seeds, units or metadata.
+            ValueError: a folder or a non-GSF extension as ``path``, invalid seeds, units or
+                metadata.
             IsADirectoryError: a name of the set is taken by a directory.
+            NotADirectoryError: the folder to write in is a file.
             OSError: a file cannot be written.
         """
         from ._mosaic_save import save_mosaic

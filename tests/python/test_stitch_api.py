@@ -53,3 +53,19 @@ def test_a_save_whose_final_name_is_a_directory_changes_nothing(tmp_path):
     assert _listing(tmp_path) == before  # the old set, nothing pending left behind
     (tmp_path / "m_didz_A_per_m.gsf").rmdir()
     assert len(new.save(tmp_path / "m.gsf")) == 4  # height, weight, channel, sidecar
+
+
+def test_save_names_gsf_files_refuses_other_extensions_and_a_file_as_folder(tmp_path):
+    m = _overlapping_pair()
+    written = m.save(tmp_path / "b.GSF")
+    assert sorted(p.rsplit("/", 1)[-1] for p in written) == ["b.gsf", "b.json", "b_weight.gsf"]
+    assert [p.rsplit("/", 1)[-1] for p in m.save(tmp_path / "run.v2")][0] == "run.v2.gsf"  # a stem
+    for name in ("c.png", "c.PDF", "c.json", "c.npz"):
+        with pytest.raises(ValueError, match="Gwyddion"):
+            m.save(tmp_path / name)
+    assert not any(p.name.startswith("c") for p in tmp_path.iterdir())
+    (tmp_path / "a.gsf").write_bytes(b"x")
+    for bad in ("a.gsf/x.gsf", "a.gsf/deeper/x.gsf"):
+        with pytest.raises(NotADirectoryError, match="a.gsf' is a file, not a folder"):
+            m.save(tmp_path / bad)
+    assert (tmp_path / "a.gsf").read_bytes() == b"x"
