@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <mutex>
 #include <stdexcept>
@@ -236,15 +237,29 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
   const int n = static_cast<int>(tiles.size());
   if (n == 0) return res;
   double px_mean = 0;
-  for (const Tile& t : tiles) px_mean += t.pixel_nm;
+  int k_min = 0, k_max = 0;
+  for (int k = 0; k < n; ++k) {
+    px_mean += tiles[k].pixel_nm;
+    if (tiles[k].pixel_nm < tiles[k_min].pixel_nm) k_min = k;
+    if (tiles[k].pixel_nm > tiles[k_max].pixel_nm) k_max = k;
+  }
   px_mean /= n;
-  for (const Tile& t : tiles)
-    if (std::abs(t.pixel_nm / px_mean - 1) > 0.005)
-      throw std::invalid_argument("stitch: tile " + std::to_string(t.id) + " has pixel_nm " +
-                                  std::to_string(t.pixel_nm) + ", mean is " +
-                                  std::to_string(px_mean) +
-                                  "; resample tiles to one pixel size "
-                                  "(within 0.5 %) first");
+  // between any two tiles, i.e. largest against smallest (against the mean, two tiles 1 %
+  // apart would each be within 0.5 %); 0.5 % itself, up to rounding, is within
+  const double spread = tiles[k_max].pixel_nm / tiles[k_min].pixel_nm - 1;
+  if (spread > 0.005 + 1e-12) {
+    auto who = [&](int k) {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "tile %d (id %d) has pixel_nm %.6g", k, tiles[k].id,
+                    tiles[k].pixel_nm);
+      return std::string(buf);
+    };
+    char pct[32];
+    std::snprintf(pct, sizeof pct, "%.2f %%", 100 * spread);
+    throw std::invalid_argument("stitch: pixel sizes differ by " + std::string(pct) + " (" +
+                                who(k_max) + ", " + who(k_min) +
+                                "); resample tiles to one pixel size (within 0.5 %) first");
+  }
   const int threads = thread_count(opt.threads);
 
   // tips → compact indices

@@ -69,3 +69,17 @@ def test_save_names_gsf_files_refuses_other_extensions_and_a_file_as_folder(tmp_
         with pytest.raises(NotADirectoryError, match="a.gsf' is a file, not a folder"):
             m.save(tmp_path / bad)
     assert (tmp_path / "a.gsf").read_bytes() == b"x"
+
+
+def test_pixel_sizes_more_than_half_a_percent_apart_are_refused():
+    # Each tile was compared with the mean, so two tiles 1 % apart (0.5 % from their mean each)
+    # and even 0.06 vs 0.09 nm in a larger set could pass; the docs say any two within 0.5 %.
+    h = np.random.default_rng(0).standard_normal((40, 40))
+    for p2, pct in ((0.0606, "1.00"), (0.09, "50.00")):
+        with pytest.raises(ValueError, match=rf"pixel sizes differ by {pct} % \(tile 1 \(id 1\) has pixel_nm "):
+            sa.stitch([sa.Tile(h, pixel_nm=0.06, origin_nm=(0, 0)), sa.Tile(h, pixel_nm=p2, origin_nm=(3, 0))])
+    three = [sa.Tile(h, pixel_nm=px, origin_nm=(3 * k, 0)) for k, px in enumerate((0.06, 0.06, 0.0604))]
+    with pytest.raises(ValueError, match="within 0.5 %"):
+        sa.stitch(three)
+    m = sa.stitch([sa.Tile(h, pixel_nm=0.06, origin_nm=(0, 0)), sa.Tile(h, pixel_nm=0.06024, origin_nm=(3, 0))])
+    assert len(m.transforms) == 2  # 0.4 % apart

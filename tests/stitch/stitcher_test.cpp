@@ -272,6 +272,21 @@ TEST(Stitcher, RejectsInvalidInput) {
   std::vector<Tile> bad = syn.tiles;
   bad[1].pixel_nm *= 1.02;
   EXPECT_THROW(stitch(bad), std::invalid_argument);
+  // 0.5 % between any two tiles, not from the mean: one tile of four 0.6 % off is only 0.45 %
+  // from the mean, and two tiles 1 % apart are each 0.5 % from theirs
+  bad = syn.tiles;
+  bad[1].pixel_nm *= 1.006;
+  EXPECT_THROW(stitch(bad), std::invalid_argument);
+  bad[1].pixel_nm = syn.tiles[1].pixel_nm * 1.004;
+  EXPECT_NO_THROW(stitch(bad));
+  try {
+    bad = {syn.tiles[0], syn.tiles[1]};
+    bad[1].pixel_nm *= 1.01;
+    stitch(bad);
+    ADD_FAILURE() << "pixel sizes 1 % apart were accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("differ by 1.00 %"), std::string::npos) << e.what();
+  }
   bad = syn.tiles;
   bad[1].id = bad[0].id;
   EXPECT_THROW(stitch(bad), std::invalid_argument);
