@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <thread>
 
@@ -17,6 +18,12 @@ namespace {
 // would drop the tile's last row or column. 1e-6 px is far above the rounding of coordinates
 // up to 10⁶ px and far below any position that means something.
 constexpr double kEdgeSlackPx = 1e-6;
+
+// A sample's weight from the share of its bilinear support that has data: 1 with all of it,
+// falling to 0 at half, so a sample nearer to a pixel without data than to one with data is
+// never taken from its neighbours (that would extend a line across a lost one), and no weight
+// jumps where data ends (no seam where another tile takes over).
+float data_weight(float share) noexcept { return std::clamp(2.f * share - 1.f, 0.f, 1.f); }
 
 struct Placed {
   int c0, r0, c1, r1;                 // mosaic pixel bounding box (inclusive)
@@ -104,6 +111,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
   m.height_nm = Image::Zero(rows, cols);
   m.weight = Image::Zero(rows, cols);
   std::vector<Image*> ch_out;
+  // a channel's own weights: a channel sample without data (NaN) counts for that channel only
+  std::vector<Image> ch_weight(names.size(), Image::Zero(rows, cols));
   for (const std::string& name : names) {
     m.channels[name] = Image::Zero(rows, cols);
     ch_out.push_back(&m.channels[name]);
@@ -133,15 +142,25 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
             continue;
           ux = std::clamp(ux, 0.0, wmax_x);  // within the slack: the edge pixel itself
           uy = std::clamp(uy, 0.0, wmax_y);
+          float share;  // of the height's support that has data
+          const float z = sample_with_data(t.height_nm, ux, uy, share);
+          const float have = data_weight(share);
+          if (have <= 0.f) continue;
           const float dx = static_cast<float>(std::min(ux, wmax_x - ux) + 0.5);
           const float dy = static_cast<float>(std::min(uy, wmax_y - uy) + 0.5);
-          const float w = std::min(1.f, dx * inv_f) * std::min(1.f, dy * inv_f);
+          const float w = have * std::min(1.f, dx * inv_f) * std::min(1.f, dy * inv_f);
           const float lev =
               z0 + sx * static_cast<float>(ux - p.xc) + sy * static_cast<float>(uy - p.yc);
-          out_h[c] += w * (sample(t.height_nm, ux, uy) - lev);
+          out_h[c] += w * (z - lev);
           out_w[c] += w;
-          for (std::size_t n = 0; n < ch_out.size(); ++n)
-            (*ch_out[n])(r, c) += w * sample(*p.channel[n], ux, uy);
+          for (std::size_t n = 0; n < ch_out.size(); ++n) {
+            float ch_share;
+            const float v = sample_with_data(*p.channel[n], ux, uy, ch_share);
+            const float ch_have = data_weight(ch_share);
+            if (ch_have <= 0.f) continue;
+            (*ch_out[n])(r, c) += w * ch_have * v;
+            ch_weight[n](r, c) += w * ch_have;
+          }
         }
       }
     }
@@ -150,7 +169,11 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
         const float w = m.weight(r, c);
         if (w > 0) {
           m.height_nm(r, c) /= w;
-          for (Image* o : ch_out) (*o)(r, c) /= w;
+          for (std::size_t n = 0; n < ch_out.size(); ++n) {
+            const float wc = ch_weight[n](r, c);
+            (*ch_out[n])(r, c) =
+                wc > 0 ? (*ch_out[n])(r, c) / wc : std::numeric_limits<float>::quiet_NaN();
+          }
         }
       }
   };

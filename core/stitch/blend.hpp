@@ -8,7 +8,12 @@
 // outermost pixel ring). The mosaic pixel (0, 0) centre sits at origin_nm; the grid spans every
 // tile's corner pixel centres, a point within 1e-6 px of a tile's edge counting as inside (so
 // rounding never drops a tile's last row or column: one tile gives a mosaic of its own shape,
-// weight > 0 everywhere); pixels not covered by any tile are 0 with weight 0. Parallel over bands of mosaic rows (no shared writes).
+// weight > 0 everywhere); pixels not covered by any tile are 0 with weight 0.
+// Pixels without data (NaN): a sample whose support holds one is the bilinear mean of the finite
+// neighbours, its weight w_k scaled by max(0, 2·share − 1) with share the part of the bilinear
+// weight they carry (sample_with_data): 0 within half a pixel of a lost pixel's centre, full on
+// the lines beside it. The mosaic takes such places from other tiles, or has weight 0 there. A channel sample without data counts for that
+// channel only; a covered pixel no tile has the channel for is NaN in it. Parallel over bands of mosaic rows (no shared writes).
 #pragma once
 
 #include <map>

@@ -8,6 +8,7 @@
 // Callers check bounds with inside_cubic()/inside_linear() before sampling.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/io/image.hpp"
@@ -58,6 +59,32 @@ inline float sample_linear(const io::Image& im, double x, double y) noexcept {
 // Cubic where the 4x4 support fits, bilinear in the outermost pixel ring.
 inline float sample(const io::Image& im, double x, double y) noexcept {
   return inside_cubic(im, x, y) ? sample_cubic(im, x, y) : sample_linear(im, x, y);
+}
+
+// sample(), for images with pixels without data (NaN): where its support holds one, the
+// bilinear mean of the finite neighbours instead, so one lost pixel does not take its whole
+// cubic support with it. `share` is the part of the bilinear weight those neighbours carry
+// (1 with full data; 0 with none, the result then meaningless): the caller's measure of how
+// much the sample can be trusted (blend.hpp).
+inline float sample_with_data(const io::Image& im, double x, double y, float& share) noexcept {
+  const float v = sample(im, x, y);
+  share = 1.f;
+  if (std::isfinite(v)) return v;
+  const int ix = std::min(static_cast<int>(x), static_cast<int>(im.cols()) - 2);
+  const int iy = std::min(static_cast<int>(y), static_cast<int>(im.rows()) - 2);
+  const float fx = static_cast<float>(x - ix), fy = static_cast<float>(y - iy);
+  const float* r0 = im.data() + static_cast<Eigen::Index>(iy) * im.cols() + ix;
+  const float* r1 = r0 + im.cols();
+  const float w[4] = {(1 - fy) * (1 - fx), (1 - fy) * fx, fy * (1 - fx), fy * fx};
+  const float z[4] = {r0[0], r0[1], r1[0], r1[1]};
+  float sum = 0.f;
+  share = 0.f;
+  for (int k = 0; k < 4; ++k)
+    if (std::isfinite(z[k]) && w[k] > 0.f) {
+      sum += w[k] * z[k];
+      share += w[k];
+    }
+  return share > 0.f ? sum / share : 0.f;
 }
 
 }  // namespace stmarray::stitch

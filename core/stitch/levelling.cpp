@@ -34,6 +34,7 @@ std::vector<Sample> overlap_samples(const Tile& a, const TileTransform& ta, cons
           tb.to_tile(ta.to_mosaic(Eigen::Vector2d(c, r), a.pixel_nm), b.pixel_nm);
       if (!inside_cubic(b.height_nm, ub.x(), ub.y())) continue;
       const double d = a.height_nm(r, c) - sample_cubic(b.height_nm, ub.x(), ub.y());
+      if (!std::isfinite(d)) continue;  // no data in a, or in b's cubic support
       out.push_back(Sample{(c - aci) * a.pixel_nm, (r - ari) * a.pixel_nm,
                            (ub.x() - bcj) * b.pixel_nm, (ub.y() - brj) * b.pixel_nm, d});
     }

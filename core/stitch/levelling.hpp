@@ -3,7 +3,7 @@
 // Levelled height of tile k at tile coordinates x_t (nm, about the tile centre, tile.hpp):
 //   z̃_k = z_k − L_k(x_t),   L_k = z0_k + gx_k·x_t + gy_k·y_t
 // Every overlap sample (tile i pixel u_i, the same place u_j in tile j, cubic-interpolated)
-// gives d = z_i(u_i) − z_j(u_j) = L_i(x_i) − L_j(x_j) + noise. Robustness: per pair a plane is
+// gives d = z_i(u_i) − z_j(u_j) = L_i(x_i) − L_j(x_j) + noise (none where either has no data). Robustness: per pair a plane is
 // fitted to d by Huber IRLS (k·σ_MAD) and its weights are kept, so defects and the edges of
 // steps that are imperfectly registered do not bias the solve. Step heights are preserved by
 // construction: both tiles see the same step at the same place, so it cancels in d, and an

@@ -90,6 +90,7 @@ bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vec
   Eigen::Matrix<double, 6, 6> JtJ;
   Eigen::Matrix<double, 6, 1> Jte;
   double sse = 0;
+  long used = 0;  // residuals with data (a pixel without data in a or b leaves its own out)
   iterations = 0;
   for (int it = 0; it < opt.lk_max_iterations; ++it) {
     ++iterations;
@@ -111,6 +112,7 @@ bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vec
     JtJ.setZero();
     Jte.setZero();
     sse = 0;
+    used = 0;
     const double g = p(2), c0 = p(3), cx = p(4), cy = p(5);
     for (int r = 0; r < H; ++r) {
       const float* t = a.data() + static_cast<Eigen::Index>(w.r0 + r) * a.cols() + w.c0;
@@ -129,15 +131,18 @@ bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vec
                          wy.dw[3] * v0[c + 3 * W];
         const double x = (c - xc) * xs;
         const double e = val - g * t[c] - c0 - cx * x - cy * y;
+        if (!std::isfinite(e) || !std::isfinite(gx) || !std::isfinite(gy)) continue;  // no data
         Eigen::Matrix<double, 6, 1> j;
         j << gx, gy, -t[c], -1.0, -x, -y;
         Jr.selfadjointView<Eigen::Upper>().rankUpdate(j);
         er += j * e;
         sse += e * e;
+        ++used;
       }
       JtJ += Jr.selfadjointView<Eigen::Upper>();
       Jte += er;
     }
+    if (2 * used < static_cast<long>(W) * H) return false;  // most of the window has no data
     const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(JtJ);
     if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return false;
     const Eigen::Matrix<double, 6, 1> step = -ldlt.solve(Jte);
@@ -147,7 +152,7 @@ bool refine_shift(const Image& a, const Image& b, const PixelRect& w, Eigen::Vec
     if (step.head<2>().cwiseAbs().maxCoeff() < opt.lk_tolerance_px) break;
   }
   s = p.head<2>();
-  const double dof = std::max(1.0, static_cast<double>(W) * H - 6.0);
+  const double dof = std::max(1.0, static_cast<double>(used) - 6.0);
   const double sigma2 = std::max(sse / dof, 1e-30);
   // covariance of the shift = σ²·[(JᵀJ)⁻¹]₂ₓ₂ (marginal over the photometric terms)
   const Eigen::Matrix<double, 6, 6> cov = sigma2 * JtJ.inverse();
@@ -177,8 +182,17 @@ Correlation correlate(const Image& a, const Image& b, const PixelRect& win,
   const int bcols = win.cols + 2 * M.x(), brows = win.rows + 2 * M.y();
   if (bc0 - 1 < 0 || br0 - 1 < 0 || bc0 + bcols + 2 > b.cols() || br0 + brows + 2 > b.rows())
     return c;
-  cv::matchTemplate(view(b, bc0, br0, bcols, brows), view(a, win.c0, win.r0, win.cols, win.rows),
-                    c.ncc, cv::TM_CCOEFF_NORMED);  // (2My+1) x (2Mx+1)
+  // Pixels without data (NaN) correlate as the plane they were removed from (0): a copy only
+  // where there are any.
+  auto without_nan = [](cv::Mat m) {
+    if (cv::checkRange(m, true)) return m;
+    cv::Mat filled = m.clone();
+    cv::patchNaNs(filled, 0.0);
+    return filled;
+  };
+  cv::matchTemplate(without_nan(view(b, bc0, br0, bcols, brows)),
+                    without_nan(view(a, win.c0, win.r0, win.cols, win.rows)), c.ncc,
+                    cv::TM_CCOEFF_NORMED);  // (2My+1) x (2Mx+1)
   cv::patchNaNs(c.ncc, -1.0);
   c.in_bounds = true;
   return c;

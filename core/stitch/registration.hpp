@@ -28,6 +28,9 @@
 //     z offset and tilt), iterated to |Δs| < lk_tolerance_px.
 //  4. information = (σ²·(JᵀJ)⁻¹ + σ_min²·I)⁻¹ for s, px⁻², from the LK residual σ² and a floor
 //     σ_min for model error — the global solve's weight.
+// Pixels without data (NaN): the NCC of step 1 takes them as 0 (the registration copy's plane);
+// step 3 leaves out every residual whose pixel in a, or cubic support in b, holds one, and gives
+// up (kRefineFailed) on a window where that is more than half of it.
 // Units: pixels of the two tiles (which have equal nominal pixel size). Allocates small buffers.
 #pragma once
 

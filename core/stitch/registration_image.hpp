@@ -11,6 +11,10 @@
 // positions by ~0.1–0.2 px at STM noise levels; a Gaussian of ~1 px removes that bias and keeps
 // the lattice (features of ≥ 1.5 px). Only registration sees this copy; levelling and blending
 // use the tile as it is.
+// Pixels without data (NaN, tile.hpp) stay NaN: the plane is fitted to the others and the blur
+// is normalised over them, G_σ ∗ (m·z) / G_σ ∗ m with m = 1 where z is finite, so the pixels
+// next to a lost scan line keep their values. Correlation sees NaN as the plane (0), Lucas–
+// Kanade leaves out every residual that touches one (registration.hpp).
 #pragma once
 
 #include "core/stitch/tile.hpp"

@@ -283,7 +283,11 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
     const int m = std::min(n, kPeriodSampleTiles);
     for (int k = 0; k < m; ++k) {
       const Tile& t = tiles[static_cast<std::size_t>(k) * (n - 1) / std::max(1, m - 1)];
-      const Eigen::Vector2d p = estimate_lattice_period_px(registration_image(t.height_nm, 0.0));
+      const Image plane_removed = registration_image(t.height_nm, 0.0);
+      // pixels without data as the removed plane (0): the autocorrelation has no NaN to skip
+      const Eigen::Vector2d p = estimate_lattice_period_px(
+          plane_removed.isFinite().select(plane_removed, Image::Zero(t.height_nm.rows(),
+                                                                     t.height_nm.cols())));
       if (p.x() > 0) px_.push_back(p.x() * px_mean);
       if (p.y() > 0) py_.push_back(p.y() * px_mean);
     }

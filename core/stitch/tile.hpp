@@ -8,8 +8,10 @@
 // per tile (it absorbs offsets and drift). nominal_origin_nm is the prior on T with s = 1, θ = 0.
 // Heights: the levelled height is h(c, r) − (z_offset_nm + slope_x·x_t + slope_y·y_t) with tile
 // coordinates about the tile centre, x_t = (c − (cols−1)/2)·pixel_nm, y_t = (r −
-// (rows−1)/2)·pixel_nm. Nothing here knows about the engine: any instrument's images plus positions
-// form Tiles.
+// (rows−1)/2)·pixel_nm. A NaN height marks a pixel without data (a scan line during which the tip
+// was not tracking): it carries no weight in registration, levelling and blending, and the mosaic
+// takes that place from the other tiles (weight 0 where none has it). Nothing here knows about
+// the engine: any instrument's images plus positions form Tiles.
 #pragma once
 
 #include <Eigen/Core>
@@ -49,8 +51,13 @@ struct TileTransform {
   Eigen::Vector2d to_tile(const Eigen::Vector2d& p_nm, double pixel_nm) const;
 };
 
-// Throws std::invalid_argument if a tile is empty, has a non-positive or non-finite pixel size,
-// a channel of the wrong size, non-finite heights, or if two tiles share an id.
+// Throws std::invalid_argument, the message starting with `who`, if the tile is smaller than
+// 2x2, has a non-positive or non-finite pixel size or origin, an infinite height, no finite
+// height at all, or a channel of the wrong size.
+void validate_tile(const Tile& tile, const std::string& who);
+
+// validate_tile for every tile (who = "tile <index in the list> (id <id>)"); also throws if two
+// tiles share an id.
 void validate_tiles(const std::vector<Tile>& tiles);
 
 }  // namespace stmarray::stitch

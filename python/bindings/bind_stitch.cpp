@@ -130,19 +130,19 @@ std::map<std::string, std::uint64_t> to_seeds(const py::object& seeds) {
   throw py::error_already_set();
 }
 
-// A single tile is validated exactly as stitch() validates a list (same messages).
+// A single tile is validated as stitch() validates each of a list, named "Tile" (stitch() in
+// Python says which element of the list it was).
 stitch::Tile make_tile(Image height_nm, double pixel_nm, const Eigen::Vector2d& nominal_origin_nm,
                        int tip, int id, std::map<std::string, Image> channels) {
-  std::vector<stitch::Tile> one(1);
-  stitch::Tile& t = one[0];
+  stitch::Tile t;
   t.height_nm = std::move(height_nm);
   t.pixel_nm = pixel_nm;
   t.nominal_origin_nm = nominal_origin_nm;
   t.tip = tip;
   t.id = id;
   t.channels = std::move(channels);
-  stitch::validate_tiles(one);
-  return std::move(one[0]);
+  stitch::validate_tile(t, "Tile");
+  return t;
 }
 
 std::string describe(const stitch::Tile& t) {

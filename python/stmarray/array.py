@@ -649,7 +649,8 @@ class Array(ArrayProcedures):
         finished tip-line (``_core.scan.ScanLineRecord``) as it completes. Returns a
         :class:`stmarray.scan.ScanResult` whose ``.tiles`` carry NumPy channels forward and
         backward, nominal and (simulated) true positions; ``stmarray.stitch(result.tiles)``
-        stitches them. Tips that are not tracking give NaN lines (``tile.valid`` is False).
+        stitches them. Tips that are not tracking give NaN lines (``tile.valid`` is False); the
+        stitcher gives those pixels no weight and stitches the rest of the tile.
         Raises ValueError for a job that does not fit (with the reason); Ctrl-C withdraws every
         tip and raises KeyboardInterrupt.
 

@@ -4,7 +4,8 @@ Thin over ``core/scan`` (scan_runner.hpp). A scan job rasters every target tip o
 tiles inside its field, all tips at once; each tile records, forward (trace, +x) and backward
 (retrace), the topography (nm, from the controller output), the current (A), the raw lock-in
 amplitude (A), the calibrated di/dz (A/m) and the barrier height (eV; NaN on shared channels).
-A pixel during which its tip was not tracking is NaN in every channel.
+A pixel during which its tip was not tracking is NaN in every channel; the stitcher gives such
+pixels no weight and uses the rest of the tile.
 
 Geometry (nm, sample frame, x right, y = increasing line): the nominal centre of pixel (c, r)
 is ``nominal_origin_nm + (c, r) * pixel_nm``; on a simulated array ``truth_forward.x_nm`` /

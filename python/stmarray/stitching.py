@@ -91,7 +91,11 @@ class Tile:
 
     Args:
         height_nm: 2-D topography in nm (rows = scan lines along y, columns = pixels along x),
-            at least 2x2, finite; stored as float32 (copied once).
+            at least 2x2; stored as float32 (copied once). NaN marks a pixel without data (a
+            line where the tip was not tracking, as :meth:`Array.scan` delivers it): it carries
+            no weight in registration, levelling and blending, and the mosaic takes that place
+            from the other tiles (weight 0 where none has it). inf is refused, as is a tile
+            without any finite pixel.
         pixel_nm: square pixel pitch in nm, positive and finite.
         origin_nm: (x, y) nominal mosaic position in nm of the centre of pixel (0, 0) — the prior
             the stitcher refines.
@@ -99,7 +103,9 @@ class Tile:
         id: unique label carried to the results; None = the tile's index in the list passed to
             :func:`stitch`.
         channels: optional extra images (e.g. ``{"didz_A_per_m": ...}``) of the same shape, blended
-            with the same weights; names are letters, digits and ``_``, not "height"/"weight".
+            with the same weights (a NaN channel pixel counts for that channel only; a covered
+            mosaic pixel without any is NaN); names are letters, digits and ``_``, not
+            "height"/"weight".
 
     Raises:
         ValueError: with a message saying which argument is wrong and what would be valid.
@@ -380,15 +386,23 @@ def stitch(
     progress report (raised from it), else when the stitch returns.
 
     Raises:
-        ValueError: no tiles, invalid tiles (the message names the tile), pixel sizes that differ
-            by more than 0.5 %, duplicate ids, or invalid options.
+        ValueError: no tiles, invalid tiles (the message names the tile by its index in the list
+            and its id), pixel sizes that differ by more than 0.5 %, duplicate ids, or invalid
+            options. NaN pixels are not invalid (see :class:`Tile`).
         TypeError: an element is not a tile.
     """
     if prior_uncertainty_nm is None:
         prior_uncertainty_nm = getattr(tiles, "prior_uncertainty_nm", None)
     if hasattr(tiles, "tiles") and not isinstance(tiles, (list, tuple)):
         tiles = tiles.tiles
-    tiles = [Tile.from_tile_like(t, channels=channels) for t in tiles]
+    converted = []
+    for k, t in enumerate(tiles):
+        try:
+            converted.append(Tile.from_tile_like(t, channels=channels))
+        except (ValueError, TypeError) as e:  # say which element it was: the list index and id
+            tid = getattr(t, "id", None)
+            raise type(e)(f"stitch: tiles[{k}]{'' if tid is None else f' (id {tid})'}: {e}") from e
+    tiles = converted
     if not tiles:
         raise ValueError("stitch: got no tiles; pass a non-empty list of stmarray.Tile or scan tiles")
     explicit = {t.id for t in tiles if t.id is not None}

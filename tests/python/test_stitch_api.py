@@ -83,3 +83,36 @@ def test_pixel_sizes_more_than_half_a_percent_apart_are_refused():
         sa.stitch(three)
     m = sa.stitch([sa.Tile(h, pixel_nm=0.06, origin_nm=(0, 0)), sa.Tile(h, pixel_nm=0.06024, origin_nm=(3, 0))])
     assert len(m.transforms) == 2  # 0.4 % apart
+
+
+def test_a_lost_scan_line_is_stitched_around_and_errors_name_the_list_index():
+    # One NaN line aborted the whole stitch, and the message said "tile 0 (id 12)" for the
+    # tile at index 2 (it was raised while that one tile was built).
+    from stmarray.scan import ScanChannels, ScanTile
+
+    surface = np.random.default_rng(0).standard_normal((64, 128))  # tiles 32 px apart, 64 px wide
+    h = [surface[:, 32 * k:32 * k + 64] for k in range(3)]
+    lost = h[2].copy()
+    lost[5, :] = np.nan
+
+    def scan_tiles(bad_k, bad):
+        def chans(z):
+            return ScanChannels(z, z, z, z, z, np.isfinite(z).all(1))
+        return [ScanTile(id=10 + k, tip=0, tip_id=0, index=k, tile_x=k, tile_y=0, pixel_nm=0.1,
+                         nominal_origin_nm=(3.2 * k, 0.0), start_time_s=0.0,
+                         forward=chans(bad if k == bad_k else h[k]), backward=chans(h[k])) for k in range(3)]
+
+    m = sa.stitch(scan_tiles(2, lost), channels=["didz_A_per_m"], estimate_similarity=False)
+    assert np.isfinite(m.height).all() and m.flags == ["ok", "ok"]
+    assert np.all(np.delete(m.weight[1:], 4, axis=0) > 0)  # row 0: the solved origins differ by ~0.003 px
+    gap = np.flatnonzero(m.weight[5] == 0)  # the lost line beyond tile 1's reach, no data there
+    assert 31 <= gap.size <= 33 and gap[-1] == m.shape[1] - 1 and np.all(np.diff(gap) == 1)
+    didz = m.channels["didz_A_per_m"]
+    assert np.isfinite(didz[m.weight > 0]).all()
+    assert np.abs(didz[5, 66:94] - surface[5, 66:94]).max() < 0.05  # tile 1's data there
+    inf = h[2].copy()
+    inf[3, 3] = np.inf
+    with pytest.raises(ValueError, match=r"^stitch: tiles\[2\] \(id 12\): Tile: height_nm contains inf"):
+        sa.stitch(scan_tiles(2, inf))
+    with pytest.raises(ValueError, match=r"^stitch: tiles\[1\] \(id 11\): Tile: height_nm has no finite pixel"):
+        sa.stitch(scan_tiles(1, np.full((64, 64), np.nan)))

@@ -322,7 +322,7 @@ def test_bad_inputs_raise_value_errors_that_say_what_is_wrong():
         sa.Tile(h, pixel_nm=float("nan"), origin_nm=(0, 0))
     with pytest.raises(ValueError, match="origin_nm must be a pair"):
         sa.Tile(h, pixel_nm=0.1, origin_nm=(0, 0, 0))
-    with pytest.raises(ValueError, match="NaN or inf"):  # the C++ message
+    with pytest.raises(ValueError, match="Tile: height_nm has no finite pixel"):  # the C++ message
         sa.Tile(np.full((8, 8), np.nan), pixel_nm=0.1, origin_nm=(0, 0))
     with pytest.raises(ValueError, match=r"channel 'x' has shape \(8, 8\)"):
         sa.Tile(h, pixel_nm=0.1, origin_nm=(0, 0), channels={"x": np.zeros((8, 8))})

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 namespace stmarray::stitch {
@@ -54,6 +55,42 @@ TEST(Blend, UncoveredPixelsHaveZeroWeight) {
   EXPECT_EQ(m.height_nm(m.weight.rows() - 1, 0), 0.f);
   EXPECT_GT(m.weight(0, 0), 0.f);
   EXPECT_THROW(blend_mosaic(tiles, {tr[0]}, BlendOptions{}), std::invalid_argument);
+}
+
+TEST(Blend, PixelsWithoutDataHaveNoWeightAndOtherTilesFillThem) {
+  // Tile 0 lost scan line 20 (NaN) and its didz channel one pixel more; tile 1 covers
+  // columns 30 … 79. Alone a lost line has weight 0; the lines beside it keep full weight
+  // (the mosaic grid is the tiles' grid); where tile 1 overlaps, the line is tile 1's.
+  std::vector<Tile> tiles{flat(1.f, {0, 0}, 0), flat(3.f, {3.0, 0.0}, 1)};
+  tiles[0].height_nm.row(20).setConstant(std::nanf(""));
+  tiles[0].channels["current"].row(20).setConstant(std::nanf(""));
+  tiles[0].channels["current"](10, 5) = std::nanf("");
+  std::vector<TileTransform> tr(2);
+  tr[1].translation_nm = {3.0, 0.0};
+  tr[1].z_offset_nm = 2.0;
+  BlendOptions o;
+  o.feather_px = 8;
+  const Mosaic alone = blend_mosaic({tiles[0]}, {tr[0]}, o);
+  for (int c = 0; c < 50; ++c) {
+    EXPECT_EQ(alone.weight(20, c), 0.f);
+    EXPECT_EQ(alone.height_nm(20, c), 0.f);
+    EXPECT_GT(alone.weight(19, c), 0.f);
+    EXPECT_GT(alone.weight(21, c), 0.f);
+  }
+  EXPECT_FLOAT_EQ(alone.weight(19, 25), alone.weight(18, 25));  // not eroded beyond the line
+  EXPECT_TRUE(alone.height_nm.isFinite().all());
+  EXPECT_LT((alone.height_nm - 1.f).abs().maxCoeff(), 1.0 + 1e-6);  // 1 or 0 (uncovered)
+  EXPECT_TRUE(std::isnan(alone.channels.at("current")(10, 5)));     // covered, no didz there
+  EXPECT_FLOAT_EQ(alone.channels.at("current")(10, 6), 10.f);
+
+  const Mosaic m = blend_mosaic(tiles, tr, o);
+  EXPECT_EQ(m.weight(20, 10), 0.f);  // tile 0 only
+  for (int c = 30; c < 50; ++c) {    // the overlap: tile 1's
+    EXPECT_GT(m.weight(20, c), 0.f);
+    EXPECT_NEAR(m.height_nm(20, c), 1.f, 1e-5);
+    EXPECT_NEAR(m.channels.at("current")(20, c), 30.f, 1e-4);
+  }
+  EXPECT_TRUE(m.height_nm.isFinite().all());
 }
 
 TEST(Blend, OneTileGivesItsOwnGridWhateverTheRounding) {

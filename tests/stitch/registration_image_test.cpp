@@ -69,6 +69,23 @@ TEST(RegistrationImage, BlursThePlaneRemovedCopy) {
   EXPECT_GT((out - registration_image(lattice, 0.0)).abs().maxCoeff(), 1e-3f);
 }
 
+TEST(RegistrationImage, PixelsWithoutDataStayNaNAndDoNotBendTheRest) {
+  // A lost scan line (NaN) at 450 nm would take the plane and the whole blur with it. The
+  // plane is fitted to the other pixels, the blur normalised over them: a constant image minus
+  // its plane is 0 everywhere but the line, including the lines beside it.
+  Image raw = Image::Constant(40, 50, 450.f);
+  raw.row(17).setConstant(std::nanf(""));
+  const Image out = registration_image(raw, 1.0);
+  for (Eigen::Index r = 0; r < out.rows(); ++r)
+    for (Eigen::Index c = 0; c < out.cols(); ++c)
+      if (r == 17)
+        EXPECT_TRUE(std::isnan(out(r, c)));
+      else
+        ASSERT_NEAR(out(r, c), 0.f, 1e-4f) << r << ", " << c;
+  EXPECT_THROW(registration_image(Image::Constant(8, 8, std::nanf("")), 0.0),
+               std::invalid_argument);
+}
+
 TEST(RegistrationImage, RejectsBadArguments) {
   EXPECT_THROW(registration_image(Image::Zero(8, 8), -1.0), std::invalid_argument);
   EXPECT_THROW(registration_image(Image::Zero(1, 8), 0.0), std::invalid_argument);

@@ -121,6 +121,31 @@ TEST(Registration, NoiseFreeShiftIsExact) {
   }
 }
 
+TEST(Registration, LostScanLinesCarryNoWeight) {
+  // Lines without data (NaN) in both tiles' windows: the NCC takes them as the plane, Lucas–
+  // Kanade leaves their residuals out, and the shifts stay those of the full images.
+  RegistrationOptions o;
+  o.search_radius_px = Eigen::Vector2d(2.8, 5.7);
+  Case c = make_case(5, o.search_radius_px);
+  const auto full = register_windows(c.a, c.b, c.wins, c.pred, o);
+  for (const PixelRect& w : c.wins) {
+    c.a.row(w.r0 + w.rows / 2).setConstant(std::nanf(""));
+    c.b.row(w.r0 + w.rows / 3).setConstant(std::nanf(""));
+  }
+  const auto lost = register_windows(c.a, c.b, c.wins, c.pred, o);
+  for (std::size_t w = 0; w < lost.size(); ++w) {
+    ASSERT_EQ(full[w].status, WindowStatus::kOk);
+    ASSERT_EQ(lost[w].status, WindowStatus::kOk);
+    EXPECT_LT((lost[w].u_b - full[w].u_b).norm(), 0.02);
+    EXPECT_LT((lost[w].u_b - c.truth_b[w]).norm(), 0.1);
+    EXPECT_TRUE(lost[w].information.allFinite());
+  }
+  // a window that is mostly without data is given up, not guessed
+  for (int r = c.wins[0].r0; r < c.wins[0].r0 + 3 * c.wins[0].rows / 4; ++r)
+    c.a.row(r).setConstant(std::nanf(""));
+  EXPECT_NE(register_windows(c.a, c.b, c.wins, c.pred, o)[0].status, WindowStatus::kOk);
+}
+
 TEST(Registration, WindowWiderThanAPeriodIsFlaggedWhenDefectsAreTooFew) {
   // With no defects at all (no vacancies, no dangling bonds), lattice-equivalent matches are
   // indistinguishable: a window that contains more than one period must be flagged ambiguous, never

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 
 #include "core/stitch/synthetic_lattice.hpp"
@@ -264,6 +265,34 @@ TEST(Stitcher, PlainArraysWithNominalPositionsFromAnyInstrument) {
   EXPECT_GT((r.weight > 0).count(), static_cast<Eigen::Index>(0.95 * r.weight.size()));
 }
 
+TEST(Stitcher, LostScanLinesAreStitchedAround) {
+  // Scan lines where a tip was not tracking are NaN (Array.scan): three tiles lose lines, one
+  // of them inside an overlap, one a block of 4 lines. The stitch uses the rest: the same
+  // pairs, positions as good as from the full tiles, no NaN in the mosaic, and the lost lines
+  // outside overlaps uncovered (weight 0) rather than invented.
+  SyntheticLatticeParams p;
+  p.seed = 3;
+  p.tips_x = p.tips_y = 1;
+  const SyntheticTiles syn = make_synthetic_tiles(p);
+  const StitchResult clean = stitch(syn.tiles);
+  std::vector<Tile> lost = syn.tiles;
+  lost[0].height_nm.row(40).setConstant(std::nanf(""));
+  lost[1].height_nm.row(230).setConstant(std::nanf(""));  // in tile 1's overlap with tile 3
+  lost[3].height_nm.middleRows(100, 4).setConstant(std::nanf(""));
+  const StitchResult r = stitch(lost);
+  const double rms_clean = metrics::position_rms_px(syn.tiles, clean.transforms, syn.truth);
+  const double rms = metrics::position_rms_px(syn.tiles, r.transforms, syn.truth);
+  std::printf("[lost lines] ok %d (full tiles %d), RMS position error %.4f px (full %.4f px)\n",
+              r.summary.ok, clean.summary.ok, rms, rms_clean);
+  EXPECT_EQ(r.summary.ok, clean.summary.ok);
+  EXPECT_LT(rms, rms_clean + 0.01);
+  EXPECT_TRUE(r.mosaic_height_nm.isFinite().all());
+  const Eigen::Index uncovered = (r.weight == 0).count() - (clean.weight == 0).count();
+  EXPECT_GT(uncovered, 0);
+  EXPECT_LE(uncovered, 5 * 256);  // at most the lost lines outside overlaps
+  EXPECT_LT(r.summary.overlap_height_rms_nm, 1.1 * clean.summary.overlap_height_rms_nm);
+}
+
 TEST(Stitcher, RejectsInvalidInput) {
   SyntheticLatticeParams p;
   p.tips_x = p.tips_y = 1;
@@ -291,7 +320,7 @@ TEST(Stitcher, RejectsInvalidInput) {
   bad[1].id = bad[0].id;
   EXPECT_THROW(stitch(bad), std::invalid_argument);
   bad = syn.tiles;
-  bad[2].height_nm(3, 3) = std::nanf("");
+  bad[2].height_nm(3, 3) = std::numeric_limits<float>::infinity();  // NaN is a pixel without data
   EXPECT_THROW(stitch(bad), std::invalid_argument);
   StitchOptions o;
   o.radius_fraction_of_period = 0.6;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 namespace stmarray::stitch {
 namespace {
@@ -45,6 +46,29 @@ TEST(Tile, ValidationNamesTheProblem) {
   v[0].channels.clear();
   v[0].height_nm = Image::Zero(1, 8);
   EXPECT_THROW(validate_tiles(v), std::invalid_argument);
+}
+
+TEST(Tile, NanMarksMissingDataInfAndNoDataAtAllAreRefused) {
+  Tile a;
+  a.height_nm = Image::Zero(8, 8);
+  a.pixel_nm = 0.1;
+  std::vector<Tile> v{a, a, a};
+  for (int k = 0; k < 3; ++k) v[k].id = 10 + k;
+  v[2].height_nm.row(5).setConstant(std::nanf(""));  // a line where the tip was not tracking
+  EXPECT_NO_THROW(validate_tiles(v));
+  auto message = [&] {
+    try {
+      validate_tiles(v);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  v[2].height_nm(1, 1) = std::numeric_limits<float>::infinity();
+  EXPECT_EQ(message().rfind("tile 2 (id 12): height_nm contains inf", 0), 0u) << message();
+  v[2].height_nm.setConstant(std::nanf(""));
+  EXPECT_NE(message().find("no finite pixel"), std::string::npos) << message();
+  EXPECT_THROW(validate_tile(v[2], "Tile"), std::invalid_argument);
 }
 
 }  // namespace
