@@ -215,6 +215,8 @@ std::vector<WindowMatch> register_windows(const Image& a, const Image& b,
     throw std::invalid_argument("register_window: ambiguity_ratio must be ≥ 1");
   if (!(opt.min_peak_margin >= 0.0))
     throw std::invalid_argument("register_window: min_peak_margin must be ≥ 0 (NCC units)");
+  if (!(opt.min_peak_ncc >= -1.0 && opt.min_peak_ncc <= 1.0))
+    throw std::invalid_argument("register_window: min_peak_ncc must be in [-1, 1] (an NCC)");
   if (wins.size() != s_pred.size())
     throw std::invalid_argument("register_windows: one prediction per window");
   for (const PixelRect& win : wins)

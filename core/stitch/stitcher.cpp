@@ -228,6 +228,15 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
   if (!(opt.max_shear > 0) || !(opt.shear_floor_px > 0))
     throw std::invalid_argument(
         "stitch: max_shear (e.g. 0.02) and shear_floor_px (e.g. 0.5) must be > 0");
+  if (!(opt.min_peak_ncc >= -1.0 && opt.min_peak_ncc <= 1.0))
+    throw std::invalid_argument("stitch: min_peak_ncc must be in [-1, 1] (an NCC; default 0.3), got " +
+                                std::to_string(opt.min_peak_ncc));
+  if (!(opt.min_outlier_px >= 0 && std::isfinite(opt.min_outlier_px)))
+    throw std::invalid_argument("stitch: min_outlier_px must be finite and ≥ 0 px (default 0.25)");
+  if (opt.min_overlap_area_px < 0)
+    throw std::invalid_argument("stitch: min_overlap_area_px must be ≥ 0 px (default 256)");
+  if (opt.threads < 0 || opt.blend.threads < 0 || opt.levelling.threads < 0)
+    throw std::invalid_argument("stitch: threads must be ≥ 0 (0 = automatic, up to 2)");
   if (!(opt.fallback_radius_px > 0) || !(opt.registration_blur_px >= 0) ||
       !(opt.prior_sigma_nm >= 0) || !(opt.scale_prior_sigma > 0) || !(opt.outlier_k > 0))
     throw std::invalid_argument(

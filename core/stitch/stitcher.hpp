@@ -135,7 +135,8 @@ struct StitchResult {
 using StitchProgress = std::function<void(double fraction, const char* stage)>;
 
 // Throws std::invalid_argument for invalid tiles (validate_tiles), pixel sizes that differ by
-// more than 0.5 % between tiles, or invalid options.
+// more than 0.5 % between tiles, or invalid options (out of range or NaN, e.g. min_peak_ncc
+// outside [−1, 1] or negative threads), the message naming the option.
 StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt = {},
                     const StitchProgress& progress = {});
 

@@ -136,6 +136,10 @@ class Tile:
     def from_tile_like(cls, obj, *, channels: Sequence[str] = ()) -> "Tile":
         """A :class:`Tile` from any object following the tile protocol (module docstring)."""
         if isinstance(obj, Tile):
+            missing = [name for name in channels if name not in obj.channels]
+            if missing:
+                raise ValueError(f"Tile has no channel {missing[0]!r} (its channels: {sorted(obj.channels)}); "
+                                 f"give it in Tile(..., channels=...) or leave it out of channels")
             return obj
         kind = type(obj).__name__
         height = _find_height(obj)
@@ -372,12 +376,16 @@ def stitch(
         ambiguity_ratio, min_peak_margin: a pair is ambiguous unless its best NCC peak beats the
             second by both (1 - second) >= ratio x (1 - best) and best - second >= margin, or if
             a peak just outside the search window clearly beats it in the same sense.
+        min_peak_ncc: a pair's NCC peak below this is flagged (no_match); in [-1, 1], default 0.3.
+        threads: worker threads, >= 0 (0 = automatic, up to 2).
         mosaic_pixel_nm: mosaic pixel (default: mean tile pixel).
         feather_px: blending ramp at tile edges (default: a quarter of the smaller tile side).
         options: a full ``_core.stitch.StitchOptions``; keyword arguments given here override it.
             The other keywords are the fields of StitchOptions (stitcher.hpp); None keeps the
             C++ default.
-        channels: extra channel names to take from tile-like objects (see the protocol).
+        channels: extra channel names (a list of str) every tile must have: looked up on tile-like
+            objects (see the protocol), required in a :class:`Tile`'s ``channels``; the mosaic
+            blends the channels that every tile has either way.
         progress: True for a progress bar on stderr, or a callable taking a fraction in [0, 1];
             reported after every registered pair and at each later stage (solve, levelling,
             blending), from the calling thread's point of view one call at a time.
@@ -391,6 +399,11 @@ def stitch(
             options. NaN pixels are not invalid (see :class:`Tile`).
         TypeError: an element is not a tile.
     """
+    if isinstance(channels, (str, bytes)) or not isinstance(channels, Iterable) or \
+            not all(isinstance(name, str) for name in channels):
+        raise TypeError(f"stitch: channels must be a list of channel names (str), e.g. ['didz_A_per_m'], "
+                        f"got {channels!r}")
+    channels = list(channels)
     if prior_uncertainty_nm is None:
         prior_uncertainty_nm = getattr(tiles, "prior_uncertainty_nm", None)
     if hasattr(tiles, "tiles") and not isinstance(tiles, (list, tuple)):
@@ -450,11 +463,11 @@ def stitch(
             raise ValueError(f"stitch: search_radius_nm must be positive and finite, got {search_radius_nm!r}")
         opt.search_radius_nm = np.array(r)
     if prior_uncertainty_nm is not None:
-        u = np.broadcast_to(np.asarray(prior_uncertainty_nm, dtype=float), (2,))
-        if not (np.all(np.isfinite(u)) and np.all(u >= 0)):
+        u = _number_or_pair("stitch: prior_uncertainty_nm", prior_uncertainty_nm)
+        if not all(math.isfinite(v) and v >= 0 for v in u):
             raise ValueError(f"stitch: prior_uncertainty_nm must be >= 0 nm (sigma of each tile's nominal "
                              f"position error, per axis), got {prior_uncertainty_nm!r}")
-        opt.prior_uncertainty_nm = u.copy()
+        opt.prior_uncertainty_nm = np.array(u)
     blend = opt.blend
     if mosaic_pixel_nm is not None:
         blend.pixel_nm = _positive("mosaic_pixel_nm", mosaic_pixel_nm)  # nan failed after the stitch

@@ -116,3 +116,28 @@ def test_a_lost_scan_line_is_stitched_around_and_errors_name_the_list_index():
         sa.stitch(scan_tiles(2, inf))
     with pytest.raises(ValueError, match=r"^stitch: tiles\[1\] \(id 11\): Tile: height_nm has no finite pixel"):
         sa.stitch(scan_tiles(1, np.full((64, 64), np.nan)))
+
+
+def test_nonsense_stitch_options_are_refused_naming_the_argument():
+    tiles = _overlapping_pair().tiles
+    cases = [
+        (dict(channels=["didz_A_per_m"]), ValueError, r"tiles\[0\] \(id 0\): Tile has no channel 'didz_A_per_m'"),
+        (dict(channels="didz_A_per_m"), TypeError, "channels must be a list of channel names"),
+        (dict(channels=[3]), TypeError, "channels must be a list of channel names"),
+        (dict(min_peak_ncc=float("nan")), ValueError, r"min_peak_ncc must be in \[-1, 1\]"),
+        (dict(min_peak_ncc=2), ValueError, r"min_peak_ncc must be in \[-1, 1\]"),
+        (dict(threads=-1), ValueError, "threads must be ≥ 0"),
+        (dict(min_outlier_px=float("nan")), ValueError, "min_outlier_px must be"),
+        (dict(min_overlap_area_px=-5), ValueError, "min_overlap_area_px must be"),
+        (dict(prior_uncertainty_nm=(1, 2, 3)), ValueError, "prior_uncertainty_nm must be a number or"),
+        (dict(prior_uncertainty_nm="a"), TypeError, "prior_uncertainty_nm must be a number or"),
+        (dict(prior_uncertainty_nm=-1), ValueError, "prior_uncertainty_nm must be >= 0"),
+    ]
+    for kw, exc, match in cases:
+        with pytest.raises(exc, match=match):
+            sa.stitch(tiles, **kw)
+    with_channel = [sa.Tile(t.height_nm, pixel_nm=t.pixel_nm, origin_nm=t.origin_nm, id=t.id,
+                            channels={"didz_A_per_m": np.ones(t.shape)}) for t in tiles]
+    m = sa.stitch(with_channel, channels=["didz_A_per_m"], prior_uncertainty_nm=np.array([0.05, 0.1]),
+                  min_peak_ncc=-1, threads=1)
+    assert list(m.channels) == ["didz_A_per_m"] and m.summary.prior_uncertainty_nm == (0.05, 0.1)

@@ -331,6 +331,21 @@ TEST(Stitcher, RejectsInvalidInput) {
   o = StitchOptions{};
   o.search_radius_nm = Eigen::Vector2d(-1, 0.2);
   EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument);
+  // nonsense that used to pass: an NCC threshold outside [−1, 1] or NaN, negative threads
+  for (double ncc : {2.0, -1.5, std::nan("")}) {
+    o = StitchOptions{};
+    o.min_peak_ncc = ncc;
+    EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument) << ncc;
+  }
+  o = StitchOptions{};
+  o.threads = -1;
+  EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument);
+  o = StitchOptions{};
+  o.min_outlier_px = std::nan("");
+  EXPECT_THROW(stitch(syn.tiles, o), std::invalid_argument);
+  o = StitchOptions{};
+  o.min_peak_ncc = -1.0;  // the ends of the range are fine
+  EXPECT_NO_THROW(stitch(syn.tiles, o));
   EXPECT_EQ(stitch({}).transforms.size(), 0u);
 }
 
