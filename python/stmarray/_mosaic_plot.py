@@ -1,7 +1,9 @@
-"""PNG preview of a stitched mosaic: nm axes, a scale bar, a colour bar, markers on unused pairs.
+"""Preview of a stitched mosaic: nm axes, a scale bar, a colour bar, markers on unused pairs.
 
 Uses matplotlib's object API on an Agg canvas (no pyplot, no global backend switch), so it is
-safe in headless runs and inside applications that use another backend.
+safe in headless runs and inside applications that use another backend. The file format is the
+path's extension (any the Agg canvas writes: png, pdf, svg, jpg, tif, eps, ...; PNG for a path
+without one); another extension is refused before anything is drawn.
 """
 
 from __future__ import annotations
@@ -56,6 +58,14 @@ def plot_mosaic(mosaic, path=None, *, channel="height", show_flags=True, show_ti
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
+
+    if path is not None:
+        path = os.fspath(path)
+        fmt = os.path.splitext(os.path.basename(path))[1][1:].lower() or "png"
+        formats = FigureCanvasAgg.get_supported_filetypes()
+        if fmt not in formats:
+            raise ValueError(f"plot: cannot write '.{fmt}' ({path!r}); the extension names the format, one of "
+                             f"{', '.join(sorted(formats))} (none: png). For Gwyddion files use Mosaic.save")
 
     if channel == "height":
         img, label = mosaic.height, "height (nm)"
@@ -121,13 +131,12 @@ def plot_mosaic(mosaic, path=None, *, channel="height", show_flags=True, show_ti
                  fontsize=10)
     fig.tight_layout()
     if path is not None:
-        path = os.fspath(path)
         parent = os.path.dirname(path)
         if parent:
             os.makedirs(parent, exist_ok=True)
-        tmp = f"{path}.tmp.{os.getpid()}.png"
+        tmp = f"{path}.tmp.{os.getpid()}.{fmt}"
         try:
-            fig.savefig(tmp, dpi=dpi, format="png")
+            fig.savefig(tmp, dpi=dpi, format=fmt)
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):

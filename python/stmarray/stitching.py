@@ -574,7 +574,11 @@ class Mosaic:
     def plot(self, path: str | os.PathLike | None = None, *, channel: str = "height", show_flags: bool = True,
              show_tiles: bool = False, cmap: str = "afmhot", title: str | None = None, dpi: int = 150,
              level: str = "plane"):
-        """A figure of the mosaic (nm axes, scale bar, colour bar); saved as PNG if ``path`` is given.
+        """A figure of the mosaic (nm axes, scale bar, colour bar); saved to ``path`` if given.
+
+        The extension of ``path`` names the format: png, pdf, svg, jpg, tif, eps, ... (whatever
+        matplotlib's Agg canvas writes; PNG for a name without extension); any other extension
+        raises ValueError before anything is drawn or written. The file is written atomically.
 
         ``level="plane"`` (default) shows the image minus its least-squares plane, as SPM viewers
         do: the overlaps fix the tiles' planes relative to each other, not the mosaic's own plane

@@ -141,3 +141,20 @@ def test_nonsense_stitch_options_are_refused_naming_the_argument():
     m = sa.stitch(with_channel, channels=["didz_A_per_m"], prior_uncertainty_nm=np.array([0.05, 0.1]),
                   min_peak_ncc=-1, threads=1)
     assert list(m.channels) == ["didz_A_per_m"] and m.summary.prior_uncertainty_nm == (0.05, 0.1)
+
+
+def test_plot_writes_the_format_its_extension_names(tmp_path):
+    # PNG bytes were written whatever the name said.
+    m = _overlapping_pair()
+    magic = {"png": b"\x89PNG", "pdf": b"%PDF", "jpg": b"\xff\xd8\xff", "svg": b"<?xml"}
+    for ext, head in magic.items():
+        m.plot(tmp_path / f"m.{ext}")
+        assert (tmp_path / f"m.{ext}").read_bytes().startswith(head), ext
+    m.plot(tmp_path / "M.PDF")
+    assert (tmp_path / "M.PDF").read_bytes().startswith(b"%PDF")
+    m.plot(tmp_path / "preview")  # no extension: PNG
+    assert (tmp_path / "preview").read_bytes().startswith(b"\x89PNG")
+    with pytest.raises(ValueError, match=r"plot: cannot write '\.gsf'.*pdf.*png.*svg"):
+        m.plot(tmp_path / "m.gsf")
+    assert not (tmp_path / "m.gsf").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["M.PDF", "m.jpg", "m.pdf", "m.png", "m.svg", "preview"]
