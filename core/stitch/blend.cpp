@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <thread>
 
@@ -11,6 +12,18 @@
 namespace stmarray::stitch {
 
 namespace {
+
+// Rounding slack, px: a tile's last pixel centre lands on (n − 1)·pixel only up to a few ulps
+// of its coordinates (30·0.1/0.1 = 29.999…), and flooring that, or testing u ≤ n − 1 strictly,
+// would drop the tile's last row or column. 1e-6 px is far above the rounding of coordinates
+// up to 10⁶ px and far below any position that means something.
+constexpr double kEdgeSlackPx = 1e-6;
+
+// A sample's weight from the share of its bilinear support that has data: 1 with all of it,
+// falling to 0 at half, so a sample nearer to a pixel without data than to one with data is
+// never taken from its neighbours (that would extend a line across a lost one), and no weight
+// jumps where data ends (no seam where another tile takes over).
+float data_weight(float share) noexcept { return std::clamp(2.f * share - 1.f, 0.f, 1.f); }
 
 struct Placed {
   int c0, r0, c1, r1;                 // mosaic pixel bounding box (inclusive)
@@ -58,8 +71,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
       }
   }
   m.origin_nm = Eigen::Vector2d(lo_x, lo_y);
-  const long cols = static_cast<long>(std::floor((hi_x - lo_x) / px)) + 1;
-  const long rows = static_cast<long>(std::floor((hi_y - lo_y) / px)) + 1;
+  const long cols = static_cast<long>(std::floor((hi_x - lo_x) / px + kEdgeSlackPx)) + 1;
+  const long rows = static_cast<long>(std::floor((hi_y - lo_y) / px + kEdgeSlackPx)) + 1;
   if (cols * rows > (1L << 28))
     throw std::invalid_argument("blend_mosaic: mosaic of " + std::to_string(cols) + "x" +
                                 std::to_string(rows) + " pixels is too large; raise pixel_nm");
@@ -98,6 +111,8 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
   m.height_nm = Image::Zero(rows, cols);
   m.weight = Image::Zero(rows, cols);
   std::vector<Image*> ch_out;
+  // a channel's own weights: a channel sample without data (NaN) counts for that channel only
+  std::vector<Image> ch_weight(names.size(), Image::Zero(rows, cols));
   for (const std::string& name : names) {
     m.channels[name] = Image::Zero(rows, cols);
     ch_out.push_back(&m.channels[name]);
@@ -121,17 +136,31 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
         float* out_h = m.height_nm.data() + static_cast<Eigen::Index>(r) * cols;
         float* out_w = m.weight.data() + static_cast<Eigen::Index>(r) * cols;
         for (int c = p.c0; c <= p.c1; ++c) {
-          const double ux = u0.x() + (c - p.c0) * du.x(), uy = u0.y() + (c - p.c0) * du.y();
-          if (!inside_linear(t.height_nm, ux, uy)) continue;
+          double ux = u0.x() + (c - p.c0) * du.x(), uy = u0.y() + (c - p.c0) * du.y();
+          if (ux < -kEdgeSlackPx || uy < -kEdgeSlackPx || ux > wmax_x + kEdgeSlackPx ||
+              uy > wmax_y + kEdgeSlackPx)
+            continue;
+          ux = std::clamp(ux, 0.0, wmax_x);  // within the slack: the edge pixel itself
+          uy = std::clamp(uy, 0.0, wmax_y);
+          float share;  // of the height's support that has data
+          const float z = sample_with_data(t.height_nm, ux, uy, share);
+          const float have = data_weight(share);
+          if (have <= 0.f) continue;
           const float dx = static_cast<float>(std::min(ux, wmax_x - ux) + 0.5);
           const float dy = static_cast<float>(std::min(uy, wmax_y - uy) + 0.5);
-          const float w = std::min(1.f, dx * inv_f) * std::min(1.f, dy * inv_f);
+          const float w = have * std::min(1.f, dx * inv_f) * std::min(1.f, dy * inv_f);
           const float lev =
               z0 + sx * static_cast<float>(ux - p.xc) + sy * static_cast<float>(uy - p.yc);
-          out_h[c] += w * (sample(t.height_nm, ux, uy) - lev);
+          out_h[c] += w * (z - lev);
           out_w[c] += w;
-          for (std::size_t n = 0; n < ch_out.size(); ++n)
-            (*ch_out[n])(r, c) += w * sample(*p.channel[n], ux, uy);
+          for (std::size_t n = 0; n < ch_out.size(); ++n) {
+            float ch_share;
+            const float v = sample_with_data(*p.channel[n], ux, uy, ch_share);
+            const float ch_have = data_weight(ch_share);
+            if (ch_have <= 0.f) continue;
+            (*ch_out[n])(r, c) += w * ch_have * v;
+            ch_weight[n](r, c) += w * ch_have;
+          }
         }
       }
     }
@@ -140,7 +169,11 @@ Mosaic blend_mosaic(const std::vector<Tile>& tiles, const std::vector<TileTransf
         const float w = m.weight(r, c);
         if (w > 0) {
           m.height_nm(r, c) /= w;
-          for (Image* o : ch_out) (*o)(r, c) /= w;
+          for (std::size_t n = 0; n < ch_out.size(); ++n) {
+            const float wc = ch_weight[n](r, c);
+            (*ch_out[n])(r, c) =
+                wc > 0 ? (*ch_out[n])(r, c) / wc : std::numeric_limits<float>::quiet_NaN();
+          }
         }
       }
   };

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <mutex>
 #include <stdexcept>
@@ -227,6 +228,15 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
   if (!(opt.max_shear > 0) || !(opt.shear_floor_px > 0))
     throw std::invalid_argument(
         "stitch: max_shear (e.g. 0.02) and shear_floor_px (e.g. 0.5) must be > 0");
+  if (!(opt.min_peak_ncc >= -1.0 && opt.min_peak_ncc <= 1.0))
+    throw std::invalid_argument("stitch: min_peak_ncc must be in [-1, 1] (an NCC; default 0.3), got " +
+                                std::to_string(opt.min_peak_ncc));
+  if (!(opt.min_outlier_px >= 0 && std::isfinite(opt.min_outlier_px)))
+    throw std::invalid_argument("stitch: min_outlier_px must be finite and ≥ 0 px (default 0.25)");
+  if (opt.min_overlap_area_px < 0)
+    throw std::invalid_argument("stitch: min_overlap_area_px must be ≥ 0 px (default 256)");
+  if (opt.threads < 0 || opt.blend.threads < 0 || opt.levelling.threads < 0)
+    throw std::invalid_argument("stitch: threads must be ≥ 0 (0 = automatic, up to 2)");
   if (!(opt.fallback_radius_px > 0) || !(opt.registration_blur_px >= 0) ||
       !(opt.prior_sigma_nm >= 0) || !(opt.scale_prior_sigma > 0) || !(opt.outlier_k > 0))
     throw std::invalid_argument(
@@ -236,15 +246,29 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
   const int n = static_cast<int>(tiles.size());
   if (n == 0) return res;
   double px_mean = 0;
-  for (const Tile& t : tiles) px_mean += t.pixel_nm;
+  int k_min = 0, k_max = 0;
+  for (int k = 0; k < n; ++k) {
+    px_mean += tiles[k].pixel_nm;
+    if (tiles[k].pixel_nm < tiles[k_min].pixel_nm) k_min = k;
+    if (tiles[k].pixel_nm > tiles[k_max].pixel_nm) k_max = k;
+  }
   px_mean /= n;
-  for (const Tile& t : tiles)
-    if (std::abs(t.pixel_nm / px_mean - 1) > 0.005)
-      throw std::invalid_argument("stitch: tile " + std::to_string(t.id) + " has pixel_nm " +
-                                  std::to_string(t.pixel_nm) + ", mean is " +
-                                  std::to_string(px_mean) +
-                                  "; resample tiles to one pixel size "
-                                  "(within 0.5 %) first");
+  // between any two tiles, i.e. largest against smallest (against the mean, two tiles 1 %
+  // apart would each be within 0.5 %); 0.5 % itself, up to rounding, is within
+  const double spread = tiles[k_max].pixel_nm / tiles[k_min].pixel_nm - 1;
+  if (spread > 0.005 + 1e-12) {
+    auto who = [&](int k) {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "tile %d (id %d) has pixel_nm %.6g", k, tiles[k].id,
+                    tiles[k].pixel_nm);
+      return std::string(buf);
+    };
+    char pct[32];
+    std::snprintf(pct, sizeof pct, "%.2f %%", 100 * spread);
+    throw std::invalid_argument("stitch: pixel sizes differ by " + std::string(pct) + " (" +
+                                who(k_max) + ", " + who(k_min) +
+                                "); resample tiles to one pixel size (within 0.5 %) first");
+  }
   const int threads = thread_count(opt.threads);
 
   // tips → compact indices
@@ -268,7 +292,11 @@ StitchResult stitch(const std::vector<Tile>& tiles, const StitchOptions& opt,
     const int m = std::min(n, kPeriodSampleTiles);
     for (int k = 0; k < m; ++k) {
       const Tile& t = tiles[static_cast<std::size_t>(k) * (n - 1) / std::max(1, m - 1)];
-      const Eigen::Vector2d p = estimate_lattice_period_px(registration_image(t.height_nm, 0.0));
+      const Image plane_removed = registration_image(t.height_nm, 0.0);
+      // pixels without data as the removed plane (0): the autocorrelation has no NaN to skip
+      const Eigen::Vector2d p = estimate_lattice_period_px(
+          plane_removed.isFinite().select(plane_removed, Image::Zero(t.height_nm.rows(),
+                                                                     t.height_nm.cols())));
       if (p.x() > 0) px_.push_back(p.x() * px_mean);
       if (p.y() > 0) py_.push_back(p.y() * px_mean);
     }

@@ -54,7 +54,7 @@ import numpy as np
 
 from . import _core
 from ._args import _flag, _int as _count, _number_or_pair, _positive, _real
-from .io import _pair, write_gsf
+from .io import _pair
 from .progress import ProgressBar
 
 __all__ = ["Mosaic", "PairMatch", "StitchSummary", "Tile", "TileTransform", "WindowMatch", "prior_uncertainty_for",
@@ -62,9 +62,6 @@ __all__ = ["Mosaic", "PairMatch", "StitchSummary", "Tile", "TileTransform", "Win
 
 _CHANNEL_NAME = re.compile(r"^[A-Za-z0-9_]+$")
 _RESERVED_CHANNELS = ("height", "weight")
-# Units from the project's naming convention (quantity_unit), for the GSF ZUnits of channels.
-_UNIT_SUFFIXES = (("_A_per_m", "A/m"), ("_eV", "eV"), ("_nm", "nm"), ("_pA", "pA"), ("_nA", "nA"),
-                  ("_A", "A"), ("_V", "V"), ("_S", "S"), ("_hz", "Hz"), ("_Hz", "Hz"))
 
 
 def _int(value, what: str) -> int:
@@ -94,7 +91,11 @@ class Tile:
 
     Args:
         height_nm: 2-D topography in nm (rows = scan lines along y, columns = pixels along x),
-            at least 2x2, finite; stored as float32 (copied once).
+            at least 2x2; stored as float32 (copied once). NaN marks a pixel without data (a
+            line where the tip was not tracking, as :meth:`Array.scan` delivers it): it carries
+            no weight in registration, levelling and blending, and the mosaic takes that place
+            from the other tiles (weight 0 where none has it). inf is refused, as is a tile
+            without any finite pixel.
         pixel_nm: square pixel pitch in nm, positive and finite.
         origin_nm: (x, y) nominal mosaic position in nm of the centre of pixel (0, 0) — the prior
             the stitcher refines.
@@ -102,7 +103,9 @@ class Tile:
         id: unique label carried to the results; None = the tile's index in the list passed to
             :func:`stitch`.
         channels: optional extra images (e.g. ``{"didz_A_per_m": ...}``) of the same shape, blended
-            with the same weights; names are letters, digits and ``_``, not "height"/"weight".
+            with the same weights (a NaN channel pixel counts for that channel only; a covered
+            mosaic pixel without any is NaN); names are letters, digits and ``_``, not
+            "height"/"weight".
 
     Raises:
         ValueError: with a message saying which argument is wrong and what would be valid.
@@ -133,6 +136,10 @@ class Tile:
     def from_tile_like(cls, obj, *, channels: Sequence[str] = ()) -> "Tile":
         """A :class:`Tile` from any object following the tile protocol (module docstring)."""
         if isinstance(obj, Tile):
+            missing = [name for name in channels if name not in obj.channels]
+            if missing:
+                raise ValueError(f"Tile has no channel {missing[0]!r} (its channels: {sorted(obj.channels)}); "
+                                 f"give it in Tile(..., channels=...) or leave it out of channels")
             return obj
         kind = type(obj).__name__
         height = _find_height(obj)
@@ -369,12 +376,16 @@ def stitch(
         ambiguity_ratio, min_peak_margin: a pair is ambiguous unless its best NCC peak beats the
             second by both (1 - second) >= ratio x (1 - best) and best - second >= margin, or if
             a peak just outside the search window clearly beats it in the same sense.
+        min_peak_ncc: a pair's NCC peak below this is flagged (no_match); in [-1, 1], default 0.3.
+        threads: worker threads, >= 0 (0 = automatic, up to 2).
         mosaic_pixel_nm: mosaic pixel (default: mean tile pixel).
         feather_px: blending ramp at tile edges (default: a quarter of the smaller tile side).
         options: a full ``_core.stitch.StitchOptions``; keyword arguments given here override it.
             The other keywords are the fields of StitchOptions (stitcher.hpp); None keeps the
             C++ default.
-        channels: extra channel names to take from tile-like objects (see the protocol).
+        channels: extra channel names (a list of str) every tile must have: looked up on tile-like
+            objects (see the protocol), required in a :class:`Tile`'s ``channels``; the mosaic
+            blends the channels that every tile has either way.
         progress: True for a progress bar on stderr, or a callable taking a fraction in [0, 1];
             reported after every registered pair and at each later stage (solve, levelling,
             blending), from the calling thread's point of view one call at a time.
@@ -383,15 +394,28 @@ def stitch(
     progress report (raised from it), else when the stitch returns.
 
     Raises:
-        ValueError: no tiles, invalid tiles (the message names the tile), pixel sizes that differ
-            by more than 0.5 %, duplicate ids, or invalid options.
+        ValueError: no tiles, invalid tiles (the message names the tile by its index in the list
+            and its id), pixel sizes that differ by more than 0.5 %, duplicate ids, or invalid
+            options. NaN pixels are not invalid (see :class:`Tile`).
         TypeError: an element is not a tile.
     """
+    if isinstance(channels, (str, bytes)) or not isinstance(channels, Iterable) or \
+            not all(isinstance(name, str) for name in channels):
+        raise TypeError(f"stitch: channels must be a list of channel names (str), e.g. ['didz_A_per_m'], "
+                        f"got {channels!r}")
+    channels = list(channels)
     if prior_uncertainty_nm is None:
         prior_uncertainty_nm = getattr(tiles, "prior_uncertainty_nm", None)
     if hasattr(tiles, "tiles") and not isinstance(tiles, (list, tuple)):
         tiles = tiles.tiles
-    tiles = [Tile.from_tile_like(t, channels=channels) for t in tiles]
+    converted = []
+    for k, t in enumerate(tiles):
+        try:
+            converted.append(Tile.from_tile_like(t, channels=channels))
+        except (ValueError, TypeError) as e:  # say which element it was: the list index and id
+            tid = getattr(t, "id", None)
+            raise type(e)(f"stitch: tiles[{k}]{'' if tid is None else f' (id {tid})'}: {e}") from e
+    tiles = converted
     if not tiles:
         raise ValueError("stitch: got no tiles; pass a non-empty list of stmarray.Tile or scan tiles")
     explicit = {t.id for t in tiles if t.id is not None}
@@ -439,11 +463,11 @@ def stitch(
             raise ValueError(f"stitch: search_radius_nm must be positive and finite, got {search_radius_nm!r}")
         opt.search_radius_nm = np.array(r)
     if prior_uncertainty_nm is not None:
-        u = np.broadcast_to(np.asarray(prior_uncertainty_nm, dtype=float), (2,))
-        if not (np.all(np.isfinite(u)) and np.all(u >= 0)):
+        u = _number_or_pair("stitch: prior_uncertainty_nm", prior_uncertainty_nm)
+        if not all(math.isfinite(v) and v >= 0 for v in u):
             raise ValueError(f"stitch: prior_uncertainty_nm must be >= 0 nm (sigma of each tile's nominal "
                              f"position error, per axis), got {prior_uncertainty_nm!r}")
-        opt.prior_uncertainty_nm = u.copy()
+        opt.prior_uncertainty_nm = np.array(u)
     blend = opt.blend
     if mosaic_pixel_nm is not None:
         blend.pixel_nm = _positive("mosaic_pixel_nm", mosaic_pixel_nm)  # nan failed after the stitch
@@ -519,86 +543,42 @@ class Mosaic:
              tiles: bool = False) -> list[str]:
         """Write the mosaic as Gwyddion files plus a JSON sidecar; returns the paths written.
 
-        For ``path = "out/mosaic.gsf"`` (or "out/mosaic"): ``mosaic.gsf`` (height, in metres),
-        ``mosaic_weight.gsf``, ``mosaic_<channel>.gsf`` for every channel, with ``tiles=True``
-        also ``mosaic_tile<id>_height.gsf`` / ``mosaic_tile<id>_<channel>.gsf`` (raw tiles placed
-        by their solved translation; scale and rotation in the extra keys), and last
+        For ``path = "out/mosaic.gsf"`` (or the stem "out/mosaic"): ``mosaic.gsf`` (height, in
+        metres), ``mosaic_weight.gsf``, ``mosaic_<channel>.gsf`` for every channel, with
+        ``tiles=True`` also ``mosaic_tile<id>_height.gsf`` / ``mosaic_tile<id>_<channel>.gsf`` (raw
+        tiles placed by their solved translation; scale and rotation in the extra keys), and last
         ``mosaic.json`` (scan parameters ``metadata``, ``seeds``, mosaic geometry, summary,
-        per-tile transforms, per-pair flags and residuals). Every file is written atomically and
-        the sidecar last, so a complete sidecar means a complete set. Channel units come from
-        ``channel_units`` or the channel name's unit suffix (``didz_A_per_m`` -> "A/m").
+        per-tile transforms, per-pair flags and residuals). A path ending in another file type's
+        extension (".png", ".json", ".npz", ...) is refused (ValueError) rather than giving
+        "c.png.gsf"; other dots belong to the stem ("run.v2" -> "run.v2.gsf"). Missing folders are
+        made. Channel units come from ``channel_units`` or the channel name's unit suffix
+        (``didz_A_per_m`` -> "A/m").
+
+        All or nothing: every name is checked before anything is written, the whole set is
+        written beside its final names, and only then do the files take their names, the
+        sidecar last. A save that fails (bad metadata, a full disk, a name taken by a directory)
+        leaves the set already there as it was; only an OS error during the final renames
+        leaves a set without sidecar, so a sidecar always means a complete set.
+
+        Raises:
+            ValueError: a folder or a non-GSF extension as ``path``, invalid seeds, units or
+                metadata.
+            IsADirectoryError: a name of the set is taken by a directory.
+            NotADirectoryError: the folder to write in is a file.
+            OSError: a file cannot be written.
         """
-        path = os.fspath(path)
-        stem = path[:-4] if path.lower().endswith(".gsf") else path
-        if not os.path.basename(stem):
-            raise ValueError(f"save: {path!r} names a directory; give a file name (e.g. 'out/mosaic.gsf')")
-        tiles = _flag("tiles", tiles)
-        units = dict(channel_units or {})
-        for name, value in dict(seeds or {}).items():
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
-                raise ValueError(f"seeds[{name!r}] must be an integer in [0, 2**64), got {value!r}")
-        for name, unit in units.items():
-            if not isinstance(unit, str) or "\n" in unit or "\r" in unit:
-                raise ValueError(f"channel_units[{name!r}] must be a one-line str, got {unit!r}")
-        parent = os.path.dirname(stem)
-        if parent:
-            os.makedirs(parent, exist_ok=True)
-        # The whole set is written beside its final names first (".pending"): the sidecar first,
-        # which checks everything it holds (metadata, seeds). Only once every file is written
-        # does the old sidecar go, the new files take their names, and the new sidecar last. A
-        # save that fails while writing (bad metadata, a full disk, a name taken by a directory)
-        # leaves the set that was there as it was; one that fails while renaming leaves no
-        # sidecar, so no sidecar ever describes files it did not write.
-        sidecar = stem + ".json"
-        staged: list[str] = []
-        _core.stitch.write_stitch_sidecar(sidecar + ".pending", self._result, metadata, seeds)
-        try:
-            self._write_gsf_set(stem, units, tiles, staged)
-        except BaseException:
-            for final in staged + [sidecar]:
-                if os.path.exists(final + ".pending"):
-                    os.remove(final + ".pending")
-            raise
-        try:
-            if os.path.exists(sidecar):
-                os.remove(sidecar)
-            for final in staged:
-                os.replace(final + ".pending", final)
-            os.replace(sidecar + ".pending", sidecar)
-        except BaseException:
-            for final in staged + [sidecar]:  # what is not in place yet
-                if os.path.exists(final + ".pending"):
-                    os.remove(final + ".pending")
-            raise
-        return staged + [sidecar]
+        from ._mosaic_save import save_mosaic
 
-    def _write_gsf_set(self, stem: str, units: dict, tiles: bool, staged: list[str]) -> None:
-        """Every GSF file of the set, each to its final name + ".pending" (appended to ``staged``)."""
-        def put(final: str, image, **kw) -> None:
-            write_gsf(final + ".pending", image, **kw)
-            staged.append(final)
-
-        put(stem + ".gsf", self.height * np.float32(1e-9), pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-            title="mosaic height", z_units="m")
-        put(stem + "_weight.gsf", self.weight, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-            title="mosaic weight", z_units="")
-        for name, img in self.channels.items():
-            put(f"{stem}_{name}.gsf", img, pixel_nm=self.pixel_nm, origin_nm=self.origin_nm,
-                title=f"mosaic {name}", z_units=units.get(name, _units_of(name)))
-        if tiles:
-            for tile, tr in zip(self.tiles, self.transforms):
-                extra = {"Id": tr.id, "Tip": tr.tip, "Scale": repr(tr.scale), "RotationRad": repr(tr.rotation_rad)}
-                base = f"{stem}_tile{tr.id}"
-                put(base + "_height.gsf", tile.height_nm * np.float32(1e-9), pixel_nm=tile.pixel_nm,
-                    origin_nm=tr.translation_nm, title=f"tile {tr.id} height", z_units="m", extra=extra)
-                for name, img in tile.channels.items():
-                    put(f"{base}_{name}.gsf", img, pixel_nm=tile.pixel_nm, origin_nm=tr.translation_nm,
-                        title=f"tile {tr.id} {name}", z_units=units.get(name, _units_of(name)), extra=extra)
+        return save_mosaic(self, path, metadata=metadata, seeds=seeds, channel_units=channel_units, tiles=tiles)
 
     def plot(self, path: str | os.PathLike | None = None, *, channel: str = "height", show_flags: bool = True,
              show_tiles: bool = False, cmap: str = "afmhot", title: str | None = None, dpi: int = 150,
              level: str = "plane"):
-        """A figure of the mosaic (nm axes, scale bar, colour bar); saved as PNG if ``path`` is given.
+        """A figure of the mosaic (nm axes, scale bar, colour bar); saved to ``path`` if given.
+
+        The extension of ``path`` names the format: png, pdf, svg, jpg, tif, eps, ... (whatever
+        matplotlib's Agg canvas writes; PNG for a name without extension); any other extension
+        raises ValueError before anything is drawn or written. The file is written atomically.
 
         ``level="plane"`` (default) shows the image minus its least-squares plane, as SPM viewers
         do: the overlaps fix the tiles' planes relative to each other, not the mosaic's own plane
@@ -622,13 +602,6 @@ class Mosaic:
                 f"{rows * self.pixel_nm:.1f} nm, {len(self.tiles)} tiles, {s.pairs} pairs: ok {s.ok}, "
                 f"ambiguous {s.ambiguous}, no_match {s.no_match}, low_overlap {s.low_overlap}, outlier "
                 f"{s.outlier}, sheared {s.sheared}; residual RMS {s.residual_rms_px:.3f} px, channels {sorted(self.channels)})")
-
-
-def _units_of(name: str) -> str:
-    for suffix, unit in _UNIT_SUFFIXES:
-        if name.endswith(suffix):
-            return unit
-    return ""
 
 
 def prior_uncertainty_for(calibration, *, time_s: float, field_nm: float | None = None) -> float:

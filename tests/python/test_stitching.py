@@ -322,7 +322,7 @@ def test_bad_inputs_raise_value_errors_that_say_what_is_wrong():
         sa.Tile(h, pixel_nm=float("nan"), origin_nm=(0, 0))
     with pytest.raises(ValueError, match="origin_nm must be a pair"):
         sa.Tile(h, pixel_nm=0.1, origin_nm=(0, 0, 0))
-    with pytest.raises(ValueError, match="NaN or inf"):  # the C++ message
+    with pytest.raises(ValueError, match="Tile: height_nm has no finite pixel"):  # the C++ message
         sa.Tile(np.full((8, 8), np.nan), pixel_nm=0.1, origin_nm=(0, 0))
     with pytest.raises(ValueError, match=r"channel 'x' has shape \(8, 8\)"):
         sa.Tile(h, pixel_nm=0.1, origin_nm=(0, 0), channels={"x": np.zeros((8, 8))})
@@ -400,13 +400,15 @@ def test_a_save_that_fails_leaves_the_set_already_there_untouched(stitched, tmp_
     os.rmdir(str(stem) + "_didz_A_per_m.gsf.pending")
     after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o")}
     assert after == before  # the old set, and no .pending left behind
-    # A name taken when the set is renamed into place: no sidecar, no .pending left.
+    # A final name taken by a directory is found before anything is written (it used to fail
+    # while renaming, after the old sidecar was gone): the set on disk stays as it is.
     os.remove(str(stem) + "_weight.gsf")
     os.mkdir(str(stem) + "_weight.gsf")
-    with pytest.raises(OSError):
+    before = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o") if f != "m_weight.gsf"}
+    with pytest.raises(IsADirectoryError):
         other.save(str(stem) + ".gsf")
-    left = os.listdir(tmp_path / "o")
-    assert not any(f.endswith(".pending") for f in left) and "m.json" not in left
+    after = {f: (tmp_path / "o" / f).read_bytes() for f in os.listdir(tmp_path / "o") if f != "m_weight.gsf"}
+    assert after == before and os.path.isdir(str(stem) + "_weight.gsf")
 
 
 def test_stitch_options_are_checked_for_type_and_range_before_the_stitch(stitched):
