@@ -211,12 +211,17 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
   if (jobs_.count(job_id))
     throw std::invalid_argument("submit: job_id '" + job_id + "' was already used");
 
-  // Route: node -> tips.
+  // Route: node -> tips. A withdrawal also goes to an id in conflict: every node under it
+  // takes it, which is what a withdrawal wants (it had been sent nowhere, tips kept scanning).
+  const bool withdrawal = request.kind == JobKind::withdraw;
+  const auto reachable = [&](const NodeRecord& r) {
+    return r.state == NodeState::alive || (withdrawal && r.state == NodeState::conflict);
+  };
   std::map<std::string, std::vector<std::int32_t>> route;
   if (!request.nodes.empty()) {
     for (const auto& id : request.nodes) {
       auto it = nodes_.find(id);
-      if (it == nodes_.end() || it->second.state != NodeState::alive)
+      if (it == nodes_.end() || !reachable(it->second))
         throw std::invalid_argument(
             "submit: node '" + id + "' is not alive" +
             (it == nodes_.end() ? " (never seen)" : ": " + it->second.reason));
@@ -224,12 +229,12 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
     }
   } else if (request.tips.empty()) {
     for (const auto& [id, r] : nodes_)
-      if (r.state == NodeState::alive) route[id] = {};
+      if (reachable(r)) route[id] = {};
   } else {
     for (std::int32_t g : request.tips) {
       std::string host;
       for (const auto& [id, r] : nodes_)
-        if (r.state == NodeState::alive &&
+        if (reachable(r) &&
             std::find(r.info.tip_ids.begin(), r.info.tip_ids.end(), g) != r.info.tip_ids.end())
           host = id;
       if (host.empty())

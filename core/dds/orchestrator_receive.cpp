@@ -83,8 +83,8 @@ std::string Orchestrator::conflict_reason(const std::string& id, const NodeRecor
   return "node_id '" + id + "' is announced by " + std::to_string(r.announcers.size()) +
          " nodes at once (" + who +
          "): commands go out by node id, so every one of them would take every job. Give each "
-         "node its own --node-id. A node restarted before its old incarnation's liveliness lease (" +
-         num(options_.qos.liveliness_lease_s) + " s) ran out shows here until it does";
+         "node its own --node-id. A node killed and restarted at once shows here until DDS drops "
+         "its old incarnation (the participant lease: Cyclone's default is 10 s)";
 }
 
 // A node whose last announcer went: left if it said goodbye, else lost; its jobs fail.

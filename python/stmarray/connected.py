@@ -378,9 +378,10 @@ class ConnectedArray:
                          progress=False)
 
     def withdraw(self, tips=None) -> dict | None:
-        """Withdraw tips (default: all, on every alive node); cancels running jobs."""
+        """Withdraw tips (default: all, on every alive node, and on every node of an id in
+        conflict); cancels running jobs."""
         self._tips(tips)  # a bad selection raises even with no node left
-        if not any(n["state"] == "alive" for n in self.nodes):
+        if not any(n["state"] in ("alive", "conflict") for n in self.nodes):
             return None  # nothing left to withdraw
         return self._run("withdraw", "withdraw", {}, tips=tips, timeout_s=10.0, progress=False,
                          strict=False)

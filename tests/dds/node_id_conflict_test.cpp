@@ -123,6 +123,14 @@ TEST(NodeIdConflict, ARunningJobFailsWhenASecondNodeTakesItsId) {
   ASSERT_TRUE(r.finished());
   EXPECT_EQ(r.phase(), JobPhase::failed);
   EXPECT_TRUE(contains(r.reason(), "announced by 2 nodes")) << r.reason();
+  // A withdrawal still goes out, to both (it had gone nowhere while a's tips kept running).
+  const std::uint64_t seen_a = a->counters().commands_seen, seen_b = b->counters().commands_seen;
+  const JobRecord w = orc->run(withdraw_request(), 10.0);
+  ASSERT_TRUE(w.finished());
+  EXPECT_EQ(w.phase(), JobPhase::done) << w.reason();
+  EXPECT_GT(a->counters().commands_seen, seen_a);
+  EXPECT_GT(b->counters().commands_seen, seen_b);
+  EXPECT_THROW((void)orc->submit(run_request(0.01)), std::invalid_argument);  // nothing else does
 }
 
 TEST(NodeIdConflict, DistinctIdsOnOneDomainAreNoConflict) {
