@@ -180,7 +180,16 @@ void Node::publish_line(const scan::ScanLineRecord& r, std::uint32_t channels) {
 
 void Node::command_loop() {
   std::vector<JobCommandMsg> commands;
+  using clock = std::chrono::steady_clock;
+  auto last = clock::now();
   while (!stop_.load()) {
+    // A node frozen past its liveliness lease (SIGSTOP, a VM pause, an overloaded host) is
+    // reported lost, and regaining liveliness brings no sample: it stayed lost after it ran on.
+    // A gap that long between two turns of this loop announces the node again.
+    const auto now = clock::now();
+    if (std::chrono::duration<double>(now - last).count() > config_.qos.liveliness_lease_s)
+      (void)endpoints_->node_writer.write(info_);
+    last = now;
     if (!endpoints_->command_reader.wait_for_data(config_.poll_s)) continue;
     commands.clear();
     endpoints_->command_reader.take_all(commands);

@@ -207,7 +207,8 @@ class ConnectedArray:
     def close(self) -> None:
         """Stop the in-process nodes (they withdraw their tips first) and leave the domain, so
         that this process can join it again; nodes in other processes keep running. Anything
-        but close() on a closed array raises RuntimeError."""
+        but close() on a closed array raises RuntimeError. The domain is left once nothing else
+        holds the orchestrator (a reference kept to ``arr.orchestrator`` keeps it joined)."""
         for n in self._local_nodes:
             n.stop()
         self._local_nodes = []

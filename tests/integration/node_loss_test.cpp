@@ -2,7 +2,8 @@
 // lost within its liveliness lease (1 s; detection asserted <= 2 s), fail its part of the job
 // with the reason, keep its unfinished tiles missing, and let the other nodes finish. A node
 // restarted under the same id then re-runs only the missing tiles, and the tile set ends complete
-// with every line exactly once.
+// with every line exactly once. A node frozen past its lease (SIGSTOP) is lost, and alive again
+// once it runs.
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -167,6 +168,26 @@ TEST(NodeLoss, KilledNodeIsLostWithinTheLeaseAndOnlyItsMissingTilesAreRerun) {
       "it; restart + approach + re-run of 6 tiles %.2f s\n",
       detect_s, finished_s, rerun_s);
   RecordProperty("detect_ms", static_cast<int>(1e3 * detect_s));
+}
+
+TEST(NodeLoss, ANodeFrozenPastItsLeaseIsLostAndAliveAgainOnceItRuns) {
+  // SIGSTOP stands for a debugger, a VM pause or an overloaded host. Regaining liveliness
+  // brings no new sample, so the node had stayed lost for good while it ran on.
+  const LoopbackOptions loopback = test::test_loopback(0);
+  OrchestratorOptions oo;
+  oo.loopback = loopback;
+  Orchestrator orc(oo);
+  auto procs = test::start_nodes(loopback, chip(), {{"node-f", 0, 2}});
+  ASSERT_TRUE(orc.wait_for_node("node-f", NodeState::alive, 20.0));
+  procs[0]->signal(SIGSTOP);
+  ASSERT_TRUE(orc.wait_for_node("node-f", NodeState::lost, 10.0));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  procs[0]->signal(SIGCONT);
+  ASSERT_TRUE(orc.wait_for_node("node-f", NodeState::alive, 5.0)) << "it runs, but stays lost";
+  const auto rec = orc.node("node-f");
+  EXPECT_EQ(rec->incarnations, 1);  // the same node, not a restart
+  const JobRecord r = orc.run(run_request(0.01), 20.0);
+  EXPECT_EQ(r.phase(), JobPhase::done) << r.reason();
 }
 
 }  // namespace
