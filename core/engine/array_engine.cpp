@@ -523,11 +523,16 @@ void ArrayEngine::schedule_gains(Eigen::Index k) {
   const std::vector<double> g = sensitivity_grid(k);
   const double g_max = z_gain_nm_per_V_[k];
   if (!(g_max > 0.0)) return;
+  // One sensitivity to within rounding (a linear actuator's finite differences differ in the
+  // last bits): no schedule, so the loops run as they would without one, bit for bit.
+  const double g_min = *std::min_element(g.begin(), g.end());
   std::array<double, P> s{};
-  for (int i = 0; i < P; ++i) {
-    const double gi = g[static_cast<std::size_t>(i)];
-    s[static_cast<std::size_t>(i)] = gi > g_max / kMaxGainBoost ? g_max / gi : kMaxGainBoost;
-  }
+  s.fill(1.0);
+  if (!(g_min > g_max * (1.0 - 1e-9)))
+    for (int i = 0; i < P; ++i) {
+      const double gi = g[static_cast<std::size_t>(i)];
+      s[static_cast<std::size_t>(i)] = gi > g_max / kMaxGainBoost ? g_max / gi : kMaxGainBoost;
+    }
   loops_.set_gain_schedule(k, s.data());
 }
 

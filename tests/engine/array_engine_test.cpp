@@ -302,5 +302,34 @@ TEST(SharedChannel, EachTipDetectsTunnellingFromItsOwnTone) {
   EXPECT_THROW(r.eng->engage_constant_current(0, 0.5e-9), std::logic_error);
 }
 
+TEST(ArrayEngine, OnlyAnActuatorWhoseSensitivityVariesGetsAGainSchedule) {
+  // A piezotube's nm per V is one value (its finite differences differ in the last bits): no
+  // schedule, so its loops keep their bits and the benchmark its speed (a 1 + 1e-12 schedule
+  // had cost 11 %). An electrostatic actuator's is raised where it moves less per volt.
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 2;
+  cfg.actuator = sim::ZActuatorParams::piezotube();
+  ArrayRig piezo = make(cfg);
+  for (double u : {-10.0, -9.0, -3.3, 0.0, 4.1, 10.0})
+    EXPECT_EQ(piezo.eng->loops().gain_schedule_factor(0, u), 1.0) << u;
+  cfg.actuator = sim::ZActuatorParams::mems();
+  ArrayRig mems = make(cfg);
+  const double lo = mems.bank->z_command_min_V(), hi = mems.bank->z_command_max_V();
+  double largest = 0.0, smallest = 1e300;
+  for (int i = 0; i <= 64; ++i) {
+    const double u = lo + (hi - lo) * i / 64.0;
+    const double s = mems.eng->loops().gain_schedule_factor(0, u);
+    EXPECT_GE(s, 1.0 - 1e-12);
+    EXPECT_LE(s, 100.0);
+    // The designed loop gain k_i g(u) s(u) is the one at the peak sensitivity, wherever s is not capped.
+    const double g = mems.bank->z_sensitivity_nm_per_V(0, u);
+    if (s < 99.0) EXPECT_NEAR(g * s / mems.eng->z_gain_nm_per_V(0), 1.0, 0.05) << "u " << u;
+    largest = std::max(largest, s);
+    smallest = std::min(smallest, s);
+  }
+  EXPECT_GT(largest, 10.0);  // near full retraction it moves >10x less per volt
+  EXPECT_NEAR(smallest, 1.0, 0.05);
+}
+
 }  // namespace
 }  // namespace stmarray
