@@ -77,14 +77,19 @@ TEST(ZLoopBank, ApproachFailsCleanlyWhenTheSurfaceIsOutOfReach) {
   EXPECT_DOUBLE_EQ(h.u[0], -10.0);
 }
 
-TEST(ZLoopBank, SwitchOverTakesTheMeanLnAmplitudeAndSwapsWithoutABump) {
-  Harness h;
+// From 500 nm away at 8 V/s with 300 nm coarse steps: tunnelling within 5 s.
+void approach_to_constant_current(Harness& h) {
   h.plant.base_nm = 500.0;
   ApproachParams p;
   p.speed_V_per_s = 8.0;
   p.coarse_step_nm = 300.0;
   h.loops.begin_approach(0, p);
   h.run(5 * 100000);
+}
+
+TEST(ZLoopBank, SwitchOverTakesTheMeanLnAmplitudeAndSwapsWithoutABump) {
+  Harness h;
+  approach_to_constant_current(h);
   ASSERT_EQ(h.loops.mode(0), ZMode::constant_current);
   const double u_before = h.u[0];
   SwitchOverParams sp;
@@ -104,12 +109,7 @@ TEST(ZLoopBank, SwitchOverTakesTheMeanLnAmplitudeAndSwapsWithoutABump) {
 
 TEST(ZLoopBank, ADidzSetPointGlidesAlongItsPathOneValuePerSampleThenStays) {
   Harness h;
-  h.plant.base_nm = 500.0;
-  ApproachParams p;
-  p.speed_V_per_s = 8.0;
-  p.coarse_step_nm = 300.0;
-  h.loops.begin_approach(0, p);
-  h.run(5 * 100000);
+  approach_to_constant_current(h);
   ASSERT_EQ(h.loops.mode(0), ZMode::constant_current);
   EXPECT_THROW(h.loops.glide_didz_setpoint(0, {std::log(1e-10)}), std::logic_error);  // not in di/dz
   SwitchOverParams sp;

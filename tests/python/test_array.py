@@ -215,14 +215,11 @@ def test_records_join_only_the_same_tips_and_keep_their_decimation_on_disk(tmp_p
         array.run(0.01, record_rate_hz=7e4)  # every sample: 1e5 Hz, not 7e4
 
 
-@pytest.mark.parametrize("actuator, gap_nm, shared", [
-    ("piezotube", 3.0, False), ("mems", 3.0, False), ("mems", 300.0, False), ("mems", 3.0, True)])
-def test_the_didz_loop_keeps_its_designed_speed_wherever_the_actuator_holds_the_tip(actuator, gap_nm, shared):
-    # An electrostatic actuator moves ~60x less per volt near full retraction than at its peak,
-    # where the gains are designed: unscheduled, a MEMS loop took 262 ms (t63) to follow a 10 %
-    # set-point step after a 3 nm approach, against the piezotube's 5 ms.
+def _two_tips_in_didz(actuator, shared, *, seed, gap_nm):
+    """Two noiseless tips 10 nm apart (on one preamp if shared), approached, in constant di/dz
+    and settled for 0.3 s."""
     kw = dict(channels="shared", tips_per_channel=2) if shared else {}
-    a = sa.Array.simulated(n_tips=2, actuator=actuator, seed=3, initial_gap_nm=gap_nm, pitch_nm=10.0,
+    a = sa.Array.simulated(n_tips=2, actuator=actuator, seed=seed, initial_gap_nm=gap_nm, pitch_nm=10.0,
                            noise=False, quantization=False, **kw)
     if shared:
         a.plan_frequencies(band_hz=(10e3, 19e3), lpf_cutoff_hz=300)
@@ -230,6 +227,16 @@ def test_the_didz_loop_keeps_its_designed_speed_wherever_the_actuator_holds_the_
     if not shared:
         a.switch_to_didz(progress=False)
     a.run(0.3)
+    return a
+
+
+@pytest.mark.parametrize("actuator, gap_nm, shared", [
+    ("piezotube", 3.0, False), ("mems", 3.0, False), ("mems", 300.0, False), ("mems", 3.0, True)])
+def test_the_didz_loop_keeps_its_designed_speed_wherever_the_actuator_holds_the_tip(actuator, gap_nm, shared):
+    # An electrostatic actuator moves ~60x less per volt near full retraction than at its peak,
+    # where the gains are designed: unscheduled, a MEMS loop took 262 ms (t63) to follow a 10 %
+    # set-point step after a 3 nm approach, against the piezotube's 5 ms.
+    a = _two_tips_in_didz(actuator, shared, seed=3, gap_nm=gap_nm)
     sp = a.tips[0].didz_setpoint_A
     a.tips[0].didz_setpoint_A = 1.1 * sp
     r = a.run(0.1, record_rate_hz=10e3)
@@ -300,17 +307,8 @@ def test_an_approach_that_engages_a_loop_far_from_its_set_point_says_so(monkeypa
 def test_an_amplitude_change_in_constant_didz_leaves_the_gap_where_it_was(actuator, shared, factor):
     # The set-point had stepped with the amplitude while the lock-in reads it through its LPFs:
     # doubling a piezotube tip's modulation moved it 37 pm before the loop caught up.
-    kw = dict(channels="shared", tips_per_channel=2) if shared else {}
-
     def gap(change):
-        a = sa.Array.simulated(n_tips=2, actuator=actuator, seed=2, initial_gap_nm=3.0, noise=False,
-                               quantization=False, pitch_nm=10.0, **kw)
-        if shared:
-            a.plan_frequencies(band_hz=(10e3, 19e3), lpf_cutoff_hz=300)
-        a.approach(progress=False)
-        if not shared:
-            a.switch_to_didz(progress=False)
-        a.run(0.3)
+        a = _two_tips_in_didz(actuator, shared, seed=2, gap_nm=3.0)
         sp = a.tips[0].didz_setpoint_A
         if change:
             a.tips[0].modulation_nm = a.tips[0].modulation_nm * factor
