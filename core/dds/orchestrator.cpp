@@ -326,6 +326,9 @@ std::string Orchestrator::submit_locked(const JobRequest& request,
     }
     scan_of_job_[job_id] = rec.scan_job;
   }
+  if (withdrawal)
+    for (const auto& n : rec.nodes)
+      if (nodes_.at(n.node_id).state == NodeState::conflict) rec.resend_until_s = now_s() + 2.0;
   jobs_[job_id] = rec;
   dispatch(job_id, commands, lock);
   lock.lock();

@@ -101,6 +101,9 @@ struct JobRecord {
   JobKind kind = JobKind::run;
   std::string scan_job;  // for scans and re-runs: the scan whose tiles these lines fill
   std::vector<NodeJobRecord> nodes;
+  // Sent again until then (steady clock, s) even once answered: a withdrawal to an id in
+  // conflict, whose first answer may come from one node while another has not heard it yet.
+  double resend_until_s = 0.0;
   bool finished() const noexcept;
   // done if every node is done; rejected if any rejected; failed if any failed; else the least
   // advanced node's phase.

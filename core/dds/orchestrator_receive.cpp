@@ -316,7 +316,7 @@ void Orchestrator::resend_unanswered() {
     const double t = now_s();
     for (auto& [id, job] : jobs_) {
       for (auto& n : job.nodes) {
-        if (n.phase != JobPhase::sent) continue;
+        if (n.phase != JobPhase::sent && !(t < job.resend_until_s)) continue;
         const std::string key = command_key(id, n.node_id);
         if (t - last_send_s_[key] < options_.resend_s) continue;
         auto c = commands_.find(key);

@@ -5,9 +5,11 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <thread>
 
 #include "core/dds/job_requests.hpp"
 #include "core/dds/node.hpp"
@@ -128,6 +130,11 @@ TEST(NodeIdConflict, ARunningJobFailsWhenASecondNodeTakesItsId) {
   const JobRecord w = orc->run(withdraw_request(), 10.0);
   ASSERT_TRUE(w.finished());
   EXPECT_EQ(w.phase(), JobPhase::done) << w.reason();
+  // A node that just joined may not hear the first send: it is sent again for 2 s.
+  const double until = test::now_s() + 3.0;
+  while ((a->counters().commands_seen == seen_a || b->counters().commands_seen == seen_b) &&
+         test::now_s() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_GT(a->counters().commands_seen, seen_a);
   EXPECT_GT(b->counters().commands_seen, seen_b);
   EXPECT_THROW((void)orc->submit(run_request(0.01)), std::invalid_argument);  // nothing else does
