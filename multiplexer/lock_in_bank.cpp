@@ -176,11 +176,11 @@ void LockInBank::phase_rad(Eigen::ArrayXd& out) const noexcept {
   for (Eigen::Index k = 0; k < n_; ++k) out(k) = std::atan2(y_(k), x_(k));
 }
 
-double LockInBank::settle_time_s(Eigen::Index tip, double rel_tol) const {
-  check_tip(tip, "settle_time_s");
+std::vector<double> LockInBank::step_response(Eigen::Index tip, double rel_tol) const {
+  check_tip(tip, "step_response");
   if (!(rel_tol > 0.0 && rel_tol < 1.0)) {
     std::ostringstream m;
-    m << "LockInBank::settle_time_s: rel_tol = " << rel_tol << " is invalid; it must lie in (0, 1)";
+    m << "LockInBank::step_response: rel_tol = " << rel_tol << " is invalid; it must lie in (0, 1)";
     throw std::invalid_argument(m.str());
   }
   const auto& sections = lpf_sections_[static_cast<std::size_t>(tip)];
@@ -195,8 +195,8 @@ double LockInBank::settle_time_s(Eigen::Index tip, double rel_tol) const {
   const double want = tau_samples * (std::log(1.0 / rel_tol) + 60.0) + 64.0;
   const auto n_max = static_cast<long long>(std::min(want, 2e8));
 
-  std::vector<double> s1(sections.size(), 0.0), s2(sections.size(), 0.0);
-  long long last_outside = -1;
+  std::vector<double> s1(sections.size(), 0.0), s2(sections.size(), 0.0), h;
+  std::size_t settled = 0;  // samples up to and including the last one outside rel_tol
   for (long long n = 0; n < n_max; ++n) {
     double x = 1.0;
     for (std::size_t i = 0; i < sections.size(); ++i) {
@@ -206,10 +206,22 @@ double LockInBank::settle_time_s(Eigen::Index tip, double rel_tol) const {
       s2[i] = q.b2 * x - q.a2 * y;
       x = y;
     }
-    if (std::abs(x - 1.0) > rel_tol) last_outside = n;
+    h.push_back(x);
+    if (std::abs(x - 1.0) > rel_tol) settled = h.size();
+  }
+  h.resize(settled);
+  return h;
+}
+
+double LockInBank::settle_time_s(Eigen::Index tip, double rel_tol) const {
+  check_tip(tip, "settle_time_s");
+  if (!(rel_tol > 0.0 && rel_tol < 1.0)) {
+    std::ostringstream m;
+    m << "LockInBank::settle_time_s: rel_tol = " << rel_tol << " is invalid; it must lie in (0, 1)";
+    throw std::invalid_argument(m.str());
   }
   // Output sample n is the response after n + 1 input samples of the step.
-  return static_cast<double>(last_outside + 1) / fs_;
+  return static_cast<double>(step_response(tip, rel_tol).size()) / fs_;
 }
 
 std::complex<double> LockInBank::lpf_response(Eigen::Index tip, double frequency_hz) const {

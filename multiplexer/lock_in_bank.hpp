@@ -68,6 +68,9 @@ class LockInBank {
   void phase_rad(Eigen::ArrayXd& out) const noexcept;
   // Time for the LPF step response to stay within rel_tol of its final value.
   double settle_time_s(Eigen::Index tip, double rel_tol = 1e-3) const;
+  // The LPF cascade's response to a unit step from rest, one value per sample, up to the last
+  // sample outside rel_tol of 1 (settle_time_s's samples); 1 from there on.
+  std::vector<double> step_response(Eigen::Index tip, double rel_tol) const;
   // Complex LPF response at an offset frequency (for rejection predictions and loop models).
   std::complex<double> lpf_response(Eigen::Index tip, double frequency_hz) const;
   const std::vector<Biquad>& lpf_sections(Eigen::Index tip) const;

@@ -364,7 +364,6 @@ class ArrayEngine {
                          SeparableFrom from = SeparableFrom::every_mate) const;
   bool tone_sounds(Eigen::Index tip) const;
   void schedule_gains(Eigen::Index tip);  // the loops' gain schedule along the command range
-  std::vector<double> lock_in_step_response(Eigen::Index tip) const;  // its LPFs', to settled
   double modulation_scale(Eigen::Index tip) const;  // the command's s(u) now (1: no table)
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
   // current or switching over from it: a second tip tunnelling on the channel would corrupt it.

@@ -11,7 +11,6 @@
 
 #include "core/engine/array_engine.hpp"
 #include "core/engine/engine_stages.hpp"
-#include "multiplexer/biquad.hpp"
 #include "multiplexer/frequency_planner.hpp"
 #include "sim/units.hpp"
 
@@ -28,9 +27,6 @@ ArrayEngine::LoopMargins ArrayEngine::loop_margins(Eigen::Index tip, double ki_V
   const std::complex<double> z0 = bank_->z_response_nm_per_V(tip, 1e-3);
   const double g_scale = std::abs(z0) > 0.0 ? z_gain_nm_per_V_[tip] / std::abs(z0) : 0.0;
   const std::complex<double> pre0 = bank_->current_response_V_per_A(c, 1e-3);
-  const mux::LockInParams& p = lock_in_.params(tip);
-  const std::vector<mux::Biquad> lpf =
-      mux::design_lowpass(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_);
   LoopMargins m;
   constexpr int kPoints = 1200;
   const double f_lo = 1e-2, f_hi = 0.45 * fs_;
@@ -43,7 +39,7 @@ ArrayEngine::LoopMargins ArrayEngine::loop_margins(Eigen::Index tip, double ki_V
     const std::complex<double> j(0.0, 1.0);
     const std::complex<double> pi = ki_V_per_s / (j * w) + ki_V_per_s / omega_c_rad_s;
     const std::complex<double> sense =
-        didz ? mux::cascade_response(lpf, f, fs_) : bank_->current_response_V_per_A(c, f) / pre0;
+        didz ? lock_in_.lpf_response(tip, f) : bank_->current_response_V_per_A(c, f) / pre0;
     const std::complex<double> L = pi * two_kappa * g_scale * bank_->z_response_nm_per_V(tip, f) *
                                    sense * std::exp(-j * w / fs_);
     const double mag = std::abs(L);

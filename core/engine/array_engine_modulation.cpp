@@ -1,7 +1,6 @@
 // ArrayEngine: the modulation of each tip (its tone and its amplitude, on the z command and at
 // the tip) and the limits on it. Configuration is in array_engine.cpp.
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -95,7 +94,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
       // modulation doubled). So the set-point glides as the reading will, at a fixed gap: the
       // first harmonic follows I1(2 kappa a) as a ramps linearly from a_old to a_new over the
       // ramp's N samples, and the lock-in passes its changes through the LPFs' step response h.
-      const std::vector<double> h = lock_in_step_response(tip);
+      const std::vector<double> h = lock_in_.step_response(tip, 1e-9);  // then 1
       const auto n_ramp = static_cast<std::size_t>(std::max(1.0, std::round(1.0 / ramp_step_)));
       std::vector<double> rise(n_ramp);  // the first harmonic's change in each ramp sample
       double prev = sp_old;
@@ -213,39 +212,8 @@ double ArrayEngine::modulation_scale(Eigen::Index tip) const {
   if (mod_response_.empty()) return 1.0;
   constexpr int P = stages::kModScalePoints;
   const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
-  const double x = std::min(std::max((u_[tip] - lo) * (P - 1) / (hi - lo), 0.0), P - 1.0);
-  const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
-  const double f = x - i;
-  const double* row = mod_response_.data() + static_cast<std::size_t>(tip) * P;
-  return 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
-}
-
-std::vector<double> ArrayEngine::lock_in_step_response(Eigen::Index tip) const {
-  // The tip's LPF cascade driven by a unit step from rest, sample by sample (the lock-in's own
-  // sections), until it stays within 1e-9 of 1 for a millisecond (at most 1 s).
-  const mux::LockInParams& p = lock_in_.params(tip);
-  std::vector<mux::Biquad> sections = mux::design_lowpass(p.lpf_kind, p.lpf_order, p.lpf_cutoff_hz, fs_);
-  std::vector<std::array<double, 4>> z(sections.size(), {0.0, 0.0, 0.0, 0.0});  // x1 x2 y1 y2
-  const auto n_max = static_cast<std::size_t>(std::llround(fs_));
-  const auto quiet = static_cast<std::size_t>(std::max(1.0, std::round(1e-3 * fs_)));
-  std::vector<double> h;
-  std::size_t calm = 0;
-  while (h.size() < n_max && calm < quiet) {
-    double x = 1.0;
-    for (std::size_t j = 0; j < sections.size(); ++j) {
-      const mux::Biquad& b = sections[j];
-      auto& s = z[j];
-      const double y = b.b0 * x + b.b1 * s[0] + b.b2 * s[1] - b.a1 * s[2] - b.a2 * s[3];
-      s[1] = s[0];
-      s[0] = x;
-      s[3] = s[2];
-      s[2] = y;
-      x = y;
-    }
-    h.push_back(x);
-    calm = std::abs(x - 1.0) < 1e-9 ? calm + 1 : 0;
-  }
-  return h;
+  return stages::modulation_scale_at(mod_response_.data() + static_cast<std::size_t>(tip) * P,
+                                     u_[tip], lo, (P - 1) / (hi - lo));
 }
 
 double ArrayEngine::requested_modulation_nm(Eigen::Index tip) const {

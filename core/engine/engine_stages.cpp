@@ -96,12 +96,7 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
   constexpr int P = kModScalePoints;
   const double to_x = (P - 1) / (u_hi - u_lo);
   for (long k = t0; k < t1; ++k) {
-    double x = (u[k] - u_lo) * to_x;
-    x = x > 0.0 ? (x < P - 1 ? x : P - 1) : 0.0;  // NaN -> 0: never an index out of the row
-    const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
-    const double f = x - i;
-    const double* row = response + static_cast<long>(P) * k;
-    const double s = 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
+    const double s = modulation_scale_at(response + static_cast<long>(P) * k, u[k], u_lo, to_x);
     const std::int64_t on = mod_on[k];
     const double was = ramp.was_on[k];
     double e_next, f_next, st_next;

@@ -42,6 +42,17 @@ void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, c
 // voltage); its reciprocal is not, and interpolated directly it gave ~3 % too much modulation
 // near full retraction.
 inline constexpr int kModScalePoints = 33;
+// s(u) = 1 / r(u) for one tip: r linear between the kModScalePoints values of `row`, evenly over
+// the command range from u_lo, to_x = (kModScalePoints - 1) / (u_hi - u_lo); u beyond either
+// end (or NaN) takes that end's value, never an index out of the row.
+inline double modulation_scale_at(const double* row, double u, double u_lo, double to_x) noexcept {
+  constexpr int P = kModScalePoints;
+  double x = (u - u_lo) * to_x;
+  x = x > 0.0 ? (x < P - 1 ? x : P - 1) : 0.0;
+  const int i = x >= P - 1 ? P - 2 : static_cast<int>(x);
+  const double f = x - i;
+  return 1.0 / (row[i] * (1.0 - f) + row[i + 1] * f);
+}
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
                     const double* sin, const double* response, double u_lo, double u_hi,
                     const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept;

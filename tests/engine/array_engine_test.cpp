@@ -323,7 +323,9 @@ TEST(ArrayEngine, OnlyAnActuatorWhoseSensitivityVariesGetsAGainSchedule) {
     EXPECT_LE(s, 100.0);
     // The designed loop gain k_i g(u) s(u) is the one at the peak sensitivity, wherever s is not capped.
     const double g = mems.bank->z_sensitivity_nm_per_V(0, u);
-    if (s < 99.0) EXPECT_NEAR(g * s / mems.eng->z_gain_nm_per_V(0), 1.0, 0.05) << "u " << u;
+    if (s < 99.0) {
+      EXPECT_NEAR(g * s / mems.eng->z_gain_nm_per_V(0), 1.0, 0.05) << "u " << u;
+    }
     largest = std::max(largest, s);
     smallest = std::min(smallest, s);
   }
