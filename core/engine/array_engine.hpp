@@ -363,6 +363,7 @@ class ArrayEngine {
   void require_separable(Eigen::Index tip, const mux::LockInParams& p,
                          SeparableFrom from = SeparableFrom::every_mate) const;
   bool tone_sounds(Eigen::Index tip) const;
+  void require_tone_may_start(Eigen::Index tip) const;  // hold(tip, true): its silent tone
   void schedule_gains(Eigen::Index tip);  // the loops' gain schedule along the command range
   double modulation_scale(Eigen::Index tip) const;  // the command's s(u) now (1: no table)
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant

@@ -269,16 +269,20 @@ void ArrayEngine::hold(Eigen::Index tip) {
   loops_.hold(tip);
 }
 
+void ArrayEngine::require_tone_may_start(Eigen::Index tip) const {
+  // A tone switched on where an engaged mate's loop would read it as its own (a silent tone
+  // may sit anywhere): a mate had been driven 2.1 nm out to full retraction.
+  if (!modulation_on_[tip] && modulation_V_[tip] > 0.0)
+    require_separable(tip, lock_in_.params(tip), SeparableFrom::engaged_mates);
+}
+
 void ArrayEngine::arm_ramp(Eigen::Index tip) {
   if (!modulation_on_[tip]) envelope_[tip] = 0.0;  // switched on from off: ramp it in
 }
 
 void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
   check_idle(tip, "hold");
-  // A tone switched on where an engaged mate's loop would read it as its own (a silent tone
-  // may sit anywhere): a mate had been driven 2.1 nm out to full retraction.
-  if (modulation_on && !modulation_on_[tip] && modulation_V_[tip] > 0.0)
-    require_separable(tip, lock_in_.params(tip), SeparableFrom::engaged_mates);
+  if (modulation_on) require_tone_may_start(tip);
   if (modulation_on) arm_ramp(tip);
   loops_.hold(tip, modulation_on);
 }
@@ -291,8 +295,7 @@ void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
     throw std::invalid_argument(tip_msg(tip, "hold_at: u_V must be in [" + num_text(lo) + ", " +
                                                  num_text(hi) + "] V, got " + num_text(u_V)));
   if (u_V > lo) require_no_constant_current_mate(tip, "hold_at");  // fully retracted: harmless
-  if (modulation_on && !modulation_on_[tip] && modulation_V_[tip] > 0.0)
-    require_separable(tip, lock_in_.params(tip), SeparableFrom::engaged_mates);
+  if (modulation_on) require_tone_may_start(tip);
   if (modulation_on) arm_ramp(tip);
   loops_.hold_at(tip, u_V, modulation_on);
 }

@@ -86,7 +86,7 @@ const double* PiBank::scheduled_error(const Eigen::ArrayXd& error, const Eigen::
                                       Eigen::Index begin, Eigen::Index end) noexcept {
   if (!any_schedule_) return error.data();
   for (Eigen::Index k = begin; k < end; ++k)
-    scaled_[k] = has_schedule_[k] ? error[k] * schedule_factor(k, u_V[k]) : error[k];
+    scaled_[k] = error[k] * schedule_factor(k, u_V[k]);  // x 1 exactly without a schedule
   return scaled_.data();
 }
 
