@@ -119,25 +119,53 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   const double z_lo = bank_->static_extension_nm(tip, u_lo);
   const double range_nm = bank_->static_extension_nm(tip, u_hi) - z_lo;
   if (p.coarse_step_nm <= 0.0) p.coarse_step_nm = 0.6 * range_nm;
-  if (std::isinf(p.max_engage_u_V) && range_nm > 0.0) {
-    // Engage only with headroom left to follow the surface: a tenth of the range, plus what
-    // mechanically coupled neighbours moving over their whole ranges can push or pull this tip
-    // (c per neighbour, times the actuator's softening near its end: ~3.7 for the MEMS default).
-    // Found beyond it, the tip steps closer and finds the surface again mid-range. At most
-    // 0.35 of the range, so that a coarse step of 0.6 of it lands inside the window.
-    const double push = coupling * static_cast<double>(neighbours.size()) * range_nm * softening;
-    const double headroom = std::min(0.35 * range_nm, 0.1 * range_nm + push);
-    const double target = z_lo + range_nm - headroom;
+  // Engage only with headroom left to follow the surface, at both ends of the range. Each end
+  // adds what mechanically coupled neighbours moving over their whole ranges can push or pull
+  // this tip (c per neighbour, times the actuator's softening near its end: ~3.7 for the MEMS
+  // default).
+  const double push = coupling * static_cast<double>(neighbours.size()) * range_nm * softening;
+  const auto u_at_extension = [&](double z_nm) {
     double a = u_lo, b = u_hi;  // static extension grows with u
     for (int it = 0; it < 60; ++it) {
       const double m = 0.5 * (a + b);
-      (bank_->static_extension_nm(tip, m) < target ? a : b) = m;
+      (bank_->static_extension_nm(tip, m) < z_lo + z_nm ? a : b) = m;
     }
-    p.max_engage_u_V = a;
+    return a;
+  };
+  // Extension: a tenth of the range. Found beyond it, the tip steps closer and finds the surface
+  // again mid-range. At most 0.35 of the range, so that a coarse step of 0.6 of it lands inside.
+  const double top_headroom = std::min(0.35 * range_nm, 0.1 * range_nm + push);
+  if (std::isinf(p.max_engage_u_V) && range_nm > 0.0) p.max_engage_u_V = u_at_extension(range_nm - top_headroom);
+  if (std::isinf(p.min_engage_u_V) && range_nm > 0.0) {
+    // Retraction: what the surface rises within a field (single steps of 0.136 nm, a bunch of
+    // them, the modulation, a loop's overshoot) does not scale with the actuator's range, and is
+    // far less than the extension's allowance for a tilt: kRetractHeadroom_nm, at most 0.3 of
+    // the range. Found before it, the tip steps back by half the window's top: the surface then
+    // lies between the bottom and the top, and a tip that started inside the set-point gap
+    // steps back again until it does.
+    constexpr double kRetractHeadroom_nm = 2.0;
+    const double bottom_headroom = std::min(0.3 * range_nm, kRetractHeadroom_nm + push);
+    p.min_engage_u_V = u_at_extension(bottom_headroom);
   }
+  if (p.back_step_nm <= 0.0 && range_nm > 0.0) p.back_step_nm = 0.5 * (range_nm - top_headroom);
   // A tip that jumps back to start reads where it was until its signal settles (the lock-in's
   // step response to 10 %, for tone detection; the actuator's retract wait for the current).
   if (p.detect_holdoff_s < 0.0) p.detect_holdoff_s = tone ? lpf_settle_time_s(tip) : p.retract_wait_s;
+  if (p.back_holdoff_s < 0.0) {
+    // A step back starts from a signal up to full scale (a clipped channel). Tone: the lock-in's
+    // step response to 0.1 %. Current: the notches' ring-down (each band-pass decays as
+    // e^(-pi B t)) from full scale on every notch of the channel to a tenth of the threshold.
+    if (tone) {
+      p.back_holdoff_s = lock_in_.settle_time_s(tip, 1e-3);
+    } else {
+      const double full_scale_A = bank_->adc_full_scale_V() * inv_gain_V_per_A_[channel_of_[tip]];
+      const double notches = static_cast<double>(config_.notch.harmonics) *
+                             static_cast<double>(bank_->topology().tips_on(channel_of_[tip]).size());
+      const double ratio = full_scale_A * notches / (0.1 * p.detect_fraction * setpoint_A);
+      p.back_holdoff_s = p.retract_wait_s + std::log(std::max(ratio, 1.0)) / (0.5 * kTwoPi * config_.notch.bandwidth_hz);
+    }
+    p.back_holdoff_s = std::min(p.back_holdoff_s, 10.0);
+  }
   p.validate();
   return p;
 }

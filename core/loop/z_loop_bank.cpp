@@ -56,6 +56,7 @@ const char* to_string(LoopEvent e) noexcept {
     case LoopEvent::tunnelling_detected: return "tunnelling_detected";
     case LoopEvent::coarse_step: return "coarse_step";
     case LoopEvent::engage_window_exceeded: return "engage_window_exceeded";
+    case LoopEvent::engage_window_undershot: return "engage_window_undershot";
     case LoopEvent::approach_failed: return "approach_failed";
     case LoopEvent::switch_over_done: return "switch_over_done";
     case LoopEvent::crash_withdrawn: return "crash_withdrawn";
@@ -88,6 +89,11 @@ void ApproachParams::validate() const {
   for (double v : speed_profile_V_per_s)
     require(std::isfinite(v) && v > 0, "approach: every speed_profile_V_per_s entry must be > 0, got " + num_text(v));
   require(!std::isnan(max_engage_u_V), "approach: max_engage_u_V must not be NaN");
+  require(!std::isnan(min_engage_u_V) && min_engage_u_V < max_engage_u_V,
+          "approach: min_engage_u_V must be below max_engage_u_V, got " + num_text(min_engage_u_V) + " and " +
+              num_text(max_engage_u_V));
+  require(std::isinf(min_engage_u_V) || (std::isfinite(back_step_nm) && back_step_nm > 0),
+          "approach: back_step_nm must be > 0 with a finite min_engage_u_V, got " + num_text(back_step_nm));
   require(detect_fraction > 0 && detect_fraction <= 1,
           "approach: detect_fraction must be in (0, 1], got " + num_text(detect_fraction));
   require(std::isfinite(fast_speed_factor) && fast_speed_factor >= 1.0 && fast_speed_factor <= 1000.0,
@@ -100,7 +106,7 @@ void ApproachParams::validate() const {
           "approach: coarse_step_nm must be > 0, got " + num_text(coarse_step_nm));
   require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
   require(retract_wait_s >= 0 && coarse_step_s >= 0 && std::isfinite(detect_holdoff_s) &&
-              detect_holdoff_s <= 10.0,
+              detect_holdoff_s <= 10.0 && std::isfinite(back_holdoff_s) && back_holdoff_s <= 10.0,
           "approach: waits must be >= 0 s (the detection hold-off finite, at most 10 s; < 0 is none "
           "here, the engine's own choice when given to ArrayEngine::begin_approach)");
 }
@@ -129,6 +135,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   mode_ = status_ = event_ = phase_ = active_ = modulation_ = hold_mod_ = shares_channel_ = MaskArray::Zero(n);
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
   ln_fast_until_ = Eigen::ArrayXd::Constant(n, -std::numeric_limits<double>::infinity());
+  pending_step_nm_ = Eigen::ArrayXd::Zero(n);
   error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = retract_fast_V_ = retract_step_V_ =
       Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
@@ -408,18 +415,22 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
                       (m == ZMode::approaching && approach_[k].detection == Detection::tone);
     const bool engaged = m == ZMode::constant_current || m == ZMode::switching_over ||
                          m == ZMode::constant_didz || m == ZMode::approaching;
+    // An approaching tip below its engage window is as far back as its actuator goes: a signal
+    // far above the set-point there means it started too close (the sweep steps it back), and
+    // withdrawing it would not move it.
+    const bool too_close_possible = m == ZMode::approaching && u_[k] < approach_[k].min_engage_u_V;
     if (engaged) {
+      sat_count_[k] = channel_saturated[k] ? sat_count_[k] + 1 : 0;
       const double over = tone ? ln_didz_A[k] - ln_dz_sp_[k] : ln_current_A[k] - ln_cc_sp_[k];
       bool crash = over > crash_margin_[k];
       if (!tone && channel_saturated[k]) crash = true;
-      crash_count_[k] = crash ? crash_count_[k] + 1 : 0;
+      crash_count_[k] = crash && !too_close_possible ? crash_count_[k] + 1 : 0;
       if (crash_count_[k] >= crash_samples_[k]) {
         trip(k, TipStatus::tip_crash, LoopEvent::crash_withdrawn, now);
         continue;
       }
       // A long-clipped channel blinds the lock-ins too.
-      sat_count_[k] = channel_saturated[k] ? sat_count_[k] + 1 : 0;
-      if (tone && sat_count_[k] >= kBlindSaturationSamples) {
+      if (tone && !too_close_possible && sat_count_[k] >= kBlindSaturationSamples) {
         trip(k, shares_channel_[k] ? TipStatus::channel_blinded : TipStatus::tip_crash,
              LoopEvent::blinded_withdrawn, now);
         continue;
@@ -456,15 +467,25 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
                   : ln_current_A[k] > ln_cc_sp_[k] + std::log(p.detect_fraction);
           // Back to full retraction (ramped from where the tip is where the actuators are
           // coupled, so engaged neighbours can follow) before a coarse step.
-          const auto retract_for_coarse_step = [&] {
+          const auto retract_for_coarse_step = [&](double step_nm) {
             u_[k] = retract_step_V_[k] > 0.0 ? std::min(u_[k], u_max_) : u_min_;
             phase_[k] = kPhaseRetract;
             timer_[k] = samples_for(p.retract_wait_s, fs_);
+            pending_step_nm_[k] = step_nm;
           };
+          // A clipped channel shows no tone: below the window, it is this tip too close as likely
+          // as any (withdrawn at the bottom, it would stay clipped).
+          const bool clipped = p.detection == Detection::tone && sat_count_[k] >= kBlindSaturationSamples;
           if (detected && u_[k] > p.max_engage_u_V) {
             // Found, but at the end of the range: step closer and find it again mid-range.
-            retract_for_coarse_step();
+            retract_for_coarse_step(p.coarse_step_nm);
             event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_exceeded);
+            event_sample_[k] = now;
+          } else if ((detected || clipped || (p.detection == Detection::current && channel_saturated[k])) &&
+                     u_[k] < p.min_engage_u_V) {
+            // Found at the start of the range, or too close to tell: step back, find it mid-range.
+            retract_for_coarse_step(-p.back_step_nm);
+            event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_undershot);
             event_sample_[k] = now;
           } else if (detected) {
             if (p.detection == Detection::tone) {
@@ -492,7 +513,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
             }
             if (ln_current_A[k] < ln_fast_until_[k]) v *= p.fast_speed_factor;
             u_[k] += v * T;
-            if (u_[k] >= u_max_) retract_for_coarse_step();  // nothing found
+            if (u_[k] >= u_max_) retract_for_coarse_step(p.coarse_step_nm);  // nothing found
           }
         } else if (phase_[k] == kPhaseRetract) {
           if (retract_step_V_[k] > 0.0 && u_[k] > u_min_) {
@@ -504,7 +525,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
                 trip(k, TipStatus::fault, LoopEvent::approach_failed, now);
                 break;
               }
-              coarse_request_nm[k] = p.coarse_step_nm;
+              coarse_request_nm[k] = pending_step_nm_[k];
               ++coarse_steps_[k];
               event_[k] = static_cast<std::uint8_t>(LoopEvent::coarse_step);
               event_sample_[k] = now;
@@ -514,7 +535,12 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
           }
         } else {  // a coarse step in progress, or the hold-off after the start's jump back
           u_[k] = u_min_;
-          if (--timer_[k] <= 0) phase_[k] = kPhaseExtend;
+          if (--timer_[k] <= 0) {
+            const bool stepped_back = phase_[k] == kPhaseCoarse && pending_step_nm_[k] < 0.0;
+            const std::int64_t wait = stepped_back && p.back_holdoff_s > 0.0 ? samples_for(p.back_holdoff_s, fs_) : 0;
+            phase_[k] = wait > 0 ? kPhaseHoldoff : kPhaseExtend;
+            timer_[k] = wait;
+          }
         }
         break;
       }

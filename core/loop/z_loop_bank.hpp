@@ -79,6 +79,7 @@ enum class LoopEvent : std::uint8_t {
   withdrawn,
   blinded_withdrawn,  // the channel clipped long enough to blind this tip's lock-in
   engage_window_exceeded,  // found tunnelling too near the end of its range: stepping closer
+  engage_window_undershot,  // tunnelling at the start of its range (too close): stepping back
 };
 
 const char* to_string(ZMode mode) noexcept;
@@ -113,8 +114,22 @@ struct ApproachParams {
   // itself still runs to the end of the range: stopped at the window, coupled MEMS grids did
   // worse.) +inf = anywhere; the engine sets it (ArrayEngine::begin_approach).
   double max_engage_u_V = std::numeric_limits<double>::infinity();
+  // The other end: tunnelling found with u below this (a tip that starts within reach of the
+  // surface, or reaches it within the first few nm of its sweep) would hold the surface with
+  // nothing left to retract over (a MEMS tip started 1 nm away engaged 0.5 nm from the end and
+  // saturated; started 0.5 nm away, a tip read 30x its set-point at full retraction and was
+  // tripped as a crash, though withdrawing could not move it). It retracts and coarse-steps back
+  // by back_step_nm instead, and reads above the crash margin there are no crash. -inf = anywhere
+  // (and no step back); the engine sets both (ArrayEngine::begin_approach).
+  double min_engage_u_V = -std::numeric_limits<double>::infinity();
+  double back_step_nm = 0.0;          // > 0 when min_engage_u_V is finite
+  // After a step back, the signal still shows where the tip was (the notches ring down from a
+  // clipped channel over ~15 ms at 100 Hz wide; a lock-in settles): the tip waits this long at
+  // full retraction before its sweep may detect anything. < 0 = none here, the engine's choice
+  // when given to ArrayEngine::begin_approach.
+  double back_holdoff_s = -1.0;
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
-  int max_coarse_steps = 40;
+  int max_coarse_steps = 40;          // steps closer and steps back together
   double retract_wait_s = 2e-3;       // let the actuator settle retracted before a coarse step
   // A tip that starts the approach by jumping back to full retraction (begin_approach) waits
   // this long there before its sweep may detect anything: what it reads until then is from
@@ -261,6 +276,7 @@ class ZLoopBank {
   Eigen::ArrayXd u_, error_, ln_cc_sp_, ln_dz_sp_, ln_sum_, hold_u_, soft_u0_,
       soft_travel_, retract_fast_V_, retract_step_V_;  // retract_step_V_: per sample, 0 = jump
   Eigen::ArrayXd ln_fast_until_;  // approach: ln of fast_until_current_A, -inf without a fast ramp
+  Eigen::ArrayXd pending_step_nm_;  // approach: the coarse step after the retract wait (< 0: back)
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
   std::int64_t sample_ = 0;

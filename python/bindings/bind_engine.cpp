@@ -283,6 +283,7 @@ void bind_engine(py::module_& m) {
       .value("crash_withdrawn", loop::LoopEvent::crash_withdrawn)
       .value("blinded_withdrawn", loop::LoopEvent::blinded_withdrawn)
       .value("engage_window_exceeded", loop::LoopEvent::engage_window_exceeded)
+      .value("engage_window_undershot", loop::LoopEvent::engage_window_undershot)
       .value("pull_in_withdrawn", loop::LoopEvent::pull_in_withdrawn)
       .value("withdrawn", loop::LoopEvent::withdrawn);
   py::enum_<loop::Detection>(m, "Detection")
@@ -303,6 +304,8 @@ void bind_engine(py::module_& m) {
       .def_readwrite("speed_V_per_s", &loop::ApproachParams::speed_V_per_s)
       .def_readwrite("detect_fraction", &loop::ApproachParams::detect_fraction)
       .def_readwrite("coarse_step_nm", &loop::ApproachParams::coarse_step_nm)
+      .def_readwrite("back_step_nm", &loop::ApproachParams::back_step_nm)
+      .def_readwrite("back_holdoff_s", &loop::ApproachParams::back_holdoff_s)
       .def_readwrite("max_coarse_steps", &loop::ApproachParams::max_coarse_steps)
       .def_readwrite("retract_wait_s", &loop::ApproachParams::retract_wait_s)
       .def_readwrite("detect_holdoff_s", &loop::ApproachParams::detect_holdoff_s)

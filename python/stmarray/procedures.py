@@ -38,7 +38,13 @@ class ArrayProcedures:
         ``bias_V``: the sample bias to approach at (|bias_V| >= 1 mV); None (default) keeps the
         tips' present bias (``Array.simulated(bias_V=...)``, the paper's -2.5 V by default).
 
-        Coarse steps and fine extension alternate as in the paper. On a shared channel each tip
+        Coarse steps and fine extension alternate as in the paper. A tip engages only with room
+        left at both ends of its fine range: one that finds tunnelling in the last tenth of its
+        extension steps closer, and one that finds it within 2 nm of full retraction (it started
+        that close, or inside its set-point gap, where it reads far above the set-point: no crash
+        there, since withdrawing could not move it) steps back by about half its range, waits for
+        its signal to forget the surface, and approaches again (``last_event``
+        ``engage_window_undershot``). Mechanical coupling widens both margins. On a shared channel each tip
         detects tunnelling from its own tone and engages di/dz feedback at the amplitude predicted
         for ``setpoint_A``. A tone is read only once the lock-in settles, so there the fine ramp
         slows to ~20 nm/s (300 Hz LPF; slower for narrower ones) once the channel carries any

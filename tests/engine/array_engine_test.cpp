@@ -90,7 +90,7 @@ TEST(ArrayEngine, OneAndTwoThreadsGiveIdenticalResultsWithCrosstalkOn) {
   cfg.n_tips = 64;
   cfg.seed = 9;
   cfg.topology = mux::ChannelTopology::shared(64, 4);
-  cfg.initial_gap_nm = 1.6;
+  cfg.initial_gap_nm = 8.0;
   cfg.crosstalk.mechanical_coupling = 1e-3;
   cfg.crosstalk.self_capacitance_F = 2e-15;
   cfg.crosstalk.neighbour_capacitance_F = 1e-15;
@@ -101,7 +101,7 @@ TEST(ArrayEngine, OneAndTwoThreadsGiveIdenticalResultsWithCrosstalkOn) {
     r.eng->apply_frequency_plan(mux::plan_frequencies(req));
     EXPECT_EQ(r.eng->effective_threads(), threads);
     for (Eigen::Index k = 0; k < 64; ++k) r.eng->begin_approach(k, 0.5e-9, -2.5);
-    recs.push_back(run_recorded(*r.eng, 0.45));
+    recs.push_back(run_recorded(*r.eng, 0.5));
   }
   ASSERT_EQ(recs[0].n_blocks(), recs[1].n_blocks());
   std::size_t differing = 0;
@@ -277,10 +277,10 @@ TEST(SharedChannel, EachTipDetectsTunnellingFromItsOwnTone) {
   cfg.n_tips = 4;
   cfg.seed = 4;
   cfg.topology = mux::ChannelTopology::shared(4, 4);
-  cfg.initial_gap_nm = 1.5;
+  cfg.initial_gap_nm = 4.0;
   ArrayRig r = make(cfg);
   r.eng->apply_frequency_plan(mux::plan_frequencies(r.eng->frequency_plan_request()));
-  // Tip k starts 1.5 nm of gap plus 0, 3, 6, 9 nm (in a shuffled order) from the surface.
+  // Tip k starts 4 nm of gap plus 0, 3, 6, 9 nm (in a shuffled order) from the surface.
   const int extra[4] = {6, 0, 9, 3};
   for (int k = 0; k < 4; ++k) r.bank->set_base_nm(k, r.bank->base_nm()[k] + extra[k]);
   for (int k = 0; k < 4; ++k) r.eng->begin_approach(k, 0.5e-9, -2.5);
@@ -300,6 +300,34 @@ TEST(SharedChannel, EachTipDetectsTunnellingFromItsOwnTone) {
   for (int k = 0; k < 4; ++k) EXPECT_EQ(rec.status.back() == 1 || rec.status[rec.status.size() - 4 + k] == 1, true);
   // Constant current cannot separate tips on one preamp: refused with a reason.
   EXPECT_THROW(r.eng->engage_constant_current(0, 0.5e-9), std::logic_error);
+}
+
+// One tip of a shared channel starts 0.4 nm from the surface, inside its set-point gap, and
+// clips the channel: every tip there sits at full retraction, blind, and none can tell whose
+// current it is. Each one that is still below its engage window steps back (a withdrawal would
+// not move it); the channel clears and all of them engage with room left to retract.
+TEST(SharedChannel, ATipStartedInsideItsGapStepsBackAndItsMatesStillEngage) {
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 4;
+  cfg.seed = 6;
+  cfg.topology = mux::ChannelTopology::shared(4, 4);
+  cfg.initial_gap_nm = 0.4;
+  ArrayRig r = make(cfg);
+  r.eng->apply_frequency_plan(mux::plan_frequencies(r.eng->frequency_plan_request()));
+  for (int k = 1; k < 4; ++k) r.bank->set_base_nm(k, r.bank->base_nm()[k] + 30.0);
+  for (int k = 0; k < 4; ++k) r.eng->begin_approach(k, 0.5e-9, -2.5);
+  engine::RunControl ctl;
+  ctl.until_idle = true;
+  r.eng->run_seconds(30.0, ctl);
+  const double u_lo = r.bank->z_command_min_V();
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_EQ(r.eng->loops().mode(k), loop::ZMode::constant_didz) << "tip " << k;
+    EXPECT_EQ(r.eng->loops().status(k), loop::TipStatus::tracking) << "tip " << k;
+    EXPECT_GT(r.bank->static_extension_nm(k, r.eng->loops().u_V()[k]) - r.bank->static_extension_nm(k, u_lo), 2.0)
+        << "tip " << k;
+    EXPECT_EQ(r.bank->contact_samples(k), 0) << "tip " << k;
+  }
+  EXPECT_GE(r.eng->loops().coarse_steps_taken(0), 1);
 }
 
 TEST(ArrayEngine, OnlyAnActuatorWhoseSensitivityVariesGetsAGainSchedule) {

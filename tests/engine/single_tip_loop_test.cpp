@@ -280,6 +280,33 @@ TEST(SingleTip, ApproachEngagesOnlyWithRangeLeftToFollowTheSurface) {
   EXPECT_GT(r.bank->min_gap_nm(0), 0.5);
 }
 
+// The other end of the range: a tip that starts inside the set-point gap (0.3 nm) read 30x its
+// set-point at full retraction and was tripped as a crash, though withdrawing could not move it;
+// one started 1.5 nm away engaged with 0.6 nm left to retract, a MEMS tip 1 nm away with 0.5 nm.
+// Each steps back once and engages with room at both ends.
+TEST(SingleTip, ApproachFromTooCloseStepsBackAndEngagesWithRangeLeftToRetract) {
+  const struct {
+    double gap_nm;
+    sim::ActuatorKind kind;
+  } cases[] = {{0.3, sim::ActuatorKind::piezotube},
+               {1.5, sim::ActuatorKind::piezotube},
+               {1.0, sim::ActuatorKind::mems}};
+  for (const auto& c : cases) {
+    SCOPED_TRACE("initial gap " + std::to_string(c.gap_nm) + " nm");
+    Rig r = make_rig(true, {}, c.gap_nm, c.kind);
+    approach(r);
+    const double u_lo = r.bank->z_command_min_V(), u_hi = r.bank->z_command_max_V();
+    const double z_lo = r.bank->static_extension_nm(0, u_lo);
+    const double range = r.bank->static_extension_nm(0, u_hi) - z_lo;
+    const double used = r.bank->static_extension_nm(0, r.eng->loops().u_V()[0]) - z_lo;
+    EXPECT_EQ(r.eng->loops().coarse_steps_taken(0), 1);
+    EXPECT_EQ(r.eng->loops().status(0), loop::TipStatus::tracking);
+    EXPECT_GT(used, 2.0);
+    EXPECT_LT(used, 0.9 * range);
+    EXPECT_EQ(r.bank->contact_samples(0), 0);
+  }
+}
+
 TEST(SingleTip, MemsBarrierRecoveredWithTheModulationGivenAtTheTip) {
   engine::EngineConfig ec;
   ec.modulation_amplitude_nm = 0.01;

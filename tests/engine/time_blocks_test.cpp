@@ -67,7 +67,7 @@ Outcome run_case(bool sample_by_sample, int threads, int chunk_tips, int max_blo
   cfg.n_tips = 40;
   cfg.seed = 77;
   cfg.topology = uneven(cfg.n_tips);
-  cfg.initial_gap_nm = 1.6;
+  cfg.initial_gap_nm = 4.0;
   cfg.crosstalk.self_capacitance_F = 2e-15;  // a tip's own drive: allowed in time blocks
   if (scenario == 1) {
     cfg.actuator = sim::ZActuatorParams::mems();

@@ -127,12 +127,16 @@ def test_a_crash_or_withdrawal_does_not_throw_mechanically_coupled_neighbours_of
         array.tips[4].didz_setpoint_A *= 50
     else:
         array.engine.withdraw(4)
+    # Started 3 nm away, the tips step back to engage mid-range (their neighbours' pushes need
+    # the room): the ramp down from there takes ~0.6 s.
     rec = array.run(0.3)
+    rest = array.run(0.6)
     assert array.tips[4].mode == "withdrawn"
     others = [k for k in range(6) if k != 4]
     assert [array.tips[k].mode for k in others] == ["constant_didz"] * 5
-    assert np.nanmin(rec.gap_nm[others]) > np.nanmin(before.gap_nm[others]) - 0.1
-    assert rec.u_V[4, -1] == pytest.approx(-9.9)  # fully retracted (the bank's z command minimum)
+    for r in (rec, rest):
+        assert np.nanmin(r.gap_nm[others]) > np.nanmin(before.gap_nm[others]) - 0.1
+    assert rest.u_V[4, -1] == pytest.approx(-9.9)  # fully retracted (the bank's z command minimum)
     assert rec.u_V[4, -1] < before.u_V[4, -1] - 0.3
 
 
@@ -439,7 +443,7 @@ def test_a_held_tunnelling_tip_approached_again_engages_at_the_surface_not_where
     # The approach starts from full retraction; the held tip's lock-in still read tunnelling, so
     # it engaged di/dz at once 2.5 nm from the surface and walked back over tens of ms. It now
     # waits out the lock-in's settling at full retraction before it may detect anything.
-    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=13, initial_gap_nm=2.5)
+    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=13, initial_gap_nm=4.0)
     a.plan_frequencies(band_hz=(2e3, 9e3), lpf_cutoff_hz=150, lpf_order=6)
     a.approach(progress=False)
     a.tips[0].hold()
