@@ -372,9 +372,9 @@ void Node::run_set_parameters(const NodeJob& job, const SetParametersJob& p, Job
                         eng.modulation_amplitude_V(k), eng.loops().gains(k)});
       bool gains_changed = false;
       for (const auto& kv : p.values) {
-        if (kv.key == "bias_V") eng.bank().set_bias_V(k, kv.value);
-        if (kv.key == "cc_setpoint_A") eng.loops().set_cc_setpoint_A(k, kv.value);
-        if (kv.key == "didz_setpoint_A") eng.loops().set_didz_setpoint_A(k, kv.value);
+        if (kv.key == "bias_V") eng.set_bias_V(k, kv.value);
+        if (kv.key == "cc_setpoint_A") eng.set_cc_setpoint_A(k, kv.value);
+        if (kv.key == "didz_setpoint_A") eng.set_didz_setpoint_A(k, kv.value);
         if (kv.key == "cc_ki_V_per_s" || kv.key == "didz_ki_V_per_s" || kv.key == "omega_c_rad_s")
           gains_changed = true;
         if (kv.key == "modulation_frequency_hz") eng.set_modulation(k, kv.value);

@@ -293,6 +293,17 @@ class ArrayEngine {
   // Engage constant di/dz at set-point setpoint_A (raw lock-in amplitude), bumplessly from the
   // present u and the present lock-in reading (which must be valid: modulation on and settled).
   void engage_didz(Eigen::Index tip, double setpoint_A);
+  // Set-points and bias through the engine, which checks them against what the tip's channel can
+  // carry (the tip's peak current with its modulation, plus its mates' DC currents, below 80 %
+  // of the ADC's full scale: beyond it the channel clips, and on a shared channel every tip on
+  // it goes blind) and, for the bias, against what tunnels while the tip's loop reads the
+  // current. Changes nothing when refused.
+  void set_cc_setpoint_A(Eigen::Index tip, double setpoint_A);
+  void set_didz_setpoint_A(Eigen::Index tip, double setpoint_A);
+  void set_bias_V(Eigen::Index tip, double bias_V);
+  // The DC current a tip's loop holds or is heading for (0 withdrawn; a held tip's last
+  // constant-current set-point), A.
+  double held_current_A(Eigen::Index tip) const;
   // Predicted raw lock-in amplitude (A) for a DC current setpoint_A on this tip's junction at the
   // nominal barrier: 2 I1(x)/I0(x) * I * |G_pre(f)| / R with x = 2 kappa a.
   double predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const;
@@ -369,9 +380,18 @@ class ArrayEngine {
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
   // current or switching over from it: a second tip tunnelling on the channel would corrupt it.
   void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;
+  // Throws std::invalid_argument naming `what` when the tip holding dc_A (at its peaks with its
+  // modulation, if modulated) plus others_A plus its mates' held currents would pass 80 % of its
+  // channel's ADC full scale.
+  void require_channel_headroom(Eigen::Index tip, double dc_A, bool modulated, double others_A,
+                                const std::string& what) const;
+  // A loop reading the current of a junction biased below kMinApproachBias_V (set on the bank
+  // directly) would drive its tip into the sample: withdrawn, as a fault. Between blocks.
+  void enforce_bias_interlock() noexcept;
   // Every check of an approach, and its parameters completed; changes nothing (but caches).
+  // others_A: the current of mates approached with it (held_current_A counts the rest).
   loop::ApproachParams prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
-                                        const loop::ApproachParams& params);
+                                        const loop::ApproachParams& params, double others_A = 0.0);
   void start_approach(Eigen::Index tip, const loop::ApproachParams& p);
   mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip
   // z_sensitivity_nm_per_V at stages::kModScalePoints points evenly over the command range.

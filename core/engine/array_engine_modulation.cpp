@@ -134,6 +134,9 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
   }
   mux::LockInParams p = lock_in_.params(tip);
   p.frequency_hz = frequency_hz;
+  // The lock-in's filters must suit the new tone (an LPF below half of it), checked before
+  // anything changes: a refused tone had left the amplitude changed and the calibration stale.
+  p.validate(fs_);
   require_retunable(tip, "change its modulation");
   // A held tip's tone keeps sounding: moved onto an engaged mate's, that mate's loop reads it
   // as its own (a piezotube mate moved 45 pm).

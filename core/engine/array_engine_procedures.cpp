@@ -32,7 +32,7 @@ void ArrayEngine::require_no_constant_current_mate(Eigen::Index tip, const char*
 }
 
 loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
-                                                   const loop::ApproachParams& params) {
+                                                   const loop::ApproachParams& params, double others_A) {
   check_idle(tip, "begin_approach");
   if (!std::isfinite(bias_V))
     throw std::invalid_argument(tip_msg(tip, "approach: bias_V must be finite, got " + num_text(bias_V)));
@@ -64,6 +64,10 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     p.detection = loop::Detection::tone;
     p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
   }
+  if (setpoint_A > 0.0 && setpoint_A < 1e-6)  // p.validate() names a set-point out of range
+    require_channel_headroom(tip, setpoint_A, p.detection == loop::Detection::tone, others_A,
+                             "an approach to " + num_text(setpoint_A) + " A" +
+                                 (others_A > 0.0 ? " (with the mates approached with it)" : ""));
   const double gain = z_gain_nm_per_V_[tip];
   // Current detection reacts within the preamp's delay; tone detection within the lock-in's
   // settling, so near the surface the fine extension may advance only ~0.1 nm (under the
@@ -196,7 +200,15 @@ void ArrayEngine::begin_approach(const std::vector<Eigen::Index>& tips, double s
     if (seen[static_cast<std::size_t>(k)])
       throw std::invalid_argument("begin_approach: tip " + std::to_string(k) + " is listed twice");
     seen[static_cast<std::size_t>(k)] = true;
-    ready.push_back(prepare_approach(k, setpoint_A, bias_V, params[params.size() == 1 ? 0 : i]));
+  }
+  // Withdrawn mates approached with a tip will carry the set-point too.
+  std::vector<int> joining(static_cast<std::size_t>(n_channels_), 0);
+  for (Eigen::Index k : tips)
+    if (loops_.mode(k) == loop::ZMode::withdrawn) ++joining[static_cast<std::size_t>(channel_of_[k])];
+  for (std::size_t i = 0; i < tips.size(); ++i) {
+    const Eigen::Index k = tips[i];
+    const int mates = joining[static_cast<std::size_t>(channel_of_[k])] - (loops_.mode(k) == loop::ZMode::withdrawn ? 1 : 0);
+    ready.push_back(prepare_approach(k, setpoint_A, bias_V, params[params.size() == 1 ? 0 : i], mates * setpoint_A));
   }
   // Every tip passed: set the biases (put back as they were if the bank refuses one), then start.
   std::vector<double> before;
@@ -275,6 +287,9 @@ void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
                                             num_text(std::exp(ln_current_A_[tip])) +
                                             " A) is below 1 % of the set-point " + num_text(setpoint_A) +
                                             " A: approach it first"));
+  if (setpoint_A > 0.0 && setpoint_A < 1e-6)  // the loop bank names a set-point out of range
+    require_channel_headroom(tip, setpoint_A, modulation_on_[tip] != 0, 0.0,
+                             "constant current at " + num_text(setpoint_A) + " A");
   loops_.set_cc_setpoint_A(tip, setpoint_A);
   loops_.engage_constant_current(tip, ln_current_A_[tip]);
 }
@@ -341,6 +356,15 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
   if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
     throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
                                         "with modulation on until the lock-in settles first"));
+  if (!(std::abs(bank_->bias_V(tip)) >= kMinApproachBias_V))
+    throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a bias of at least " + num_text(kMinApproachBias_V) +
+                                                 " V (the junction carries no current below it); it has " +
+                                                 num_text(bank_->bias_V(tip)) + " V"));
+  const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
+  if (setpoint_A > 0.0 && setpoint_A < 1e-6 && raw_per_A > 0.0)
+    require_channel_headroom(tip, setpoint_A / raw_per_A, true, 0.0,
+                             "di/dz at " + num_text(setpoint_A) + " A (a DC current of ~" +
+                                 num_text(setpoint_A / raw_per_A) + " A at the nominal barrier)");
   loops_.set_didz_setpoint_A(tip, setpoint_A);
   loops_.engage_didz(tip, ln_didz_A_[tip]);
 }

@@ -237,11 +237,14 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
       control.progress(static_cast<double>(done) / static_cast<double>(samples));
       while (next_progress <= done) next_progress += progress_every;
     }
+    // The observer and the progress callback may have set a bias on the bank.
+    if (!last && (control.progress || control.observer)) enforce_bias_interlock();
     return last;
   };
 
   if (samples == 0) return result;
   if (control.observer) control.observer->on_run_start(*this);
+  enforce_bias_interlock();
   std::int64_t b = block_length();
   if (n_workers == 0) {
     for (;;) {

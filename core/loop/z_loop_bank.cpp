@@ -57,6 +57,7 @@ const char* to_string(LoopEvent e) noexcept {
     case LoopEvent::coarse_step: return "coarse_step";
     case LoopEvent::engage_window_exceeded: return "engage_window_exceeded";
     case LoopEvent::engage_window_undershot: return "engage_window_undershot";
+    case LoopEvent::bias_withdrawn: return "bias_withdrawn";
     case LoopEvent::approach_failed: return "approach_failed";
     case LoopEvent::switch_over_done: return "switch_over_done";
     case LoopEvent::crash_withdrawn: return "crash_withdrawn";
@@ -361,6 +362,12 @@ bool ZLoopBank::retracting(Eigen::Index k) const noexcept {
 bool ZLoopBank::busy(Eigen::Index k) const noexcept {
   const ZMode m = mode(k);
   return m == ZMode::approaching || m == ZMode::switching_over;
+}
+
+void ZLoopBank::fault_withdraw(Eigen::Index k, LoopEvent why) noexcept {
+  if (k < 0 || k >= size()) return;
+  trip(k, TipStatus::fault, why, sample_);
+  active_[k] = 0;
 }
 
 void ZLoopBank::trip(Eigen::Index k, TipStatus status, LoopEvent event,

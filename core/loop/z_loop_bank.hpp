@@ -80,6 +80,7 @@ enum class LoopEvent : std::uint8_t {
   blinded_withdrawn,  // the channel clipped long enough to blind this tip's lock-in
   engage_window_exceeded,  // found tunnelling too near the end of its range: stepping closer
   engage_window_undershot,  // tunnelling at the start of its range (too close): stepping back
+  bias_withdrawn,  // its bias was set below what tunnels while its loop read the current
 };
 
 const char* to_string(ZMode mode) noexcept;
@@ -212,6 +213,8 @@ class ZLoopBank {
   // step every other lock-in sees; a smooth one stays inside the low-pass's stop band.
   void withdraw(Eigen::Index k, double soft_travel_V, double soft_time_s) noexcept;
   void clear_fault(Eigen::Index k) noexcept;  // after a crash/pull-in, back to idle
+  // Withdrawn as a fault for a reason found outside the loop (status fault, last_event `why`).
+  void fault_withdraw(Eigen::Index k, LoopEvent why) noexcept;
 
   // --- per sample ---
   // ln_current_A: ln of |notch-filtered current| per tip (A); ln_didz_A: ln of the raw lock-in

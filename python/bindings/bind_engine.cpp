@@ -77,8 +77,11 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
   ctl.progress = [&](double fraction) {
     py::gil_scoped_acquire acquire;
     if (PyErr_CheckSignals() != 0) {
-      PyErr_Clear();
-      interrupted = true;
+      // A signal handler raised: Ctrl-C's KeyboardInterrupt, or whatever a handler of the
+      // caller's raises (a timeout, SystemExit with its code), which is re-raised as it was.
+      py::error_already_set e;
+      if (e.matches(PyExc_KeyboardInterrupt)) interrupted = true;
+      pending = py::reinterpret_borrow<py::object>(e.value());
       cancel = true;
       return;
     }
@@ -284,6 +287,7 @@ void bind_engine(py::module_& m) {
       .value("blinded_withdrawn", loop::LoopEvent::blinded_withdrawn)
       .value("engage_window_exceeded", loop::LoopEvent::engage_window_exceeded)
       .value("engage_window_undershot", loop::LoopEvent::engage_window_undershot)
+      .value("bias_withdrawn", loop::LoopEvent::bias_withdrawn)
       .value("pull_in_withdrawn", loop::LoopEvent::pull_in_withdrawn)
       .value("withdrawn", loop::LoopEvent::withdrawn);
   py::enum_<loop::Detection>(m, "Detection")
@@ -424,10 +428,16 @@ void bind_engine(py::module_& m) {
       .def("cc_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().cc_setpoint_A(tip_index(e, k)); }, py::arg("tip"))
       .def("didz_setpoint_A", [](const E& e, Eigen::Index k) { return e.loops().didz_setpoint_A(tip_index(e, k)); },
            py::arg("tip"))
-      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_cc_setpoint_A(idle_tip(e, k, "set_cc_setpoint_A"), v); },
+      .def("set_cc_setpoint_A", [](E& e, Eigen::Index k, double v) { e.set_cc_setpoint_A(tip_index(e, k), v); },
            py::arg("tip"), py::arg("setpoint_A"))
-      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.loops().set_didz_setpoint_A(idle_tip(e, k, "set_didz_setpoint_A"), v); },
+      .def("set_didz_setpoint_A", [](E& e, Eigen::Index k, double v) { e.set_didz_setpoint_A(tip_index(e, k), v); },
            py::arg("tip"), py::arg("setpoint_A"))
+      .def("set_bias_V", [](E& e, Eigen::Index k, double v) { e.set_bias_V(tip_index(e, k), v); }, py::arg("tip"),
+           py::arg("bias_V"),
+           "The tip's sample bias, refused below 1 mV while its loop reads the current (the bank's own "
+           "set_bias_V is not checked: a loop found reading an unbiased junction is withdrawn as a fault)")
+      .def("held_current_A", [](const E& e, Eigen::Index k) { return e.held_current_A(tip_index(e, k)); },
+           py::arg("tip"))
       .def("set_safety", [](E& e, Eigen::Index k, const loop::SafetyParams& p) { e.loops().set_safety(idle_tip(e, k, "set_safety"), p); },
            py::arg("tip"), py::arg("params"))
       .def("safety", [](const E& e, Eigen::Index k) { return e.loops().safety(tip_index(e, k)); }, py::arg("tip"))

@@ -65,6 +65,17 @@ class TipView:
         self._array.engine.set_cc_setpoint_A(self._k, _real("setpoint_A", value))
 
     @property
+    def bias_V(self) -> float:
+        """Sample bias at this tip (V). Refused below 1 mV in magnitude while the tip's loop reads
+        the current (approaching, constant current, switching over, constant di/dz): the junction
+        would carry none and the loop would drive the tip into the sample."""
+        return self._array.bank.bias_V(self._k)
+
+    @bias_V.setter
+    def bias_V(self, value: float) -> None:
+        self._array.engine.set_bias_V(self._k, _real("bias_V", value))
+
+    @property
     def didz_setpoint_A(self) -> float:
         """di/dz set-point as raw lock-in amplitude (A)."""
         return self._array.engine.didz_setpoint_A(self._k)

@@ -124,7 +124,11 @@ def test_a_crash_or_withdrawal_does_not_throw_mechanically_coupled_neighbours_of
     array.switch_to_didz(progress=False, settle_s=0.1, average_s=0.05)
     before = array.run(0.01)
     if how == "crash":
-        array.tips[4].didz_setpoint_A *= 50
+        # The crash detector trips on a reading 1e-6 above the set-point: at once. (A set-point
+        # 50x up used to crash it by clipping the channel; that set-point is now refused.)
+        safety = sa._core.SafetyParams()
+        safety.crash_ln_margin, safety.crash_samples = 1e-6, 1
+        array.engine.set_safety(4, safety)
     else:
         array.engine.withdraw(4)
     # Started 3 nm away, the tips step back to engage mid-range (their neighbours' pushes need
@@ -132,6 +136,7 @@ def test_a_crash_or_withdrawal_does_not_throw_mechanically_coupled_neighbours_of
     rec = array.run(0.3)
     rest = array.run(0.6)
     assert array.tips[4].mode == "withdrawn"
+    assert array.tips[4].status == ("tip_crash" if how == "crash" else "idle")
     others = [k for k in range(6) if k != 4]
     assert [array.tips[k].mode for k in others] == ["constant_didz"] * 5
     for r in (rec, rest):

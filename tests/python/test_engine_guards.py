@@ -1,0 +1,110 @@
+"""Guards on what a setter may change under a running loop: a refused tone, a bias that does not
+tunnel, a set-point the channel cannot carry, and exceptions from signal handlers during a run."""
+
+import signal
+
+import numpy as np
+import pytest
+
+import stmarray as sa
+
+
+def _engaged(n_tips=2, **kwargs):
+    a = sa.Array.simulated(n_tips=n_tips, seed=4, initial_gap_nm=4.0, **kwargs)
+    if kwargs.get("channels") == "shared":
+        a.plan_frequencies()
+    a.approach(progress=False)
+    return a
+
+
+def test_a_refused_tone_leaves_the_amplitude_and_its_calibration_as_they_were():
+    a = sa.Array.simulated(n_tips=2, seed=1)
+    e = a.engine
+    before = (e.modulation_frequency_hz(0), e.modulation_amplitude_V(0), e.tip_modulation_nm(0),
+              e.requested_modulation_nm(0))
+    for f, v in [(400.0, 0.0), (500.0, 0.4e-3)]:  # the 300 Hz LPF is not below half of either
+        with pytest.raises(ValueError, match="half the tone"):
+            e.set_modulation(0, f, v)
+        assert (e.modulation_frequency_hz(0), e.modulation_amplitude_V(0), e.tip_modulation_nm(0),
+                e.requested_modulation_nm(0)) == before
+    # The tip still switches over at the paper's set-point, like its twin.
+    a.approach(progress=False)
+    report = a.switch_to_didz(progress=False)
+    sp = [a.tips[k].didz_setpoint_A for k in range(2)]
+    assert sp[0] == pytest.approx(sp[1], rel=0.02), report
+
+
+@pytest.mark.parametrize("mode", ["constant_current", "constant_didz"])
+def test_a_bias_that_does_not_tunnel_is_refused_under_a_loop_and_interlocked_on_the_bank(mode):
+    a = _engaged()
+    if mode == "constant_didz":
+        a.switch_to_didz(progress=False, settle_s=0.1, average_s=0.05)
+    assert a.tips[0].mode == mode
+    with pytest.raises(ValueError, match=r"\|bias_V\| must be at least 0.001 V"):
+        a.tips[0].bias_V = 0.0
+    assert a.tips[0].bias_V == -2.5 and a.tips[0].mode == mode
+    a.tips[0].bias_V = -1.0  # a bias that tunnels is fine
+    assert a.bank.bias_V(0) == -1.0
+    # Set on the bank directly, the engine finds it at the next run and withdraws the tip: its
+    # loop had driven it 39 nm into the sample, still "tracking".
+    a.bank.set_bias_V(0, 0.0)
+    rec = a.run(0.05)
+    assert (a.tips[0].mode, a.tips[0].status, a.tips[0].last_event) == ("withdrawn", "fault", "bias_withdrawn")
+    assert a.bank.contact_samples(0) == 0 and np.nanmin(rec.gap_nm[0]) > 0.5
+    assert a.tips[1].mode == mode and a.tips[1].status == "tracking"
+    a.tips[0].bias_V = 0.0  # withdrawn: nothing reads the junction
+    with pytest.raises(ValueError, match="bias_V"):
+        a.approach(tips=[0], progress=False)
+
+
+def test_a_constant_current_set_point_beyond_the_channel_is_refused_before_anything_changes():
+    a = _engaged(preamp_gain_V_per_A=1e9)  # 10 nA full scale
+    a.tips[0].setpoint_A = 5e-9
+    a.run(0.05)
+    assert a.tips[0].status == "tracking"
+    for sp in (9.5e-9, 50e-9):
+        with pytest.raises(ValueError, match=r"past 80 % of the ADC's 1e-08 A full scale"):
+            a.tips[0].setpoint_A = sp
+    assert a.tips[0].setpoint_A == pytest.approx(5e-9)
+    b = sa.Array.simulated(n_tips=2, seed=4, initial_gap_nm=4.0)
+    with pytest.raises(ValueError, match="an approach to 2e-08 A"):
+        b.approach(setpoint_A=20e-9, progress=False)
+    assert [b.tips[k].mode for k in range(2)] == ["withdrawn"] * 2
+
+
+def test_a_di_dz_set_point_that_would_clip_a_shared_channel_is_refused_and_the_mates_keep_tracking():
+    a = _engaged(n_tips=3, channels="shared", tips_per_channel=3)
+    sp = a.tips[1].didz_setpoint_A
+    with pytest.raises(ValueError, match="blind every tip on it"):
+        a.tips[1].didz_setpoint_A = 30 * sp
+    assert a.tips[1].didz_setpoint_A == sp
+    a.tips[1].didz_setpoint_A = 1.2 * sp  # within the channel: followed
+    a.run(0.1)
+    assert [a.tips[k].status for k in range(3)] == ["tracking"] * 3
+    # Three tips approached together at a set-point that fits one but not three: refused.
+    b = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, seed=4, initial_gap_nm=4.0)
+    b.plan_frequencies()
+    with pytest.raises(ValueError, match="with the mates approached with it"):
+        b.approach(setpoint_A=3e-9, progress=False)
+
+
+class _Budget(Exception):
+    pass
+
+
+def test_an_exception_from_a_signal_handler_leaves_the_run_as_itself():
+    a = _engaged(n_tips=16)
+
+    def on_alarm(signum, frame):
+        raise _Budget("wall-clock budget")
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.05)
+        with pytest.raises(_Budget):
+            a.run(20.0, progress=False)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    # Not taken for Ctrl-C: the tips were not withdrawn.
+    assert [a.tips[k].mode for k in range(16)] == ["constant_current"] * 16
