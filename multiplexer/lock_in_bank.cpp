@@ -38,15 +38,15 @@ void LockInParams::validate(double sample_rate_hz) const {
   // barrier of 174 eV). An AC-coupling HPF at the tone or above takes the tone out with the DC.
   if (!(lpf_cutoff_hz < 0.5 * frequency_hz)) {
     std::ostringstream m;
-    m << "LockInParams: lpf_cutoff_hz = " << lpf_cutoff_hz << " Hz must be below half the tone ("
-      << frequency_hz << " Hz): the LPF removes the mixer's ripple at twice the tone, "
+    m << "LockInParams: lpf_cutoff_hz = " << lpf_cutoff_hz << " Hz must be below " << 0.5 * frequency_hz
+      << " Hz, half the " << frequency_hz << " Hz tone: the LPF removes the mixer's ripple at twice the tone, "
       << 2.0 * frequency_hz << " Hz";
     throw std::invalid_argument(m.str());
   }
   if (!(hpf_cutoff_hz < 0.5 * frequency_hz)) {
     std::ostringstream m;
-    m << "LockInParams: hpf_cutoff_hz = " << hpf_cutoff_hz << " Hz must be below half the tone ("
-      << frequency_hz << " Hz): the AC-coupling HPF removes the DC and must pass the tone";
+    m << "LockInParams: hpf_cutoff_hz = " << hpf_cutoff_hz << " Hz must be below " << 0.5 * frequency_hz
+      << " Hz, half the " << frequency_hz << " Hz tone: the AC-coupling HPF removes the DC and must pass the tone";
     throw std::invalid_argument(m.str());
   }
   if (lpf_order < 1 || lpf_order > 8) {

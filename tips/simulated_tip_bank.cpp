@@ -27,9 +27,12 @@ void CrosstalkParams::validate() const {
   if (!(mechanical_coupling >= 0.0 && mechanical_coupling < 0.25))
     throw std::invalid_argument(where("crosstalk.mechanical_coupling must be in [0, 0.25), got ") +
                                 std::to_string(mechanical_coupling));
-  if (!(self_capacitance_F >= 0.0 && self_capacitance_F < 1e-9) ||
-      !(neighbour_capacitance_F >= 0.0 && neighbour_capacitance_F < 1e-9))
-    throw std::invalid_argument(where("crosstalk capacitances must be in [0, 1 nF) (typical 1-10 fF)"));
+  if (!(self_capacitance_F >= 0.0 && self_capacitance_F < 1e-9))
+    throw std::invalid_argument(where("crosstalk.self_capacitance_F must be in [0, 1 nF) (typical 1-10 fF), got ") +
+                                num_text(self_capacitance_F));
+  if (!(neighbour_capacitance_F >= 0.0 && neighbour_capacitance_F < 1e-9))
+    throw std::invalid_argument(where("crosstalk.neighbour_capacitance_F must be in [0, 1 nF) (typical 1-10 fF), got ") +
+                                num_text(neighbour_capacitance_F));
 }
 
 void SimulatedTipBankConfig::validate() const {

@@ -145,6 +145,9 @@ struct RunControl {
   // Called from the calling thread ~20 times, the last time when the run ends (1 unless it
   // stopped early).
   std::function<void(double fraction)> progress;
+  // At most this many samples between progress calls (0: only the ~20), so that a caller polling
+  // for an interrupt there hears it soon in a long run.
+  std::int64_t progress_every = 0;
   const std::atomic<bool>* cancel = nullptr;       // checked every block
   // Stop early once no tip is approaching or switching over (for procedures).
   bool until_idle = false;

@@ -182,7 +182,8 @@ RunResult ArrayEngine::run(std::int64_t samples, const RunControl& control) {
     }
   } run_state(*this);
   RunResult result;
-  const std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
+  std::int64_t progress_every = std::max<std::int64_t>(control.decimation, samples / 20);
+  if (control.progress_every > 0) progress_every = std::min(progress_every, control.progress_every);
   std::int64_t in_block = 0;
   acc_u_.setZero(); acc_i_.setZero(); acc_a_.setZero(); acc_e_.setZero(); acc_dc_.setZero();
   // Time blocks need a bank whose tips read nothing of other chunks; otherwise (and when asked

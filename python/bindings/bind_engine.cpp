@@ -73,6 +73,9 @@ py::dict run_engine(engine::ArrayEngine& eng, std::int64_t samples, std::int64_t
                                                       t.size() == 4 ? t[2] : 0.0, t.size() == 4 ? t[3] : 0.0);
     ctl.trajectory = traj.get();
   }
+  // Signals are polled at the progress calls: about every 2^20 tip-samples (~30 ms here), at
+  // most every 1000 samples (a time block), so Ctrl-C stops a long run soon.
+  ctl.progress_every = std::max<std::int64_t>(1000, (std::int64_t{1} << 20) / std::max<Eigen::Index>(1, eng.n_tips()));
   py::object pending;  // an exception raised by the progress callback, re-raised after the run
   ctl.progress = [&](double fraction) {
     py::gil_scoped_acquire acquire;

@@ -197,6 +197,9 @@ class Array(ArrayProcedures):
         cfg.crosstalk = xt
         if surface is None:
             surface = Surface.corrugated()
+        elif not isinstance(surface, _core.Surface):
+            raise TypeError(f"surface must be a surface object (stmarray.Surface.corrugated() or .si100_h()) "
+                            f"or None, got {type(surface).__name__} {surface!r}")
         bank = _core.SimulatedTipBank(cfg, surface)
 
         ec = _core.EngineConfig()

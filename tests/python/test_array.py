@@ -249,18 +249,18 @@ def test_the_didz_loop_keeps_its_designed_speed_wherever_the_actuator_holds_the_
 
 def test_lock_in_filters_that_cannot_demodulate_the_tone_and_runaway_gains_are_refused():
     # A 5 kHz LPF on a 2 kHz tone had switched over on ripple 1.7x the mean (barrier 174 eV).
-    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 5000 Hz must be below half the tone"):
+    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 5000 Hz must be below 1000 Hz, half the 2000 Hz tone"):
         sa.Array.simulated(lpf_cutoff_hz=5000, frequency_hz=2000)
-    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 1000 Hz must be below half the tone"):
+    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 1000 Hz must be below 1000 Hz, half the 2000 Hz tone"):
         sa.Array.simulated(lpf_cutoff_hz=1000, frequency_hz=2000)
-    with pytest.raises(ValueError, match=r"hpf_cutoff_hz = 3000 Hz must be below half the tone"):
+    with pytest.raises(ValueError, match=r"hpf_cutoff_hz = 3000 Hz must be below 1000 Hz, half the 2000 Hz tone"):
         sa.Array.simulated(hpf_cutoff_hz=3000, frequency_hz=2000)
     # Below half the tone, but a first-order LPF at 990 Hz passed the 4 kHz ripple (122 eV).
     with pytest.raises(ValueError, match=r"order-1 LPF at 990 Hz rejects the mixer's ripple .* by 12\.\d+ dB"):
         sa.Array.simulated(lpf_cutoff_hz=990, lpf_order=1, frequency_hz=2000)
     sa.Array.simulated(lpf_cutoff_hz=150, lpf_order=1, frequency_hz=2000)  # 28.5 dB: fine
     a = sa.Array.simulated(lpf_cutoff_hz=999, frequency_hz=2000)  # just inside, order 8
-    with pytest.raises(ValueError, match=r"below half the tone"):
+    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 999 Hz must be below 750 Hz, half the 1500 Hz tone"):
         a.tips[0].frequency_hz = 1500.0
     assert a.tips[0].frequency_hz == 2000.0
     g = a.tips[0].gains

@@ -196,6 +196,9 @@ def test_default_preamp_gain_follows_the_largest_channel_actually_built(n_tips, 
         (dict(bias_V=True), TypeError, "bias_V"),
         (dict(threads="2"), TypeError, "threads"),
         (dict(calibration_errors="yes"), TypeError, "calibration_errors"),
+        (dict(surface="corrugated"), TypeError, "surface must be a surface object"),
+        (dict(self_capacitance_F=-1e-15), ValueError, r"self_capacitance_F must be in \[0, 1 nF\).*got -1e-15"),
+        (dict(neighbour_capacitance_F=2e-9), ValueError, r"neighbour_capacitance_F must be in \[0, 1 nF\)"),
     ],
 )
 def test_construction_arguments_are_not_coerced(kwargs, exc, match):

@@ -23,7 +23,7 @@ def test_a_refused_tone_leaves_the_amplitude_and_its_calibration_as_they_were():
     before = (e.modulation_frequency_hz(0), e.modulation_amplitude_V(0), e.tip_modulation_nm(0),
               e.requested_modulation_nm(0))
     for f, v in [(400.0, 0.0), (500.0, 0.4e-3)]:  # the 300 Hz LPF is not below half of either
-        with pytest.raises(ValueError, match="half the tone"):
+        with pytest.raises(ValueError, match=rf"must be below {f / 2:g} Hz, half the {f:g} Hz tone"):
             e.set_modulation(0, f, v)
         assert (e.modulation_frequency_hz(0), e.modulation_amplitude_V(0), e.tip_modulation_nm(0),
                 e.requested_modulation_nm(0)) == before
