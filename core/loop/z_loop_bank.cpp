@@ -1,4 +1,5 @@
 #include "core/loop/z_loop_bank.hpp"
+#include "core/loop/z_loop_detail.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -10,19 +11,7 @@
 
 namespace stmarray::loop {
 
-namespace {
-constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2, kPhaseHoldoff = 4;
-constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
-constexpr std::uint8_t kPhaseSoft = 1, kPhaseRamp = 2;  // withdrawn: soft phase, rate-limited ramp
-
-void require(bool ok, const std::string& message) {
-  if (!ok) throw std::invalid_argument(message);
-}
-constexpr double kPiD = 3.14159265358979323846;
-std::int64_t samples_for(double seconds, double fs) {
-  return static_cast<std::int64_t>(std::llround(seconds * fs));
-}
-}  // namespace
+using namespace z_loop_detail;
 
 const char* to_string(ZMode m) noexcept {
   switch (m) {
@@ -75,41 +64,6 @@ void LoopGains::validate() const {
           "gains: didz_ki_V_per_s must be > 0, got " + num_text(didz_ki_V_per_s));
   require(std::isfinite(omega_c_rad_s) && omega_c_rad_s > 0,
           "gains: omega_c_rad_s must be > 0, got " + num_text(omega_c_rad_s));
-}
-
-void ApproachParams::validate() const {
-  require(std::isfinite(setpoint_A) && setpoint_A > 0 && setpoint_A < 1e-6,
-          "approach: setpoint_A must be in (0, 1 uA), got " + num_text(setpoint_A));
-  require(detection == Detection::current || (std::isfinite(didz_setpoint_A) && didz_setpoint_A > 0),
-          "approach: tone detection needs didz_setpoint_A > 0");
-  require(std::isfinite(speed_V_per_s) && speed_V_per_s > 0,
-          "approach: speed_V_per_s must be > 0, got " + num_text(speed_V_per_s));
-  require(speed_profile_V_per_s.empty() || speed_profile_V_per_s.size() >= 2,
-          "approach: speed_profile_V_per_s needs at least 2 points (or none), got " +
-              std::to_string(speed_profile_V_per_s.size()));
-  for (double v : speed_profile_V_per_s)
-    require(std::isfinite(v) && v > 0, "approach: every speed_profile_V_per_s entry must be > 0, got " + num_text(v));
-  require(!std::isnan(max_engage_u_V), "approach: max_engage_u_V must not be NaN");
-  require(!std::isnan(min_engage_u_V) && min_engage_u_V < max_engage_u_V,
-          "approach: min_engage_u_V must be below max_engage_u_V, got " + num_text(min_engage_u_V) + " and " +
-              num_text(max_engage_u_V));
-  require(std::isinf(min_engage_u_V) || (std::isfinite(back_step_nm) && back_step_nm > 0),
-          "approach: back_step_nm must be > 0 with a finite min_engage_u_V, got " + num_text(back_step_nm));
-  require(detect_fraction > 0 && detect_fraction <= 1,
-          "approach: detect_fraction must be in (0, 1], got " + num_text(detect_fraction));
-  require(std::isfinite(fast_speed_factor) && fast_speed_factor >= 1.0 && fast_speed_factor <= 1000.0,
-          "approach: fast_speed_factor must be in [1, 1000], got " + num_text(fast_speed_factor));
-  require(fast_speed_factor == 1.0 || (std::isfinite(fast_until_current_A) && fast_until_current_A > 0.0 &&
-                                       fast_until_current_A < detect_fraction * setpoint_A),
-          "approach: a fast ramp needs 0 < fast_until_current_A < detect_fraction x setpoint_A, got " +
-              num_text(fast_until_current_A));
-  require(std::isfinite(coarse_step_nm) && coarse_step_nm > 0,
-          "approach: coarse_step_nm must be > 0, got " + num_text(coarse_step_nm));
-  require(max_coarse_steps >= 0, "approach: max_coarse_steps must be >= 0");
-  require(retract_wait_s >= 0 && coarse_step_s >= 0 && std::isfinite(detect_holdoff_s) &&
-              detect_holdoff_s <= 10.0 && std::isfinite(back_holdoff_s) && back_holdoff_s <= 10.0,
-          "approach: waits must be >= 0 s (the detection hold-off finite, at most 10 s; < 0 is none "
-          "here, the engine's own choice when given to ArrayEngine::begin_approach)");
 }
 
 void SwitchOverParams::validate() const {
@@ -223,35 +177,6 @@ double ZLoopBank::didz_setpoint_A(Eigen::Index k) const {
   check(k);
   if (gliding(k)) return std::exp(glide_path_[static_cast<std::size_t>(k)].back());
   return std::exp(ln_dz_sp_[k]);
-}
-
-void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
-  check(k);
-  p.validate();
-  approach_[k] = p;
-  error_[k] = 0.0;
-  ln_cc_sp_[k] = std::log(p.setpoint_A);
-  if (p.detection == Detection::tone) ln_dz_sp_[k] = std::log(p.didz_setpoint_A);
-  ln_fast_until_[k] = p.fast_speed_factor > 1.0 ? std::log(p.fast_until_current_A)
-                                                : -std::numeric_limits<double>::infinity();
-  mode_[k] = static_cast<std::uint8_t>(ZMode::approaching);
-  status_[k] = static_cast<std::uint8_t>(TipStatus::approaching);
-  phase_[k] = kPhaseExtend;
-  coarse_steps_[k] = 0;
-  crash_count_[k] = 0;
-  count_[k] = 0;
-  // A fine sweep starts from full retraction, except where actuators are mechanically coupled
-  // (rate-limited retraction): a held tip jumping back there would throw its neighbours off
-  // their surfaces, so it sweeps on from where it is held. Nothing lies between: a surface closer
-  // than that would already be touching it, and is detected at once.
-  if (u_[k] > u_min_ && retract_step_V_[k] <= 0.0) {
-    u_[k] = u_min_;
-    const std::int64_t wait = p.detect_holdoff_s > 0.0 ? samples_for(p.detect_holdoff_s, fs_) : 0;
-    if (wait > 0) {
-      phase_[k] = kPhaseHoldoff;
-      timer_[k] = wait;
-    }
-  }
 }
 
 void ZLoopBank::begin_switch_over(Eigen::Index k, const SwitchOverParams& p) {
@@ -406,7 +331,6 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
   if (step_steady_didz(ln_didz_A, channel_saturated, bank_fault, u_V, modulation_on,
                        coarse_request_nm, begin, end))
     return;
-  const double T = 1.0 / fs_;
   for (Eigen::Index k = begin; k < end; ++k) {
     coarse_request_nm[k] = 0.0;
     active_[k] = 0;
@@ -465,92 +389,9 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
       case ZMode::hold:
         u_[k] = hold_u_[k];
         break;
-      case ZMode::approaching: {
-        const ApproachParams& p = approach_[k];
-        if (phase_[k] == kPhaseExtend) {
-          const bool detected =
-              p.detection == Detection::tone
-                  ? ln_didz_A[k] > ln_dz_sp_[k] + std::log(p.detect_fraction)
-                  : ln_current_A[k] > ln_cc_sp_[k] + std::log(p.detect_fraction);
-          // Back to full retraction (ramped from where the tip is where the actuators are
-          // coupled, so engaged neighbours can follow) before a coarse step.
-          const auto retract_for_coarse_step = [&](double step_nm) {
-            u_[k] = retract_step_V_[k] > 0.0 ? std::min(u_[k], u_max_) : u_min_;
-            phase_[k] = kPhaseRetract;
-            timer_[k] = samples_for(p.retract_wait_s, fs_);
-            pending_step_nm_[k] = step_nm;
-          };
-          // A clipped channel shows no tone: below the window, it is this tip too close as likely
-          // as any (withdrawn at the bottom, it would stay clipped).
-          const bool clipped = p.detection == Detection::tone && sat_count_[k] >= kBlindSaturationSamples;
-          if (detected && u_[k] > p.max_engage_u_V) {
-            // Found, but at the end of the range: step closer and find it again mid-range.
-            retract_for_coarse_step(p.coarse_step_nm);
-            event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_exceeded);
-            event_sample_[k] = now;
-          } else if ((detected || clipped || (p.detection == Detection::current && channel_saturated[k])) &&
-                     u_[k] < p.min_engage_u_V) {
-            // Found at the start of the range, or too close to tell: step back, find it mid-range.
-            retract_for_coarse_step(-p.back_step_nm);
-            event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_undershot);
-            event_sample_[k] = now;
-          } else if (detected) {
-            if (p.detection == Detection::tone) {
-              configure_pi(k, gains_[k].didz_ki_V_per_s);
-              pi_.preset(k, u_[k], ln_dz_sp_[k] - ln_didz_A[k]);
-              mode_[k] = static_cast<std::uint8_t>(ZMode::constant_didz);
-            } else {
-              configure_pi(k, gains_[k].cc_ki_V_per_s);
-              pi_.preset(k, u_[k], ln_cc_sp_[k] - ln_current_A[k]);
-              mode_[k] = static_cast<std::uint8_t>(ZMode::constant_current);
-            }
-            status_[k] = static_cast<std::uint8_t>(TipStatus::tracking);
-            event_[k] = static_cast<std::uint8_t>(LoopEvent::tunnelling_detected);
-            event_sample_[k] = now;
-            crash_count_[k] = 0;
-            active_[k] = 1;
-          } else {
-            double v = p.speed_V_per_s;
-            if (!p.speed_profile_V_per_s.empty()) {
-              const auto last = static_cast<double>(p.speed_profile_V_per_s.size() - 1);
-              const double x = std::clamp((u_[k] - u_min_) / (u_max_ - u_min_), 0.0, 1.0) * last;
-              const auto i = std::min(static_cast<std::size_t>(x), p.speed_profile_V_per_s.size() - 2);
-              const double f = x - static_cast<double>(i);
-              v = p.speed_profile_V_per_s[i] * (1.0 - f) + p.speed_profile_V_per_s[i + 1] * f;
-            }
-            if (ln_current_A[k] < ln_fast_until_[k]) v *= p.fast_speed_factor;
-            u_[k] += v * T;
-            if (u_[k] >= u_max_) retract_for_coarse_step(p.coarse_step_nm);  // nothing found
-          }
-        } else if (phase_[k] == kPhaseRetract) {
-          if (retract_step_V_[k] > 0.0 && u_[k] > u_min_) {
-            u_[k] = std::max(u_min_, u_[k] - retract_step_V_[k]);  // the wait starts at u_min
-          } else {
-            u_[k] = u_min_;
-            if (--timer_[k] <= 0) {
-              if (coarse_steps_[k] >= p.max_coarse_steps) {
-                trip(k, TipStatus::fault, LoopEvent::approach_failed, now);
-                break;
-              }
-              coarse_request_nm[k] = pending_step_nm_[k];
-              ++coarse_steps_[k];
-              event_[k] = static_cast<std::uint8_t>(LoopEvent::coarse_step);
-              event_sample_[k] = now;
-              phase_[k] = kPhaseCoarse;
-              timer_[k] = samples_for(p.coarse_step_s, fs_);
-            }
-          }
-        } else {  // a coarse step in progress, or the hold-off after the start's jump back
-          u_[k] = u_min_;
-          if (--timer_[k] <= 0) {
-            const bool stepped_back = phase_[k] == kPhaseCoarse && pending_step_nm_[k] < 0.0;
-            const std::int64_t wait = stepped_back && p.back_holdoff_s > 0.0 ? samples_for(p.back_holdoff_s, fs_) : 0;
-            phase_[k] = wait > 0 ? kPhaseHoldoff : kPhaseExtend;
-            timer_[k] = wait;
-          }
-        }
+      case ZMode::approaching:
+        step_approach(k, ln_current_A, ln_didz_A, channel_saturated, coarse_request_nm, now);
         break;
-      }
       case ZMode::constant_current:
         error_[k] = ln_cc_sp_[k] - ln_current_A[k];
         active_[k] = 1;

@@ -259,6 +259,10 @@ class ZLoopBank {
   // A channel clipped this long blinds every lock-in on it: withdraw all its engaged tips.
   static constexpr int kBlindSaturationSamples = 50;
   void trip(Eigen::Index k, TipStatus status, LoopEvent event, std::int64_t now) noexcept;
+  // One approaching tip's sample (z_loop_approach.cpp).
+  void step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& ln_didz_A,
+                     const MaskArray& channel_saturated, Eigen::ArrayXd& coarse_request_nm,
+                     std::int64_t now) noexcept;
   // The common case of step() (every tip of the range in constant di/dz, nothing happening):
   // returns false, having written nothing, when the range needs the general step.
   bool step_steady_didz(const Eigen::ArrayXd& ln_didz_A, const MaskArray& channel_saturated,
