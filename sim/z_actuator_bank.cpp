@@ -347,30 +347,33 @@ bool ZActuatorBank::any_pulled_in() const noexcept { return (pulled_in_ != 0).an
 
 void ZActuatorBank::clear_pull_in(Eigen::Index tip) { pulled_in_[check(tip, "clear_pull_in")] = 0; }
 
-bool ZActuatorBank::equilibrium_m(Eigen::Index tip, double drive_V, double& z_m) const noexcept {
+bool ZActuatorBank::equilibrium_m(Eigen::Index tip, double drive_V, double& z_m, double extra_force_N) const noexcept {
   const double u = sanitize(drive_V, kMaxDrive_V);
   const ZActuatorParams& p = params_[static_cast<std::size_t>(tip)];
+  const double F = std::isfinite(extra_force_N) ? extra_force_N : 0.0;
   if (!is_mems_[tip]) {
-    z_m = force_gain_N_per_V_[tip] * u / p.stiffness_N_per_m;
+    z_m = (force_gain_N_per_V_[tip] * u + F) / p.stiffness_N_per_m;
     return true;
   }
-  // k z (g0 - z)^2 = C V^2 on [0, g0/3], where the left side rises monotonically to its maximum
-  // 4 k g0^3 / 27 (the pull-in point). Bisection to the last bit: robust up to the fold.
+  // (k z - F) (g0 - z)^2 = C V^2 on [F/k, fold], where the left side rises monotonically to
+  // its maximum (the pull-in point; at g0/3 without F). Bisection to the last bit: robust up
+  // to the fold.
   const double k = p.stiffness_N_per_m, g0 = mems_gap_m_[tip], V = mems_bias_V_[tip] + u;
   const double y = mems_coef_[tip] * V * V;
-  const double stop = stop_m_[tip];
-  if (y > k * stop * (g0 - stop) * (g0 - stop)) {
+  const double stop = F == 0.0 ? stop_m_[tip] : std::min(stop_m_[tip], g0 / 3.0 + 2.0 * F / (3.0 * k));
+  const auto lhs = [&](double z) { return (k * z - F) * (g0 - z) * (g0 - z); };
+  if (y > lhs(stop)) {
     z_m = stop;
     return false;
   }
-  double lo = 0.0, hi = stop;
+  double lo = std::min(0.0, F / k), hi = stop;
   for (int it = 0; it < 200; ++it) {
     const double mid = 0.5 * (lo + hi);
     if (mid <= lo || mid >= hi) break;
-    (k * mid * (g0 - mid) * (g0 - mid) < y ? lo : hi) = mid;
+    (lhs(mid) < y ? lo : hi) = mid;
   }
-  const double r_lo = y - k * lo * (g0 - lo) * (g0 - lo);
-  const double r_hi = k * hi * (g0 - hi) * (g0 - hi) - y;
+  const double r_lo = y - lhs(lo);
+  const double r_hi = lhs(hi) - y;
   z_m = r_lo <= r_hi ? lo : hi;
   return true;
 }
@@ -399,14 +402,16 @@ ZActuatorBank::Coefficients ZActuatorBank::coefficients(Eigen::Index tip,
   return {c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]};
 }
 
-void ZActuatorBank::reset(const Eigen::ArrayXd& drive_V) {
-  if (drive_V.size() != z_m_.size())
-    throw std::invalid_argument("ZActuatorBank::reset: drive_V has " +
-                                std::to_string(drive_V.size()) + " entries, the bank has " +
-                                std::to_string(z_m_.size()) + " tips");
+void ZActuatorBank::reset(const Eigen::ArrayXd& drive_V) { reset(drive_V, Eigen::ArrayXd()); }
+
+void ZActuatorBank::reset(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& extra_force_N) {
+  if (drive_V.size() != z_m_.size() || (extra_force_N.size() != 0 && extra_force_N.size() != z_m_.size()))
+    throw std::invalid_argument("ZActuatorBank::reset: drive_V has " + std::to_string(drive_V.size()) +
+                                " entries and extra_force_N " + std::to_string(extra_force_N.size()) +
+                                ", the bank has " + std::to_string(z_m_.size()) + " tips");
   for (Eigen::Index k = 0; k < z_m_.size(); ++k) {
     double z = 0.0;
-    const bool ok = equilibrium_m(k, drive_V[k], z);
+    const bool ok = equilibrium_m(k, drive_V[k], z, extra_force_N.size() != 0 ? extra_force_N[k] : 0.0);
     z_m_[k] = z;
     v_m_per_s_[k] = 0.0;
     pulled_in_[k] = ok ? 0 : 1;

@@ -87,8 +87,10 @@ class ZActuatorBank {
   void set_seed(Eigen::Index tip, std::uint64_t seed);
   void set_thermal_noise(bool enabled) noexcept;
 
-  // Reset every actuator to its static equilibrium under drive_V (MEMS: the stable root).
+  // Reset every actuator to its static equilibrium under drive_V (MEMS: the stable root), and
+  // an extra static force per tip (empty: none), e.g. its coupled neighbours' push.
   void reset(const Eigen::ArrayXd& drive_V);
+  void reset(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& extra_force_N);
   // One sample. extra_force_N: crosstalk or any external force per tip (may be zero, or an
   // empty array for none). Both arrays hold one value per tip.
   void step(const Eigen::ArrayXd& drive_V, const Eigen::ArrayXd& extra_force_N) noexcept;
@@ -149,7 +151,7 @@ class ZActuatorBank {
   std::shared_ptr<const Table> table_for(const ZActuatorParams& p);
   Coefficients coefficients(Eigen::Index tip, double ke_N_per_m) const noexcept;
   // Equilibrium under drive (m); false when none exists (pull-in).
-  bool equilibrium_m(Eigen::Index tip, double drive_V, double& z_m) const noexcept;
+  bool equilibrium_m(Eigen::Index tip, double drive_V, double& z_m, double extra_force_N = 0.0) const noexcept;
   double electrostatic_stiffness(Eigen::Index tip, double drive_V, double z_m) const noexcept;
 
   double sample_rate_hz_;

@@ -155,6 +155,24 @@ SimulatedTipBank::SimulatedTipBank(const SimulatedTipBankConfig& config,
   dac_V_.setConstant(config_.quantization ? config_.dac.quantize(z_command_min_V()) : z_command_min_V());
   hv_.reset(dac_V_);
   actuators_.reset(hv_.output_V());
+  if (config_.crosstalk.mechanical_coupling > 0.0) {
+    // At rest the neighbours' extensions push too (the stepped model's force, c k sum z_j): start
+    // in that coupled equilibrium, so that the gap is initial_gap_nm from the first sample (from
+    // the uncoupled one, a 2x2 piezotube grid at c = 1e-2 drifted from 10 to 19.6 nm).
+    // Jacobi iteration: the coupling is below what the stepped model keeps stable.
+    const double c = config_.crosstalk.mechanical_coupling * config_.actuator.stiffness_N_per_m * 1e-9;
+    Eigen::ArrayXd force = Eigen::ArrayXd::Zero(n_);
+    for (int it = 0; it < 200; ++it) {
+      const Eigen::ArrayXd z = actuators_.displacement_nm();
+      for (Eigen::Index k = 0; k < n_; ++k) {
+        double sum = 0.0;
+        for (int q = neighbour_start_[k]; q < neighbour_start_[k + 1]; ++q) sum += z[neighbour_index_[q]];
+        force[k] = c * sum;
+      }
+      actuators_.reset(hv_.output_V(), force);
+      if (((actuators_.displacement_nm() - z).abs() <= 1e-12 * (1.0 + z.abs())).all()) break;
+    }
+  }
   base_nm_ = Eigen::ArrayXd::Constant(n_, config_.initial_gap_nm) + actuators_.displacement_nm();
   for (Eigen::Index k = 0; k < n_; ++k) {
     const sim::SurfaceSample s = surface_->sample(origin_[k].x(), origin_[k].y());

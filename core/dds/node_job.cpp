@@ -199,7 +199,14 @@ NodeJob parse_node_job(const JobCommandMsg& cmd, const NodeLimits& limits) {
       Values v(cmd.values, "approach", false);
       ApproachJob a;
       a.setpoint_A = v.get("setpoint_A", a.setpoint_A, 0.0, 1e-6, true);
-      a.bias_V = v.get("bias_V", 0.0, -20.0, 20.0, false);  // 0 = the chip's bias; +-20 V as the bank
+      // Absent = the chip's bias (the job carries 0); given, it must tunnel, as the engine asks.
+      if (v.has("bias_V")) {
+        const double b = v.get("bias_V", 0.0, -20.0, 20.0, false);
+        if (!(std::abs(b) >= 1e-3))
+          reject("approach: |bias_V| must be at least 0.001 V (no tunnelling current to detect below it), got " +
+                 num(b) + " (leave it out for the chip's bias)");
+        a.bias_V = b;
+      }
       a.timeout_s = v.get("timeout_s", a.timeout_s, 0.0, 3600.0, true);
       a.duration_s = v.get("duration_s", a.duration_s, 0.0, 3600.0, false);
       a.speed_nm_per_s = v.get("speed_nm_per_s", a.speed_nm_per_s, 0.0, 1e5, true);

@@ -383,10 +383,10 @@ class ArrayEngine {
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
   // current or switching over from it: a second tip tunnelling on the channel would corrupt it.
   void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;
-  // Throws std::invalid_argument naming `what` when the tip holding dc_A (at its peaks with its
-  // modulation, if modulated) plus others_A plus its mates' held currents would pass 80 % of its
-  // channel's ADC full scale.
-  void require_channel_headroom(Eigen::Index tip, double dc_A, bool modulated, double others_A,
+  // Throws std::invalid_argument naming `what` when the tip holding dc_A (at its peaks with a
+  // modulation of modulation_nm at the tip, if > 0) plus others_A plus its mates' held currents
+  // would pass 80 % of its channel's ADC full scale.
+  void require_channel_headroom(Eigen::Index tip, double dc_A, double modulation_nm, double others_A,
                                 const std::string& what) const;
   // A loop reading the current of a junction biased below kMinApproachBias_V (set on the bank
   // directly) would drive its tip into the sample: withdrawn, as a fault. Between blocks.

@@ -69,23 +69,22 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
     const double a_before = tip_mod_nm_[tip];
     if (modulation_on_[tip] && !(modulation_V_[tip] > 0.0) && amplitude_V > 0.0)
       require_separable(tip, lock_in_.params(tip), SeparableFrom::engaged_mates);  // a tone starts
+    // A sounding tone at the gap the tip holds peaks at i0 e^x, i0 = DC / I0(x) fixed by the gap
+    // (the mean current grows with the amplitude as I0): beyond the ADC the channel clips and
+    // every tip on it goes blind. (A tone still off is checked when it starts.)
+    if (modulation_on_[tip] && a_nm > a_before) {
+      const double two_kappa = nominal_two_kappa_per_nm();
+      const double dc_new = held_current_A(tip) / std::cyl_bessel_i(0.0, two_kappa * a_before) *
+                            std::cyl_bessel_i(0.0, two_kappa * a_nm);
+      require_channel_headroom(tip, dc_new, a_nm, 0.0,
+                               "a modulation of " + num_text(a_nm) + " nm at the gap it holds (~" +
+                                   num_text(held_current_A(tip)) + " A now)");
+    }
     if (didz && a_before > 0.0) {
       // Everything checked before anything changes.
       const double two_kappa = nominal_two_kappa_per_nm();
       const double x_old = two_kappa * a_before, x_new = two_kappa * a_nm;
       const double sp = loops_.didz_setpoint_A(tip) * std::cyl_bessel_i(1.0, x_new) / std::cyl_bessel_i(1.0, x_old);
-      // At the gap the loop holds, the current peaks at i0 e^x (i0 = DC / I0(x)): beyond the
-      // ADC the channel clips and every tip on it goes blind.
-      const int c = channel_of_[tip];
-      double peak_A = loops_.cc_setpoint_A(tip) / std::cyl_bessel_i(0.0, x_old) * std::exp(x_new);
-      for (int j : bank_->topology().tips_on(c))
-        if (j != tip && loops_.mode(j) != loop::ZMode::withdrawn) peak_A += loops_.cc_setpoint_A(j);
-      const double full_A = bank_->adc_full_scale_V() * inv_gain_V_per_A_[c];
-      if (!(peak_A < 0.8 * full_A))
-        throw std::invalid_argument(tip_msg(
-            tip, "a modulation of " + num_text(a_nm) + " nm at the gap constant di/dz holds would take "
-                 "the channel's current to ~" + num_text(peak_A) + " A at its peaks, past 80 % of the ADC's " +
-                 num_text(full_A) + " A: the channel would clip"));
       const double sp_old = loops_.didz_setpoint_A(tip);
       loops_.set_didz_setpoint_A(tip, sp);  // validates; throws before the amplitude changes
       // The amplitude moves over the tone ramp (below: a step rings an actuator's resonance

@@ -65,7 +65,7 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     p.didz_setpoint_A = predicted_didz_raw_A(tip, setpoint_A);
   }
   if (setpoint_A > 0.0 && setpoint_A < 1e-6)  // p.validate() names a set-point out of range
-    require_channel_headroom(tip, setpoint_A, p.detection == loop::Detection::tone, others_A,
+    require_channel_headroom(tip, setpoint_A, p.detection == loop::Detection::tone ? tip_mod_nm_[tip] : 0.0, others_A,
                              "an approach to " + num_text(setpoint_A) + " A" +
                                  (others_A > 0.0 ? " (with the mates approached with it)" : ""));
   const double gain = z_gain_nm_per_V_[tip];
@@ -123,6 +123,22 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   const double z_lo = bank_->static_extension_nm(tip, u_lo);
   const double range_nm = bank_->static_extension_nm(tip, u_hi) - z_lo;
   if (p.coarse_step_nm <= 0.0) p.coarse_step_nm = 0.6 * range_nm;
+  // A sweep that found nothing leaves the surface anywhere beyond its end: a step of nearly the
+  // whole range could put the tip on it (900 nm of a piezotube's 945 drove one 163 nm in).
+  if (range_nm > 0.0 && !(p.coarse_step_nm <= 0.9 * range_nm))
+    throw std::invalid_argument(tip_msg(tip, "approach: coarse_step_nm = " + num_text(p.coarse_step_nm) +
+                                                 " nm must be at most 0.9 of the fine range (" + num_text(range_nm) +
+                                                 " nm): the surface may lie just beyond the end of a sweep"));
+  // The coarse step waits until the actuator has rung down from the jump back: a Q of 15 at
+  // 4 kHz takes ~9 ms from the whole range to 0.5 nm, and after the 2 ms default the tip was
+  // still 164 nm out when the step came. Q from the response's peak over its low-frequency gain.
+  if (const double f_res = bank_->actuator_resonance_hz(); f_res > 0.0 && range_nm > 0.0) {
+    const double peak = std::abs(bank_->z_response_nm_per_V(tip, f_res));
+    const double base = std::abs(bank_->z_response_nm_per_V(tip, 0.01 * f_res));
+    const double q = base > 0.0 ? std::max(0.5, peak / base) : 0.5;
+    const double ring_down_s = q / (0.5 * kTwoPi * f_res) * std::log(std::max(1.0, range_nm / 0.5));
+    p.retract_wait_s = std::max(p.retract_wait_s, ring_down_s);
+  }
   // Engage only with headroom left to follow the surface, at both ends of the range. Each end
   // adds what mechanically coupled neighbours moving over their whole ranges can push or pull
   // this tip (c per neighbour, times the actuator's softening near its end: ~3.7 for the MEMS
@@ -255,6 +271,10 @@ void ArrayEngine::begin_switch_over(Eigen::Index tip, const loop::SwitchOverPara
                                                    num_text(lock_in_.params(tip).lpf_cutoff_hz) +
                                                    " Hz LPF); the set-point would be read too low"));
   }
+  // The modulation comes on at the constant-current gap: its peaks must fit the channel.
+  require_channel_headroom(tip, held_current_A(tip), tip_mod_nm_[tip], 0.0,
+                           "switching over at " + num_text(held_current_A(tip)) + " A with a modulation of " +
+                               num_text(tip_mod_nm_[tip]) + " nm");
   arm_ramp(tip);
   loops_.begin_switch_over(tip, params);
 }
@@ -287,8 +307,12 @@ void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
                                             num_text(std::exp(ln_current_A_[tip])) +
                                             " A) is below 1 % of the set-point " + num_text(setpoint_A) +
                                             " A: approach it first"));
+  if (!(std::abs(bank_->bias_V(tip)) >= kMinApproachBias_V))
+    throw std::invalid_argument(tip_msg(tip, "constant current needs a bias of at least " + num_text(kMinApproachBias_V) +
+                                                 " V (the junction carries no current below it); it has " +
+                                                 num_text(bank_->bias_V(tip)) + " V"));
   if (setpoint_A > 0.0 && setpoint_A < 1e-6)  // the loop bank names a set-point out of range
-    require_channel_headroom(tip, setpoint_A, modulation_on_[tip] != 0, 0.0,
+    require_channel_headroom(tip, setpoint_A, modulation_on_[tip] ? tip_mod_nm_[tip] : 0.0, 0.0,
                              "constant current at " + num_text(setpoint_A) + " A");
   loops_.set_cc_setpoint_A(tip, setpoint_A);
   loops_.engage_constant_current(tip, ln_current_A_[tip]);
@@ -326,6 +350,13 @@ void ArrayEngine::arm_ramp(Eigen::Index tip) {
 void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
   check_idle(tip, "hold");
   if (modulation_on) require_tone_may_start(tip);
+  if (modulation_on && !modulation_on_[tip]) {
+    // Held, the gap stays: the current swings about i0 = its DC now, to i0 e^x (a mean of i0 I0(x)).
+    const double x = nominal_two_kappa_per_nm() * tip_mod_nm_[tip];
+    require_channel_headroom(tip, held_current_A(tip) * std::cyl_bessel_i(0.0, x), tip_mod_nm_[tip], 0.0,
+                             "its modulation of " + num_text(tip_mod_nm_[tip]) + " nm switched on at the ~" +
+                                 num_text(held_current_A(tip)) + " A it holds");
+  }
   if (modulation_on) arm_ramp(tip);
   loops_.hold(tip, modulation_on);
 }
@@ -362,7 +393,7 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
                                                  num_text(bank_->bias_V(tip)) + " V"));
   const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
   if (setpoint_A > 0.0 && setpoint_A < 1e-6 && raw_per_A > 0.0)
-    require_channel_headroom(tip, setpoint_A / raw_per_A, true, 0.0,
+    require_channel_headroom(tip, setpoint_A / raw_per_A, tip_mod_nm_[tip], 0.0,
                              "di/dz at " + num_text(setpoint_A) + " A (a DC current of ~" +
                                  num_text(setpoint_A / raw_per_A) + " A at the nominal barrier)");
   loops_.set_didz_setpoint_A(tip, setpoint_A);

@@ -36,13 +36,14 @@ double ArrayEngine::held_current_A(Eigen::Index tip) const {
   }
 }
 
-void ArrayEngine::require_channel_headroom(Eigen::Index tip, double dc_A, bool modulated, double others_A,
+void ArrayEngine::require_channel_headroom(Eigen::Index tip, double dc_A, double modulation_nm, double others_A,
                                            const std::string& what) const {
   const int c = channel_of_[tip];
   double peak_A = dc_A;
-  if (modulated && tip_mod_nm_[tip] > 0.0) {
+  const bool modulated = modulation_nm > 0.0;
+  if (modulated) {
     // At the gap that carries dc_A the current swings to dc e^x / I0(x), x = 2 kappa a.
-    const double x = nominal_two_kappa_per_nm() * tip_mod_nm_[tip];
+    const double x = nominal_two_kappa_per_nm() * modulation_nm;
     peak_A = dc_A / std::cyl_bessel_i(0.0, x) * std::exp(x);
   }
   double mates_A = others_A;
@@ -68,7 +69,7 @@ void ArrayEngine::set_cc_setpoint_A(Eigen::Index tip, double setpoint_A) {
     throw std::invalid_argument(tip_msg(tip, "constant-current set-point must be in (0, 1 uA), got " +
                                                  num_text(setpoint_A)));
   if (m == loop::ZMode::constant_current || m == loop::ZMode::switching_over || m == loop::ZMode::approaching)
-    require_channel_headroom(tip, setpoint_A, modulation_on_[tip] != 0, 0.0,
+    require_channel_headroom(tip, setpoint_A, modulation_on_[tip] ? tip_mod_nm_[tip] : 0.0, 0.0,
                              "a constant-current set-point of " + num_text(setpoint_A) + " A");
   loops_.set_cc_setpoint_A(tip, setpoint_A);
 }
@@ -80,7 +81,7 @@ void ArrayEngine::set_didz_setpoint_A(Eigen::Index tip, double setpoint_A) {
   if (loops_.mode(tip) == loop::ZMode::constant_didz) {
     const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
     if (raw_per_A > 0.0)
-      require_channel_headroom(tip, setpoint_A / raw_per_A, true, 0.0,
+      require_channel_headroom(tip, setpoint_A / raw_per_A, tip_mod_nm_[tip], 0.0,
                                "a di/dz set-point of " + num_text(setpoint_A) + " A (a DC current of ~" +
                                    num_text(setpoint_A / raw_per_A) + " A at the nominal barrier)");
   }

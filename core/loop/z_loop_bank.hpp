@@ -132,6 +132,7 @@ struct ApproachParams {
   double coarse_step_nm = 0.0;        // must be below the fine range; 0 = engine chooses
   int max_coarse_steps = 40;          // steps closer and steps back together
   double retract_wait_s = 2e-3;       // let the actuator settle retracted before a coarse step
+                                      // (ArrayEngine::begin_approach: at least its ring-down)
   // A tip that starts the approach by jumping back to full retraction (begin_approach) waits
   // this long there before its sweep may detect anything: what it reads until then is from
   // where it was (a tip held tunnelling, its lock-in still full, had engaged di/dz at once,

@@ -339,6 +339,10 @@ class ConnectedArray:
         """Approach tips until tunnelling (every node at once), then align the nodes' clocks."""
         values = {"setpoint_A": setpoint_A, "timeout_s": timeout_s}
         if bias_V is not None:
+            # On the wire 0 means the chip's bias: a bias that does not tunnel is refused here.
+            if isinstance(bias_V, numbers.Real) and not isinstance(bias_V, bool) and not abs(bias_V) >= 1e-3:
+                raise ValueError(f"|bias_V| must be at least 0.001 V (no tunnelling current to detect below it), "
+                                 f"got {bias_V!r}; leave it out (None) for the chip's bias")
             values["bias_V"] = bias_V
         job = self._run("approach", "approach", values, tips=tips, nodes=nodes, timeout_s=timeout_s + 60.0,
                         progress=progress, strict=strict)

@@ -69,6 +69,10 @@ TEST(NodeJob, RejectionsNameTheFieldTheValueAndTheRange) {
   EXPECT_EQ(reason(c), "approach: timeout_s = nan is not finite");
   c.values = {{"speed", 1.0}, {"zz", 2.0}};
   EXPECT_EQ(reason(c), "approach: unknown parameters 'speed', 'zz'");
+  // Absent means the chip's bias; a bias given must tunnel (0 had silently meant the chip's).
+  c.values = {{"bias_V", 0.0}};
+  EXPECT_EQ(reason(c), "approach: |bias_V| must be at least 0.001 V (no tunnelling current to detect below it), "
+                       "got 0 (leave it out for the chip's bias)");
   c = cmd(JobKind::switch_over);
   c.values = {{"average_s", 0.0}};
   EXPECT_EQ(reason(c), "switch_over: average_s = 0 is out of range, valid (0, 60]");

@@ -51,6 +51,8 @@ def test_a_rejected_job_raises_with_the_nodes_reason():
             arr.approach(setpoint_A=5.0)
         with pytest.raises(sa.connected.JobFailed, match="unknown parameter 'gain'"):
             arr.set_parameters(gain=2.0)
+        with pytest.raises(ValueError, match=r"\|bias_V\| must be at least 0.001 V"):
+            arr.approach(bias_V=0.0)  # on the wire 0 would mean the chip's bias
         with pytest.raises(ValueError, match="not hosted by any alive node"):
             arr.approach(tips=[7])
 

@@ -108,3 +108,59 @@ def test_an_exception_from_a_signal_handler_leaves_the_run_as_itself():
         signal.signal(signal.SIGALRM, old)
     # Not taken for Ctrl-C: the tips were not withdrawn.
     assert [a.tips[k].mode for k in range(16)] == ["constant_current"] * 16
+
+
+def test_raising_a_sounding_modulation_past_the_channel_is_refused_at_the_gap_it_holds():
+    # di/dz at ~4 nA on a 10 nA channel: 0.2 nm of modulation at that gap peaks at ~64 nA.
+    a = _engaged(n_tips=1, preamp_gain_V_per_A=1e9)
+    a.tips[0].setpoint_A = 4e-9
+    a.run(0.05)
+    a.switch_to_didz(progress=False, settle_s=0.1, average_s=0.05)
+    assert a.tips[0].mode == "constant_didz"  # ~7.3 nA peaks at 0.05 nm: fits
+    before = (a.tips[0].modulation_nm, a.tips[0].didz_setpoint_A)
+    with pytest.raises(ValueError, match="at the gap it holds"):
+        a.tips[0].modulation_nm = 0.2
+    assert (a.tips[0].modulation_nm, a.tips[0].didz_setpoint_A) == before
+    a.tips[0].modulation_nm = 0.053  # a little more fits (~7.6 nA peaks)
+    a.run(0.05)
+    assert a.tips[0].status == "tracking"
+
+
+def test_a_switch_over_whose_modulation_would_clip_the_channel_is_refused_and_the_tip_keeps_tracking():
+    a = _engaged(n_tips=1, preamp_gain_V_per_A=1e9)
+    a.tips[0].setpoint_A = 7e-9  # fits without the modulation, not with it (~12.7 nA peaks)
+    a.run(0.05)
+    with pytest.raises(ValueError, match="switching over at 7e-09 A"):
+        a.engine.begin_switch_over(0)
+    a.run(0.05)
+    assert (a.tips[0].mode, a.tips[0].status) == ("constant_current", "tracking")
+
+
+def test_constant_current_is_not_engaged_on_a_junction_biased_below_what_tunnels():
+    a = _engaged(n_tips=1)
+    a.tips[0].hold()
+    a.bank.set_bias_V(0, 5e-4)
+    with pytest.raises(ValueError, match="constant current needs a bias of at least 0.001 V"):
+        a.engine.engage_constant_current(0, 0.5e-9)
+    assert a.tips[0].mode == "hold"
+
+
+def test_a_coarse_step_near_the_whole_range_is_refused_and_one_below_it_never_touches():
+    a = sa.Array.simulated(n_tips=1, seed=4, initial_gap_nm=900.0)
+    with pytest.raises(ValueError, match=r"coarse_step_nm = 890 nm must be at most 0.9 of the fine range"):
+        a.approach(coarse_step_nm=890.0, progress=False)
+    assert a.tips[0].mode == "withdrawn"
+    # 800 nm after a sweep that found nothing: the step waits for the actuator's ring-down (it
+    # came while the tip was still 164 nm out, and put it 64 nm into the sample).
+    report = a.approach(coarse_step_nm=800.0, progress=False)
+    assert report.ok and a.bank.contact_samples(0) == 0 and a.bank.min_gap_nm(0) > 0.5
+
+
+@pytest.mark.parametrize("actuator", ["piezotube", "mems"])
+def test_mechanically_coupled_tips_start_at_the_initial_gap(actuator):
+    # The neighbours' extensions push at rest too: a 2x2 piezotube grid at c = 1e-2 started from
+    # the uncoupled equilibrium and drifted from 10 to 19.6 nm.
+    a = sa.Array.simulated(n_tips=4, actuator=actuator, grid_cols=2, mechanical_coupling=1e-2,
+                           initial_gap_nm=10.0, seed=2)
+    rec = a.run(0.02, decimation=10)
+    assert np.abs(rec.gap_nm - 10.0).max() < 0.01
