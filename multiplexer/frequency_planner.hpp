@@ -6,9 +6,10 @@
 //
 // Constraints on the tones f_1..f_N (N = tips_per_channel):
 //   band_lo_hz <= f <= band_hi_hz;
-//   |f - f_res| >= resonance_guard_hz when an actuator resonance f_res is given, and also
-//       |2 f - f_res| >= resonance_guard_hz with resonance_guard_2f (an electrostatic actuator
-//       pushes at 2 f, the V^2 law; a linear one, a piezotube, does not);
+//   f and, with resonance_guard_2f (the default, for every actuator), 2 f at least
+//       resonance_guard_hz (> 0) from every k fs +- f_res when an actuator resonance f_res is
+//       given: the sampled actuator responds at fold(f_res), so a resonance above Nyquist is
+//       guarded at its alias, and 2 f above Nyquist at fs - 2 f (plan_search.hpp);
 //   D(F) >= offset_for_rejection(min_rejection_db), D the closest interferer to any tip's
 //       lock-in passband as InterferenceModel defines it (harmonics up to `harmonics`, two-tone
 //       products up to `intermod_order`, the mixer image, all folded by aliasing at fs).
@@ -28,9 +29,11 @@
 //     actuator-resonance gap); T is raised by bisection while N tones still fit.
 //   * The better set is polished off the grid by coordinate ascent (each tone moved within a few
 //     grid steps to maximise the closest interferer).
-// Feasibility is decided by the searches at the required threshold with fixed budgets, so the
-// outcome is a deterministic function of the request; "largest feasible count" is exact with
-// respect to this planner (it succeeds for that count and fails for one more), not a proof.
+// Feasibility is decided by the searches at the required threshold with fixed budgets, and with
+// the modulation depth known a harmonic above `harmonics` that breaks the tones found makes the
+// search run again keeping it clear too (plan_decision.hpp); so the outcome is a deterministic
+// function of the request, and "largest feasible count" is exact with respect to this planner
+// (it succeeds for that count and fails for one more: plan_refusal.hpp), not a proof.
 // periodic_comb keeps the comb result (or uses comb_base_hz if given; comb_base / fs must be a
 // ratio of integers) and reports the base.
 //
@@ -53,13 +56,13 @@ struct FrequencyPlanRequest {
   double band_lo_hz = 2000.0;
   double band_hi_hz = 9000.0;
   int lpf_order = 8;
-  double lpf_cutoff_hz = 300.0;
+  double lpf_cutoff_hz = 300.0;  // in [1e-6 fs, fs/2)
   LowpassKind lpf_kind = LowpassKind::butterworth;
   int harmonics = 5;               // [paper] notches up to 5 f
   double sample_rate_hz = 1e5;
   double actuator_resonance_hz = 0.0;  // 0 = none
   double resonance_guard_hz = 500.0;
-  bool resonance_guard_2f = true;  // also keep every 2 f clear (electrostatic drive)
+  bool resonance_guard_2f = true;  // also keep every 2 f clear (false: opt out)
   int intermod_order = 3;          // products m f_i +- n f_j with 2 <= m + n <= intermod_order
   double min_rejection_db = 60.0;
   bool periodic_comb = false;
@@ -67,8 +70,8 @@ struct FrequencyPlanRequest {
   // Modulation depth x = 2 kappa a (dimensionless) of the tips the plan is for, 0 = unknown.
   // The junction's exponential makes every harmonic, the h-th 20 log10(I_1(x) / I_h(x)) dB
   // below the di/dz signal; harmonics above `harmonics` are not kept clear, so with x known the
-  // guarantee also counts them where the plan's tones put them, and a plan one of them would
-  // break is refused, naming it (raise harmonics, or modulate less). ArrayEngine fills it in.
+  // guarantee also counts them where the plan's tones put them, and tones one of them would
+  // break are replaced by tones that keep it clear as well. ArrayEngine fills it in.
   double modulation_depth = 0.0;
   // Amplitude of an intermodulation product relative to a tone, for removal_rejection_db only
   // (the planner keeps every product clear regardless): 1 = unknown; a shared preamp adds the
@@ -92,6 +95,11 @@ struct FrequencyPlan {
   // modulation depth, its products and its DC) at once, for the worst pair of tips
   // (InterferenceModel::removal_rejection_db), capped like the guarantee: what removing or
   // adding any one tip's tone does to another's reading, relative to the interferer's level.
+  // What it covers: the harmonics up to `harmonics` and the products, added in phase per pair;
+  // the harmonics above `harmonics` only as the closest single one (unmodelled_harmonic_db), not
+  // added. Where several of those fold onto the same offset (a low sample rate), they add, and a
+  // measurement can fall a few dB short of this bound (75.8 dB measured against 78.3 dB with a
+  // MEMS array sampled at 40 kHz).
   double removal_rejection_db = 0.0;
   // The harmonics above `harmonics` (not kept clear) where they land: a harmonic's level below
   // the di/dz signal plus the LPF's rejection at its offset from the nearest passband, the

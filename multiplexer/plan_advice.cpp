@@ -7,6 +7,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "multiplexer/plan_decision.hpp"
+
 namespace stmarray::mux {
 
 FrequencyPlanRequest PlanChange::applied_to(FrequencyPlanRequest r) const {
@@ -72,7 +74,8 @@ struct Sweep {
 };
 
 // The value nearest the request found accepted (see the header), NaN if none was.
-double sweep(const FrequencyPlanRequest& r, const Sweep& s, const PlanVerdict& accepts) {
+double sweep(const FrequencyPlanRequest& r, const Sweep& s, const PlanVerdict& accepts,
+             std::vector<double>& tried) {
   const bool up = s.limit > s.from;
   auto u = [&](double x) { return s.geometric ? std::log(x) : x; };
   auto x_of = [&](double v) { return s.geometric ? std::exp(v) : v; };
@@ -94,39 +97,71 @@ double sweep(const FrequencyPlanRequest& r, const Sweep& s, const PlanVerdict& a
     const double x = at(u(s.from) + frac * (u(s.limit) - u(s.from)));
     if (beyond(x, probes.empty() ? s.from : probes.back())) probes.push_back(x);
   }
-  double refused = s.from, found = std::numeric_limits<double>::quiet_NaN();
+  tried.clear();
+  const double none = std::numeric_limits<double>::quiet_NaN();
+  double refused = s.from, found = none;
   std::size_t next = 0;
   while (next < probes.size()) {
     const double x = probes[next++];
+    tried.push_back(x);
     if (ok(x, PlanCheck::probe)) {
       found = x;
       break;
     }
     refused = x;
   }
-  if (std::isnan(found)) return found;
-  // Back towards the request while the probes stay distinct at the printed precision.
-  for (int i = 0; i < 5; ++i) {
-    const double mid = at(0.5 * (u(refused) + u(found)));
-    if (mid == refused || mid == found) break;
-    (ok(mid, PlanCheck::probe) ? found : refused) = mid;
+  if (!std::isnan(found)) {
+    // Back towards the request while the probes stay distinct at the printed precision.
+    for (int i = 0; i < 5; ++i) {
+      const double mid = at(0.5 * (u(refused) + u(found)));
+      if (mid == refused || mid == found) break;
+      tried.push_back(mid);
+      (ok(mid, PlanCheck::probe) ? found : refused) = mid;
+    }
+    if (ok(found, PlanCheck::verdict)) return found;
+    // Refused by the verdict although a probe accepted it (the searches differ in budget). The
+    // farther probes.
+    while (next < probes.size()) {
+      const double x = probes[next++];
+      tried.push_back(x);
+      if (ok(x, PlanCheck::probe) && ok(x, PlanCheck::verdict)) return x;
+    }
   }
-  if (ok(found, PlanCheck::verdict)) return found;
-  // Refused by the verdict although a probe, with less budget, accepted it: a harmonic left out
-  // lands in a passband. The next farther probes, a couple at most.
-  for (int tries = 0; tries < 2 && next < probes.size(); ++tries) {
-    const double x = probes[next++];
-    if (ok(x, PlanCheck::probe) && ok(x, PlanCheck::verdict)) return x;
+  // Acceptance is not monotone in a knob and a probe may refuse what the verdict accepts, so
+  // before the knob is said not to help, every value tried goes through the verdict, nearest
+  // the request first: the message then names only values the planner itself refused.
+  std::vector<double> order = tried;
+  std::sort(order.begin(), order.end(), [&](double a, double b) { return beyond(b, a); });
+  for (double x : order) {
+    if (ok(x, PlanCheck::verdict)) return x;
   }
-  return std::numeric_limits<double>::quiet_NaN();
+  std::sort(tried.begin(), tried.end(), [&](double a, double b) { return beyond(b, a); });
+  tried.erase(std::unique(tried.begin(), tried.end()), tried.end());
+  return none;
 }
 
-// First value of an integer knob, in the order given, that the planner accepts; 0 if none.
+// "a, b, ..., z unit" for the values a knob was refused at.
+std::string listed(const std::vector<double>& values, const std::string& unit) {
+  std::string out;
+  for (std::size_t i = 0; i < values.size(); ++i) out += (i ? ", " : "") + shown(values[i]);
+  return out + unit;
+}
+
+// First value of an integer knob, in the order given, that the planner accepts; 0 if none (and
+// then the verdict itself refused every value).
 int first_accepted(const FrequencyPlanRequest& r, const char* field, const std::vector<int>& values,
                    const PlanVerdict& accepts) {
+  std::vector<int> probe_refused;
   for (int v : values) {
     const FrequencyPlanRequest q = PlanChange{field, static_cast<double>(v)}.applied_to(r);
-    if (accepts(q, PlanCheck::probe) && accepts(q, PlanCheck::verdict)) return v;
+    if (!accepts(q, PlanCheck::probe)) {
+      probe_refused.push_back(v);
+    } else if (accepts(q, PlanCheck::verdict)) {
+      return v;
+    }
+  }
+  for (int v : probe_refused) {
+    if (accepts(PlanChange{field, static_cast<double>(v)}.applied_to(r), PlanCheck::verdict)) return v;
   }
   return 0;
 }
@@ -143,13 +178,13 @@ PlanAdvice advise_plan_changes(const FrequencyPlanRequest& r, int largest, doubl
   };
   // A narrower lock-in lets tones sit closer. Below a hundredth of the request the loop would
   // be too slow to be worth offering.
+  std::vector<double> tried;
   const double fc = sweep(r, {"lpf_cutoff_hz", r.lpf_cutoff_hz, r.lpf_cutoff_hz / 100.0, true, cutoff_hint_hz},
-                          accepts);
+                          accepts, tried);
   if (std::isfinite(fc)) {
     offer("lpf_cutoff_hz", fc, "lower lpf_cutoff_hz to " + shown(fc) + " Hz");
   } else {
-    no_help.push_back("lowering lpf_cutoff_hz (tried down to " +
-                      shown(probe_value(r.lpf_cutoff_hz / 100.0, true)) + " Hz)");
+    no_help.push_back("lowering lpf_cutoff_hz (refused at each value tried: " + listed(tried, " Hz") + ")");
   }
 
   // A steeper filter of the same cutoff.
@@ -168,28 +203,32 @@ PlanAdvice advise_plan_changes(const FrequencyPlanRequest& r, int largest, doubl
   // A wider band, at either end (up to just below Nyquist, down to a twentieth of the low edge).
   const double hi_limit = 0.499 * r.sample_rate_hz, lo_limit = r.band_lo_hz / 20.0;
   const double none = std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> tried_hi, tried_lo;
   const double hi = r.band_hi_hz < hi_limit
-                        ? sweep(r, {"band_hi_hz", r.band_hi_hz, hi_limit, false, none}, accepts)
+                        ? sweep(r, {"band_hi_hz", r.band_hi_hz, hi_limit, false, none}, accepts, tried_hi)
                         : none;
-  const double lo = sweep(r, {"band_lo_hz", r.band_lo_hz, lo_limit, true, none}, accepts);
+  const double lo = sweep(r, {"band_lo_hz", r.band_lo_hz, lo_limit, true, none}, accepts, tried_lo);
   if (std::isfinite(hi)) offer("band_hi_hz", hi, "raise band_hi_hz to " + shown(hi) + " Hz");
   if (std::isfinite(lo)) offer("band_lo_hz", lo, "lower band_lo_hz to " + shown(lo) + " Hz");
   if (!std::isfinite(hi) && !std::isfinite(lo)) {
-    no_help.push_back("widening the band (tried band_hi_hz up to " +
-                      shown(std::max(r.band_hi_hz, probe_value(hi_limit, false))) +
-                      " Hz and band_lo_hz down to " + shown(probe_value(lo_limit, true)) + " Hz)");
+    no_help.push_back("widening the band (refused at each value tried: band_hi_hz " +
+                      (tried_hi.empty() ? shown(r.band_hi_hz) + " Hz, the highest below Nyquist"
+                                        : listed(tried_hi, " Hz")) +
+                      "; band_lo_hz " + listed(tried_lo, " Hz") + ")");
   }
 
   // A looser requirement, down to half the request in dB (below that the lock-ins would read
   // their mates more than the request meant to allow).
   const double db_limit = 0.5 * r.min_rejection_db;
+  std::vector<double> tried_db;
   const double db = r.min_rejection_db > 0.0
-                        ? sweep(r, {"min_rejection_db", r.min_rejection_db, db_limit, false, rejection_hint_db}, accepts)
+                        ? sweep(r, {"min_rejection_db", r.min_rejection_db, db_limit, false, rejection_hint_db},
+                                accepts, tried_db)
                         : none;
   if (std::isfinite(db)) {
     offer("min_rejection_db", db, "lower min_rejection_db to " + shown(db) + " dB");
   } else if (r.min_rejection_db > 0.0) {
-    no_help.push_back("lowering min_rejection_db (tried down to " + shown(probe_value(db_limit, true)) + " dB)");
+    no_help.push_back("lowering min_rejection_db (refused at each value tried: " + listed(tried_db, " dB") + ")");
   }
 
   // Fewer interferers kept clear: fewer harmonics, products of lower order (1 = none).
@@ -200,6 +239,23 @@ PlanAdvice advise_plan_changes(const FrequencyPlanRequest& r, int largest, doubl
       offer("harmonics", h, "lower harmonics to " + std::to_string(h));
     } else {
       no_help.push_back("lowering harmonics (tried down to " + std::to_string(hs.back()) + ")");
+    }
+  }
+  // More harmonics kept clear: the planner keeps a harmonic above `harmonics` clear once it breaks
+  // a set of tones, but a search that starts from more may find tones it would not. Up to the
+  // count beyond which every harmonic left out is weaker than the request (with the depth known).
+  if (r.harmonics < 100) {
+    const int top = std::min(100, std::max(r.harmonics + 3, r.modulation_depth > 0.0
+                                                                ? harmonics_enough(r.modulation_depth,
+                                                                                   r.min_rejection_db,
+                                                                                   r.harmonics)
+                                                                : 0));
+    std::vector<int> hs;
+    for (int h = r.harmonics + 1; h <= top; ++h) hs.push_back(h);
+    if (const int h = first_accepted(r, "harmonics", hs, accepts); h > 0) {
+      offer("harmonics", h, "raise harmonics to " + std::to_string(h));
+    } else {
+      no_help.push_back("raising harmonics (tried up to " + std::to_string(top) + ")");
     }
   }
   if (r.intermod_order > 1) {

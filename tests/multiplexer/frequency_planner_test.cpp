@@ -442,9 +442,9 @@ TEST(FrequencyPlanner, UnmodelledHarmonicLevelIsTheBesselRatio) {
 }
 
 // With the modulation depth known, the harmonics not kept clear count where the plan's tones put
-// them (6 x 15 kHz folds onto 10 kHz), and a plan one of them would break is refused with how
-// many harmonics it needs.
-TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRequest) {
+// them (6 x 15 kHz folds onto 10 kHz), and tones one of them would break are replaced by tones
+// that keep it clear as well.
+TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrAreKeptClearToo) {
   FrequencyPlanRequest r = request(2, 3e3, 15e3, 8, 30.0, 100.0);
   const FrequencyPlan unknown = plan_frequencies(r);
   EXPECT_GT(unknown.guaranteed_rejection_db, 200.0);  // the model alone: far above
@@ -454,14 +454,17 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrRefuseTheRe
   EXPECT_NE(capped.worst_interferer.find("6*f1"), std::string::npos) << capped.worst_interferer;
   EXPECT_LE(capped.aggregate_rejection_db, capped.guaranteed_rejection_db);
   EXPECT_NEAR(guaranteed_rejection_db(capped.frequencies_hz, r), capped.guaranteed_rejection_db, 1e-9);
-  r.modulation_depth = 1.452;  // twice the modulation: the 6th harmonic is 72.6 dB down
-  try {
-    plan_frequencies(r);
-    ADD_FAILURE() << "accepted";
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("Raise harmonics to 7 ("), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("harmonic 6 of 15000 Hz"), std::string::npos) << e.what();
-  }
+  // Twice the modulation: the 6th harmonic is 72.6 dB down, and where the tones above put it it
+  // would break the 100 dB. The planner keeps it clear too (as harmonics = 6 would) instead of
+  // refusing, and says so in the guarantee: every harmonic left out meets the request.
+  r.modulation_depth = 1.452;
+  const FrequencyPlan deep = plan_frequencies(r);
+  EXPECT_GE(deep.unmodelled_harmonic_db, r.min_rejection_db);
+  EXPECT_GE(deep.guaranteed_rejection_db, r.min_rejection_db);
+  EXPECT_NEAR(guaranteed_rejection_db(deep.frequencies_hz, r), deep.guaranteed_rejection_db, 1e-9);
+  FrequencyPlanRequest six = r;
+  six.harmonics = 6;
+  EXPECT_GE(guaranteed_rejection_db(deep.frequencies_hz, six), r.min_rejection_db);
   r.harmonics = 7;
   EXPECT_NO_THROW(plan_frequencies(r));
   // Where no harmonic left out lands near a passband, a deep modulation costs nothing: the

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "multiplexer/frequency_planner.hpp"
+#include "multiplexer/plan_advice.hpp"
 
 namespace stmarray::mux {
 namespace {
@@ -20,14 +21,14 @@ namespace {
 double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
 // What ArrayEngine::frequency_plan_request asks for on a simulated piezotube array (Python
-// Array.simulated(actuator="piezotube", noise=False)): resonance 4 kHz, no 2f guard, the
+// Array.simulated(actuator="piezotube", noise=False)): resonance 4 kHz, 2f guarded too, the
 // junction's modulation depth known (so the unmodelled harmonics are checked too).
 FrequencyPlanRequest piezotube(int n) {
   FrequencyPlanRequest r;
   r.tips_per_channel = n;
   r.actuator_resonance_hz = 4000.0;
   r.resonance_guard_hz = 500.0;
-  r.resonance_guard_2f = false;
+  r.resonance_guard_2f = true;
   r.modulation_depth = 0.7262;
   r.intermod_level = 0.0;
   return r;
@@ -181,6 +182,35 @@ TEST(PlanAdvice, AKnobThatDoesNotHelpIsSaidNotTo) {
   EXPECT_FALSE(free.periodic_comb);
   EXPECT_EQ(free.comb_base_hz, 0.0);
   EXPECT_NO_THROW(free.validate());
+}
+
+// The advice claims a knob does not help only for values the verdict itself refused: a verdict
+// that accepts what the cheap probe refuses (acceptance is not monotone, and the probe has less
+// budget) still gets its value offered. And raising `harmonics` is offered when that is what
+// the planner accepts.
+TEST(PlanAdvice, AValueTheVerdictAcceptsIsOfferedEvenWhenTheProbeRefusedIt) {
+  FrequencyPlanRequest r = piezotube(12);
+  std::vector<double> verdict_refused;
+  const PlanVerdict fake = [&](const FrequencyPlanRequest& q, PlanCheck check) {
+    if (check == PlanCheck::probe) return false;  // the probe refuses everything
+    const bool ok = q.lpf_cutoff_hz < 0.9 * r.lpf_cutoff_hz || q.harmonics == r.harmonics + 2;
+    if (!ok && q.lpf_cutoff_hz != r.lpf_cutoff_hz) verdict_refused.push_back(q.lpf_cutoff_hz);
+    return ok;
+  };
+  const PlanAdvice a = advise_plan_changes(r, 11, std::nan(""), std::nan(""), fake);
+  bool cutoff = false, harmonics = false;
+  for (const PlanChange& ch : a.changes) {
+    EXPECT_TRUE(fake(ch.applied_to(r), PlanCheck::verdict)) << ch.field << " = " << ch.value;
+    cutoff |= ch.field == "lpf_cutoff_hz";
+    if (ch.field == "harmonics") {
+      harmonics = true;
+      EXPECT_EQ(ch.value, r.harmonics + 2);
+    }
+  }
+  EXPECT_TRUE(cutoff) << a.text;
+  EXPECT_TRUE(harmonics) << a.text;
+  EXPECT_EQ(a.text.find("lowering lpf_cutoff_hz"), std::string::npos) << a.text;
+  EXPECT_NE(a.text.find("raise harmonics to " + std::to_string(r.harmonics + 2)), std::string::npos) << a.text;
 }
 
 }  // namespace
