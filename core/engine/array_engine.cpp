@@ -414,7 +414,10 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   r.tips_per_channel = mux::tones_needed(bank_->topology(), neighbour_lists(), disjoint_neighbour_channels);
   r.sample_rate_hz = fs_;
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();
-  r.resonance_guard_2f = bank_->electrostatic_resonance_hz() > 0.0;  // only a V^2 drive pushes at 2f
+  // Every 2f kept clear, whatever the actuator: an electrostatic one pushes at 2f (the V^2 law),
+  // and any other still meets 2f through the junction's harmonic on a mate, a DAC's staircase or
+  // a drive's non-linearity. (FrequencyPlanRequest::resonance_guard_2f = false opts out.)
+  r.resonance_guard_2f = true;
   // The deepest modulation of any tip sets how strong the junction's unmodelled harmonics are.
   // (Capped inside the request's range: by then the harmonics are as strong as the signal.)
   r.modulation_depth = std::min(

@@ -480,6 +480,7 @@ class Array(ArrayProcedures):
         periodic_comb: bool = False,
         comb_base_hz: float | None = None,
         resonance_guard_hz: float = 500.0,
+        resonance_guard_2f: bool = True,
         disjoint_neighbour_channels: bool = False,
         apply: bool = True,
     ):
@@ -497,10 +498,13 @@ class Array(ArrayProcedures):
 
         No harmonic (up to ``harmonics``), no intermodulation product up to ``intermod_order``
         and no alias of any tone on a channel falls inside another tip's lock-in passband by
-        less than ``min_rejection_db``. Every tone stays at least ``resonance_guard_hz`` from the
-        actuator's resonance (a piezotube's too: a tone on it drives the tip, and any mechanical
-        crosstalk, Q times harder), and with an electrostatic (MEMS) actuator, which also pushes
-        at 2f, every 2f as well. ``lpf_kind`` is "butterworth" or "rc_cascade". Raises
+        less than ``min_rejection_db``. Every tone stays at least ``resonance_guard_hz`` (> 0) from
+        the actuator's resonance (a piezotube's too: a tone on it drives the tip, and any
+        mechanical crosstalk, Q times harder), and so does every 2f (an electrostatic actuator
+        pushes at 2f, and any actuator meets 2f through the junction's harmonics and the DAC);
+        ``resonance_guard_2f=False`` lets 2f sit on the resonance. The resonance counts where
+        sampling shows it: above Nyquist, at its alias (fs - f_res for fs/2 < f_res < fs).
+        ``lpf_kind`` is "butterworth" or "rc_cascade". Raises
         :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` when the
         request cannot fit, and ``suggested_changes``: {FrequencyPlanRequest field: value}, each
         of which the planner accepted applied alone (``band_lo_hz`` / ``band_hi_hz`` are the ends
@@ -524,7 +528,10 @@ class Array(ArrayProcedures):
         - ``plan.removal_rejection_db``: everything one tone brings at once (its harmonics as the
           junction makes them, its DC, its products where crosstalk can make them). Components
           landing at the same offset add: 2 and 3 kHz measure 83.5 dB against a single-interferer
-          83.7.
+          83.7. It adds the harmonics up to ``harmonics``, but counts those above only as the
+          closest single one (``unmodelled_harmonic_db``): where several of them alias onto
+          the same offset (a low sample rate), they add, and a measurement can fall a few dB
+          short of it.
         - ``plan.aggregate_rejection_db``: every interferer in phase (a loose bound: most
           products need crosstalk to exist).
         - ``array.rejection_db``: the bound on how much adding or removing any one mate's tone
@@ -548,22 +555,31 @@ class Array(ArrayProcedures):
         if band is None or len(band) != 2:
             raise ValueError(f"band_hz must be two frequencies (lo_hz, hi_hz), got {band_hz!r}")
         lo, hi = _positive("band_hz[0]", band[0]), _positive("band_hz[1]", band[1])
+        nyquist = 0.5 * self.sample_rate_hz
+        if not lo < hi:
+            raise ValueError(f"band_hz = ({lo:g}, {hi:g}) Hz is invalid: the low edge band_hz[0] "
+                             "must lie below the high edge band_hz[1]")
+        if not hi < nyquist:
+            raise ValueError(f"band_hz[1] = {hi:g} Hz is invalid: the band must lie below Nyquist, "
+                             f"{nyquist:g} Hz at this sample rate")
         apply = _flag("apply", apply)
         req = self.engine.frequency_plan_request(
             _flag("disjoint_neighbour_channels", disjoint_neighbour_channels))
         req.band_lo_hz, req.band_hi_hz = lo, hi
         req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
-        req.lpf_order = _int("lpf_order", lpf_order, lo=_INT32_MIN, hi=_INT32_MAX)
+        # The valid ranges are FrequencyPlanRequest.validate's (named here, with the Python names).
+        req.lpf_order = _int("lpf_order", lpf_order, lo=1, hi=8)
         if not isinstance(lpf_kind, str):
             raise TypeError(f"lpf_kind must be 'butterworth' or 'rc_cascade', got {lpf_kind!r}")
         req.lpf_kind = lpf_kind
-        req.harmonics = _int("harmonics", harmonics, lo=_INT32_MIN, hi=_INT32_MAX)
-        req.intermod_order = _int("intermod_order", intermod_order, lo=_INT32_MIN, hi=_INT32_MAX)
+        req.harmonics = _int("harmonics", harmonics, lo=1, hi=100)
+        req.intermod_order = _int("intermod_order", intermod_order, lo=0, hi=10)
         req.min_rejection_db = _real("min_rejection_db", min_rejection_db)
         req.periodic_comb = _flag("periodic_comb", periodic_comb)
         if comb_base_hz is not None:
             req.comb_base_hz = _positive("comb_base_hz", comb_base_hz)
         req.resonance_guard_hz = _real("resonance_guard_hz", resonance_guard_hz)
+        req.resonance_guard_2f = _flag("resonance_guard_2f", resonance_guard_2f)
         plan = _core.plan_frequencies(req)
         if apply:
             before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]

@@ -324,9 +324,17 @@ def test_frequency_plans_keep_tones_off_the_piezotube_resonance():
     array = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, seed=1)
     req = array.engine.frequency_plan_request()
     assert req.actuator_resonance_hz == pytest.approx(4000.0)
-    assert req.resonance_guard_2f is False  # a piezotube is linear: nothing pushes at 2f
+    assert req.resonance_guard_2f is True  # every 2f kept clear, whatever the actuator
     plan = array.plan_frequencies()
     assert all(abs(f - 4000.0) >= 500.0 for f in plan.frequencies_hz), plan.frequencies_hz
+    assert all(abs(2 * f - 4000.0) >= 500.0 for f in plan.frequencies_hz), plan.frequencies_hz
+    # 2f on the resonance only with the explicit opt-out: in 1.8-2.2 kHz every 2f is within
+    # 400 Hz of 4 kHz.
+    one = sa.Array.simulated(n_tips=1, seed=1)
+    with pytest.raises(sa.InfeasiblePlanError, match="for f and 2f"):
+        one.plan_frequencies(band_hz=(1.8e3, 2.2e3), apply=False)
+    loose = one.plan_frequencies(band_hz=(1.8e3, 2.2e3), resonance_guard_2f=False, apply=False)
+    assert abs(2 * loose.frequencies_hz[0] - 4000.0) < 500.0
     mems = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, actuator="mems", seed=1)
     r = mems.engine.frequency_plan_request()
     assert r.resonance_guard_2f is True and r.actuator_resonance_hz > 0
@@ -641,3 +649,22 @@ def test_gsf_refuses_values_float32_cannot_hold_and_topologies_check_their_chann
     assert list(topo.tips_on(1)) == [2, 3]
     with pytest.raises(IndexError, match="out of range"):
         topo.tips_on(9)
+
+
+def test_plan_frequencies_names_the_python_argument_and_the_valid_range():
+    array = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, seed=1)
+    with pytest.raises(ValueError, match=r"band_hz = \(9000, 2000\) Hz is invalid: the low edge band_hz\[0\]"):
+        array.plan_frequencies(band_hz=(9e3, 2e3))
+    with pytest.raises(ValueError, match=r"band_hz\[1\] = 60000 Hz is invalid: .*Nyquist"):
+        array.plan_frequencies(band_hz=(2e3, 60e3))
+    with pytest.raises(ValueError, match=r"lpf_order must be in \[1, 8\]"):
+        array.plan_frequencies(lpf_order=10**12)
+    with pytest.raises(ValueError, match=r"harmonics must be in \[1, 100\]"):
+        array.plan_frequencies(harmonics=10**10)
+    with pytest.raises(ValueError, match=r"intermod_order must be in \[0, 10\]"):
+        array.plan_frequencies(intermod_order=11)
+    with pytest.raises(ValueError, match=r"lpf_cutoff_hz = 1e-09 is invalid; it must lie in \[0.1, 50000\)"):
+        array.plan_frequencies(lpf_cutoff_hz=1e-9)
+    with pytest.raises(ValueError, match=r"resonance_guard_hz = 0 is invalid; it must be > 0 with an actuator"):
+        array.plan_frequencies(resonance_guard_hz=0)
+    assert array.frequency_plan is None  # nothing applied by a refused call

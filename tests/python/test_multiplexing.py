@@ -213,7 +213,7 @@ def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measure
     # 10 and 15 kHz: 6 x 15 kHz aliases onto 10 kHz exactly. With harmonics=5 the model does not
     # see it; the plan's guarantee is capped at the junction's 6th harmonic for this modulation,
     # and the simulation measures no less. Twice the modulation raises that harmonic by ~29 dB:
-    # the same request is refused, naming the harmonics it needs.
+    # the planner then keeps that harmonic clear as well (other tones) rather than refusing.
     flat = sa.Surface.corrugated(amplitude_x_nm=0, amplitude_y_nm=0)
 
     def hold_and_read(off):
@@ -239,8 +239,9 @@ def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measure
     assert plan.required_rejection_db <= plan.guaranteed_rejection_db
     assert a.rejection_db <= measured
     doubled = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=1.6e-3)
-    with pytest.raises(ValueError, match=r"Raise harmonics to 7 \("):
-        doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+    deep = doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+    assert sorted(deep.frequencies_hz) != [10000.0, 15000.0]  # 6 x 15 kHz would land on 10 kHz
+    assert deep.unmodelled_harmonic_db >= 100.0 and deep.guaranteed_rejection_db >= 100.0
 
 
 @pytest.mark.parametrize("band_hz", [(500.0, 3000.0), (2e3, 9e3)])
