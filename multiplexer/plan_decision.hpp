@@ -31,13 +31,11 @@ namespace stmarray::mux {
 // worst found, its level plus the LPF's rejection at its offset from every
 // tone's passband; the worst (h of tone j vs tone k).
 struct Unkept {
-  double db = std::numeric_limits<double>::infinity(); // +inf when the depth is
-                                                       // unknown (0)
+  double db = std::numeric_limits<double>::infinity();  // +inf when the depth is unknown (0)
   int h = 0, j = -1, k = -1;
   double offset_hz = 0.0;
 };
-Unkept unkept_harmonics(const InterferenceModel &model,
-                        const std::vector<double> &tones, int harmonics,
+Unkept unkept_harmonics(const InterferenceModel& model, const std::vector<double>& tones, int harmonics,
                         double depth);
 
 // The fewest harmonics to keep clear (at least `from`, at most 100) so that
@@ -46,17 +44,13 @@ int harmonics_enough(double depth, double min_db, int from);
 
 struct PlanDecision {
   bool accepted = false;
-  int kept_harmonics =
-      0; // harmonics the last search kept clear (>= the request's)
-  SearchOutcome
-      outcome; // accepted: tones meeting the request (first fit, not maximised)
-  Unkept broke; // the last harmonic above the request's that broke a set (h =
-                // 0: none)
+  int kept_harmonics = 0;  // harmonics the last search kept clear (>= the request's)
+  SearchOutcome outcome;   // accepted: tones meeting the request (first fit, not maximised)
+  Unkept broke;            // the last harmonic above the request's that broke a set (h = 0: none)
 };
 
 // The decision for n tones under request r (r.tips_per_channel is ignored);
 // budget_scale < 1 for the advice's cheap probes. r must be valid.
-PlanDecision decide_plan(const FrequencyPlanRequest &r, int n,
-                         double budget_scale = 1.0);
+PlanDecision decide_plan(const FrequencyPlanRequest& r, int n, double budget_scale = 1.0);
 
-} // namespace stmarray::mux
+}  // namespace stmarray::mux

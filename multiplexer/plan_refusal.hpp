@@ -16,7 +16,6 @@ namespace stmarray::mux {
 
 // Throws the InfeasiblePlan for a request the decision refused (decision:
 // decide_plan's result for request.tips_per_channel).
-[[noreturn]] void refuse_plan(const FrequencyPlanRequest &request,
-                              const PlanDecision &decision);
+[[noreturn]] void refuse_plan(const FrequencyPlanRequest& request, const PlanDecision& decision);
 
-} // namespace stmarray::mux
+}  // namespace stmarray::mux

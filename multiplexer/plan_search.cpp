@@ -12,74 +12,62 @@
 
 namespace stmarray::mux {
 
-double resonance_distance_hz(double x_hz, double resonance_hz,
-                             double sample_rate_hz) noexcept {
-  return std::min(fold_hz(x_hz - resonance_hz, sample_rate_hz),
-                  fold_hz(x_hz + resonance_hz, sample_rate_hz));
+double resonance_distance_hz(double x_hz, double resonance_hz, double sample_rate_hz) noexcept {
+  return std::min(fold_hz(x_hz - resonance_hz, sample_rate_hz), fold_hz(x_hz + resonance_hz, sample_rate_hz));
 }
 
-std::vector<ToneInterval> allowed_intervals(const FrequencyPlanRequest &r) {
+std::vector<ToneInterval> allowed_intervals(const FrequencyPlanRequest& r) {
   std::vector<ToneInterval> out{{r.band_lo_hz, r.band_hi_hz}};
-  if (r.actuator_resonance_hz <= 0.0 || r.resonance_guard_hz <= 0.0)
-    return out;
-  const double fr = r.actuator_resonance_hz, g = r.resonance_guard_hz,
-               fs = r.sample_rate_hz;
+  if (r.actuator_resonance_hz <= 0.0 || r.resonance_guard_hz <= 0.0) return out;
+  const double fr = r.actuator_resonance_hz, g = r.resonance_guard_hz, fs = r.sample_rate_hz;
   // Every k fs +- f_r near which f (tones lie in (0, fs/2)) or 2 f (in (0, fs))
   // can fall.
   std::vector<ToneInterval> cuts;
   const long k_max = static_cast<long>(std::ceil((fr + g) / fs)) + 2;
   for (long k = -k_max; k <= k_max; ++k) {
-    for (double centre :
-         {static_cast<double>(k) * fs + fr, static_cast<double>(k) * fs - fr}) {
-      if (centre + g <= 0.0 || centre - g >= fs)
-        continue;
+    for (double centre : {static_cast<double>(k) * fs + fr, static_cast<double>(k) * fs - fr}) {
+      if (centre + g <= 0.0 || centre - g >= fs) continue;
       cuts.push_back({centre - g, centre + g});
-      if (r.resonance_guard_2f)
-        cuts.push_back({0.5 * (centre - g), 0.5 * (centre + g)});
+      if (r.resonance_guard_2f) cuts.push_back({0.5 * (centre - g), 0.5 * (centre + g)});
     }
   }
   for (const ToneInterval cut : cuts) {
     std::vector<ToneInterval> next;
-    for (const ToneInterval &iv : out) {
+    for (const ToneInterval& iv : out) {
       if (cut.hi <= iv.lo || cut.lo >= iv.hi) {
         next.push_back(iv);
         continue;
       }
-      if (cut.lo >= iv.lo)
-        next.push_back({iv.lo, cut.lo});
-      if (cut.hi <= iv.hi)
-        next.push_back({cut.hi, iv.hi});
+      if (cut.lo >= iv.lo) next.push_back({iv.lo, cut.lo});
+      if (cut.hi <= iv.hi) next.push_back({cut.hi, iv.hi});
     }
     out = std::move(next);
   }
   return out;
 }
 
-SearchContext::SearchContext(const FrequencyPlanRequest &r)
-    : req(r), model(r.sample_rate_hz, r.harmonics, r.intermod_order, r.lpf_kind,
-                    r.lpf_order, r.lpf_cutoff_hz),
+SearchContext::SearchContext(const FrequencyPlanRequest& r)
+    : req(r),
+      model(r.sample_rate_hz, r.harmonics, r.intermod_order, r.lpf_kind, r.lpf_order, r.lpf_cutoff_hz),
       allowed(allowed_intervals(r)) {
-  for (const ToneInterval &iv : allowed)
-    allowed_length += iv.hi - iv.lo;
+  for (const ToneInterval& iv : allowed) allowed_length += iv.hi - iv.lo;
   d_req = model.offset_for_rejection_hz(r.min_rejection_db);
   d_search = d_req * (1.0 + 1e-9);
   grid_step = d_req > 0.0 ? d_req / 8.0 : (r.band_hi_hz - r.band_lo_hz) / 256.0;
 }
 
 long SearchContext::spacing_cap() const {
-  if (d_req <= 0.0)
-    return std::numeric_limits<long>::max();
+  if (d_req <= 0.0) return std::numeric_limits<long>::max();
   long cap = 0;
-  for (const ToneInterval &iv : allowed) {
+  for (const ToneInterval& iv : allowed) {
     cap += static_cast<long>(std::floor((iv.hi - iv.lo) / d_req)) + 1;
   }
   return cap;
 }
 
-const ToneInterval *SearchContext::interval_of(double x) const {
-  for (const ToneInterval &iv : allowed) {
-    if (x >= iv.lo && x <= iv.hi)
-      return &iv;
+const ToneInterval* SearchContext::interval_of(double x) const {
+  for (const ToneInterval& iv : allowed) {
+    if (x >= iv.lo && x <= iv.hi) return &iv;
   }
   return nullptr;
 }
@@ -93,12 +81,10 @@ std::pair<long, long> comb_grid(double fs, double base) {
     const double r = std::nearbyint(p);
     // Exact up to double rounding: a base that is only approximately
     // commensurate would put aliases off the comb.
-    if (r >= 1.0 && std::abs(p - r) <= 1e-12 * r)
-      return {m, static_cast<long>(r)};
+    if (r >= 1.0 && std::abs(p - r) <= 1e-12 * r) return {m, static_cast<long>(r)};
   }
   std::ostringstream msg;
-  msg << "FrequencyPlanRequest: comb_base_hz = " << base
-      << " with sample_rate_hz = " << fs
+  msg << "FrequencyPlanRequest: comb_base_hz = " << base << " with sample_rate_hz = " << fs
       << " is invalid for a periodic comb: comb_base_hz / sample_rate_hz must "
          "be a ratio of "
          "integers p / m with m <= "
@@ -113,12 +99,10 @@ struct Score {
   double global, own;
 };
 
-bool better(const Score &a, const Score &b) {
+bool better(const Score& a, const Score& b) {
   constexpr double eps = 1e-7;
-  if (a.global > b.global + eps)
-    return true;
-  if (a.global < b.global - eps)
-    return false;
+  if (a.global > b.global + eps) return true;
+  if (a.global < b.global - eps) return false;
   return a.own > b.own + eps;
 }
 
@@ -128,40 +112,35 @@ bool better(const Score &a, const Score &b) {
 constexpr long kDecisionBudget = 1'000'000;
 constexpr long kImproveBudget = 150'000;
 
-long decision_budget(const SearchContext &c, long budget) {
-  return std::max(
-      1L, static_cast<long>(static_cast<double>(budget) * c.budget_scale));
+long decision_budget(const SearchContext& c, long budget) {
+  return std::max(1L, static_cast<long>(static_cast<double>(budget) * c.budget_scale));
 }
 
 // Grid slots s (tone s * fs / m) that lie in the allowed set and are multiples
 // of stride.
-std::vector<long> slots_in(const SearchContext &c, long m, long stride) {
+std::vector<long> slots_in(const SearchContext& c, long m, long stride) {
   const double q = c.req.sample_rate_hz / static_cast<double>(m);
   std::vector<long> out;
-  const auto first =
-      static_cast<long>(std::ceil(c.req.band_lo_hz / q / stride - 1e-9));
-  const auto last =
-      static_cast<long>(std::floor(c.req.band_hi_hz / q / stride + 1e-9));
+  const auto first = static_cast<long>(std::ceil(c.req.band_lo_hz / q / stride - 1e-9));
+  const auto last = static_cast<long>(std::floor(c.req.band_hi_hz / q / stride + 1e-9));
   for (long k = std::max(1L, first); k <= last; ++k) {
     const long s = k * stride;
     const double x = static_cast<double>(s) * q;
-    if (2 * s < m && c.interval_of(x) != nullptr)
-      out.push_back(s);
+    if (2 * s < m && c.interval_of(x) != nullptr) out.push_back(s);
   }
   return out;
 }
 
-std::vector<double> to_hz(const std::vector<long> &slots, double q) {
+std::vector<double> to_hz(const std::vector<long>& slots, double q) {
   std::vector<double> f;
-  for (long s : slots)
-    f.push_back(static_cast<double>(s) * q);
+  for (long s : slots) f.push_back(static_cast<double>(s) * q);
   return f;
 }
 
 // Moves one tone at a time to the best point of a fine grid (then refined)
 // while the smallest offset improves; polishes a discrete solution off the
 // grid.
-ToneSet polish(const SearchContext &c, std::vector<double> f, int passes) {
+ToneSet polish(const SearchContext& c, std::vector<double> f, int passes) {
   const std::size_t n = f.size();
   double d = c.model.min_offset_hz(f);
   for (int pass = 0; pass < passes; ++pass) {
@@ -169,8 +148,7 @@ ToneSet polish(const SearchContext &c, std::vector<double> f, int passes) {
     for (std::size_t t = 0; t < n; ++t) {
       std::vector<double> others;
       for (std::size_t j = 0; j < n; ++j) {
-        if (j != t)
-          others.push_back(f[j]);
+        if (j != t) others.push_back(f[j]);
       }
       const InterferenceModel::Probe p(c.model, std::move(others));
       const double fixed = p.fixed_min_offset_hz();
@@ -184,9 +162,8 @@ ToneSet polish(const SearchContext &c, std::vector<double> f, int passes) {
       // Local window of +-2 grid steps around the tone, then refinements.
       double step = c.grid_step;
       for (int level = 0; level < 3; ++level) {
-        const ToneInterval *iv = c.interval_of(bx);
-        if (iv == nullptr)
-          break;
+        const ToneInterval* iv = c.interval_of(bx);
+        if (iv == nullptr) break;
         const double centre = bx;
         for (int i = -32; i <= 32; ++i) {
           const double x = std::clamp(centre + i * step / 16.0, iv->lo, iv->hi);
@@ -214,16 +191,15 @@ ToneSet polish(const SearchContext &c, std::vector<double> f, int passes) {
   return {std::move(f), final_d};
 }
 
-long need_steps(const SearchContext &c, double q) {
+long need_steps(const SearchContext& c, double q) {
   return std::max(1L, static_cast<long>(std::ceil(c.d_search / q - 1e-12)));
 }
 
 // n multiples of base = stride * fs / m with every interferer on a tone's slot
 // kept out. t_steps = 0: the threshold the request needs on that grid.
-bool comb_attempt(const SearchContext &c, int n, long m, long stride,
-                  long budget, std::vector<long> &sol, long t_steps = 0) {
-  ToneSlotSearch s(m, slots_in(c, m, stride), c.req.harmonics,
-                   c.req.intermod_order);
+bool comb_attempt(const SearchContext& c, int n, long m, long stride, long budget, std::vector<long>& sol,
+                  long t_steps = 0) {
+  ToneSlotSearch s(m, slots_in(c, m, stride), c.req.harmonics, c.req.intermod_order);
   const double q = c.req.sample_rate_hz / static_cast<double>(m);
   const long t = t_steps > 0 ? t_steps : need_steps(c, q);
   return s.find(n, t, budget, sol);
@@ -232,18 +208,15 @@ bool comb_attempt(const SearchContext &c, int n, long m, long stride,
 // For the refusal message: the largest comb base (any size) on which n tones
 // fit with no product on a tone, i.e. the best spacing this planner can offer n
 // tones.
-ToneSet best_effort(const SearchContext &c, int n) {
+ToneSet best_effort(const SearchContext& c, int n) {
   ToneSet out;
   const double fs = c.req.sample_rate_hz;
   const double band = c.req.band_hi_hz - c.req.band_lo_hz;
   const double b_max = n >= 2 ? band / (n - 1) : c.req.band_hi_hz;
-  const long m_lo = std::max(ToneSlotSearch::kMinSlots,
-                             static_cast<long>(std::ceil(fs / b_max - 1e-9)));
-  const long m_hi = std::min(
-      4'000'000L, static_cast<long>(std::ceil(fs / (band / (16.0 * n)))));
+  const long m_lo = std::max(ToneSlotSearch::kMinSlots, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
+  const long m_hi = std::min(4'000'000L, static_cast<long>(std::ceil(fs / (band / (16.0 * n)))));
   std::vector<long> sol;
-  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kImproveBudget, sol, 1))
-    return out;
+  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, kImproveBudget, sol, 1)) return out;
   long good = m_hi, bad_m = m_lo - 1;
   while (good - bad_m > 1) {
     const long mid = bad_m + (good - bad_m) / 2;
@@ -265,21 +238,15 @@ ToneSet best_effort(const SearchContext &c, int n) {
 // smallest such base; with `improve`, bisection on m finds the boundary (more
 // slots fit more easily), and a short scan of larger bases picks up exceptions.
 // Returns m (0 if none) and the slots.
-long comb_auto(const SearchContext &c, int n, bool improve,
-               std::vector<long> &sol) {
+long comb_auto(const SearchContext& c, int n, bool improve, std::vector<long>& sol) {
   const double fs = c.req.sample_rate_hz;
   const double band = c.req.band_hi_hz - c.req.band_lo_hz;
   const double b_max = n >= 2 ? band / (n - 1) : c.req.band_hi_hz;
-  const long m_lo = std::max(ToneSlotSearch::kMinSlots,
-                             static_cast<long>(std::ceil(fs / b_max - 1e-9)));
-  long m_hi = c.d_search > 0.0 ? static_cast<long>(std::floor(fs / c.d_search))
-                               : m_lo + 64L * n;
+  const long m_lo = std::max(ToneSlotSearch::kMinSlots, static_cast<long>(std::ceil(fs / b_max - 1e-9)));
+  long m_hi = c.d_search > 0.0 ? static_cast<long>(std::floor(fs / c.d_search)) : m_lo + 64L * n;
   m_hi = std::min(m_hi, 4'000'000L);
-  if (m_hi < m_lo ||
-      !comb_attempt(c, n, m_hi, 1, decision_budget(c, kDecisionBudget), sol))
-    return 0;
-  if (!improve)
-    return m_hi;
+  if (m_hi < m_lo || !comb_attempt(c, n, m_hi, 1, decision_budget(c, kDecisionBudget), sol)) return 0;
+  if (!improve) return m_hi;
   long good = m_hi, bad_m = m_lo - 1;
   while (good - bad_m > 1) {
     const long mid = bad_m + (good - bad_m) / 2;
@@ -305,14 +272,12 @@ long comb_auto(const SearchContext &c, int n, bool improve,
 // required threshold, then the threshold raised while it still fits. Returns
 // false if the threshold does not fit; `best_effort` then holds the best lower
 // threshold found (for the refusal message).
-bool fine_search(const SearchContext &c, int n, bool improve,
-                 long decision_budget, ToneSet &found, ToneSet *best_effort) {
+bool fine_search(const SearchContext& c, int n, bool improve, long decision_budget, ToneSet& found,
+                 ToneSet* best_effort) {
   const double fs = c.req.sample_rate_hz;
   const double band = c.req.band_hi_hz - c.req.band_lo_hz;
-  const double q_target =
-      c.d_req > 0.0 ? std::min(c.d_req / 8.0, band / 8.0) : band / (32.0 * n);
-  const long m =
-      std::clamp(static_cast<long>(std::ceil(fs / q_target)), 16L, 4'000'000L);
+  const double q_target = c.d_req > 0.0 ? std::min(c.d_req / 8.0, band / 8.0) : band / (32.0 * n);
+  const long m = std::clamp(static_cast<long>(std::ceil(fs / q_target)), 16L, 4'000'000L);
   const double q = fs / static_cast<double>(m);
   ToneSlotSearch s(m, slots_in(c, m, 1), c.req.harmonics, c.req.intermod_order);
   std::vector<long> sol;
@@ -366,15 +331,14 @@ bool fine_search(const SearchContext &c, int n, bool improve,
   return true;
 }
 
-} // namespace
+}  // namespace
 
 // One planning run for n tones. Feasibility is decided by budgeted depth-first
 // searches at the required threshold, so the answer is a deterministic function
 // of the request; `improve` then maximises the closest-interferer offset.
-SearchOutcome search_tones(const SearchContext &c, int n, bool improve) {
+SearchOutcome search_tones(const SearchContext& c, int n, bool improve) {
   SearchOutcome out;
-  if (c.allowed.empty() || static_cast<long>(n) > c.spacing_cap())
-    return out;
+  if (c.allowed.empty() || static_cast<long>(n) > c.spacing_cap()) return out;
   const double fs = c.req.sample_rate_hz;
 
   if (c.req.periodic_comb) {
@@ -382,13 +346,10 @@ SearchOutcome search_tones(const SearchContext &c, int n, bool improve) {
     long m = 0, stride = 1;
     if (c.req.comb_base_hz > 0.0) {
       std::tie(m, stride) = comb_grid(fs, c.req.comb_base_hz);
-      if (!comb_attempt(c, n, m, stride, decision_budget(c, kDecisionBudget),
-                        sol))
-        return out;
+      if (!comb_attempt(c, n, m, stride, decision_budget(c, kDecisionBudget), sol)) return out;
     } else {
       m = comb_auto(c, n, improve, sol);
-      if (m == 0)
-        return out;
+      if (m == 0) return out;
     }
     const double q = fs / static_cast<double>(m);
     out.found.tones = to_hz(sol, q);
@@ -417,25 +378,21 @@ SearchOutcome search_tones(const SearchContext &c, int n, bool improve) {
   // budget then, which keeps refusals (and the largest-count bisection) fast.
   ToneSet fine;
   const bool have_comb = !best.tones.empty();
-  if (fine_search(c, n, improve,
-                  decision_budget(c, kImproveBudget * (have_comb ? 1 : 2)),
-                  fine, nullptr) &&
+  if (fine_search(c, n, improve, decision_budget(c, kImproveBudget * (have_comb ? 1 : 2)), fine, nullptr) &&
       fine.d > best.d) {
     best = std::move(fine);
   }
   if (best.tones.empty()) {
-    if (improve)
-      out.found = best_effort(c, n); // infeasible; for the message
+    if (improve) out.found = best_effort(c, n);  // infeasible; for the message
     return out;
   }
   if (improve) {
     ToneSet p = polish(c, best.tones, 3);
-    if (p.d > best.d)
-      best = std::move(p);
+    if (p.d > best.d) best = std::move(p);
   }
   out.found = std::move(best);
   out.feasible = c.feasible(out.found.d);
   return out;
 }
 
-} // namespace stmarray::mux
+}  // namespace stmarray::mux

@@ -32,13 +32,12 @@ struct ToneInterval {
 
 // Distance (Hz) from x to the nearest frequency that samples like the resonance
 // f_r at fs.
-double resonance_distance_hz(double x_hz, double resonance_hz,
-                             double sample_rate_hz) noexcept;
+double resonance_distance_hz(double x_hz, double resonance_hz, double sample_rate_hz) noexcept;
 
 // [band_lo, band_hi] without the open neighbourhoods (radius
 // resonance_guard_hz) of the actuator resonance, as sampling folds it, around f
 // and, with resonance_guard_2f, around 2 f.
-std::vector<ToneInterval> allowed_intervals(const FrequencyPlanRequest &r);
+std::vector<ToneInterval> allowed_intervals(const FrequencyPlanRequest& r);
 
 // fs / base as a ratio of integers (m, p): base = p fs / m. Throws
 // std::invalid_argument naming comb_base_hz if no small ratio exists.
@@ -51,32 +50,29 @@ struct SearchContext {
   InterferenceModel model;
   std::vector<ToneInterval> allowed;
   double allowed_length = 0.0;
-  double d_req = 0.0;     // offset that gives min_rejection_db
-  double d_search = 0.0;  // the same with a hair of margin against rounding
-  double grid_step = 1.0; // scale of the polishing moves
+  double d_req = 0.0;      // offset that gives min_rejection_db
+  double d_search = 0.0;   // the same with a hair of margin against rounding
+  double grid_step = 1.0;  // scale of the polishing moves
   // Scales the budgets that decide feasibility: below 1 only for the advice's
   // cheap probes, which may then refuse what the planner would accept.
   double budget_scale = 1.0;
 
-  explicit SearchContext(const FrequencyPlanRequest &r);
+  explicit SearchContext(const FrequencyPlanRequest& r);
 
   // N tones at least d_req apart need room: the most that any spacing allows.
   long spacing_cap() const;
-  const ToneInterval *interval_of(double x) const;
-  bool feasible(double d) const {
-    return model.rejection_db(d) >= req.min_rejection_db;
-  }
+  const ToneInterval* interval_of(double x) const;
+  bool feasible(double d) const { return model.rejection_db(d) >= req.min_rejection_db; }
 };
 
 struct ToneSet {
   std::vector<double> tones;
-  double d =
-      -std::numeric_limits<double>::infinity(); // closest interferer (D), Hz
+  double d = -std::numeric_limits<double>::infinity();  // closest interferer (D), Hz
 };
 
 struct SearchOutcome {
-  ToneSet found; // when not feasible and improve: the best effort, for the
-                 // refusal's message
+  ToneSet found;  // when not feasible and improve: the best effort, for the
+                  // refusal's message
   double comb_base = 0.0;
   bool feasible = false;
 };
@@ -84,6 +80,6 @@ struct SearchOutcome {
 // One search for n tones. Feasibility is decided by budgeted depth-first
 // searches at the required threshold; `improve` then maximises D (which may
 // move tones, never below the threshold).
-SearchOutcome search_tones(const SearchContext &c, int n, bool improve);
+SearchOutcome search_tones(const SearchContext& c, int n, bool improve);
 
-} // namespace stmarray::mux
+}  // namespace stmarray::mux

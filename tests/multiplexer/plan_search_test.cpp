@@ -15,8 +15,7 @@ namespace {
 double nearest_image_hz(double x, double fr, double fs) {
   double best = INFINITY;
   for (int k = -6; k <= 6; ++k) {
-    best = std::min(
-        {best, std::abs(x - (k * fs + fr)), std::abs(x - (k * fs - fr))});
+    best = std::min({best, std::abs(x - (k * fs + fr)), std::abs(x - (k * fs - fr))});
   }
   return best;
 }
@@ -41,8 +40,7 @@ TEST(PlanSearch, ResonanceDistanceIsToTheNearestImageOfTheResonance) {
   for (double fs : {40e3, 100e3}) {
     for (double fr : {4e3, 25e3, 61e3}) {
       for (double x = 100.0; x < fs; x += 377.0) {
-        EXPECT_NEAR(resonance_distance_hz(x, fr, fs),
-                    nearest_image_hz(x, fr, fs), 1e-9)
+        EXPECT_NEAR(resonance_distance_hz(x, fr, fs), nearest_image_hz(x, fr, fs), 1e-9)
             << x << " " << fr << " " << fs;
       }
     }
@@ -52,22 +50,15 @@ TEST(PlanSearch, ResonanceDistanceIsToTheNearestImageOfTheResonance) {
 
 TEST(PlanSearch, AResonanceAboveNyquistIsGuardedAtItsAliasForFAndTwoF) {
   const FrequencyPlanRequest r = mems_at_40k();
-  for (const ToneInterval &iv : allowed_intervals(r)) {
-    EXPECT_TRUE(iv.hi <= 14500.0 + 1e-9 || iv.lo >= 15500.0 - 1e-9)
-        << iv.lo << ".." << iv.hi;
+  for (const ToneInterval& iv : allowed_intervals(r)) {
+    EXPECT_TRUE(iv.hi <= 14500.0 + 1e-9 || iv.lo >= 15500.0 - 1e-9) << iv.lo << ".." << iv.hi;
     // 2f near 15 kHz (f near 7.5 kHz) and near 25 kHz (f near 12.5 kHz).
-    EXPECT_TRUE(iv.hi <= 12250.0 + 1e-9 || iv.lo >= 12750.0 - 1e-9)
-        << iv.lo << ".." << iv.hi;
+    EXPECT_TRUE(iv.hi <= 12250.0 + 1e-9 || iv.lo >= 12750.0 - 1e-9) << iv.lo << ".." << iv.hi;
   }
   const FrequencyPlan p = plan_frequencies(r);
   for (double f : p.frequencies_hz) {
-    EXPECT_GE(nearest_image_hz(f, r.actuator_resonance_hz, r.sample_rate_hz),
-              500.0 - 1e-9)
-        << f;
-    EXPECT_GE(
-        nearest_image_hz(2 * f, r.actuator_resonance_hz, r.sample_rate_hz),
-        500.0 - 1e-9)
-        << f;
+    EXPECT_GE(nearest_image_hz(f, r.actuator_resonance_hz, r.sample_rate_hz), 500.0 - 1e-9) << f;
+    EXPECT_GE(nearest_image_hz(2 * f, r.actuator_resonance_hz, r.sample_rate_hz), 500.0 - 1e-9) << f;
   }
   const std::string v = plan_violations({14883.7}, r);
   EXPECT_NE(v.find("f0 = 14883.7 Hz is within 500 Hz of the actuator resonance "
@@ -78,5 +69,5 @@ TEST(PlanSearch, AResonanceAboveNyquistIsGuardedAtItsAliasForFAndTwoF) {
   EXPECT_EQ(plan_violations(p.frequencies_hz, r), "");
 }
 
-} // namespace
-} // namespace stmarray::mux
+}  // namespace
+}  // namespace stmarray::mux
