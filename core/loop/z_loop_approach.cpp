@@ -144,7 +144,8 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
       u_[k] = u_min_;
       if (--timer_[k] <= 0) {
         if (coarse_steps_[k] >= p.max_coarse_steps) {
-          trip(k, TipStatus::fault, LoopEvent::approach_failed, now);
+          trip(k, TipStatus::fault,
+               pending_step_nm_[k] < 0.0 ? LoopEvent::approach_failed_too_close : LoopEvent::approach_failed, now);
           return;
         }
         coarse_request_nm[k] = pending_step_nm_[k];

@@ -47,6 +47,7 @@ const char* to_string(LoopEvent e) noexcept {
     case LoopEvent::engage_window_exceeded: return "engage_window_exceeded";
     case LoopEvent::engage_window_undershot: return "engage_window_undershot";
     case LoopEvent::bias_withdrawn: return "bias_withdrawn";
+    case LoopEvent::approach_failed_too_close: return "approach_failed_too_close";
     case LoopEvent::approach_failed: return "approach_failed";
     case LoopEvent::switch_over_done: return "switch_over_done";
     case LoopEvent::crash_withdrawn: return "crash_withdrawn";

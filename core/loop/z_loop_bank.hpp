@@ -81,6 +81,7 @@ enum class LoopEvent : std::uint8_t {
   engage_window_exceeded,  // found tunnelling too near the end of its range: stepping closer
   engage_window_undershot,  // tunnelling at the start of its range (too close): stepping back
   bias_withdrawn,  // its bias was set below what tunnels while its loop read the current
+  approach_failed_too_close,  // max_coarse_steps ran out stepping back: still too close
 };
 
 const char* to_string(ZMode mode) noexcept;

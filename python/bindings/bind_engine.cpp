@@ -291,6 +291,7 @@ void bind_engine(py::module_& m) {
       .value("engage_window_exceeded", loop::LoopEvent::engage_window_exceeded)
       .value("engage_window_undershot", loop::LoopEvent::engage_window_undershot)
       .value("bias_withdrawn", loop::LoopEvent::bias_withdrawn)
+      .value("approach_failed_too_close", loop::LoopEvent::approach_failed_too_close)
       .value("pull_in_withdrawn", loop::LoopEvent::pull_in_withdrawn)
       .value("withdrawn", loop::LoopEvent::withdrawn);
   py::enum_<loop::Detection>(m, "Detection")

@@ -147,7 +147,15 @@ class ArrayProcedures:
                     bad.append(f"tip {k}: {m}/{st}: its loop output sits on a limit of the actuator's "
                                f"range (out of reach, e.g. pulled by a coupled neighbour); left in {m}")
                 else:
-                    bad.append(f"tip {k}: {m}/{st} (last event {self.engine.last_event(k).name})")
+                    event = self.engine.last_event(k).name
+                    why = {
+                        "approach_failed": f": max_coarse_steps={max_coarse_steps} used up with no surface "
+                                           "found within reach",
+                        "approach_failed_too_close": f": max_coarse_steps={max_coarse_steps} used up stepping "
+                                                     "back, still finding tunnelling within 2 nm of full "
+                                                     "retraction (it started too close); left where it is",
+                    }.get(event, "")
+                    bad.append(f"tip {k}: {m}/{st} (last event {event}){why}")
             msg = "approach did not engage every tip: " + "; ".join(bad)
             if any(timed_out):
                 msg += (". Timed-out tips are withdrawn (mode withdrawn); approach them again with a "

@@ -164,3 +164,12 @@ def test_mechanically_coupled_tips_start_at_the_initial_gap(actuator):
                            initial_gap_nm=10.0, seed=2)
     rec = a.run(0.02, decimation=10)
     assert np.abs(rec.gap_nm - 10.0).max() < 0.01
+
+
+def test_an_approach_out_of_coarse_steps_says_which_way_it_was_stepping():
+    close = sa.Array.simulated(n_tips=1, seed=4, initial_gap_nm=0.3)
+    with pytest.raises(RuntimeError, match=r"approach_failed_too_close\): max_coarse_steps=0 used up stepping back"):
+        close.approach(max_coarse_steps=0, progress=False)
+    far = sa.Array.simulated(n_tips=1, seed=4, initial_gap_nm=2000.0)
+    with pytest.raises(RuntimeError, match=r"approach_failed\): max_coarse_steps=1 used up with no surface found"):
+        far.approach(max_coarse_steps=1, progress=False)
