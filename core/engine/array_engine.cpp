@@ -84,7 +84,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   u_cmd_ = x_nm_ = y_nm_ = lock_in_in_ = coarse_nm_ = zeros;
   // No reading yet: "no signal" until the first sample (0 would read as 1 A).
   ln_current_A_ = ln_didz_A_ = Eigen::ArrayXd::Constant(n_, stages::kLnFloor);
-  z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = requested_mod_nm_ = frequency_hz_ = zeros;
+  z_gain_nm_per_V_ = didz_scale_ = tip_mod_nm_ = requested_mod_nm_ = frequency_hz_ = held_dc_A_ = zeros;
   channel_V_ = notch_V_ = ln_channel_A_ = Eigen::ArrayXd::Zero(n_channels_);
   inv_gain_V_per_A_ = ln_gain_ = Eigen::ArrayXd::Zero(n_channels_);
   for (Eigen::Index c = 0; c < n_channels_; ++c) {

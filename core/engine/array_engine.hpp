@@ -304,8 +304,8 @@ class ArrayEngine {
   void set_cc_setpoint_A(Eigen::Index tip, double setpoint_A);
   void set_didz_setpoint_A(Eigen::Index tip, double setpoint_A);
   void set_bias_V(Eigen::Index tip, double bias_V);
-  // The DC current a tip's loop holds or is heading for (0 withdrawn; a held tip's last
-  // constant-current set-point), A.
+  // The DC current a tip's loop holds or is heading for (0 withdrawn; a held tip what its loop
+  // held when put on hold, else its constant-current set-point), A.
   double held_current_A(Eigen::Index tip) const;
   // Predicted raw lock-in amplitude (A) for a DC current setpoint_A on this tip's junction at the
   // nominal barrier: 2 I1(x)/I0(x) * I * |G_pre(f)| / R with x = 2 kappa a.
@@ -446,6 +446,7 @@ class ArrayEngine {
   Eigen::ArrayXd modulation_V_, u_, u_cmd_, x_nm_, y_nm_, channel_V_, notch_V_, lock_in_in_, ln_channel_A_;
   Eigen::ArrayXd ln_current_A_, ln_didz_A_, coarse_nm_, inv_gain_V_per_A_, ln_gain_;
   Eigen::ArrayXd z_gain_nm_per_V_, didz_scale_, tip_mod_nm_, frequency_hz_;
+  Eigen::ArrayXd held_dc_A_;  // the DC a tip's loop held when it was put on hold (0: unknown)
   // The modulation at the tip last asked for (construction, set_modulation, set_lock_in), which
   // a frequency plan aims at; tip_mod_nm_ falls short of it where the DAC headroom caps.
   Eigen::ArrayXd requested_mod_nm_;

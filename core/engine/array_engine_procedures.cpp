@@ -333,6 +333,7 @@ void ArrayEngine::withdraw(Eigen::Index tip) {
 
 void ArrayEngine::hold(Eigen::Index tip) {
   check_idle(tip, "hold");
+  held_dc_A_[tip] = loops_.mode(tip) == loop::ZMode::hold ? held_dc_A_[tip] : held_current_A(tip);
   loops_.hold(tip);
 }
 
@@ -358,6 +359,7 @@ void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
                                  num_text(held_current_A(tip)) + " A it holds");
   }
   if (modulation_on) arm_ramp(tip);
+  held_dc_A_[tip] = loops_.mode(tip) == loop::ZMode::hold ? held_dc_A_[tip] : held_current_A(tip);
   loops_.hold(tip, modulation_on);
 }
 
@@ -371,6 +373,7 @@ void ArrayEngine::hold_at(Eigen::Index tip, double u_V, bool modulation_on) {
   if (u_V > lo) require_no_constant_current_mate(tip, "hold_at");  // fully retracted: harmless
   if (modulation_on) require_tone_may_start(tip);
   if (modulation_on) arm_ramp(tip);
+  held_dc_A_[tip] = 0.0;  // a gap chosen by hand: its current is not known here
   loops_.hold_at(tip, u_V, modulation_on);
 }
 

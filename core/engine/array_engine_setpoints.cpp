@@ -31,7 +31,9 @@ double ArrayEngine::held_current_A(Eigen::Index tip) const {
       if (raw_per_A > 0.0) return loops_.didz_setpoint_A(tip) / raw_per_A;
       return loops_.cc_setpoint_A(tip);
     }
-    default:  // approaching, constant current, switching over, held
+    case loop::ZMode::hold:  // what its loop held when it was put on hold, if known
+      return held_dc_A_[tip] > 0.0 ? held_dc_A_[tip] : loops_.cc_setpoint_A(tip);
+    default:  // approaching, constant current, switching over
       return loops_.cc_setpoint_A(tip);
   }
 }
@@ -49,6 +51,13 @@ void ArrayEngine::require_channel_headroom(Eigen::Index tip, double dc_A, double
   double mates_A = others_A;
   for (int j : bank_->topology().tips_on(c))
     if (j != tip) mates_A += held_current_A(j);
+  // The channel's current now (notch-filtered, at the last sample) may show more than the
+  // mates' set-points say: a held mate carries whatever its gap gives (3.5 nA, counted as its
+  // 0.5 nA set-point).
+  if (bank_->topology().tips_on(c).size() > 1) {
+    const double now_A = std::exp(ln_current_A_[tip]) - held_current_A(tip);
+    if (std::isfinite(now_A) && now_A > mates_A) mates_A = now_A;
+  }
   const double full_A = bank_->adc_full_scale_V() * inv_gain_V_per_A_[c];
   if (!(peak_A + mates_A < 0.8 * full_A)) {
     std::string detail = num_text(peak_A) + " A" + (modulated ? " at the modulation's peaks" : "");

@@ -173,3 +173,16 @@ def test_an_approach_out_of_coarse_steps_says_which_way_it_was_stepping():
     far = sa.Array.simulated(n_tips=1, seed=4, initial_gap_nm=2000.0)
     with pytest.raises(RuntimeError, match=r"approach_failed\): max_coarse_steps=1 used up with no surface found"):
         far.approach(max_coarse_steps=1, progress=False)
+
+
+def test_a_held_mate_counts_with_the_current_it_held_not_its_old_set_point():
+    # Tip 0 holds 3.5 nA (raised in di/dz, then held); its constant-current set-point says 0.5.
+    a = _engaged(n_tips=4, channels="shared", tips_per_channel=4)
+    e = a.engine
+    raw_per_A = e.predicted_didz_raw_A(0, 1e-9) / 1e-9
+    a.tips[0].didz_setpoint_A = 3.5e-9 * raw_per_A
+    a.run(0.3)
+    a.tips[0].hold()
+    assert e.held_current_A(0) == pytest.approx(3.5e-9, rel=1e-6)
+    with pytest.raises(ValueError, match="plus 4.5e-09 A of its channel mates'"):
+        a.tips[1].didz_setpoint_A = 2.5e-9 * raw_per_A
