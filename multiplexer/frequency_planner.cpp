@@ -291,18 +291,29 @@ FrequencyPlan plan_frequencies(const FrequencyPlanRequest& request) {
   const int n = request.tips_per_channel;
   PlanDecision d = decide_plan(request, n);
   if (!d.accepted) refuse_plan(request, d);
-  // Maximise the spacing with the harmonics the decision kept clear; if the tones that gives
-  // let a harmonic left out break the request after all, keep the decision's own tones.
+  // Maximise the spacing with the harmonics the decision kept clear. The spacing is what the
+  // search maximises, not a harmonic left out that the tones found may put near a passband: while
+  // one such harmonic breaks the request, or limits what the plan guarantees, keep it clear too
+  // and maximise again (the decision's first fit, or a plan held to 60.4 dB by a 7th harmonic,
+  // where keeping 8 clear gives 95.5). The plan guaranteeing more wins; a few rounds at most.
+  FrequencyPlan best = accepted_plan(request, d.outcome);
   FrequencyPlanRequest kept = request;
   kept.harmonics = d.kept_harmonics;
-  const SearchContext c(kept);
-  SearchOutcome o = search_tones(c, n, true);
-  if (!o.feasible || unkept_harmonics(c.model, o.found.tones, request.harmonics,
-                                      request.modulation_depth)
-                             .db < request.min_rejection_db) {
-    o = std::move(d.outcome);
+  for (int round = 0; round < 12 && kept.harmonics <= 100; ++round) {
+    const SearchContext c(kept);
+    SearchOutcome o = search_tones(c, n, true);
+    if (!o.feasible) break;
+    const Unkept u = unkept_harmonics(c.model, o.found.tones, request.harmonics, request.modulation_depth);
+    if (u.db >= request.min_rejection_db) {
+      FrequencyPlan maximised = accepted_plan(request, o);
+      const double got = maximised.guaranteed_rejection_db;
+      if (got > best.guaranteed_rejection_db) best = std::move(maximised);
+      if (!(u.db <= got + 1e-9)) break;  // no harmonic left out limits it
+    }
+    if (u.h <= kept.harmonics) break;
+    kept.harmonics = u.h;
   }
-  return accepted_plan(request, o);
+  return best;
 }
 
 }  // namespace stmarray::mux

@@ -450,8 +450,11 @@ TEST(FrequencyPlanner, HarmonicsAboveTheModelledOnesCapTheGuaranteeOrAreKeptClea
   EXPECT_GT(unknown.guaranteed_rejection_db, 200.0);  // the model alone: far above
   r.modulation_depth = 0.725;                          // 0.05 nm at 2 eV
   const FrequencyPlan capped = plan_frequencies(r);
-  EXPECT_NEAR(capped.guaranteed_rejection_db, harmonic_level_db(6, 0.725), 1e-9);
-  EXPECT_NE(capped.worst_interferer.find("6*f1"), std::string::npos) << capped.worst_interferer;
+  // The tones of widest spacing put the 6th harmonic, 101.6 dB down at this depth, at zero
+  // offset from a passband: the guarantee was capped there. The planner now keeps it clear too
+  // and maximises again, and the plan guarantees what its own harmonics leave.
+  EXPECT_GT(capped.guaranteed_rejection_db, harmonic_level_db(6, 0.725) + 10.0) << capped.worst_interferer;
+  EXPECT_GE(capped.unmodelled_harmonic_db, capped.guaranteed_rejection_db);
   EXPECT_LE(capped.aggregate_rejection_db, capped.guaranteed_rejection_db);
   EXPECT_NEAR(guaranteed_rejection_db(capped.frequencies_hz, r), capped.guaranteed_rejection_db, 1e-9);
   // Twice the modulation: the 6th harmonic is 72.6 dB down, and where the tones above put it it

@@ -216,37 +216,38 @@ def test_a_coupled_mems_array_stays_still_and_a_coupling_it_cannot_simulate_stab
 
 def test_a_harmonic_the_plan_does_not_keep_clear_is_in_its_guarantee_and_measures_at_least_that():
     # 10 and 15 kHz: 6 x 15 kHz aliases onto 10 kHz exactly. With harmonics=5 the model does not
-    # see it; the plan's guarantee is capped at the junction's 6th harmonic for this modulation,
-    # and the simulation measures no less. Twice the modulation raises that harmonic by ~29 dB:
-    # the planner then keeps that harmonic clear as well (other tones) rather than refusing.
+    # see it; the guarantee for these tones is capped at the junction's 6th harmonic for this
+    # modulation, and the simulation measures no less. The planner itself keeps that harmonic
+    # clear as well and picks other tones, at either modulation.
     flat = sa.Surface.corrugated(amplitude_x_nm=0, amplitude_y_nm=0)
 
     def hold_and_read(off):
         a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, noise=False, quantization=False,
-                               initial_gap_nm=0.9, surface=flat)
-        plan = a.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+                               initial_gap_nm=0.9, surface=flat, lpf_cutoff_hz=30)
+        for k, f in enumerate((10000.0, 15000.0)):
+            a.tips[k].frequency_hz = f
+            a.tips[k].modulation_nm = 0.05
         for k in range(2):
             a.engine.hold(k, k != off)
         a.run(0.5, decimation=50000)
-        return plan, a.run(0.05, decimation=1).didz_raw_A
+        return a, a.run(0.05, decimation=1).didz_raw_A
 
-    plan, both = hold_and_read(None)
+    a, both = hold_and_read(None)
     _, without_f1 = hold_and_read(1)
-    assert sorted(plan.frequencies_hz) == [10000.0, 15000.0]
-    assert "6*f1" in plan.worst_interferer and "not kept clear" in plan.worst_interferer
+    req = a.engine.frequency_plan_request(False)
+    req.band_lo_hz, req.band_hi_hz, req.lpf_cutoff_hz, req.min_rejection_db = 3e3, 15e3, 30.0, 100.0
+    guarantee = sa._core.guaranteed_rejection_db([10000.0, 15000.0], req)
+    assert guarantee == pytest.approx(101.63, abs=0.05)  # the 6th harmonic at 0.05 nm (2 kappa a = 0.725)
     # Against the victim's own reading: the guarantee less the mates' tone tilt (the preamp
     # passes 10 kHz ~3 dB better than 15 kHz).
     measured = -20 * np.log10(np.abs(both[0] - without_f1[0]).max() / both[0].mean())
-    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2)
-    a.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
     assert 2.0 < a.engine.tone_tilt_db() < 5.0
-    assert a.rejection_db == pytest.approx(plan.guaranteed_rejection_db - a.engine.tone_tilt_db())
-    assert plan.required_rejection_db <= plan.guaranteed_rejection_db
-    assert a.rejection_db <= measured
-    doubled = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=1.6e-3)
-    deep = doubled.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
-    assert sorted(deep.frequencies_hz) != [10000.0, 15000.0]  # 6 x 15 kHz would land on 10 kHz
-    assert deep.unmodelled_harmonic_db >= 100.0 and deep.guaranteed_rejection_db >= 100.0
+    assert guarantee - a.engine.tone_tilt_db() <= measured
+    for modulation_V in (0.8e-3, 1.6e-3):
+        planned = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, modulation_V=modulation_V)
+        plan = planned.plan_frequencies(band_hz=(3e3, 15e3), lpf_cutoff_hz=30, min_rejection_db=100)
+        assert sorted(plan.frequencies_hz) != [10000.0, 15000.0]
+        assert plan.unmodelled_harmonic_db >= 100.0 and plan.guaranteed_rejection_db > guarantee
 
 
 @pytest.mark.parametrize("band_hz", [(500.0, 3000.0), (2e3, 9e3)])
