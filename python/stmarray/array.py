@@ -415,11 +415,16 @@ class Array(ArrayProcedures, ArrayRunning):
         req.intermod_order = _int("intermod_order", intermod_order, lo=0, hi=10)
         req.min_rejection_db = _real("min_rejection_db", min_rejection_db)
         req.periodic_comb = _flag("periodic_comb", periodic_comb)
-        if comb_base_hz is not None:
+        # 0 is the planner's choice, as None (and as a refusal's advice "set comb_base_hz to 0").
+        if comb_base_hz is not None and _real("comb_base_hz", comb_base_hz) != 0:
             req.comb_base_hz = _positive("comb_base_hz", comb_base_hz)
         req.resonance_guard_hz = _real("resonance_guard_hz", resonance_guard_hz)
         req.resonance_guard_2f = _flag("resonance_guard_2f", resonance_guard_2f)
-        plan = _core.plan_frequencies(req)
+        try:
+            plan = _core.plan_frequencies(req)
+        except _core.InfeasiblePlanError as e:
+            self._refusal_in_tips(e, req.tips_per_channel)
+            raise
         if apply:
             before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
@@ -439,6 +444,22 @@ class Array(ArrayProcedures, ArrayRunning):
                     "responding less there. Their di/dz set-points follow the smaller modulation; a band "
                     "closer to the actuator's resonance (but clear of its guard) keeps it", stacklevel=2)
         return plan
+
+    def _refusal_in_tips(self, e, tones: int) -> None:
+        """A refusal counts tones per channel; with disjoint tone sets on neighbouring channels a
+        channel needs more tones than it has tips: say so, and how many tips would fit."""
+        topo = self.bank.topology
+        most = max(len(topo.tips_on(c)) for c in range(topo.n_channels))
+        if tones <= most:
+            return
+        sets = tones / most
+        fit = int(e.largest_feasible_count // sets)
+        e.largest_feasible_tips_per_channel = fit
+        note = (f" (In tips: with disjoint_neighbour_channels the largest channel's {most} tips need "
+                f"{tones} tones, {sets:g} disjoint sets, so {e.largest_feasible_count} tones per channel "
+                f"hold at most {fit} tips per channel; largest_feasible_count and tips_per_channel above "
+                f"count tones.)")
+        e.args = (str(e.args[0]) + note,) + tuple(e.args[1:])
 
     # ------------------------------------------------------------------ scanning (core/scan)
     def scan(
