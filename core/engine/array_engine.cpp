@@ -72,8 +72,10 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   // The bank's command range leaves kModulationHeadroom_V to the DAC rails, so the modulation
   // added on top of u is never clipped (a clipped sine shifts the DC current and loses the tone).
   loops_ = loop::ZLoopBank(n_, fs_, bank_->z_command_min_V(), bank_->z_command_max_V());
-  for (Eigen::Index k = 0; k < n_; ++k)
+  for (Eigen::Index k = 0; k < n_; ++k) {
     loops_.set_shares_channel(k, topo.tips_on(topo.channel_of(k)).size() > 1);
+    loops_.set_channel(k, topo.channel_of(k));
+  }
 
   const auto zeros = Eigen::ArrayXd::Zero(n_);
   modulation_V_ = Eigen::ArrayXd::Constant(n_, config_.modulation_amplitude_V);

@@ -53,8 +53,10 @@ void ArrayEngine::require_channel_headroom(Eigen::Index tip, double dc_A, double
     if (j != tip) mates_A += held_current_A(j);
   // The channel's current now (notch-filtered, at the last sample) may show more than the
   // mates' set-points say: a held mate carries whatever its gap gives (3.5 nA, counted as its
-  // 0.5 nA set-point).
-  if (bank_->topology().tips_on(c).size() > 1) {
+  // 0.5 nA set-point). Only where this tip's own share is known: a withdrawn one may be the very
+  // tip that clips the channel (started too close, which its approach is there to step back).
+  const loop::ZMode own = loops_.mode(tip);
+  if (bank_->topology().tips_on(c).size() > 1 && own != loop::ZMode::withdrawn && own != loop::ZMode::approaching) {
     const double now_A = std::exp(ln_current_A_[tip]) - held_current_A(tip);
     if (std::isfinite(now_A) && now_A > mates_A) mates_A = now_A;
   }

@@ -83,9 +83,13 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
   const double T = 1.0 / fs_;
   const ApproachParams& p = approach_[k];
   if (phase_[k] == kPhaseExtend) {
+    // A clipped channel blinds the lock-ins, and they read again only once settled: a tone read
+    // before that is the clip's (mates of a tip started too close stepped back on it).
+    const bool tone_settled = p.detection != Detection::tone ||
+                              unclipped_run_[k] >= samples_for(std::max(p.detect_holdoff_s, p.back_holdoff_s), fs_);
     const bool detected =
         p.detection == Detection::tone
-            ? ln_didz_A[k] > ln_dz_sp_[k] + std::log(p.detect_fraction)
+            ? tone_settled && ln_didz_A[k] > ln_dz_sp_[k] + std::log(p.detect_fraction)
             : ln_current_A[k] > ln_cc_sp_[k] + std::log(p.detect_fraction);
     // Back to full retraction (ramped from where the tip is where the actuators are
     // coupled, so engaged neighbours can follow) before a coarse step.
@@ -95,15 +99,27 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
       timer_[k] = samples_for(p.retract_wait_s, fs_);
       pending_step_nm_[k] = step_nm;
     };
-    // A clipped channel shows no tone: below the window, it is this tip too close as likely
-    // as any (withdrawn at the bottom, it would stay clipped).
+    // A clipped channel shows no tone: below the window, any of its tips there may be the one
+    // too close (withdrawn at the bottom, it would stay clipped). One steps back at a time, the
+    // one whose tone still reads strongest (choose_clip_suspects); the others wait at full
+    // retraction until it is done, and step in turn if the channel stays clipped.
     const bool clipped = p.detection == Detection::tone && sat_count_[k] >= kBlindSaturationSamples;
+    if (clipped && u_[k] < p.min_engage_u_V) {
+      if (clip_leader_[static_cast<std::size_t>(channel_[k])] == k) {
+        retract_for_coarse_step(-p.back_step_nm);
+        clip_tried_[k] = 1;
+        clip_stepping_[k] = 1;
+        event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_undershot);
+        event_sample_[k] = now;
+      }
+      return;  // waits, blind
+    }
     if (detected && u_[k] > p.max_engage_u_V) {
       // Found, but at the end of the range: step closer and find it again mid-range.
       retract_for_coarse_step(p.coarse_step_nm);
       event_[k] = static_cast<std::uint8_t>(LoopEvent::engage_window_exceeded);
       event_sample_[k] = now;
-    } else if ((detected || clipped || (p.detection == Detection::current && channel_saturated[k])) &&
+    } else if ((detected || (p.detection == Detection::current && channel_saturated[k])) &&
                u_[k] < p.min_engage_u_V) {
       // Found at the start of the range, or too close to tell: step back, find it mid-range.
       retract_for_coarse_step(-p.back_step_nm);
@@ -163,7 +179,38 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
       const std::int64_t wait = stepped_back && p.back_holdoff_s > 0.0 ? samples_for(p.back_holdoff_s, fs_) : 0;
       phase_[k] = wait > 0 ? kPhaseHoldoff : kPhaseExtend;
       timer_[k] = wait;
+      if (phase_[k] == kPhaseExtend) clip_stepping_[k] = 0;  // its step back, wait included, is done
     }
+  }
+}
+
+void ZLoopBank::choose_clip_suspects(const Eigen::ArrayXd& ln_didz_A, Eigen::Index begin, Eigen::Index end) noexcept {
+  // Only while some approaching tip sits blind on a clipped channel below its window.
+  bool any = false;
+  for (Eigen::Index k = begin; k < end; ++k) {
+    if (sat_count_[k] == 0) clip_tried_[k] = 0;  // its channel cleared: a new clip starts afresh
+    any |= mode_[k] == static_cast<std::uint8_t>(ZMode::approaching) && sat_count_[k] + 1 >= kBlindSaturationSamples;
+  }
+  if (!any) return;
+  // Channels lie whole in [begin, end): first the ones with a step under way, then per channel
+  // the suspect whose tone reads strongest against its set-point (the lowest index on a tie).
+  for (Eigen::Index k = begin; k < end; ++k) {
+    const auto c = static_cast<std::size_t>(channel_[k]);
+    clip_leader_[c] = -1;
+    clip_busy_[c] = 0;
+  }
+  for (Eigen::Index k = begin; k < end; ++k)
+    if (mode_[k] == static_cast<std::uint8_t>(ZMode::approaching) && clip_stepping_[k])
+      clip_busy_[static_cast<std::size_t>(channel_[k])] = 1;
+  for (Eigen::Index k = begin; k < end; ++k) {
+    const auto c = static_cast<std::size_t>(channel_[k]);
+    const ApproachParams& p = approach_[k];
+    if (clip_busy_[c] || mode_[k] != static_cast<std::uint8_t>(ZMode::approaching) || clip_tried_[k] ||
+        phase_[k] != kPhaseExtend || p.detection != Detection::tone || !(u_[k] < p.min_engage_u_V) ||
+        sat_count_[k] + 1 < kBlindSaturationSamples)
+      continue;
+    const int best = clip_leader_[c];
+    if (best < 0 || ln_didz_A[k] - ln_dz_sp_[k] > ln_didz_A[best] - ln_dz_sp_[best]) clip_leader_[c] = static_cast<int>(k);
   }
 }
 

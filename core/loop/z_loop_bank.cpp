@@ -92,6 +92,11 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
   ln_fast_until_ = Eigen::ArrayXd::Constant(n, -std::numeric_limits<double>::infinity());
   pending_step_nm_ = Eigen::ArrayXd::Zero(n);
+  channel_ = Eigen::ArrayXi::Zero(n);
+  unclipped_run_ = Eigen::ArrayXi::Constant(n, 1 << 30);
+  clip_tried_ = clip_stepping_ = MaskArray::Zero(n);
+  clip_leader_.assign(1, -1);
+  clip_busy_.assign(1, 0);
   error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = retract_fast_V_ = retract_step_V_ =
       Eigen::ArrayXd::Zero(n);
   ln_cc_sp_ = Eigen::ArrayXd::Constant(n, std::log(0.5e-9));
@@ -275,6 +280,16 @@ void ZLoopBank::set_shares_channel(Eigen::Index k, bool shared) {
   shares_channel_[k] = shared ? 1 : 0;
 }
 
+void ZLoopBank::set_channel(Eigen::Index k, int channel) {
+  check(k);
+  require(channel >= 0, "set_channel: channel must be >= 0, got " + std::to_string(channel));
+  channel_[k] = channel;
+  if (static_cast<std::size_t>(channel) >= clip_leader_.size()) {
+    clip_leader_.resize(static_cast<std::size_t>(channel) + 1, -1);
+    clip_busy_.resize(static_cast<std::size_t>(channel) + 1, 0);
+  }
+}
+
 void ZLoopBank::clear_fault(Eigen::Index k) noexcept {
   if (mode(k) == ZMode::withdrawn) status_[k] = static_cast<std::uint8_t>(TipStatus::idle);
 }
@@ -332,6 +347,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
   if (step_steady_didz(ln_didz_A, channel_saturated, bank_fault, u_V, modulation_on,
                        coarse_request_nm, begin, end))
     return;
+  choose_clip_suspects(ln_didz_A, begin, end);
   for (Eigen::Index k = begin; k < end; ++k) {
     coarse_request_nm[k] = 0.0;
     active_[k] = 0;
@@ -351,6 +367,7 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
     // far above the set-point there means it started too close (the sweep steps it back), and
     // withdrawing it would not move it.
     const bool too_close_possible = m == ZMode::approaching && u_[k] < approach_[k].min_engage_u_V;
+    unclipped_run_[k] = channel_saturated[k] ? 0 : std::min(unclipped_run_[k] + 1, 1 << 30);
     if (engaged) {
       sat_count_[k] = channel_saturated[k] ? sat_count_[k] + 1 : 0;
       const double over = tone ? ln_didz_A[k] - ln_dz_sp_[k] : ln_current_A[k] - ln_cc_sp_[k];

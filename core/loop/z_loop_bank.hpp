@@ -179,6 +179,9 @@ class ZLoopBank {
   // tip is withdrawn as channel_blinded (a mate's current may have caused it) rather than as a
   // crash of its own. Default: not shared.
   void set_shares_channel(Eigen::Index k, bool shared);
+  // The tip's current channel (0 for all by default): a clipped channel at the start of an
+  // approach steps back one suspect at a time (the one whose tone reads strongest), not all.
+  void set_channel(Eigen::Index k, int channel);
   // How a withdrawal retracts the tip when its actuator moves its neighbours (mechanical
   // crosstalk): a trip first steps back by fast_V (out of tunnelling), then every withdrawal
   // ramps to full retraction at rate_V_per_s instead of jumping there, so that neighbours feel
@@ -286,6 +289,15 @@ class ZLoopBank {
       soft_travel_, retract_fast_V_, retract_step_V_;  // retract_step_V_: per sample, 0 = jump
   Eigen::ArrayXd ln_fast_until_;  // approach: ln of fast_until_current_A, -inf without a fast ramp
   Eigen::ArrayXd pending_step_nm_;  // approach: the coarse step after the retract wait (< 0: back)
+  // A clipped channel below the engage window: per tip its channel, whether it stepped back for
+  // this clip (cleared once the channel clears) and whether that step is under way; per channel
+  // the suspect chosen this sample (-1: none) and whether a mate's step is under way.
+  Eigen::ArrayXi channel_;
+  Eigen::ArrayXi unclipped_run_;  // samples since the tip's channel last clipped (capped)
+  MaskArray clip_tried_, clip_stepping_;
+  std::vector<int> clip_leader_;
+  std::vector<std::uint8_t> clip_busy_;
+  void choose_clip_suspects(const Eigen::ArrayXd& ln_didz_A, Eigen::Index begin, Eigen::Index end) noexcept;
   Eigen::Array<std::int64_t, Eigen::Dynamic, 1> timer_, event_sample_, count_;
   Eigen::ArrayXi coarse_steps_, crash_count_, sat_count_;
   std::int64_t sample_ = 0;

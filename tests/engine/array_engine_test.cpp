@@ -328,6 +328,12 @@ TEST(SharedChannel, ATipStartedInsideItsGapStepsBackAndItsMatesStillEngage) {
     EXPECT_EQ(r.bank->contact_samples(k), 0) << "tip " << k;
   }
   EXPECT_GE(r.eng->loops().coarse_steps_taken(0), 1);
+  // One suspect steps back at a time, and a mate's lock-in reads again only once settled after
+  // the clip: every mate had stepped back with the culprit, 30 nm farther from the surface.
+  int mates_steps = 0;
+  for (int k = 1; k < 4; ++k) mates_steps += r.eng->loops().coarse_steps_taken(k);
+  std::printf("[measured] mates' coarse steps %d (tip 0: %d)\n", mates_steps, r.eng->loops().coarse_steps_taken(0));
+  EXPECT_LE(mates_steps, 1);
 }
 
 TEST(ArrayEngine, OnlyAnActuatorWhoseSensitivityVariesGetsAGainSchedule) {
