@@ -388,6 +388,12 @@ class ArrayEngine {
   // would pass 80 % of its channel's ADC full scale.
   void require_channel_headroom(Eigen::Index tip, double dc_A, double modulation_nm, double others_A,
                                 const std::string& what) const;
+  // Throws std::invalid_argument ("tip k: what: |bias_V| must be at least ...") below
+  // kMinApproachBias_V: the junction carries too little current there for a loop to read.
+  void require_tunnelling_bias(Eigen::Index tip, double bias_V, const std::string& what) const;
+  // The DC current (A) a raw di/dz amplitude stands for on this tip at the nominal barrier and
+  // its present modulation (di/dz is proportional to the current); 0 without a modulation.
+  double dc_for_didz_A(Eigen::Index tip, double didz_raw_A) const;
   // A loop reading the current of a junction biased below kMinApproachBias_V (set on the bank
   // directly) would drive its tip into the sample: withdrawn, as a fault. Between blocks.
   void enforce_bias_interlock() noexcept;

@@ -38,10 +38,7 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     throw std::invalid_argument(tip_msg(tip, "approach: bias_V must be finite, got " + num_text(bias_V)));
   // The junction carries sigma V_b e^{-2 kappa gap}: at a bias this small a nA-scale set-point
   // needs a gap inside contact (or none at all), and the approach would drive into the sample.
-  if (!(std::abs(bias_V) >= kMinApproachBias_V))
-    throw std::invalid_argument(tip_msg(tip, "approach: |bias_V| must be at least " + num_text(kMinApproachBias_V) +
-                                                 " V (no tunnelling current to detect below it), got " +
-                                                 num_text(bias_V)));
+  require_tunnelling_bias(tip, bias_V, "approach");
   if (loops_.busy(tip) || loops_.mode(tip) == loop::ZMode::constant_current ||
       loops_.mode(tip) == loop::ZMode::constant_didz)
     throw std::logic_error(tip_msg(tip, std::string("approach needs a withdrawn tip; it is ") +
@@ -307,10 +304,7 @@ void ArrayEngine::engage_constant_current(Eigen::Index tip, double setpoint_A) {
                                             num_text(std::exp(ln_current_A_[tip])) +
                                             " A) is below 1 % of the set-point " + num_text(setpoint_A) +
                                             " A: approach it first"));
-  if (!(std::abs(bank_->bias_V(tip)) >= kMinApproachBias_V))
-    throw std::invalid_argument(tip_msg(tip, "constant current needs a bias of at least " + num_text(kMinApproachBias_V) +
-                                                 " V (the junction carries no current below it); it has " +
-                                                 num_text(bank_->bias_V(tip)) + " V"));
+  require_tunnelling_bias(tip, bank_->bias_V(tip), "constant current");
   if (setpoint_A > 0.0 && setpoint_A < 1e-6)  // the loop bank names a set-point out of range
     require_channel_headroom(tip, setpoint_A, modulation_on_[tip] ? tip_mod_nm_[tip] : 0.0, 0.0,
                              "constant current at " + num_text(setpoint_A) + " A");
@@ -390,15 +384,12 @@ void ArrayEngine::engage_didz(Eigen::Index tip, double setpoint_A) {
   if (!(ln_didz_A_[tip] > stages::kLnFloor + 1.0))
     throw std::logic_error(tip_msg(tip, "di/dz feedback needs a valid lock-in reading: hold the tip "
                                         "with modulation on until the lock-in settles first"));
-  if (!(std::abs(bank_->bias_V(tip)) >= kMinApproachBias_V))
-    throw std::invalid_argument(tip_msg(tip, "di/dz feedback needs a bias of at least " + num_text(kMinApproachBias_V) +
-                                                 " V (the junction carries no current below it); it has " +
-                                                 num_text(bank_->bias_V(tip)) + " V"));
-  const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
-  if (setpoint_A > 0.0 && setpoint_A < 1e-6 && raw_per_A > 0.0)
-    require_channel_headroom(tip, setpoint_A / raw_per_A, tip_mod_nm_[tip], 0.0,
-                             "di/dz at " + num_text(setpoint_A) + " A (a DC current of ~" +
-                                 num_text(setpoint_A / raw_per_A) + " A at the nominal barrier)");
+  require_tunnelling_bias(tip, bank_->bias_V(tip), "di/dz feedback");
+  const double dc = dc_for_didz_A(tip, setpoint_A);
+  if (setpoint_A > 0.0 && setpoint_A < 1e-6 && dc > 0.0)
+    require_channel_headroom(tip, dc, tip_mod_nm_[tip], 0.0,
+                             "di/dz at " + num_text(setpoint_A) + " A (a DC current of ~" + num_text(dc) +
+                                 " A at the nominal barrier)");
   loops_.set_didz_setpoint_A(tip, setpoint_A);
   loops_.engage_didz(tip, ln_didz_A_[tip]);
 }

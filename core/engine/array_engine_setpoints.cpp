@@ -20,16 +20,26 @@ bool reads_current(loop::ZMode m) {
 
 }  // namespace
 
+void ArrayEngine::require_tunnelling_bias(Eigen::Index tip, double bias_V, const std::string& what) const {
+  if (!(std::abs(bias_V) >= kMinApproachBias_V))
+    throw std::invalid_argument(tip_msg(tip, what + ": |bias_V| must be at least " + num_text(kMinApproachBias_V) +
+                                                 " V (no tunnelling current to read below it), got " +
+                                                 num_text(bias_V)));
+}
+
+double ArrayEngine::dc_for_didz_A(Eigen::Index tip, double didz_raw_A) const {
+  const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
+  return raw_per_A > 0.0 ? didz_raw_A / raw_per_A : 0.0;
+}
+
 double ArrayEngine::held_current_A(Eigen::Index tip) const {
   check(tip);
   switch (loops_.mode(tip)) {
     case loop::ZMode::withdrawn:
       return 0.0;
     case loop::ZMode::constant_didz: {
-      // di/dz is proportional to the current at a fixed barrier and modulation.
-      const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
-      if (raw_per_A > 0.0) return loops_.didz_setpoint_A(tip) / raw_per_A;
-      return loops_.cc_setpoint_A(tip);
+      const double dc = dc_for_didz_A(tip, loops_.didz_setpoint_A(tip));
+      return dc > 0.0 ? dc : loops_.cc_setpoint_A(tip);
     }
     case loop::ZMode::hold:  // what its loop held when it was put on hold, if known
       return held_dc_A_[tip] > 0.0 ? held_dc_A_[tip] : loops_.cc_setpoint_A(tip);
@@ -90,11 +100,11 @@ void ArrayEngine::set_didz_setpoint_A(Eigen::Index tip, double setpoint_A) {
   if (!(setpoint_A > 0.0 && setpoint_A < 1e-6))
     throw std::invalid_argument(tip_msg(tip, "di/dz set-point must be in (0, 1 uA), got " + num_text(setpoint_A)));
   if (loops_.mode(tip) == loop::ZMode::constant_didz) {
-    const double raw_per_A = predicted_didz_raw_A(tip, 1e-9) / 1e-9;
-    if (raw_per_A > 0.0)
-      require_channel_headroom(tip, setpoint_A / raw_per_A, tip_mod_nm_[tip], 0.0,
+    const double dc = dc_for_didz_A(tip, setpoint_A);
+    if (dc > 0.0)
+      require_channel_headroom(tip, dc, tip_mod_nm_[tip], 0.0,
                                "a di/dz set-point of " + num_text(setpoint_A) + " A (a DC current of ~" +
-                                   num_text(setpoint_A / raw_per_A) + " A at the nominal barrier)");
+                                   num_text(dc) + " A at the nominal barrier)");
   }
   loops_.set_didz_setpoint_A(tip, setpoint_A);
 }
@@ -102,11 +112,10 @@ void ArrayEngine::set_didz_setpoint_A(Eigen::Index tip, double setpoint_A) {
 void ArrayEngine::set_bias_V(Eigen::Index tip, double bias_V) {
   check_idle(tip, "set_bias_V");
   const loop::ZMode m = loops_.mode(tip);
-  if (reads_current(m) && std::isfinite(bias_V) && !(std::abs(bias_V) >= kMinApproachBias_V))
-    throw std::invalid_argument(tip_msg(
-        tip, "a bias of " + num_text(bias_V) + " V while it is " + loop::to_string(m) + ": |bias_V| must be at least " +
-                 num_text(kMinApproachBias_V) + " V while its loop reads the current (the junction would carry "
-                 "none, and the loop drive the tip into the sample); withdraw or hold it first"));
+  // A loop on a junction that carries no current drives the tip into the sample: withdraw or
+  // hold it first. (A NaN is the bank's to name.)
+  if (reads_current(m) && std::isfinite(bias_V))
+    require_tunnelling_bias(tip, bias_V, std::string("set_bias_V while it is ") + loop::to_string(m));
   bank_->set_bias_V(tip, bias_V);  // the bank's own range check
 }
 

@@ -140,7 +140,7 @@ def test_constant_current_is_not_engaged_on_a_junction_biased_below_what_tunnels
     a = _engaged(n_tips=1)
     a.tips[0].hold()
     a.bank.set_bias_V(0, 5e-4)
-    with pytest.raises(ValueError, match="constant current needs a bias of at least 0.001 V"):
+    with pytest.raises(ValueError, match=r"constant current: \|bias_V\| must be at least 0.001 V"):
         a.engine.engage_constant_current(0, 0.5e-9)
     assert a.tips[0].mode == "hold"
 
