@@ -61,6 +61,7 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   status_[k] = static_cast<std::uint8_t>(TipStatus::approaching);
   phase_[k] = kPhaseExtend;
   coarse_steps_[k] = 0;
+  clip_tried_[k] = clip_stepping_[k] = 0;  // an earlier approach's step back, cut short, is over
   crash_count_[k] = 0;
   count_[k] = 0;
   // A fine sweep starts from full retraction, except where actuators are mechanically coupled
