@@ -27,6 +27,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -192,7 +193,8 @@ class ArrayEngine {
   // (any tip not withdrawn or holding) apply_frequency_plan. On a shared channel, approach,
   // switch-over and engage_didz refuse a tip whose tone is closer to a channel mate's than the
   // lock-in LPFs reject by 20 dB (std::invalid_argument): the two could not be told apart.
-  void set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V = -1.0);
+  // amplitude_V: in [0, kModulationHeadroom_V]; std::nullopt keeps the present amplitude in volts.
+  void set_modulation(Eigen::Index tip, double frequency_hz, std::optional<double> amplitude_V = std::nullopt);
   double modulation_frequency_hz(Eigen::Index tip) const;
   double modulation_amplitude_V(Eigen::Index tip) const;
   // The amplitude as the modulation at the tip (nm, in [0, kMaxModulation_nm]): the voltage that

@@ -12,20 +12,20 @@
 
 namespace stmarray::engine {
 
-void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double amplitude_V) {
+void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::optional<double> amplitude) {
   check_idle(tip, "set_modulation");
+  const bool keep_amplitude = !amplitude.has_value();
+  if (!keep_amplitude && !(*amplitude >= 0.0))
+    throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
+                                                 num_text(kModulationHeadroom_V) + "] V, got " +
+                                                 num_text(*amplitude) + " (leave it out to keep the present one)"));
+  const double amplitude_V = keep_amplitude ? modulation_V_[tip] : *amplitude;
   // Setting what is already set changes nothing (and restarts nothing).
-  if (frequency_hz == frequency_hz_[tip] && (amplitude_V < 0.0 || amplitude_V == modulation_V_[tip]))
-    return;
+  if (frequency_hz == frequency_hz_[tip] && amplitude_V == modulation_V_[tip]) return;
   if (!(frequency_hz > 0.0 && frequency_hz < 0.5 * fs_))
     throw std::invalid_argument(tip_msg(tip, "modulation frequency must be in (0, fs/2) = (0, " +
                                                  num_text(0.5 * fs_) + ") Hz, got " +
                                                  num_text(frequency_hz)));
-  const bool keep_amplitude = amplitude_V < 0.0;
-  if (std::isnan(amplitude_V))
-    throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be a number in [0, " +
-                                                 num_text(kModulationHeadroom_V) +
-                                                 "] V (< 0 keeps the present one), got NaN"));
   double a_nm = 0.0;  // the new amplitude at the tip, if one is given
   if (keep_amplitude) {
     // The same volts at another tone move the tip another depth (a piezotube's resonance,
@@ -139,9 +139,9 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, double a
   require_retunable(tip, "change its modulation");
   // A held tip's tone keeps sounding: moved onto an engaged mate's, that mate's loop reads it
   // as its own (a piezotube mate moved 45 pm).
-  if (modulation_on_[tip] && (keep_amplitude ? modulation_V_[tip] : amplitude_V) > 0.0)
+  if (modulation_on_[tip] && amplitude_V > 0.0)
     require_separable(tip, p, SeparableFrom::engaged_mates);
-  if (!keep_amplitude) modulation_V_[tip] = amplitude_V;
+  modulation_V_[tip] = amplitude_V;
   lock_in_.configure(tip, p);
   retune_tone(tip, frequency_hz);
   frequency_hz_[tip] = frequency_hz;

@@ -365,9 +365,9 @@ void bind_engine(py::module_& m) {
            py::arg("decimation") = engine::RunControl{}.decimation)
       .def("set_threads", &E::set_threads, py::arg("threads"))
       .def("set_modulation", &E::set_modulation, py::arg("tip"), py::arg("frequency_hz"),
-           py::arg("amplitude_V") = -1.0,
-           "The tip's tone and its amplitude on the z command (V); amplitude_V < 0 (the default) keeps "
-           "the present amplitude in volts. Everything is checked before anything changes.")
+           py::arg("amplitude_V") = py::none(),
+           "The tip's tone and its amplitude on the z command (V, in [0, 0.1]); amplitude_V=None (the "
+           "default) keeps the present amplitude in volts. Everything is checked before anything changes.")
       .def("modulation_frequency_hz", &E::modulation_frequency_hz, py::arg("tip"))
       .def("modulation_amplitude_V", &E::modulation_amplitude_V, py::arg("tip"))
       .def("set_modulation_nm", &E::set_modulation_nm, py::arg("tip"), py::arg("amplitude_nm"))

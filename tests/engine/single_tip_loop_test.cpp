@@ -354,6 +354,15 @@ TEST(SingleTip, EngineRejectsBadRequests) {
   EXPECT_THROW(r.eng->set_modulation(0, -5.0), std::invalid_argument);
   EXPECT_THROW(r.eng->set_modulation(0, 6e4), std::invalid_argument);
   EXPECT_THROW(r.eng->set_modulation(3, 2e3), std::out_of_range);
+  // A negative amplitude is an error, not "keep the present one" (that is leaving it out).
+  const double v_before = r.eng->modulation_amplitude_V(0), f_before = r.eng->modulation_frequency_hz(0);
+  EXPECT_THROW(r.eng->set_modulation(0, 2.5e3, -0.5e-3), std::invalid_argument);
+  EXPECT_THROW(r.eng->set_modulation(0, 2.5e3, std::nan("")), std::invalid_argument);
+  EXPECT_EQ(r.eng->modulation_amplitude_V(0), v_before);
+  EXPECT_EQ(r.eng->modulation_frequency_hz(0), f_before);
+  r.eng->set_modulation(0, 2.5e3);
+  EXPECT_EQ(r.eng->modulation_amplitude_V(0), v_before);
+  EXPECT_EQ(r.eng->modulation_frequency_hz(0), 2.5e3);
   EXPECT_THROW(r.eng->begin_switch_over(0), std::logic_error);
   EXPECT_THROW(r.eng->begin_approach(0, -1e-9, -2.5), std::invalid_argument);
   EXPECT_THROW(r.eng->begin_approach(0, 0.5e-9, 50.0), std::invalid_argument);

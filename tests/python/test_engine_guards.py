@@ -27,6 +27,10 @@ def test_a_refused_tone_leaves_the_amplitude_and_its_calibration_as_they_were():
             e.set_modulation(0, f, v)
         assert (e.modulation_frequency_hz(0), e.modulation_amplitude_V(0), e.tip_modulation_nm(0),
                 e.requested_modulation_nm(0)) == before
+    # A negative amplitude is refused; leaving it out keeps the present one.
+    with pytest.raises(ValueError, match=r"modulation amplitude must be in \[0, 0.1\] V, got -0.0005 \(leave it out"):
+        e.set_modulation(0, 2.5e3, -0.5e-3)
+    assert e.modulation_amplitude_V(0) == before[1]
     # The tip still switches over at the paper's set-point, like its twin.
     a.approach(progress=False)
     report = a.switch_to_didz(progress=False)
