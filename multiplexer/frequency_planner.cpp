@@ -83,6 +83,12 @@ void FrequencyPlanRequest::validate() const {
     bad("resonance_guard_hz", resonance_guard_hz,
         "it must be > 0 with an actuator resonance (" + fmt(actuator_resonance_hz, 10) +
             " Hz); to plan without the resonance, set actuator_resonance_hz = 0");
+  } else if (actuator_resonance_hz > 0.0 && resonance_guard_hz < lpf_cutoff_hz && lpf_cutoff_hz >= fc_min) {
+    // Closer, the resonance sits in the tone's lock-in passband: the thermal motion it rings up
+    // is read as di/dz (a tone 116 Hz from a MEMS resonance read with 17 % noise).
+    bad("resonance_guard_hz", resonance_guard_hz,
+        "it must be at least lpf_cutoff_hz (" + fmt(lpf_cutoff_hz, 10) +
+            " Hz) with an actuator resonance, or the resonance lies in a tone's lock-in passband");
   }
   if (!(std::isfinite(min_rejection_db) && min_rejection_db >= 0.0)) {
     bad("min_rejection_db", min_rejection_db, "it must be finite and >= 0");

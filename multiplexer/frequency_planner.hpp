@@ -61,7 +61,7 @@ struct FrequencyPlanRequest {
   int harmonics = 5;               // [paper] notches up to 5 f
   double sample_rate_hz = 1e5;
   double actuator_resonance_hz = 0.0;  // 0 = none
-  double resonance_guard_hz = 500.0;
+  double resonance_guard_hz = 500.0;  // >= lpf_cutoff_hz with a resonance
   bool resonance_guard_2f = true;  // also keep every 2 f clear (false: opt out)
   int intermod_order = 3;          // products m f_i +- n f_j with 2 <= m + n <= intermod_order
   double min_rejection_db = 60.0;

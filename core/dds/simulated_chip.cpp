@@ -169,6 +169,8 @@ std::vector<double> SimulatedChipSpec::tone_plan_hz(mux::FrequencyPlanRequest re
   req.lpf_cutoff_hz = lock_in.lpf_cutoff_hz;
   req.lpf_kind = lock_in.lpf_kind;
   req.sample_rate_hz = sample_rate_hz;
+  // Wider LPFs need the resonance further off (FrequencyPlanRequest::validate).
+  req.resonance_guard_hz = std::max(req.resonance_guard_hz, lock_in.lpf_cutoff_hz);
   return mux::plan_frequencies(req).frequencies_hz;
 }
 

@@ -318,7 +318,7 @@ class Array(ArrayProcedures, ArrayRunning):
         min_rejection_db: float = 60.0,
         periodic_comb: bool = False,
         comb_base_hz: float | None = None,
-        resonance_guard_hz: float = 500.0,
+        resonance_guard_hz: float | None = None,
         resonance_guard_2f: bool = True,
         disjoint_neighbour_channels: bool = False,
         apply: bool = True,
@@ -337,8 +337,9 @@ class Array(ArrayProcedures, ArrayRunning):
 
         No harmonic (up to ``harmonics``), no intermodulation product up to ``intermod_order``
         and no alias of any tone on a channel falls inside another tip's lock-in passband by
-        less than ``min_rejection_db``. Every tone stays at least ``resonance_guard_hz`` (> 0) from
-        the actuator's resonance (a piezotube's too: a tone on it drives the tip, and any
+        less than ``min_rejection_db``. Every tone stays at least ``resonance_guard_hz`` from
+        the actuator's resonance (at least ``lpf_cutoff_hz``, so the resonance lies outside every
+        tone's lock-in passband; None: 500 Hz or ``lpf_cutoff_hz``, whichever is more) (a piezotube's too: a tone on it drives the tip, and any
         mechanical crosstalk, Q times harder), and so does every 2f (an electrostatic actuator
         pushes at 2f, and any actuator meets 2f through the junction's harmonics and the DAC);
         ``resonance_guard_2f=False`` lets 2f sit on the resonance. The resonance counts where
@@ -418,7 +419,8 @@ class Array(ArrayProcedures, ArrayRunning):
         # 0 is the planner's choice, as None (and as a refusal's advice "set comb_base_hz to 0").
         if comb_base_hz is not None and _real("comb_base_hz", comb_base_hz) != 0:
             req.comb_base_hz = _positive("comb_base_hz", comb_base_hz)
-        req.resonance_guard_hz = _real("resonance_guard_hz", resonance_guard_hz)
+        req.resonance_guard_hz = (max(500.0, req.lpf_cutoff_hz) if resonance_guard_hz is None
+                                  else _real("resonance_guard_hz", resonance_guard_hz))
         req.resonance_guard_2f = _flag("resonance_guard_2f", resonance_guard_2f)
         try:
             plan = _core.plan_frequencies(req)

@@ -398,6 +398,10 @@ TEST(FrequencyPlanner, RejectsInvalidRequests) {
   bad([](auto& r) { r.sample_rate_hz = 0.0; }, "sample_rate_hz");
   bad([](auto& r) { r.actuator_resonance_hz = -5.0; }, "actuator_resonance_hz");
   bad([](auto& r) { r.resonance_guard_hz = -1.0; }, "resonance_guard_hz");
+  bad([](auto& r) {  // no nearer than a tone's passband
+    r.actuator_resonance_hz = 4e3;
+    r.resonance_guard_hz = 1e-9;
+  }, "at least lpf_cutoff_hz");
   bad([](auto& r) { r.min_rejection_db = std::nan(""); }, "min_rejection_db");
   bad([](auto& r) { r.comb_base_hz = 100.0; }, "periodic_comb");
   bad([](auto& r) {

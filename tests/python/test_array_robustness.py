@@ -670,4 +670,12 @@ def test_plan_frequencies_names_the_python_argument_and_the_valid_range():
         array.plan_frequencies(lpf_cutoff_hz=1e-9)
     with pytest.raises(ValueError, match=r"resonance_guard_hz = 0 is invalid; it must be > 0 with an actuator"):
         array.plan_frequencies(resonance_guard_hz=0)
+    # Nearer than the LPF cutoff, the resonance would sit inside a tone's passband.
+    with pytest.raises(ValueError, match=r"resonance_guard_hz = 1e-09 is invalid; it must be at least "
+                                         r"lpf_cutoff_hz \(300 Hz\)"):
+        array.plan_frequencies(resonance_guard_hz=1e-9)
     assert array.frequency_plan is None  # nothing applied by a refused call
+    # Left out, the guard widens with the LPF.
+    wide = array.plan_frequencies(band_hz=(2e3, 20e3), lpf_cutoff_hz=600.0, apply=False)
+    res = array.engine.frequency_plan_request(False).actuator_resonance_hz
+    assert all(abs(f - res) >= 600.0 for f in wide.frequencies_hz)
