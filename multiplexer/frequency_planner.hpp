@@ -7,7 +7,7 @@
 // Constraints on the tones f_1..f_N (N = tips_per_channel):
 //   band_lo_hz <= f <= band_hi_hz;
 //   f and, with resonance_guard_2f (the default, for every actuator), 2 f at least
-//       resonance_guard_hz (> 0) from every k fs +- f_res when an actuator resonance f_res is
+//       resonance_guard_hz (>= lpf_cutoff_hz) from every k fs +- f_res when an actuator resonance f_res is
 //       given: the sampled actuator responds at fold(f_res), so a resonance above Nyquist is
 //       guarded at its alias, and 2 f above Nyquist at fs - 2 f (plan_search.hpp);
 //   D(F) >= offset_for_rejection(min_rejection_db), D the closest interferer to any tip's
