@@ -99,6 +99,8 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   chan_sat_ = MaskArray::Zero(n_channels_);
   acc_u_ = acc_i_ = acc_a_ = acc_e_ = acc_dc_ = blk_u_ = blk_i_ = blk_a_ = blk_e_ = blk_dc_ = zeros;
   dc_tmp_ = zeros;
+  null_x_ = null_y_ = null_sum_x_ = null_sum_y_ = null_sum_drive_ = zeros;
+  null_on_ = null_clipped_ = MaskArray::Zero(n_);
   matched_dc_ = topo.is_dedicated();
   if (matched_dc_) dc_lpf_ = mux::BiquadCascadeBank(n_, 4);
 
@@ -247,6 +249,19 @@ bool same_lock_in(const mux::LockInParams& a, const mux::LockInParams& b) {
 }
 }  // namespace
 
+void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what) const {
+  // A fade runs on the tip's oscillator, so a retune ends it, and cut short it steps the
+  // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
+  // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
+  // actuators are coupled and its ringing shakes its neighbours.
+  if (fade_V_[tip] == 0.0 || std::abs(fade_V_[tip]) < fade_step_V_[tip]) return;  // or under a sample's step left
+  if (loops_.mode(tip) == loop::ZMode::withdrawn && bank_->mechanical_coupling() == 0.0) return;
+  const double left_s = std::abs(fade_V_[tip]) / std::max(fade_step_V_[tip], 1e-300) / fs_;
+  throw std::logic_error(tip_msg(tip, std::string("cannot ") + what + " while its tone is still fading out (" +
+                                          num_text(1e3 * left_s) + " ms left): a retune would cut the fade "
+                                          "short and step the command; run the array that long first"));
+}
+
 void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
   // Retuning restarts the tip's lock-in (its filters start from zero) and rebuilds the notches
   // of its channel (their state restarts too). A loop fed by either would lose its signal for a
@@ -328,8 +343,10 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   p.validate(fs_);
   if (same_lock_in(p, lock_in_.params(tip))) return;
   require_retunable(tip, "reconfigure its lock-in");
+  if (p.frequency_hz != frequency_hz_[tip]) require_no_fade(tip, "retune its lock-in");
   if (tone_sounds(tip)) require_separable(tip, p, SeparableFrom::engaged_mates);
   lock_in_.configure(tip, p);
+  clear_null(tip);  // measured in the old lock-in's frame
   if (p.frequency_hz != frequency_hz_[tip])
     retune_tone(tip, p.frequency_hz);
   else
@@ -368,6 +385,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       if (plan.lpf_cutoff_hz > 0) p.lpf_cutoff_hz = plan.lpf_cutoff_hz;
       p.validate(fs_);
       changes = changes || !same_lock_in(p, lock_in_.params(k));
+      if (p.frequency_hz != frequency_hz_[k]) require_no_fade(k, "take a new tone from a frequency plan");
       next[static_cast<std::size_t>(k)] = p;
     }
   }

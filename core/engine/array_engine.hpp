@@ -314,6 +314,11 @@ class ArrayEngine {
   double predicted_didz_raw_A(Eigen::Index tip, double setpoint_A) const;
   // Modulation amplitude at the tip (nm), from the bank's calibration.
   double tip_modulation_nm(Eigen::Index tip) const;
+  // The lock-in background subtracted from this tip's reading (A, as the raw amplitude, at the
+  // tone's drive now): what its tone-detecting approach measured at full retraction, per volt of
+  // drive (ApproachParams::null_feedthrough; capacitive feedthrough of the drive, mechanical
+  // crosstalk from tunnelling neighbours). 0 until measured; a new tone or lock-in clears it.
+  double feedthrough_null_A(Eigen::Index tip) const;
   // What it was last asked to be (construction, set_modulation, set_lock_in): a frequency plan
   // rescales each tip's voltage toward this, so a plan that had to cap it does not lose it for
   // the next plan.
@@ -474,6 +479,8 @@ class ArrayEngine {
   Eigen::ArrayXd fade_V_, fade_step_V_, was_on_;
   void arm_ramp(Eigen::Index tip);
   void retune_tone(Eigen::Index tip, double frequency_hz);  // the oscillator, ending any fade
+  // Throws std::logic_error while the tip's tone fades out, unless it is withdrawn and uncoupled.
+  void require_no_fade(Eigen::Index tip, const char* what) const;
   // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along
   // the actuator's range.
   double modulation_reach_nm(Eigen::Index tip, double frequency_hz) const;
@@ -486,6 +493,17 @@ class ArrayEngine {
   // more than the DAC headroom gives where the actuator responds least along its range); empty
   // if it can.
   std::string modulation_problem(Eigen::Index tip, double frequency_hz, double a_nm) const;
+  // The lock-in background (feedthrough_null_A): per tip, X and Y per volt of the tone's drive
+  // on the command, whether one is set, and its measurement's sums over the window. It is taken
+  // off the tip's lock-in input, as the tone 2 d (X sin + Y cos) it reads as (X, Y) d, so the
+  // LPFs filter it as they filter the feedthrough itself: subtracted from their output, a MEMS
+  // tip's drive, which falls by a third within 2 ms of leaving full retraction, ran ahead of
+  // the reading and read as a tone of its own.
+  Eigen::ArrayXd null_x_, null_y_, null_sum_x_, null_sum_y_, null_sum_drive_;
+  MaskArray null_on_, null_clipped_;
+  double tone_drive_V(Eigen::Index tip) const;  // the tone's amplitude on the command now (V)
+  void measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept;
+  void clear_null(Eigen::Index tip);
   // Matched low-pass on the DC current for the barrier ratio (dedicated topologies).
   bool matched_dc_ = false;
   mux::BiquadCascadeBank dc_lpf_;

@@ -137,6 +137,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   // anything changes: a refused tone had left the amplitude changed and the calibration stale.
   p.validate(fs_);
   require_retunable(tip, "change its modulation");
+  require_no_fade(tip, "change its modulation frequency");
   // A held tip's tone keeps sounding: moved onto an engaged mate's, that mate's loop reads it
   // as its own (a piezotube mate moved 45 pm).
   if (modulation_on_[tip] && amplitude_V > 0.0)
@@ -153,11 +154,13 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
 void ArrayEngine::retune_tone(Eigen::Index tip, double frequency_hz) {
   // The fade of an earlier tone runs on the tip's oscillator: carried to the new frequency, a
   // 58 mV fade at 23.7 kHz became 58 mV at the 4 kHz resonance and drove the tip 12 nm into
-  // the surface. It ends here. (A tone still sounding steps from the old frequency to the new:
-  // retune a tip held with its modulation off, after its fade, for no step at all.)
+  // the surface. It ends here (only a withdrawn, uncoupled tip gets here mid-fade:
+  // require_no_fade). A tone still sounding steps from the old frequency to the new: retune a
+  // tip held with its modulation off, after its fade, for no step at all.
   fade_V_[tip] = 0.0;
   fade_step_V_[tip] = 0.0;
   osc_.set_frequency(tip, frequency_hz);
+  clear_null(tip);  // feedthrough goes with the frequency (C dV/dt, the drive's response)
 }
 
 double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {
@@ -216,6 +219,46 @@ double ArrayEngine::modulation_scale(Eigen::Index tip) const {
   const double lo = bank_->z_command_min_V(), hi = bank_->z_command_max_V();
   return stages::modulation_scale_at(mod_response_.data() + static_cast<std::size_t>(tip) * P,
                                      u_[tip], lo, (P - 1) / (hi - lo));
+}
+
+double ArrayEngine::tone_drive_V(Eigen::Index tip) const {
+  const double on = modulation_on_[tip] != 0 ? envelope_[tip] * modulation_V_[tip] : 0.0;
+  return (on + fade_V_[tip]) * modulation_scale(tip);
+}
+
+double ArrayEngine::feedthrough_null_A(Eigen::Index tip) const {
+  check(tip);
+  return 2.0 * std::hypot(null_x_[tip], null_y_[tip]) * std::abs(tone_drive_V(tip)) *
+         inv_gain_V_per_A_[channel_of_[tip]];
+}
+
+void ArrayEngine::clear_null(Eigen::Index tip) {
+  null_x_[tip] = null_y_[tip] = 0.0;
+  null_on_[tip] = 0;
+}
+
+void ArrayEngine::measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept {
+  // The window's lock-in output over the tone's drive, added to the background already taken
+  // off (it reads what is left); a clip in the window leaves the old one.
+  const loop::MaskArray& flag = loops_.null_flags();
+  const double* x = lock_in_.x().data();
+  const double* y = lock_in_.y().data();
+  for (Eigen::Index k = t0; k < t1; ++k) {
+    if (flag[k] == 0) continue;
+    null_sum_x_[k] += x[k];
+    null_sum_y_[k] += y[k];
+    null_sum_drive_[k] += tone_drive_V(k);
+    null_clipped_[k] |= channel_saturated_[k];
+    if (flag[k] == 2) {
+      if (!null_clipped_[k] && null_sum_drive_[k] != 0.0) {
+        null_x_[k] += null_sum_x_[k] / null_sum_drive_[k];
+        null_y_[k] += null_sum_y_[k] / null_sum_drive_[k];
+        null_on_[k] = 1;
+      }
+      null_sum_x_[k] = null_sum_y_[k] = null_sum_drive_[k] = 0.0;
+      null_clipped_[k] = 0;
+    }
+  }
 }
 
 double ArrayEngine::requested_modulation_nm(Eigen::Index tip) const {

@@ -183,6 +183,13 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     }
     p.back_holdoff_s = std::min(p.back_holdoff_s, 10.0);
   }
+  if (tone && p.null_feedthrough) {
+    // The background: measured once the tone has ramped in and the lock-in has settled to 0.1 %,
+    // averaged over 20 ms or four settling times (noise), whichever is more.
+    const double ramp_s = 1.0 / (ramp_step_ * fs_);
+    if (!(p.null_settle_s > 0.0)) p.null_settle_s = std::min(10.0, ramp_s + lock_in_.settle_time_s(tip, 1e-3));
+    if (!(p.null_window_s > 0.0)) p.null_window_s = std::min(10.0, std::max(0.02, 4.0 * lpf_settle_time_s(tip)));
+  }
   p.validate();
   return p;
 }

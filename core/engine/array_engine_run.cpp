@@ -117,13 +117,27 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
                         ln_channel_A_.data(), c0, c1);
   stages::fan_out(channel_V_.data(), chan_sat_.data(), ch, lock_in_in_.data(),
                   channel_saturated_.data(), t0, t1);
+  // Each lock-in reads its input less its background, where one was measured.
+  std::int64_t any_null = 0;
+  for (Eigen::Index k = t0; k < t1; ++k) any_null |= null_on_[k];
+  if (any_null != 0)
+    stages::subtract_null(lock_in_in_.data(), osc_.sin().data(), osc_.cos().data(), null_x_.data(), null_y_.data(),
+                          modulation_on_.data(), envelope_.data(), modulation_V_.data(), fade_V_.data(), u_.data(),
+                          mod_response_.empty() ? nullptr : mod_response_.data(), bank_->z_command_min_V(),
+                          bank_->z_command_max_V(), t0, t1);
   lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
   osc_.step(t0, t1);
-  stages::logs(lock_in_.x().data(), lock_in_.y().data(), ln_channel_A_.data(), ln_gain_.data(), ch,
-               ln_current_A_.data(), ln_didz_A_.data(), t0, t1);
+  const double* lx = lock_in_.x().data();
+  const double* ly = lock_in_.y().data();
+  stages::logs(lx, ly, ln_channel_A_.data(), ln_gain_.data(), ch, ln_current_A_.data(), ln_didz_A_.data(), t0, t1);
   bank_->faults(bank_fault_, t0, t1);
   loops_.step(ln_current_A_, ln_didz_A_, channel_saturated_, bank_fault_, u_, modulation_on_,
               coarse_nm_, t0, t1, ahead);
+  // An approach measuring its lock-in's background (rare: look in SIMD lanes first).
+  const std::uint8_t* null_flag = loops_.null_flags().data();
+  std::int64_t measuring = 0;
+  for (Eigen::Index k = t0; k < t1; ++k) measuring |= null_flag[k];
+  if (measuring != 0) measure_nulls(t0, t1);
   // Coarse steps are rare (approach only): look for one in SIMD lanes first.
   const double* coarse = coarse_nm_.data();
   std::int64_t any_coarse = 0;
@@ -138,8 +152,7 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
   const Eigen::Index m = t1 - t0;
   acc_u_.segment(t0, m) += u_.segment(t0, m);
   acc_e_.segment(t0, m) += loops_.error().segment(t0, m);
-  stages::accumulate(notch_V_.data(), inv_gain_V_per_A_.data(), lock_in_.x().data(),
-                     lock_in_.y().data(), ch, acc_i_.data(), acc_a_.data(),
+  stages::accumulate(notch_V_.data(), inv_gain_V_per_A_.data(), lx, ly, ch, acc_i_.data(), acc_a_.data(),
                      matched_dc_ ? nullptr : acc_dc_.data(), t0, t1);
   if (matched_dc_) {
     // Dedicated channels: channel index == tip index.

@@ -111,6 +111,23 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
   }
 }
 
+[[gnu::noinline]] STMARRAY_WIDE_SIMD void subtract_null(
+    double* __restrict in, const double* __restrict sin, const double* __restrict cos,
+    const double* __restrict nx, const double* __restrict ny, const std::uint8_t* __restrict mod_on,
+    const double* __restrict envelope, const double* __restrict mod_V, const double* __restrict fade,
+    const double* __restrict u, const double* __restrict response, double u_lo, double u_hi, long t0,
+    long t1) noexcept {
+  constexpr int P = kModScalePoints;
+  const double to_x = (P - 1) / (u_hi - u_lo);
+  for (long k = t0; k < t1; ++k) {
+    const std::int64_t on = mod_on[k];
+    const double a = envelope[k] * mod_V[k];
+    double d = (on ? a : 0.0) + fade[k];
+    if (response != nullptr) d *= modulation_scale_at(response + static_cast<long>(P) * k, u[k], u_lo, to_x);
+    in[k] -= 2.0 * d * (nx[k] * sin[k] + ny[k] * cos[k]);
+  }
+}
+
 [[gnu::noinline]] STMARRAY_WIDE_SIMD void channel_stage(const double* __restrict channel_V,
                                      const double* __restrict notch_V,
                                      const double* __restrict inv_gain, double rail_V,

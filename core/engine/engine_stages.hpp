@@ -67,6 +67,15 @@ void channel_stage(const double* channel_V, const double* notch_V, const double*
 void fan_out(const double* channel_V, const std::uint8_t* chan_sat, const int* ch,
              double* lock_in_in, std::uint8_t* saturated, long t0, long t1) noexcept;
 
+// Per tip: its lock-in input less its background, in -= 2 d (nx sin + ny cos), which the lock-in
+// reads as (X, Y) = (nx, ny) d (its correction undoes the AC coupling's gain and phase at the
+// tone), d the tone's drive on the command now, ((mod_on ? e a : 0) + f) s(u) (s = 1 without
+// `response`, as in command). A tip with no background (nx = ny = 0) keeps its bits.
+void subtract_null(double* in, const double* sin, const double* cos, const double* nx, const double* ny,
+                   const std::uint8_t* mod_on, const double* envelope, const double* mod_V,
+                   const double* fade, const double* u, const double* response, double u_lo,
+                   double u_hi, long t0, long t1) noexcept;
+
 // Per tip: ln of the raw lock-in amplitude A = 2 |X + jY| (A, floored at 1e-300 before the
 // channel's gain is removed), and its channel's ln|i|.
 void logs(const double* x, const double* y, const double* ln_channel, const double* ln_gain,

@@ -46,7 +46,22 @@ void ApproachParams::validate() const {
               detect_holdoff_s <= 10.0 && std::isfinite(back_holdoff_s) && back_holdoff_s <= 10.0,
           "approach: waits must be >= 0 s (the detection hold-off finite, at most 10 s; < 0 is none "
           "here, the engine's own choice when given to ArrayEngine::begin_approach)");
+  require(std::isfinite(null_settle_s) && null_settle_s >= 0.0 && null_settle_s <= 10.0 &&
+              std::isfinite(null_window_s) && null_window_s >= 0.0 && null_window_s <= 10.0,
+          "approach: null_settle_s and null_window_s must be in [0, 10] s, got " + num_text(null_settle_s) +
+              " and " + num_text(null_window_s));
 }
+
+namespace {
+bool nulls(const ApproachParams& p) {
+  return p.null_feedthrough && p.detection == Detection::tone && p.null_window_s > 0.0;
+}
+// The background's window, then as long again as the settling before it: the lock-in's step
+// from taking it off its input (an 8th-order Butterworth overshoots 16 %, which read as a tone).
+std::int64_t null_samples(const ApproachParams& p, double fs) {
+  return std::max<std::int64_t>(1, samples_for(p.null_window_s, fs)) + samples_for(p.null_settle_s, fs);
+}
+}  // namespace
 
 void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   check(k);
@@ -68,13 +83,16 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   // (rate-limited retraction): a held tip jumping back there would throw its neighbours off
   // their surfaces, so it sweeps on from where it is held. Nothing lies between: a surface closer
   // than that would already be touching it, and is detected at once.
-  if (u_[k] > u_min_ && retract_step_V_[k] <= 0.0) {
-    u_[k] = u_min_;
-    const std::int64_t wait = p.detect_holdoff_s > 0.0 ? samples_for(p.detect_holdoff_s, fs_) : 0;
-    if (wait > 0) {
-      phase_[k] = kPhaseHoldoff;
-      timer_[k] = wait;
-    }
+  const bool jumps_back = u_[k] > u_min_ && retract_step_V_[k] <= 0.0;
+  const std::int64_t wait = jumps_back && p.detect_holdoff_s > 0.0 ? samples_for(p.detect_holdoff_s, fs_) : 0;
+  if (jumps_back) u_[k] = u_min_;
+  if (nulls(p) && !(u_[k] > u_min_)) {
+    // From full retraction only: a coupled tip sweeping on from where it was held may tunnel.
+    phase_[k] = kPhaseNull;
+    timer_[k] = std::max(wait, samples_for(p.null_settle_s, fs_)) + null_samples(p, fs_);
+  } else if (wait > 0) {
+    phase_[k] = kPhaseHoldoff;
+    timer_[k] = wait;
   }
 }
 
@@ -83,6 +101,19 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
                               std::int64_t now) noexcept {
   const double T = 1.0 / fs_;
   const ApproachParams& p = approach_[k];
+  null_flag_[k] = 0;
+  if (phase_[k] == kPhaseNull) {
+    // Held at full retraction while the engine measures the lock-in's background.
+    u_[k] = u_min_;
+    const std::int64_t window = std::max<std::int64_t>(1, samples_for(p.null_window_s, fs_));
+    const std::int64_t after = samples_for(p.null_settle_s, fs_);
+    if (timer_[k] > after && timer_[k] <= after + window) null_flag_[k] = timer_[k] == after + 1 ? 2 : 1;
+    if (--timer_[k] <= 0) {
+      phase_[k] = kPhaseExtend;
+      clip_stepping_[k] = 0;  // a step back, wait and background included, is done
+    }
+    return;
+  }
   if (phase_[k] == kPhaseExtend) {
     // A clipped channel blinds the lock-ins, and they read again only once settled: a tone read
     // before that is the clip's (mates of a tip started too close stepped back on it).
@@ -177,10 +208,20 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
     u_[k] = u_min_;
     if (--timer_[k] <= 0) {
       const bool stepped_back = phase_[k] == kPhaseCoarse && pending_step_nm_[k] < 0.0;
+      const bool after_back = stepped_back || (phase_[k] == kPhaseHoldoff && nulls(p));
       const std::int64_t wait = stepped_back && p.back_holdoff_s > 0.0 ? samples_for(p.back_holdoff_s, fs_) : 0;
-      phase_[k] = wait > 0 ? kPhaseHoldoff : kPhaseExtend;
-      timer_[k] = wait;
-      if (phase_[k] == kPhaseExtend) clip_stepping_[k] = 0;  // its step back, wait included, is done
+      if (wait > 0) {
+        phase_[k] = kPhaseHoldoff;
+        timer_[k] = wait;
+      } else if (after_back && nulls(p)) {
+        // Further away now: what the background read there was the tunnelling (settled: the wait).
+        phase_[k] = kPhaseNull;
+        timer_[k] = null_samples(p, fs_);
+      } else {
+        phase_[k] = kPhaseExtend;
+        timer_[k] = 0;
+        clip_stepping_[k] = 0;  // its step back, wait included, is done
+      }
     }
   }
 }

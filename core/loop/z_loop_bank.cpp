@@ -94,7 +94,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   pending_step_nm_ = Eigen::ArrayXd::Zero(n);
   channel_ = Eigen::ArrayXi::Zero(n);
   unclipped_run_ = Eigen::ArrayXi::Constant(n, 1 << 30);
-  clip_tried_ = clip_stepping_ = MaskArray::Zero(n);
+  clip_tried_ = clip_stepping_ = null_flag_ = MaskArray::Zero(n);
   clip_leader_.assign(1, -1);
   clip_busy_.assign(1, 0);
   error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = retract_fast_V_ = retract_step_V_ =

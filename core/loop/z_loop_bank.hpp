@@ -141,6 +141,18 @@ struct ApproachParams {
   // signal's settling: the lock-in's for tone detection (< 0, the default). 0 = none.
   double detect_holdoff_s = -1.0;
   double coarse_step_s = 5e-3;        // time one coarse step occupies
+  // Tone detection: the lock-in's background. Capacitive feedthrough of the drive (i = C dV/dt,
+  // 90 degrees from the tunnelling signal, 18 pA at 8 fF on a MEMS tip) reads as a tone with no
+  // surface in reach: above the detection threshold, tips "engaged" 34 nm away. So a tip first
+  // sits at full retraction for null_settle_s (the tone's ramp and the lock-in's settling), then
+  // its lock-in output over null_window_s is the background the engine subtracts, per volt of
+  // the tone's drive, from then on (ArrayEngine::feedthrough_null_A), and it waits null_settle_s
+  // more while the lock-in settles onto the difference. Again after every step
+  // back: a tip that started within reach read tunnelling in it, and its detection below the
+  // window steps it back. 0 = none here; the engine sets both (null_feedthrough = false: none).
+  bool null_feedthrough = true;
+  double null_settle_s = 0.0;
+  double null_window_s = 0.0;
   void validate() const;
 };
 
@@ -249,6 +261,9 @@ class ZLoopBank {
   LoopEvent last_event(Eigen::Index k) const noexcept { return static_cast<LoopEvent>(event_[k]); }
   std::int64_t event_sample(Eigen::Index k) const noexcept { return event_sample_[k]; }
   int coarse_steps_taken(Eigen::Index k) const noexcept { return coarse_steps_[k]; }
+  // Per tip, this sample: 1 while its approach measures the lock-in's background
+  // (ApproachParams::null_window_s), 2 at the window's last sample, else 0.
+  const MaskArray& null_flags() const noexcept { return null_flag_; }
   const MaskArray& modes() const noexcept { return mode_; }
   const MaskArray& statuses() const noexcept { return status_; }
   // The loop error of the last sample: 0 for a tip in no loop (withdrawn, held, approaching).
@@ -295,6 +310,7 @@ class ZLoopBank {
   Eigen::ArrayXi channel_;
   Eigen::ArrayXi unclipped_run_;  // samples since the tip's channel last clipped (capped)
   MaskArray clip_tried_, clip_stepping_;
+  MaskArray null_flag_;  // null_flags()
   std::vector<int> clip_leader_;
   std::vector<std::uint8_t> clip_busy_;
   void choose_clip_suspects(const Eigen::ArrayXd& ln_didz_A, Eigen::Index begin, Eigen::Index end) noexcept;

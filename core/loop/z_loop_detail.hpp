@@ -9,7 +9,8 @@
 namespace stmarray::loop::z_loop_detail {
 
 // Approach phases; switch-over phases; withdrawn: soft phase, rate-limited ramp.
-inline constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2, kPhaseHoldoff = 4;
+inline constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2, kPhaseHoldoff = 4,
+                               kPhaseNull = 5;
 inline constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
 inline constexpr std::uint8_t kPhaseSoft = 1, kPhaseRamp = 2;
 

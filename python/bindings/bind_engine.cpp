@@ -317,7 +317,10 @@ void bind_engine(py::module_& m) {
       .def_readwrite("max_coarse_steps", &loop::ApproachParams::max_coarse_steps)
       .def_readwrite("retract_wait_s", &loop::ApproachParams::retract_wait_s)
       .def_readwrite("detect_holdoff_s", &loop::ApproachParams::detect_holdoff_s)
-      .def_readwrite("coarse_step_s", &loop::ApproachParams::coarse_step_s);
+      .def_readwrite("coarse_step_s", &loop::ApproachParams::coarse_step_s)
+      .def_readwrite("null_feedthrough", &loop::ApproachParams::null_feedthrough)
+      .def_readwrite("null_settle_s", &loop::ApproachParams::null_settle_s)
+      .def_readwrite("null_window_s", &loop::ApproachParams::null_window_s);
   py::class_<loop::SwitchOverParams>(m, "SwitchOverParams")
       .def(py::init<>())
       .def_readwrite("settle_s", &loop::SwitchOverParams::settle_s)
@@ -418,6 +421,9 @@ void bind_engine(py::module_& m) {
       .def("engage_didz", &E::engage_didz, py::arg("tip"), py::arg("setpoint_A"))
       .def("predicted_didz_raw_A", &E::predicted_didz_raw_A, py::arg("tip"), py::arg("setpoint_A"))
       .def("tip_modulation_nm", &E::tip_modulation_nm, py::arg("tip"))
+      .def("feedthrough_null_A", &E::feedthrough_null_A, py::arg("tip"),
+           "The lock-in background subtracted from the tip's reading (A, raw amplitude, at its drive "
+           "now), measured by its tone-detecting approach at full retraction; 0 until measured.")
       .def("requested_modulation_nm", &E::requested_modulation_nm, py::arg("tip"))
       .def("channel_is_shared", &E::channel_is_shared, py::arg("tip"))
       .def("set_lateral_nm", &E::set_lateral_nm, py::arg("tip"), py::arg("x_nm"), py::arg("y_nm"))

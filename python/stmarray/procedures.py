@@ -51,7 +51,12 @@ class ArrayProcedures:
         tunnelling current, and runs at ``speed_nm_per_s`` (default and at most 400 nm/s) before
         that. A tip approaching beside mates already tunnelling on its channel ramps at the
         slow pace all the way: start it close (microns take minutes) or approach the channel's
-        tips together.
+        tips together. Before its sweep, a tone-detecting tip sits at full retraction for a few
+        lock-in settling times (~40 ms at 300 Hz) and measures what its lock-in reads with no
+        surface in reach, mostly capacitive feedthrough of its drive (18 pA at 8 fF on a MEMS tip,
+        above the detection threshold); that background is taken off its lock-in from then on,
+        scaled with the drive (``engine.feedthrough_null_A(k)``), and measured again after a step
+        back. A new tone or lock-in clears it.
 
         Every argument and every tip is checked before any tip moves: a tip that is engaged or
         busy (only withdrawn or held tips can approach) raises RuntimeError and no tip starts.

@@ -25,11 +25,12 @@ struct ArrayRig {
   std::unique_ptr<engine::ArrayEngine> eng;
 };
 
-ArrayRig make(tips::SimulatedTipBankConfig cfg, int threads = 1) {
+ArrayRig make(tips::SimulatedTipBankConfig cfg, int threads = 1, double modulation_nm = 0.0) {
   ArrayRig r;
   auto surface = std::make_shared<sim::CorrugatedSurface>(sim::CorrugatedSurface::Params{});
   r.bank = std::make_shared<tips::SimulatedTipBank>(cfg, surface);
   engine::EngineConfig ec;
+  ec.modulation_amplitude_nm = modulation_nm;  // 0: the lock-in's amplitude in volts
   ec.threads = threads;
   ec.min_tips_per_thread = ec.min_tips_per_thread_sample_by_sample = 16;
   r.eng = std::make_unique<engine::ArrayEngine>(r.bank, ec);
@@ -334,6 +335,66 @@ TEST(SharedChannel, ATipStartedInsideItsGapStepsBackAndItsMatesStillEngage) {
   for (int k = 1; k < 4; ++k) mates_steps += r.eng->loops().coarse_steps_taken(k);
   std::printf("[measured] mates' coarse steps %d (tip 0: %d)\n", mates_steps, r.eng->loops().coarse_steps_taken(0));
   EXPECT_LE(mates_steps, 1);
+}
+
+// Capacitive feedthrough of the drive (PHYSICS.md: 1-10 fF) reads as a tone with no surface in
+// reach: 13-23 pA, against a detection threshold of 8-12 pA. Unsubtracted, piezotube tips
+// "engaged" di/dz 30-34 nm from the surface and MEMS tips used up their coarse steps. Each
+// approach measures the background at full retraction and subtracts it, per volt of drive.
+struct FeedthroughCase {
+  bool mems;
+  bool null_feedthrough;
+};
+std::vector<double> approach_with_feedthrough(FeedthroughCase c, double self_F, double neighbour_F,
+                                              std::vector<double>* background_A = nullptr) {
+  tips::SimulatedTipBankConfig cfg;
+  cfg.n_tips = 3;
+  cfg.seed = 8;
+  cfg.topology = mux::ChannelTopology::shared(3, 3);
+  cfg.initial_gap_nm = 40.0;
+  if (c.mems) cfg.actuator = sim::ZActuatorParams::mems();
+  cfg.crosstalk.self_capacitance_F = self_F;
+  cfg.crosstalk.neighbour_capacitance_F = neighbour_F;
+  ArrayRig r = make(cfg, 1, 0.05);  // Python's default modulation
+  mux::FrequencyPlanRequest req = r.eng->frequency_plan_request();
+  req.band_lo_hz = 5e3;
+  req.band_hi_hz = 15e3;
+  r.eng->apply_frequency_plan(mux::plan_frequencies(req));
+  loop::ApproachParams p;
+  p.null_feedthrough = c.null_feedthrough;
+  r.eng->begin_approach({0, 1, 2}, 0.5e-9, -2.5, {p});
+  engine::RunControl ctl;
+  ctl.until_idle = true;
+  r.eng->run_seconds(30.0, ctl);
+  r.eng->run_seconds(0.2);  // the loops settle
+  const engine::TraceRecorder rec = run_recorded(*r.eng, 0.1, 1000);
+  std::vector<double> gap;  // mean over 0.1 s; NaN: not in di/dz
+  for (int k = 0; k < 3; ++k) {
+    double sum = 0.0;
+    for (std::int64_t b = 0; b < rec.n_blocks(); ++b) sum += rec.gap_nm[static_cast<std::size_t>(b * 3 + k)];
+    const double mean = sum / static_cast<double>(rec.n_blocks());
+    gap.push_back(r.eng->loops().mode(k) == loop::ZMode::constant_didz ? mean : std::nan(""));
+    if (background_A) background_A->push_back(r.eng->feedthrough_null_A(k));
+  }
+  return gap;
+}
+
+TEST(SharedChannel, FeedthroughIsMeasuredAtFullRetractionAndSubtracted) {
+  for (bool mems : {false, true}) {
+    const std::vector<double> clean = approach_with_feedthrough({mems, true}, 0.0, 0.0);
+    std::vector<double> background;
+    const std::vector<double> gap = approach_with_feedthrough({mems, true}, 10e-15, 4e-15, &background);
+    const std::vector<double> raw = approach_with_feedthrough({mems, false}, 10e-15, 4e-15);
+    int raw_wrong = 0;
+    for (int k = 0; k < 3; ++k) {
+      std::printf("[measured] %s tip %d: gap %.4f nm (no feedthrough %.4f), background %.2f pA; unsubtracted %.2f nm\n",
+                  mems ? "MEMS" : "piezotube", k, gap[k], clean[k], background[k] * 1e12, raw[k]);
+      EXPECT_NEAR(gap[k], clean[k], 0.005) << "tip " << k;
+      EXPECT_GT(background[k], 0.5e-12) << "tip " << k;
+      raw_wrong += !(raw[k] < 2.0);  // NaN (not engaged) or engaged far off
+    }
+    EXPECT_GE(raw_wrong, 1) << "the case must need the subtraction";
+  }
 }
 
 TEST(ArrayEngine, OnlyAnActuatorWhoseSensitivityVariesGetsAGainSchedule) {

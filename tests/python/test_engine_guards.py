@@ -188,5 +188,5 @@ def test_a_held_mate_counts_with_the_current_it_held_not_its_old_set_point():
     a.run(0.3)
     a.tips[0].hold()
     assert e.held_current_A(0) == pytest.approx(3.5e-9, rel=1e-6)
-    with pytest.raises(ValueError, match="plus 4.5e-09 A of its channel mates'"):
+    with pytest.raises(ValueError, match=r"plus 4\.5\d*e-09 A of its channel mates'"):  # not 1.5e-09
         a.tips[1].didz_setpoint_A = 2.5e-9 * raw_per_A

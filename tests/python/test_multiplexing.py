@@ -470,17 +470,24 @@ def test_a_held_tunnelling_tip_approached_again_engages_at_the_surface_not_where
     assert abs(a.bank.gap_nm[0] - held_gap) < 0.05
 
 
-def test_a_retune_ends_a_fading_tone_instead_of_playing_it_at_the_new_frequency():
-    # The fade runs on the tip's oscillator: retuned to 4 kHz (the piezotube's resonance) within
-    # its 5 ms, a 58 mV fade from 23.7 kHz drove the tip 12 nm into the surface and blinded all
-    # seven mates.
+def test_a_held_tip_is_not_retuned_while_its_tone_fades_and_is_retuned_cleanly_after():
+    # The fade runs on the tip's oscillator: carried to 4 kHz (the piezotube's resonance) within
+    # its 5 ms, a 58 mV fade from 23.7 kHz drove the tip 12 nm into the surface; ended at the
+    # retune instead, the cut rang the tip 0.25-0.28 nm closer, and by the oscillators' phases
+    # then its current clipped the preamp and blinded all seven mates.
     a = _eight_tones_above_the_resonance()
     a.tips[6].hold()
     a.tips[6].modulation_nm = 0.0
     a.run(0.001, decimation=10)
+    before = a.tips[6].frequency_hz
+    with pytest.raises(RuntimeError, match=r"tip 6: cannot change its modulation frequency while its tone is "
+                                           r"still fading out \(4 ms left\)"):
+        a.tips[6].frequency_hz = 4000.0
+    assert a.tips[6].frequency_hz == before
+    a.run(0.004, decimation=10)
     a.tips[6].frequency_hz = 4000.0
     rec = a.run(0.05, decimation=10)
-    assert rec.gap_nm[6].min() > 0.5
+    assert rec.gap_nm[6].min() > 0.85
     assert [a.tips[k].status for k in range(8) if k != 6] == ["tracking"] * 7
 
 
@@ -517,3 +524,26 @@ def test_a_sounding_tone_cannot_be_retuned_onto_an_engaged_mates_tone():
     with pytest.raises(ValueError, match=r"tip 1's tone too.*tip 1 is constant_didz"):
         a.engine.hold(0, True)
     assert a.tips[0].mode == "withdrawn"
+
+
+@pytest.mark.parametrize("actuator,capacitance", [("mems", dict(self_capacitance_F=8e-15)),
+                                                  ("piezotube", dict(self_capacitance_F=10e-15)),
+                                                  ("mems", dict(self_capacitance_F=4e-15, neighbour_capacitance_F=4e-15))])
+def test_capacitive_feedthrough_is_taken_off_the_tone_before_it_detects_anything(actuator, capacitance):
+    # Feedthrough of the drive (PHYSICS.md: 1-10 fF) read 13-23 pA with no surface in reach,
+    # above the detection threshold: MEMS tips used up their 40 coarse steps 39 nm from the
+    # surface, piezotube tips reported "tracking" 30-34 nm away. Each approach now measures the
+    # lock-in's background at full retraction and takes it off.
+    def engaged(**kw):
+        a = sa.Array.simulated(n_tips=3, actuator=actuator, channels="shared", tips_per_channel=3, seed=8,
+                               initial_gap_nm=40.0, **kw)
+        a.plan_frequencies(band_hz=(5e3, 15e3))
+        report = a.approach(progress=False)
+        rec = a.run(0.1, progress=False)
+        return a, report, rec.gap_nm.mean(axis=1)
+
+    _, _, clean = engaged()
+    a, report, gaps = engaged(**capacitance)
+    assert report.engaged == [True] * 3 and report.coarse_steps == [0, 0, 0]
+    assert np.abs(gaps - clean).max() < 2e-3, (gaps, clean)
+    assert min(a.engine.feedthrough_null_A(k) for k in range(3)) > 1e-12
