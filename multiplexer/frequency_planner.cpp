@@ -41,8 +41,23 @@ std::string fmt(double v, int precision = 4) {
 }  // namespace
 
 void FrequencyPlanRequest::validate() const {
-  if (tips_per_channel < 1 || tips_per_channel > 256) {
-    bad("tips_per_channel", tips_per_channel, "it must lie in 1..256");
+  if (tips_per_channel < 1 || tips_per_channel > kMaxTonesPerChannel) {
+    bad("tips_per_channel", tips_per_channel, "it must lie in 1.." + std::to_string(kMaxTonesPerChannel));
+  }
+  // Channels of k tips need k tones at least; the largest channel's are the request's.
+  for (std::size_t k = 1; k <= tones_for_tips.size(); ++k) {
+    if (tones_for_tips[k - 1] < static_cast<int>(k)) {
+      throw std::invalid_argument("FrequencyPlanRequest: tones_for_tips[" + std::to_string(k - 1) + "] = " +
+                                  std::to_string(tones_for_tips[k - 1]) + " is invalid; channels of " +
+                                  std::to_string(k) + " tips need at least " + std::to_string(k) + " tones");
+    }
+  }
+  if (!tones_for_tips.empty() && tones_for_tips.back() != tips_per_channel) {
+    throw std::invalid_argument(
+        "FrequencyPlanRequest: tones_for_tips ends with " + std::to_string(tones_for_tips.back()) +
+        ", not tips_per_channel = " + std::to_string(tips_per_channel) +
+        "; its last entry is the tones the largest channel's " + std::to_string(tones_for_tips.size()) +
+        " tips need (clear tones_for_tips for tips_per_channel to count tips)");
   }
   if (!(std::isfinite(sample_rate_hz) && sample_rate_hz > 0.0)) {
     bad("sample_rate_hz", sample_rate_hz, "it must be finite and > 0");

@@ -43,6 +43,7 @@
 // highest LPF cutoff (and loop bandwidth) this spacing would still allow.
 
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -51,8 +52,11 @@
 
 namespace stmarray::mux {
 
+// The most tones per channel a request may ask for.
+inline constexpr int kMaxTonesPerChannel = 256;
+
 struct FrequencyPlanRequest {
-  int tips_per_channel = 4;
+  int tips_per_channel = 4;  // tones per channel: 1..kMaxTonesPerChannel
   double band_lo_hz = 2000.0;
   double band_hi_hz = 9000.0;
   int lpf_order = 8;
@@ -78,6 +82,15 @@ struct FrequencyPlanRequest {
   // tips' currents linearly, so products exist only through crosstalk, and ArrayEngine sets the
   // mechanical coupling times the most neighbours a tip has (0 without crosstalk).
   double intermod_level = 1.0;
+  // Tips, when a channel needs more tones than it has tips (ArrayEngine::frequency_plan_request:
+  // grid neighbours must differ, or a tone set per colour of the channel adjacency):
+  // tones_for_tips[k - 1] is the tones channels of k tips need, k = 1 .. the largest channel's
+  // tips (the last entry is tips_per_channel), and tones_reason says why, for the message
+  // ("with disjoint_neighbour_channels"). A refusal then states its counts in tips, each one
+  // the planner accepted (InfeasiblePlan::largest_feasible_tips_per_channel). Empty:
+  // tips_per_channel counts tips.
+  std::vector<int> tones_for_tips;
+  std::string tones_reason;
   // Throws std::invalid_argument naming the bad field and the valid range.
   void validate() const;
 };
@@ -142,13 +155,20 @@ struct PlanChange {
 // for one more), and what to change: every value it offers is one of suggested_changes(), each
 // of which plan_frequencies was seen to accept (applied alone, everything else as requested)
 // before it was offered; a knob for which no value in a sane range was accepted is named as
-// not helping on its own.
+// not helping on its own. With tones_for_tips the message counts tips: the largest tip count
+// whose tones the planner accepts, largest_feasible_tips_per_channel.
 class InfeasiblePlan : public std::invalid_argument {
  public:
   InfeasiblePlan(const std::string& message, int requested_count, int largest_feasible_count,
-                 double best_rejection_db, std::vector<PlanChange> suggested_changes = {});
+                 double best_rejection_db, std::vector<PlanChange> suggested_changes = {},
+                 std::optional<int> largest_feasible_tips_per_channel = std::nullopt);
+  // Tones per channel.
   int requested_count() const noexcept { return requested_; }
   int largest_feasible_count() const noexcept { return largest_; }
+  // For a request with tones_for_tips: the most tips per channel k whose tones (tones_for_tips[k - 1],
+  // at most largest_feasible_count) the planner accepts, 0 if none. nullopt otherwise (the counts
+  // above are tips then).
+  std::optional<int> largest_feasible_tips_per_channel() const noexcept { return largest_tips_; }
   // Best rejection found for the requested count (-inf when spacing alone rules it out).
   double best_rejection_db() const noexcept { return best_db_; }
   // In the order the message names them; fewer tips (largest_feasible_count) is not repeated.
@@ -156,6 +176,7 @@ class InfeasiblePlan : public std::invalid_argument {
 
  private:
   int requested_, largest_;
+  std::optional<int> largest_tips_;
   double best_db_;
   // Shared so that copying the exception (as throw and catch may) cannot throw.
   std::shared_ptr<const std::vector<PlanChange>> changes_;

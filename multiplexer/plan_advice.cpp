@@ -290,14 +290,18 @@ PlanAdvice advise_plan_changes(const FrequencyPlanRequest& r, int largest, doubl
   }
 
   std::ostringstream t;
-  const int n = r.tips_per_channel;
+  // With tones_for_tips, the tips the channels hold (largest counts tips then).
+  const std::size_t tips = r.tones_for_tips.size();
+  const std::string wanted =
+      tips == 0 ? std::to_string(r.tips_per_channel)
+                : std::to_string(tips) + (tips == 1 ? " tip per channel" : " tips per channel");
   const std::string fewer =
       largest >= 1 ? "put fewer tips on each channel (at most " + std::to_string(largest) + ")"
                    : "no count of tips per channel fits as it is";
   if (offers.empty()) {
-    t << "To fit " << n << ": no single change tried here is accepted by the planner; " << fewer << ".";
+    t << "To fit " << wanted << ": no single change tried here is accepted by the planner; " << fewer << ".";
   } else {
-    t << "To fit " << n << ", any one of these (each accepted by the planner with everything else "
+    t << "To fit " << wanted << ", any one of these (each accepted by the planner with everything else "
       << "as requested): ";
     for (const std::string& o : offers) t << o << "; ";
     t << (largest >= 1 ? "or " : "") << fewer << ".";

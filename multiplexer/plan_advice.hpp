@@ -33,7 +33,8 @@ struct PlanAdvice {
   std::string text;                 // "To fit N, any one of: ... ." and what does not help
 };
 
-// Advice for a request the planner refused. largest: the largest count that fits (0 if none);
+// Advice for a request the planner refused. largest: the largest count that fits (0 if none), in
+// tips per channel for a request with tones_for_tips (whose text then counts tips), else tones;
 // cutoff_hint_hz / rejection_hint_db: a first guess for the cutoff and the rejection the count
 // needs, or NaN (tried first when it lies on the right side of the request; never offered
 // without being accepted).

@@ -6,8 +6,11 @@
 #include <limits>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <sstream>
+#include <string>
 #include <utility>
+#include <vector>
 
 #include "multiplexer/plan_advice.hpp"
 #include "multiplexer/plan_search.hpp"
@@ -15,10 +18,12 @@
 namespace stmarray::mux {
 
 InfeasiblePlan::InfeasiblePlan(const std::string& message, int requested_count, int largest_feasible_count,
-                               double best_rejection_db, std::vector<PlanChange> suggested_changes)
+                               double best_rejection_db, std::vector<PlanChange> suggested_changes,
+                               std::optional<int> largest_feasible_tips_per_channel)
     : std::invalid_argument(message),
       requested_(requested_count),
       largest_(largest_feasible_count),
+      largest_tips_(largest_feasible_tips_per_channel),
       best_db_(best_rejection_db),
       changes_(std::make_shared<const std::vector<PlanChange>>(std::move(suggested_changes))) {}
 
@@ -36,6 +41,23 @@ bool accepts(const FrequencyPlanRequest& r, PlanCheck check) {
   } catch (const std::invalid_argument&) {
     return false;  // an invalid value
   }
+}
+
+// The most tips per channel whose tones the decision accepts, given that it accepts `largest`
+// tones and refuses one more (0 if none). Tones do not grow evenly with tips (channels of 4 tips
+// on a 5-column grid touch two others, need 3 sets, 12 tones, where 6 tips need 2 sets, 12 too),
+// so each count is checked for its own tones, none above `largest`.
+int largest_tips(const FrequencyPlanRequest& r, int largest) {
+  const std::vector<int>& tones = r.tones_for_tips;
+  for (int k = static_cast<int>(tones.size()) - 1; k >= 1; --k) {
+    const int t = tones[static_cast<std::size_t>(k - 1)];
+    if (t <= largest && (t == largest || decide_plan(r, t).accepted)) return k;
+  }
+  return 0;
+}
+
+std::string counted(int n, const char* one, const char* many) {
+  return std::to_string(n) + (n == 1 ? one : many);
 }
 
 }  // namespace
@@ -59,9 +81,15 @@ void refuse_plan(const FrequencyPlanRequest& request, const PlanDecision& decisi
   const double fs = request.sample_rate_hz;
   std::ostringstream m;
   m << std::setprecision(4);
-  const char* tones_word = n == 1 ? " tone" : " tones";
-  m << "plan_frequencies: cannot place " << n << tones_word << " per channel in [" << request.band_lo_hz
-    << ", " << request.band_hi_hz << "] Hz";
+  // With tones_for_tips the counts a reader can change are tips; the tones explain them.
+  const bool in_tips = !request.tones_for_tips.empty();
+  const int tips = static_cast<int>(request.tones_for_tips.size());
+  m << "plan_frequencies: cannot place " << counted(n, " tone", " tones") << " per channel";
+  if (in_tips) {
+    m << " (channels of " << counted(tips, " tip", " tips") << " need " << n
+      << (request.tones_reason.empty() ? "" : " " + request.tones_reason) << ")";
+  }
+  m << " in [" << request.band_lo_hz << ", " << request.band_hi_hz << "] Hz";
   if (request.actuator_resonance_hz > 0.0) {
     m << " clear of the actuator resonance " << request.actuator_resonance_hz << " Hz (+-"
       << request.resonance_guard_hz << (request.resonance_guard_2f ? " Hz, for f and 2f)" : " Hz)");
@@ -88,7 +116,32 @@ void refuse_plan(const FrequencyPlanRequest& request, const PlanDecision& decisi
   } else {
     m << "The best arrangement found reaches " << best_db << " dB (closest interferer " << f.d << " Hz). ";
   }
-  m << "Largest count that fits with these settings: " << largest << ". ";
+  const int fit = in_tips ? largest_tips(request, largest) : largest;
+  if (in_tips) {
+    // tones(k): the tones channels of k tips need.
+    auto tones = [&](int k) { return request.tones_for_tips[static_cast<std::size_t>(k - 1)]; };
+    auto need = [&](int k) { return counted(k, " tip needs ", " tips need ") + std::to_string(tones(k)); };
+    m << "Largest count that fits with these settings: " << counted(fit, " tip", " tips") << " per channel (";
+    if (fit >= 1) {
+      m << counted(tones(fit), " tone", " tones");
+      if (tones(fit) < largest) {
+        m << "; up to " << largest << " fit";
+        if (fit + 1 < tips && tones(fit + 1) > largest) m << ", " << need(fit + 1);
+      }
+      // Fewer tips can need more tones (another colouring): say so rather than imply they fit.
+      std::string more;
+      for (int k = 1; k < fit; ++k) {
+        if (tones(k) > largest) more += (more.empty() ? "; " : ", ") + need(k);
+      }
+      if (!more.empty()) m << more << ", more than fit";
+    } else {
+      m << (largest >= 1 ? counted(largest, " tone fits", " tones fit") : "no tone fits");
+      if (largest >= 1 && tones(1) > largest) m << "; " << need(1);
+    }
+    m << "). ";
+  } else {
+    m << "Largest count that fits with these settings: " << largest << ". ";
+  }
   // A first guess for the cutoff the count needs: the best spacing found, or
   // the spacing bound (offset_for_rejection scales as tan(pi d / fs) = ratio *
   // tan(pi fc / fs)). Only a guess: the advice offers nothing the planner has
@@ -98,9 +151,10 @@ void refuse_plan(const FrequencyPlanRequest& request, const PlanDecision& decisi
   const double fc_hint = d_avail > 0.0 && ratio > 0.0
                              ? fs / kPi * std::atan(std::tan(kPi * d_avail / fs) / ratio)
                              : std::numeric_limits<double>::quiet_NaN();
-  const PlanAdvice advice = advise_plan_changes(request, largest, fc_hint, best_db, accepts);
+  const PlanAdvice advice = advise_plan_changes(request, fit, fc_hint, best_db, accepts);
   m << advice.text;
-  throw InfeasiblePlan(m.str(), n, largest, best_db, advice.changes);
+  throw InfeasiblePlan(m.str(), n, largest, best_db, advice.changes,
+                       in_tips ? std::optional<int>(fit) : std::nullopt);
 }
 
 }  // namespace stmarray::mux

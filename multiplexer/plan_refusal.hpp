@@ -8,6 +8,11 @@
 // more; plan_frequencies goes through the same decision, so it accepts that
 // count too. The decision is not proven monotone in the count (the search is
 // heuristic), so a smaller count than the one stated may, rarely, be refused.
+//
+// With tones_for_tips (a channel needs more tones than it has tips) the message counts tips: the
+// most tips per channel whose tones are at most that count and which the decision accepts
+// (tones do not grow evenly with tips: a smaller tip count may need more tones, and the message
+// names those). largest_feasible_count still counts tones.
 
 #include "multiplexer/frequency_planner.hpp"
 #include "multiplexer/plan_decision.hpp"

@@ -20,7 +20,8 @@ std::vector<int> channel_colours(const ChannelTopology& topology, const Neighbou
   n_colours = 1;
   std::vector<char> taken;
   for (Eigen::Index c = 0; c < n_ch; ++c) {
-    taken.assign(static_cast<std::size_t>(n_ch) + 1, 0);
+    // Colours so far are below n_colours, so one more is always free (O(tips), not O(channels^2)).
+    taken.assign(static_cast<std::size_t>(n_colours) + 1, 0);
     for (int k : topology.tips_on(c))
       for (int q : around(neighbours, k)) {
         const int d = topology.channel_of(q);

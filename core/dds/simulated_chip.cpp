@@ -163,6 +163,8 @@ std::vector<double> SimulatedChipSpec::tone_plan_hz(mux::FrequencyPlanRequest re
   req.tips_per_channel = mux::tones_needed(chip_topology(),
                                            tips::grid_neighbours(0, n_tips_total, grid_cols_resolved()),
                                            false);
+  req.tones_for_tips.clear();  // the node's own, not the chip's
+  req.tones_reason.clear();
   req.band_lo_hz = band_lo_hz;
   req.band_hi_hz = band_hi_hz;
   req.lpf_order = lock_in.lpf_order;

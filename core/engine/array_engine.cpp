@@ -413,7 +413,21 @@ mux::Neighbours ArrayEngine::neighbour_lists() const {
 
 mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neighbour_channels) const {
   mux::FrequencyPlanRequest r;
-  r.tips_per_channel = mux::tones_needed(bank_->topology(), neighbour_lists(), disjoint_neighbour_channels);
+  const mux::Neighbours nb = neighbour_lists();
+  const mux::ChannelTopology& topo = bank_->topology();
+  r.tips_per_channel = mux::tones_needed(topo, nb, disjoint_neighbour_channels);
+  // More tones than tips: a refusal then counts tips, fewer per channel meaning shared(n, k) (as
+  // Array.simulated builds them), each k with the tones its own colouring needs. Past the
+  // planner's most tones the request is invalid anyway.
+  const auto per = static_cast<int>(topo.max_tips_per_channel());
+  if (r.tips_per_channel != per && r.tips_per_channel <= mux::kMaxTonesPerChannel) {
+    for (int k = 1; k < per; ++k)
+      r.tones_for_tips.push_back(
+          mux::tones_needed(mux::ChannelTopology::shared(n_, k), nb, disjoint_neighbour_channels));
+    r.tones_for_tips.push_back(r.tips_per_channel);
+    r.tones_reason = disjoint_neighbour_channels ? "with disjoint_neighbour_channels"
+                                                 : "so that grid neighbours get different tones";
+  }
   r.sample_rate_hz = fs_;
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();
   // Every 2f kept clear, whatever the actuator: an electrostatic one pushes at 2f (the V^2 law),
@@ -426,7 +440,7 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
       49.0, nominal_two_kappa_per_nm() * tip_mod_nm_.maxCoeff());
   // Products need a second tone on a junction: a neighbour's, through the mechanical coupling.
   std::size_t most = 0;
-  for (Eigen::Index k = 0; k < n_; ++k) most = std::max(most, bank_->neighbours(k).size());
+  for (const std::vector<int>& around : nb) most = std::max(most, around.size());
   r.intermod_level = std::min(1.0, bank_->mechanical_coupling() * static_cast<double>(most));
   return r;
 }

@@ -34,6 +34,8 @@ void bind_planner(py::module_& m) {
       .def_readwrite("comb_base_hz", &R::comb_base_hz)
       .def_readwrite("modulation_depth", &R::modulation_depth)
       .def_readwrite("intermod_level", &R::intermod_level)
+      .def_readwrite("tones_for_tips", &R::tones_for_tips)
+      .def_readwrite("tones_reason", &R::tones_reason)
       .def("validate", &R::validate);
 
   using P = mux::FrequencyPlan;
@@ -57,7 +59,8 @@ void bind_planner(py::module_& m) {
       .def("describe", &P::describe)
       .def("__repr__", &P::describe);
 
-  // InfeasiblePlan -> stmarray.InfeasiblePlanError (a ValueError) carrying the counts.
+  // InfeasiblePlan -> stmarray.InfeasiblePlanError (a ValueError) carrying the counts (tones per
+  // channel; largest_feasible_tips_per_channel in tips, where they differ).
   static py::exception<mux::InfeasiblePlan> infeasible(m, "InfeasiblePlanError", PyExc_ValueError);
   py::register_exception_translator([](std::exception_ptr p) {
     try {
@@ -66,6 +69,9 @@ void bind_planner(py::module_& m) {
       py::object err = py::handle(infeasible.ptr())(e.what());
       err.attr("requested_count") = e.requested_count();
       err.attr("largest_feasible_count") = e.largest_feasible_count();
+      // Only where tones are not tips (FrequencyPlanRequest::tones_for_tips).
+      if (const std::optional<int> tips = e.largest_feasible_tips_per_channel())
+        err.attr("largest_feasible_tips_per_channel") = *tips;
       err.attr("best_rejection_db") = e.best_rejection_db();
       // {FrequencyPlanRequest field: value}, each accepted by the planner when applied alone;
       // whole-number fields as int, periodic_comb as bool.

@@ -345,10 +345,15 @@ class Array(ArrayProcedures, ArrayRunning):
         ``resonance_guard_2f=False`` lets 2f sit on the resonance. The resonance counts where
         sampling shows it: above Nyquist, at its alias (fs - f_res for fs/2 < f_res < fs).
         ``lpf_kind`` is "butterworth" or "rc_cascade". Raises
-        :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` when the
-        request cannot fit, and ``suggested_changes``: {FrequencyPlanRequest field: value}, each
-        of which the planner accepted applied alone (``band_lo_hz`` / ``band_hi_hz`` are the ends
-        of ``band_hz``); the message names them and the knobs that do not help. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
+        :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` (tones per
+        channel) when the request cannot fit, and ``suggested_changes``: {FrequencyPlanRequest
+        field: value}, each of which the planner accepted applied alone (``band_lo_hz`` /
+        ``band_hi_hz`` are the ends of ``band_hz``); the message names them and the knobs that do
+        not help. Where a channel needs more tones than it has tips (disjoint sets, or 2 tones for
+        dedicated channels with neighbours) the message counts tips, and
+        ``largest_feasible_tips_per_channel`` is the most tips per channel (``tips_per_channel``
+        of :meth:`simulated`, each count with the tones its own channels need) the planner
+        accepted. Returns the :class:`FrequencyPlan` (tones, guaranteed rejection in dB,
         the loop bandwidth and scan speed the LPF allows) and, with ``apply``, configures the
         oscillators, lock-ins, notches and loop gains accordingly; each tip's modulation voltage is rescaled
         so its modulation at the tip stays what it was, up to the 0.1 V the DAC leaves for it (a
@@ -422,11 +427,7 @@ class Array(ArrayProcedures, ArrayRunning):
         req.resonance_guard_hz = (max(500.0, req.lpf_cutoff_hz) if resonance_guard_hz is None
                                   else _real("resonance_guard_hz", resonance_guard_hz))
         req.resonance_guard_2f = _flag("resonance_guard_2f", resonance_guard_2f)
-        try:
-            plan = _core.plan_frequencies(req)
-        except _core.InfeasiblePlanError as e:
-            self._refusal_in_tips(e, req.tips_per_channel)
-            raise
+        plan = _core.plan_frequencies(req)
         if apply:
             before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
@@ -446,22 +447,6 @@ class Array(ArrayProcedures, ArrayRunning):
                     "responding less there. Their di/dz set-points follow the smaller modulation; a band "
                     "closer to the actuator's resonance (but clear of its guard) keeps it", stacklevel=2)
         return plan
-
-    def _refusal_in_tips(self, e, tones: int) -> None:
-        """A refusal counts tones per channel; with disjoint tone sets on neighbouring channels a
-        channel needs more tones than it has tips: say so, and how many tips would fit."""
-        topo = self.bank.topology
-        most = max(len(topo.tips_on(c)) for c in range(topo.n_channels))
-        if tones <= most:
-            return
-        sets = tones / most
-        fit = int(e.largest_feasible_count // sets)
-        e.largest_feasible_tips_per_channel = fit
-        note = (f" (In tips: with disjoint_neighbour_channels the largest channel's {most} tips need "
-                f"{tones} tones, {sets:g} disjoint sets, so {e.largest_feasible_count} tones per channel "
-                f"hold at most {fit} tips per channel; largest_feasible_count and tips_per_channel above "
-                f"count tones.)")
-        e.args = (str(e.args[0]) + note,) + tuple(e.args[1:])
 
     # ------------------------------------------------------------------ scanning (core/scan)
     def scan(
