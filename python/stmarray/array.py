@@ -395,6 +395,11 @@ class Array(ArrayProcedures, ArrayRunning):
           their time constants: for tens of ms the mates move more than the bound (fm to pm).
           Where an undithered ADC sets the bound (``noise=False``), its error is a zero-mean
           fluctuation: 3 of 10 means over 0.25 s fell up to 7 dB short of it, every 2 s mean met it.
+          With noise on (the default), removing a tone also changes the noise a mate reads, so a
+          comparison of means needs a window long enough that the noise in the mean lies below the
+          bound: one tone removed from a 4-tip channel (loops held, twin arrays) moved a mate's
+          0.25 s mean by -77.1 and -78.7 dB in 2 of 10 seeds against a -78.8 dB bound, every 1 s
+          mean met it; with noise off every such change lay below -160 dB.
         """
         band = None if isinstance(band_hz, (str, bytes)) or not isinstance(band_hz, Iterable) else list(band_hz)
         if band is None or len(band) != 2:
