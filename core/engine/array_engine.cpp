@@ -249,19 +249,6 @@ bool same_lock_in(const mux::LockInParams& a, const mux::LockInParams& b) {
 }
 }  // namespace
 
-void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what) const {
-  // A fade runs on the tip's oscillator, so a retune ends it, and cut short it steps the
-  // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
-  // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
-  // actuators are coupled and its ringing shakes its neighbours.
-  if (fade_V_[tip] == 0.0 || std::abs(fade_V_[tip]) < fade_step_V_[tip]) return;  // or under a sample's step left
-  if (loops_.mode(tip) == loop::ZMode::withdrawn && bank_->mechanical_coupling() == 0.0) return;
-  const double left_s = std::abs(fade_V_[tip]) / std::max(fade_step_V_[tip], 1e-300) / fs_;
-  throw std::logic_error(tip_msg(tip, std::string("cannot ") + what + " while its tone is still fading out (" +
-                                          num_text(1e3 * left_s) + " ms left): a retune would cut the fade "
-                                          "short and step the command; run the array that long first"));
-}
-
 void ArrayEngine::require_retunable(Eigen::Index tip, const char* what) const {
   // Retuning restarts the tip's lock-in (its filters start from zero) and rebuilds the notches
   // of its channel (their state restarts too). A loop fed by either would lose its signal for a

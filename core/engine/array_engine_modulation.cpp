@@ -151,6 +151,19 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   requested_mod_nm_[tip] = tip_mod_nm_[tip];
 }
 
+void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what) const {
+  // A fade runs on the tip's oscillator, so a retune ends it, and cut short it steps the
+  // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
+  // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
+  // actuators are coupled and its ringing shakes its neighbours.
+  if (fade_V_[tip] == 0.0 || std::abs(fade_V_[tip]) < fade_step_V_[tip]) return;  // or under a sample's step left
+  if (loops_.mode(tip) == loop::ZMode::withdrawn && bank_->mechanical_coupling() == 0.0) return;
+  const double left_s = std::abs(fade_V_[tip]) / std::max(fade_step_V_[tip], 1e-300) / fs_;
+  throw std::logic_error(tip_msg(tip, std::string("cannot ") + what + " while its tone is still fading out (" +
+                                          num_text(1e3 * left_s) + " ms left): a retune would cut the fade "
+                                          "short and step the command; run the array that long first"));
+}
+
 void ArrayEngine::retune_tone(Eigen::Index tip, double frequency_hz) {
   // The fade of an earlier tone runs on the tip's oscillator: carried to the new frequency, a
   // 58 mV fade at 23.7 kHz became 58 mV at the 4 kHz resonance and drove the tip 12 nm into

@@ -214,7 +214,7 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
         phase_[k] = kPhaseHoldoff;
         timer_[k] = wait;
       } else if (after_back && nulls(p)) {
-        // Further away now: what the background read there was the tunnelling (settled: the wait).
+        // Measured again further away: a tip that started within reach read tunnelling in it.
         phase_[k] = kPhaseNull;
         timer_[k] = null_samples(p, fs_);
       } else {
