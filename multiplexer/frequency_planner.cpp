@@ -97,7 +97,7 @@ void FrequencyPlanRequest::validate() const {
     // mechanical crosstalk, its neighbours) Q times harder.
     bad("resonance_guard_hz", resonance_guard_hz,
         "it must be > 0 with an actuator resonance (" + fmt(actuator_resonance_hz, 10) +
-            " Hz); to plan without the resonance, set actuator_resonance_hz = 0");
+            " Hz): a tone on the resonance drives the tip Q times harder");
   } else if (actuator_resonance_hz > 0.0 && resonance_guard_hz < lpf_cutoff_hz && lpf_cutoff_hz >= fc_min) {
     // Closer, the resonance sits in the tone's lock-in passband: the thermal motion it rings up
     // is read as di/dz (a tone 116 Hz from a MEMS resonance read with 17 % noise).

@@ -500,6 +500,12 @@ class ArrayEngine {
   // tip's drive, which falls by a third within 2 ms of leaving full retraction, ran ahead of
   // the reading and read as a tone of its own.
   Eigen::ArrayXd null_x_, null_y_, null_sum_x_, null_sum_y_, null_sum_drive_;
+  // The window's first half apart, to check the background is steady: its halves must agree
+  // within null_tolerance_ (X, Y units: 5 % of the detection threshold), or it is measured again
+  // (up to kNullRetries times).
+  static constexpr int kNullRetries = 4;
+  Eigen::ArrayXd null_half_x_, null_half_y_, null_half_drive_, null_tolerance_;
+  Eigen::ArrayXi null_count_, null_half_, null_retries_;
   MaskArray null_on_, null_clipped_;
   double tone_drive_V(Eigen::Index tip) const;  // the tone's amplitude on the command now (V)
   void measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept;

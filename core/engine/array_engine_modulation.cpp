@@ -15,7 +15,7 @@ namespace stmarray::engine {
 void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::optional<double> amplitude) {
   check_idle(tip, "set_modulation");
   const bool keep_amplitude = !amplitude.has_value();
-  if (!keep_amplitude && !(*amplitude >= 0.0))
+  if (!keep_amplitude && (!(*amplitude >= 0.0) || std::signbit(*amplitude)))
     throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
                                                  num_text(kModulationHeadroom_V) + "] V, got " +
                                                  num_text(*amplitude) + " (leave it out to keep the present one)"));
@@ -156,9 +156,16 @@ void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what) const {
   // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
   // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
   // actuators are coupled and its ringing shakes its neighbours.
-  if (fade_V_[tip] == 0.0 || std::abs(fade_V_[tip]) < fade_step_V_[tip]) return;  // or under a sample's step left
   if (loops_.mode(tip) == loop::ZMode::withdrawn && bank_->mechanical_coupling() == 0.0) return;
-  const double left_s = std::abs(fade_V_[tip]) / std::max(fade_step_V_[tip], 1e-300) / fs_;
+  // A tone switched off (hold, withdraw) since the last sample starts its fade at the next
+  // sample or the one after (stages::command reads the loops' last decision).
+  const bool switched_off = (modulation_on_[tip] != 0 && !loops_.modulates(tip)) ||
+                            (modulation_on_[tip] == 0 && was_on_[tip] != 0.0);
+  const bool starts = switched_off && envelope_[tip] * modulation_V_[tip] > 0.0;
+  const double fade = starts ? envelope_[tip] * modulation_V_[tip] + fade_V_[tip] : fade_V_[tip];
+  const double step = starts ? std::abs(fade) * ramp_step_ : fade_step_V_[tip];
+  if (fade == 0.0 || std::abs(fade) < step) return;  // or under a sample's step left
+  const double left_s = std::abs(fade) / std::max(step, 1e-300) / fs_;
   throw std::logic_error(tip_msg(tip, std::string("cannot ") + what + " while its tone is still fading out (" +
                                           num_text(1e3 * left_s) + " ms left): a retune would cut the fade "
                                           "short and step the command; run the array that long first"));
@@ -246,8 +253,8 @@ double ArrayEngine::feedthrough_null_A(Eigen::Index tip) const {
 }
 
 void ArrayEngine::clear_null(Eigen::Index tip) {
-  null_x_[tip] = null_y_[tip] = 0.0;
-  null_on_[tip] = 0;
+  null_x_[tip] = null_y_[tip] = null_sum_x_[tip] = null_sum_y_[tip] = null_sum_drive_[tip] = 0.0;
+  null_on_[tip] = null_clipped_[tip] = 0;
 }
 
 void ArrayEngine::measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept {
@@ -258,18 +265,41 @@ void ArrayEngine::measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept {
   const double* y = lock_in_.y().data();
   for (Eigen::Index k = t0; k < t1; ++k) {
     if (flag[k] == 0) continue;
+    if (flag[k] & loop::ZLoopBank::kNullStart) {  // a window cut short before leaves its sums
+      null_sum_x_[k] = null_sum_y_[k] = null_sum_drive_[k] = 0.0;
+      null_clipped_[k] = 0;
+      null_count_[k] = 0;
+    }
     null_sum_x_[k] += x[k];
     null_sum_y_[k] += y[k];
     null_sum_drive_[k] += tone_drive_V(k);
     null_clipped_[k] |= channel_saturated_[k];
-    if (flag[k] == 2) {
-      if (!null_clipped_[k] && null_sum_drive_[k] != 0.0) {
+    if (++null_count_[k] == null_half_[k]) {
+      null_half_x_[k] = null_sum_x_[k];
+      null_half_y_[k] = null_sum_y_[k];
+      null_half_drive_[k] = null_sum_drive_[k];
+    }
+    if (flag[k] & loop::ZLoopBank::kNullFinish) {
+      const double d1 = null_half_drive_[k], d2 = null_sum_drive_[k] - d1;
+      const bool halves = null_count_[k] > null_half_[k] && d1 != 0.0 && d2 != 0.0;
+      const double drive = null_sum_drive_[k] / std::max(1, null_count_[k]);
+      const bool steady =
+          !halves || (std::abs(null_half_x_[k] / d1 - (null_sum_x_[k] - null_half_x_[k]) / d2) * std::abs(drive) <=
+                          null_tolerance_[k] &&
+                      std::abs(null_half_y_[k] / d1 - (null_sum_y_[k] - null_half_y_[k]) / d2) * std::abs(drive) <=
+                          null_tolerance_[k]);
+      if (!null_clipped_[k] && null_sum_drive_[k] != 0.0 && !steady && null_retries_[k] < kNullRetries) {
+        ++null_retries_[k];
+        loops_.redo_null(k);
+      } else if (!null_clipped_[k] && null_sum_drive_[k] != 0.0) {
         null_x_[k] += null_sum_x_[k] / null_sum_drive_[k];
         null_y_[k] += null_sum_y_[k] / null_sum_drive_[k];
         null_on_[k] = 1;
+        null_retries_[k] = 0;
       }
       null_sum_x_[k] = null_sum_y_[k] = null_sum_drive_[k] = 0.0;
       null_clipped_[k] = 0;
+      null_count_[k] = 0;
     }
   }
 }

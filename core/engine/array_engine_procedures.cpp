@@ -105,17 +105,16 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   }
   if (tone && p.fast_speed_factor > 1.0) p.fast_speed_factor = std::max(1.0, std::min(p.fast_speed_factor, cap_nm_per_s / pace));
   if (!chosen && p.speed_V_per_s * gain > cap_nm_per_s) p.speed_V_per_s = cap_nm_per_s / gain;
-  if (chosen) {
-    const double speed_nm_per_s = std::min(pace, cap_nm_per_s);
-    p.speed_V_per_s = speed_nm_per_s / gain;
-    if (bank_->electrostatic_resonance_hz() > 0.0) {
-      // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed
-      // in V that is right at its most sensitive end it would crawl near full retraction (70x
-      // slower). Ramp at the same nm/s everywhere instead (capped at 100x the base speed).
-      p.speed_profile_V_per_s = sensitivity_grid(tip);
-      for (double& v : p.speed_profile_V_per_s)
-        v = v > gain / 100.0 ? speed_nm_per_s / v : 100.0 * p.speed_V_per_s;
-    }
+  if (chosen) p.speed_V_per_s = std::min(pace, cap_nm_per_s) / gain;
+  if (bank_->electrostatic_resonance_hz() > 0.0 && p.speed_profile_V_per_s.empty()) {
+    // An electrostatic actuator's nm per V grows along its range (the V^2 law): at the speed
+    // in V that is right at its most sensitive end it would crawl near full retraction (70x
+    // slower; a speed asked for in nm/s took 20 s over 40 nm). Ramp at the same nm/s everywhere
+    // instead (capped at 100x the base speed).
+    const double speed_nm_per_s = p.speed_V_per_s * gain;
+    p.speed_profile_V_per_s = sensitivity_grid(tip);
+    for (double& v : p.speed_profile_V_per_s)
+      v = v > gain / 100.0 ? speed_nm_per_s / v : 100.0 * p.speed_V_per_s;
   }
   const double z_lo = bank_->static_extension_nm(tip, u_lo);
   const double range_nm = bank_->static_extension_nm(tip, u_hi) - z_lo;
@@ -189,6 +188,10 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     const double ramp_s = 1.0 / (ramp_step_ * fs_);
     if (!(p.null_settle_s > 0.0)) p.null_settle_s = std::min(10.0, ramp_s + lock_in_.settle_time_s(tip, 1e-3));
     if (!(p.null_window_s > 0.0)) p.null_window_s = std::min(10.0, std::max(0.02, 4.0 * lpf_settle_time_s(tip)));
+    // A = 2 |X + jY| / R (R the preamp's V per A): 5 % of the detection threshold in X, Y.
+    null_tolerance_[tip] = 0.05 * p.detect_fraction * p.didz_setpoint_A / (2.0 * inv_gain_V_per_A_[channel_of_[tip]]);
+    null_half_[tip] = static_cast<int>(std::max(1.0, std::round(0.5 * p.null_window_s * fs_)));
+    null_retries_[tip] = 0;
   }
   p.validate();
   return p;

@@ -77,6 +77,9 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   phase_[k] = kPhaseExtend;
   coarse_steps_[k] = 0;
   clip_tried_[k] = clip_stepping_[k] = 0;  // an earlier approach's step back, cut short, is over
+  null_pending_[k] = 0;
+  fast_gain_[k] = p.fast_speed_factor;
+  fast_growth_[k] = std::exp(std::log(p.fast_speed_factor) / static_cast<double>(std::max<std::int64_t>(1, samples_for(kFastRecovery_s, fs_))));
   crash_count_[k] = 0;
   count_[k] = 0;
   // A fine sweep starts from full retraction, except where actuators are mechanically coupled
@@ -103,15 +106,38 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
   const ApproachParams& p = approach_[k];
   null_flag_[k] = 0;
   if (phase_[k] == kPhaseNull) {
-    // Held at full retraction while the engine measures the lock-in's background.
+    // Held at full retraction while the engine measures the lock-in's background. A clip (a mate
+    // too close) blinds the lock-in: the tip goes on to the sweep, where it waits blind with its
+    // mates, and measures once the channel has cleared and settled (below).
     u_[k] = u_min_;
     const std::int64_t window = std::max<std::int64_t>(1, samples_for(p.null_window_s, fs_));
     const std::int64_t after = samples_for(p.null_settle_s, fs_);
-    if (timer_[k] > after && timer_[k] <= after + window) null_flag_[k] = timer_[k] == after + 1 ? 2 : 1;
+    if (channel_saturated[k]) {
+      null_pending_[k] = 1;
+      phase_[k] = kPhaseExtend;
+      clip_stepping_[k] = 0;  // its step back is done; a mate clips the channel now
+      return;
+    }
+    if (timer_[k] > after && timer_[k] <= after + window) {
+      null_flag_[k] = kNullMeasure;
+      if (timer_[k] == after + window) null_flag_[k] |= kNullStart;
+      if (timer_[k] == after + 1) null_flag_[k] |= kNullFinish;
+    }
     if (--timer_[k] <= 0) {
       phase_[k] = kPhaseExtend;
+      null_pending_[k] = 0;
       clip_stepping_[k] = 0;  // a step back, wait and background included, is done
     }
+    return;
+  }
+  if (phase_[k] == kPhaseExtend && null_pending_[k] && u_[k] < p.min_engage_u_V &&
+      (!(u_[k] > u_min_) || retract_step_V_[k] <= 0.0) &&
+      unclipped_run_[k] >= samples_for(std::max(p.null_settle_s, p.back_holdoff_s), fs_)) {
+    // Settled since the clip: back to full retraction (it waited within the first 2 nm), settle,
+    // measure, settle.
+    u_[k] = u_min_;
+    phase_[k] = kPhaseNull;
+    timer_[k] = samples_for(p.null_settle_s, fs_) + null_samples(p, fs_);
     return;
   }
   if (phase_[k] == kPhaseExtend) {
@@ -128,6 +154,7 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
     const auto retract_for_coarse_step = [&](double step_nm) {
       u_[k] = retract_step_V_[k] > 0.0 ? std::min(u_[k], u_max_) : u_min_;
       phase_[k] = kPhaseRetract;
+      fast_gain_[k] = p.fast_speed_factor;  // the next sweep starts fast again
       timer_[k] = samples_for(p.retract_wait_s, fs_);
       pending_step_nm_[k] = step_nm;
     };
@@ -146,6 +173,9 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
       }
       return;  // waits, blind
     }
+    // Its background is still to be measured (a clip cut the window short): what it reads now
+    // is the feedthrough too, so it detects nothing and waits at full retraction (above).
+    if (null_pending_[k]) return;
     if (detected && u_[k] > p.max_engage_u_V) {
       // Found, but at the end of the range: step closer and find it again mid-range.
       retract_for_coarse_step(p.coarse_step_nm);
@@ -181,7 +211,9 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
         const double f = x - static_cast<double>(i);
         v = p.speed_profile_V_per_s[i] * (1.0 - f) + p.speed_profile_V_per_s[i + 1] * f;
       }
-      if (ln_current_A[k] < ln_fast_until_[k]) v *= p.fast_speed_factor;
+      fast_gain_[k] = ln_current_A[k] >= ln_fast_until_[k] ? 1.0
+                                                           : std::min(p.fast_speed_factor, fast_gain_[k] * fast_growth_[k]);
+      v *= fast_gain_[k];
       u_[k] += v * T;
       if (u_[k] >= u_max_) retract_for_coarse_step(p.coarse_step_nm);  // nothing found
     }
@@ -224,6 +256,13 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
       }
     }
   }
+}
+
+void ZLoopBank::redo_null(Eigen::Index k) noexcept {
+  if (mode_[k] != static_cast<std::uint8_t>(ZMode::approaching)) return;
+  u_[k] = u_min_;
+  phase_[k] = kPhaseNull;
+  timer_[k] = null_samples(approach_[k], fs_);
 }
 
 void ZLoopBank::choose_clip_suspects(const Eigen::ArrayXd& ln_didz_A, Eigen::Index begin, Eigen::Index end) noexcept {

@@ -94,7 +94,8 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   pending_step_nm_ = Eigen::ArrayXd::Zero(n);
   channel_ = Eigen::ArrayXi::Zero(n);
   unclipped_run_ = Eigen::ArrayXi::Constant(n, 1 << 30);
-  clip_tried_ = clip_stepping_ = null_flag_ = MaskArray::Zero(n);
+  clip_tried_ = clip_stepping_ = null_flag_ = null_pending_ = MaskArray::Zero(n);
+  fast_gain_ = fast_growth_ = Eigen::ArrayXd::Ones(n);
   clip_leader_.assign(1, -1);
   clip_busy_.assign(1, 0);
   error_ = ln_sum_ = hold_u_ = soft_u0_ = soft_travel_ = retract_fast_V_ = retract_step_V_ =
@@ -458,18 +459,21 @@ void ZLoopBank::step(const Eigen::ArrayXd& ln_current_A, const Eigen::ArrayXd& l
   pi_.step(error_, active_, u_, begin, end);
 
   for (Eigen::Index k = begin; k < end; ++k) {
-    const ZMode m = static_cast<ZMode>(mode_[k]);
     if (active_[k]) {
       status_[k] = static_cast<std::uint8_t>(pi_.saturated(k) ? TipStatus::saturated : TipStatus::tracking);
     }
-    const bool tone_approach = m == ZMode::approaching && approach_[k].detection == Detection::tone;
-    const bool held_on = (m == ZMode::hold || (m == ZMode::withdrawn && phase_[k] == kPhaseSoft)) && hold_mod_[k];
-    modulation_[k] =
-        (m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach || held_on) ? 1 : 0;
+    modulation_[k] = modulates(k) ? 1 : 0;
   }
   const Eigen::Index m = end - begin;
   u_V.segment(begin, m) = u_.segment(begin, m);
   modulation_on.segment(begin, m) = modulation_.segment(begin, m);
+}
+
+bool ZLoopBank::modulates(Eigen::Index k) const noexcept {
+  const ZMode m = static_cast<ZMode>(mode_[k]);
+  const bool tone_approach = m == ZMode::approaching && approach_[static_cast<std::size_t>(k)].detection == Detection::tone;
+  const bool held_on = (m == ZMode::hold || (m == ZMode::withdrawn && phase_[k] == kPhaseSoft)) && hold_mod_[k];
+  return m == ZMode::switching_over || m == ZMode::constant_didz || tone_approach || held_on;
 }
 
 }  // namespace stmarray::loop

@@ -219,6 +219,8 @@ class ZLoopBank {
   void engage_constant_current(Eigen::Index k, double ln_current_now);
   void engage_didz(Eigen::Index k, double ln_didz_now);
   void hold(Eigen::Index k) noexcept;
+  // Whether the tip's modulation is on from the next sample (step writes it to modulation_on).
+  bool modulates(Eigen::Index k) const noexcept;
   // Hold with the modulation forced on or off (e.g. to let lock-ins read tips at a fixed gap).
   void hold(Eigen::Index k, bool modulation_on) noexcept;
   // Hold at a given controller output (clamped to the limits): a fixed gap chosen by u.
@@ -261,9 +263,14 @@ class ZLoopBank {
   LoopEvent last_event(Eigen::Index k) const noexcept { return static_cast<LoopEvent>(event_[k]); }
   std::int64_t event_sample(Eigen::Index k) const noexcept { return event_sample_[k]; }
   int coarse_steps_taken(Eigen::Index k) const noexcept { return coarse_steps_[k]; }
-  // Per tip, this sample: 1 while its approach measures the lock-in's background
-  // (ApproachParams::null_window_s), 2 at the window's last sample, else 0.
+  // Per tip, this sample, while its approach measures the lock-in's background
+  // (ApproachParams::null_window_s): kNullMeasure, with kNullStart at the window's first sample
+  // and kNullFinish at its last; else 0.
+  static constexpr std::uint8_t kNullMeasure = 1, kNullFinish = 2, kNullStart = 4;
   const MaskArray& null_flags() const noexcept { return null_flag_; }
+  // The background just measured was not steady (a mate's jump rang the channel during it): the
+  // tip measures it again, from the next sample.
+  void redo_null(Eigen::Index k) noexcept;
   const MaskArray& modes() const noexcept { return mode_; }
   const MaskArray& statuses() const noexcept { return status_; }
   // The loop error of the last sample: 0 for a tip in no loop (withdrawn, held, approaching).
@@ -311,6 +318,15 @@ class ZLoopBank {
   Eigen::ArrayXi unclipped_run_;  // samples since the tip's channel last clipped (capped)
   MaskArray clip_tried_, clip_stepping_;
   MaskArray null_flag_;  // null_flags()
+  // Approach: the background is still to be measured (a clip cut its window short).
+  MaskArray null_pending_;
+  // Approach: the fast ramp's factor now, in [1, fast_speed_factor], and its growth a sample. It
+  // drops to 1 at once when the channel carries current and grows back over kFastRecovery_s:
+  // switched back at once, the ramp's own feedthrough (C dV/dt, above the threshold at full
+  // speed, below it at the tone's pace) toggled the speed every 14 samples, a sawtooth in the
+  // tone band that read as a tone (a MEMS tip at 10 fF stepped back 40 times).
+  static constexpr double kFastRecovery_s = 0.02;
+  Eigen::ArrayXd fast_gain_, fast_growth_;
   std::vector<int> clip_leader_;
   std::vector<std::uint8_t> clip_busy_;
   void choose_clip_suspects(const Eigen::ArrayXd& ln_didz_A, Eigen::Index begin, Eigen::Index end) noexcept;

@@ -547,3 +547,79 @@ def test_capacitive_feedthrough_is_taken_off_the_tone_before_it_detects_anything
     assert report.engaged == [True] * 3 and report.coarse_steps == [0, 0, 0]
     assert np.abs(gaps - clean).max() < 2e-3, (gaps, clean)
     assert min(a.engine.feedthrough_null_A(k) for k in range(3)) > 1e-12
+
+
+def _feedthrough_case(capacitance_F, actuator="piezotube", **kwargs):
+    a = sa.Array.simulated(n_tips=3, actuator=actuator, channels="shared", tips_per_channel=3, seed=8,
+                           self_capacitance_F=capacitance_F, neighbour_capacitance_F=capacitance_F / 2, **kwargs)
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    return a
+
+
+@pytest.mark.parametrize("actuator", ["piezotube", "mems"])
+def test_tips_started_inside_their_gap_measure_their_background_once_the_channel_clears(actuator):
+    # All three started 0.6 nm away clip the channel: the background windows were thrown away,
+    # and a tip reported tracking 404 nm from the surface on the unsubtracted feedthrough; MEMS
+    # tips stepped back twice on it and took 14 s.
+    results = []
+    for cap in (0.0, 10e-15):
+        a = _feedthrough_case(cap, actuator, initial_gap_nm=0.6, noise=False)
+        report = a.approach(progress=False)
+        a.run(0.2, progress=False)
+        results.append((report, a.run(0.1, progress=False).gap_nm.mean(axis=1), a))
+    (clean_report, clean, _), (report, gaps, a) = results
+    assert report.coarse_steps == clean_report.coarse_steps == [1, 1, 1]
+    assert report.duration_s < 3.0
+    assert np.abs(gaps - clean).max() < 2e-3, (gaps, clean)
+    assert min(a.engine.feedthrough_null_A(k) for k in range(3)) > 0.5e-12
+
+
+def test_the_ramps_own_feedthrough_does_not_toggle_its_speed_into_the_tone_band():
+    # At 10 fF the fast ramp's C dV/dt lay above the fast-ramp threshold and the slow one's below:
+    # the speed flipped every 14 samples, a 7 kHz sawtooth read as a tone, and MEMS tips with a
+    # 0.01 nm modulation stepped back 40 times.
+    a = _feedthrough_case(10e-15, "mems", initial_gap_nm=40.0, modulation_nm=0.01, noise=False)
+    report = a.approach(progress=False)
+    assert report.coarse_steps == [0, 0, 0]
+    assert np.abs(a.run(0.1, progress=False).gap_nm.mean(axis=1) - 0.8965).max() < 0.02
+
+
+def test_a_background_window_cut_short_leaves_nothing_in_the_next_one():
+    # An approach timed out inside its window, a new tone, a new approach: the old window's sums
+    # went into the new background (+9.4 pm).
+    def gaps(cap):
+        a = _feedthrough_case(cap, initial_gap_nm=40.0, noise=False)
+        a.approach(progress=False, strict=False, timeout_s=0.04)
+        a.run(0.2, progress=False)
+        a.plan_frequencies(band_hz=(16e3, 30e3))
+        a.approach(progress=False)
+        a.run(0.2, progress=False)
+        return a.run(0.1, progress=False).gap_nm.mean(axis=1)
+
+    assert np.abs(gaps(10e-15) - gaps(0.0)).max() < 1e-4
+
+
+def test_a_retune_right_after_switching_a_held_tone_off_is_refused_until_it_has_faded():
+    # The fade starts only at the next samples: a plan applied at once took the 60-100 mV tones
+    # to the new frequencies and rang the tips to 0.52 nm.
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, initial_gap_nm=40, noise=False)
+    with pytest.warns(UserWarning):
+        a.plan_frequencies(band_hz=(20e3, 45e3))
+    a.approach(progress=False)
+    a.engine.hold(0, False)
+    a.engine.hold(1, False)
+    with pytest.raises(RuntimeError, match=r"tip 0: cannot take a new tone from a frequency plan while its tone is "
+                                           r"still fading out \(5 ms left\)"):
+        a.plan_frequencies(band_hz=(2e3, 3.45e3))
+    a.run(0.01, progress=False)
+    a.plan_frequencies(band_hz=(2e3, 3.45e3))
+    a.run(0.1, progress=False)
+    assert min(a.bank.min_gap_nm(k) for k in range(2)) > 0.8
+
+
+def test_a_mems_approach_at_a_speed_asked_for_keeps_it_along_the_range():
+    # The speed in V was right only at the most sensitive end: 20 nm/s crawled near full
+    # retraction and did not cover 40 nm in 20 s.
+    a = sa.Array.simulated(n_tips=1, actuator="mems", seed=1, initial_gap_nm=40.0)
+    report = a.approach(speed_nm_per_s=20, progress=False)
+    assert report.duration_s < 3.0
