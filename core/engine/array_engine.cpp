@@ -334,6 +334,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   require_retunable(tip, "reconfigure its lock-in");
   if (p.frequency_hz != frequency_hz_[tip]) require_no_fade(tip, "retune its lock-in");
   if (tone_sounds(tip)) require_separable(tip, p, SeparableFrom::engaged_mates);
+  rebase_modulation(tip);  // the volts stay what the command has now
   lock_in_.configure(tip, p);
   clear_null(tip);  // measured in the old lock-in's frame
   if (p.frequency_hz != frequency_hz_[tip])
@@ -398,6 +399,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       const Eigen::Index k = tips_on[j];
       const mux::LockInParams& p = next[static_cast<std::size_t>(k)];
       const double a_nm = requested_mod_nm_[k];  // not what an earlier plan may have capped
+      rebase_modulation(k);
       lock_in_.configure(k, p);
       retune_tone(k, p.frequency_hz);
       frequency_hz_[k] = p.frequency_hz;

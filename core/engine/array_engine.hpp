@@ -387,6 +387,9 @@ class ArrayEngine {
   void require_tone_may_start(Eigen::Index tip) const;  // hold(tip, true): its silent tone
   void schedule_gains(Eigen::Index tip);  // the loops' gain schedule along the command range
   double modulation_scale(Eigen::Index tip) const;  // the command's s(u) now (1: no table)
+  // The modulation's volts (and its fade) as on the command now, before update_calibration
+  // normalises the table where the tip is (s = 1 there).
+  void rebase_modulation(Eigen::Index tip);
   // Throws (std::logic_error, saying what cannot be done) while a channel mate is in constant
   // current or switching over from it: a second tip tunnelling on the channel would corrupt it.
   void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;

@@ -19,9 +19,13 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
     throw std::invalid_argument(tip_msg(tip, "modulation amplitude must be in [0, " +
                                                  num_text(kModulationHeadroom_V) + "] V, got " +
                                                  num_text(*amplitude) + " (leave it out to keep the present one)"));
-  const double amplitude_V = keep_amplitude ? modulation_V_[tip] : *amplitude;
+  // Volts on the command now: an electrostatic tip held in its range has its volts scaled by
+  // s(u) from the table last normalised elsewhere (a MEMS tip held 6 V into its range read
+  // 0.328 nm for the 0.05 nm it had, and half its volts gave it 0.164 nm).
+  const double present_V = modulation_amplitude_V(tip);
+  const double amplitude_V = keep_amplitude ? present_V : *amplitude;
   // Setting what is already set changes nothing (and restarts nothing).
-  if (frequency_hz == frequency_hz_[tip] && amplitude_V == modulation_V_[tip]) return;
+  if (frequency_hz == frequency_hz_[tip] && (keep_amplitude || amplitude_V == present_V)) return;
   if (!(frequency_hz > 0.0 && frequency_hz < 0.5 * fs_))
     throw std::invalid_argument(tip_msg(tip, "modulation frequency must be in (0, fs/2) = (0, " +
                                                  num_text(0.5 * fs_) + ") Hz, got " +
@@ -30,11 +34,11 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   if (keep_amplitude) {
     // The same volts at another tone move the tip another depth (a piezotube's resonance,
     // a MEMS tip's roll-off): checked like a new amplitude.
-    const double kept_nm = modulation_V_[tip] * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
+    const double kept_nm = amplitude_V * std::abs(bank_->z_response_nm_per_V(tip, frequency_hz));
     const std::string problem = modulation_problem(tip, frequency_hz, kept_nm / (1.0 + 1e-9));
     if (!problem.empty())
       throw std::invalid_argument(tip_msg(
-          tip, "its modulation of " + num_text(modulation_V_[tip]) + " V would be " + num_text(kept_nm) +
+          tip, "its modulation of " + num_text(amplitude_V) + " V would be " + num_text(kept_nm) +
                    " nm at the tip at " + num_text(frequency_hz) + " Hz: " + problem +
                    "; give the amplitude at the tip as well (set_modulation_nm, or modulation_nm)"));
   } else {
@@ -189,7 +193,14 @@ double ArrayEngine::modulation_frequency_hz(Eigen::Index tip) const {
 }
 double ArrayEngine::modulation_amplitude_V(Eigen::Index tip) const {
   check(tip);
-  return modulation_V_[tip];
+  return modulation_V_[tip] * modulation_scale(tip);  // as on the command now (stages::command_scaled)
+}
+
+void ArrayEngine::rebase_modulation(Eigen::Index tip) {
+  const double s = modulation_scale(tip);
+  modulation_V_[tip] *= s;
+  fade_V_[tip] *= s;
+  fade_step_V_[tip] *= s;
 }
 
 double ArrayEngine::modulation_reach_nm(Eigen::Index tip, double frequency_hz) const {

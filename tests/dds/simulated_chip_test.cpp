@@ -82,7 +82,8 @@ TEST(SimulatedChip, MemsChipsModulateTheTipByThePapersAmplitude) {
   EXPECT_NEAR(SimulatedChip(s, 0, 2).engine().tip_modulation_nm(1), engine::kPaperModulation_nm, 1e-12);
   s.modulation_nm = 0.0;
   const SimulatedChip volts(s, 0, 2);
-  EXPECT_DOUBLE_EQ(volts.engine().modulation_amplitude_V(0), s.modulation_V);
+  // As on the command at full retraction, where the range table's scale is 1 (to ~1e-6).
+  EXPECT_NEAR(volts.engine().modulation_amplitude_V(0), s.modulation_V, 1e-5 * s.modulation_V);
   EXPECT_LT(volts.engine().tip_modulation_nm(0), 0.005);
   s.modulation_nm = 0.02;
   EXPECT_NEAR(SimulatedChip(s, 0, 2).engine().tip_modulation_nm(0), 0.02, 1e-12);

@@ -72,9 +72,11 @@ def test_a_demo_that_fails_while_running_says_so_in_one_line_with_status_1(capsy
     assert err == "stmarray demo: error: [Errno 28] No space left on device\n"
 
 
-@pytest.mark.parametrize("actuator, mV, pm", [("piezotube", 0.8, 50.0), ("mems", 28.3, 50.0)])
+# The volts on z where the tip is engaged: 0.05 nm over a MEMS tip's ~50 nm/V there (28 mV at
+# full retraction, where it responds least).
+@pytest.mark.parametrize("actuator, mV, pm", [("piezotube", 0.8, 50.0), ("mems", 1.0, 50.0)])
 def test_single_tip_banner_gives_the_modulation_the_run_used(capsys, tmp_path, actuator, mV, pm):
-    # It said "0.8 mV" for a MEMS tip too, which gets 0.05 nm at the tip (~28 mV on z) instead.
+    # It said "0.8 mV" for a MEMS tip too, which gets 0.05 nm at the tip instead.
     assert cli.main(["demo", "--single-tip", "--quick", "--actuator", actuator, "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith(f"stmarray demo: one simulated tip on a {actuator} actuator")

@@ -623,3 +623,21 @@ def test_a_mems_approach_at_a_speed_asked_for_keeps_it_along_the_range():
     a = sa.Array.simulated(n_tips=1, actuator="mems", seed=1, initial_gap_nm=40.0)
     report = a.approach(speed_nm_per_s=20, progress=False)
     assert report.duration_s < 3.0
+
+
+def test_a_mems_tip_held_in_its_range_reports_and_keeps_the_volts_on_its_command():
+    # Its volts are scaled along the range from where it was calibrated: kept across a retune,
+    # 0.05 nm read as 0.328 nm and was refused, and half the reported volts gave 0.164 nm.
+    a = sa.Array.simulated(n_tips=2, actuator="mems", channels="shared", tips_per_channel=2, initial_gap_nm=40)
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    a.approach(progress=False)
+    a.engine.hold(0)
+    a.engine.hold(1)
+    e = a.engine
+    f, v = e.modulation_frequency_hz(0), e.modulation_amplitude_V(0)
+    assert e.tip_modulation_nm(0) == pytest.approx(0.05, rel=1e-3)
+    assert v == pytest.approx(0.05 / abs(a.bank.z_response_nm_per_V(0, f)), rel=1e-3)  # where it is held
+    e.set_modulation(0, f + 37.0)
+    assert e.tip_modulation_nm(0) == pytest.approx(0.05, rel=2e-3)
+    e.set_modulation(0, f + 37.0, v / 2)
+    assert e.tip_modulation_nm(0) == pytest.approx(0.025, rel=2e-3)
