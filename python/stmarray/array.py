@@ -92,9 +92,12 @@ class Array(ArrayProcedures, ArrayRunning):
         onto channel mates' tones (50-60 dB below them, whatever the frequency plan).
         modulation_V / modulation_nm: the modulation amplitude on the z command (V) or at the
         tip (nm), one or neither. Default: the paper's 0.8 mV on a piezotube (0.05 nm at the
-        tip at 2 kHz); on a MEMS actuator the same 0.05 nm at the tip (about 28 mV: its nm per
-        V is ~35x smaller, and 0.8 mV would move it 1.4 pm, too little to read the barrier from).
-        A tone keeps this modulation at the tip wherever it is planned (up to the DAC's 0.1 V).
+        tip at 2 kHz); on a MEMS actuator the same 0.05 nm at the tip (about 28 mV at full
+        retraction: its nm per V is ~35x smaller there, and 0.8 mV would move it 1.4 pm, too
+        little to read the barrier from). A tone keeps this modulation at the tip wherever it is
+        planned (up to the DAC's 0.1 V), and an electrostatic tip keeps it along its range: the
+        volts scale with where it is held (``tips[k].modulation_V`` gives them there, ~1 mV
+        where a MEMS tip engages).
         At most 0.2 nm at the tip (4x the paper's): deeper, the current peaks at several times
         its mean and the junction's harmonics outrun the notches.
         channels: "dedicated" (one preamp per tip) or "shared" (tips_per_channel tips per preamp;
