@@ -332,7 +332,8 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   p.validate(fs_);
   if (same_lock_in(p, lock_in_.params(tip))) return;
   require_retunable(tip, "reconfigure its lock-in");
-  if (p.frequency_hz != frequency_hz_[tip]) require_no_fade(tip, "retune its lock-in");
+  if (p.frequency_hz != frequency_hz_[tip])
+    require_no_fade(tip, "retune its lock-in", p.frequency_hz, modulation_amplitude_V(tip));
   if (tone_sounds(tip)) require_separable(tip, p, SeparableFrom::engaged_mates);
   rebase_modulation(tip);  // the volts stay what the command has now
   lock_in_.configure(tip, p);
@@ -375,7 +376,13 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       if (plan.lpf_cutoff_hz > 0) p.lpf_cutoff_hz = plan.lpf_cutoff_hz;
       p.validate(fs_);
       changes = changes || !same_lock_in(p, lock_in_.params(k));
-      if (p.frequency_hz != frequency_hz_[k]) require_no_fade(k, "take a new tone from a frequency plan");
+      if (p.frequency_hz != frequency_hz_[k]) {
+        // The volts the plan gives it (below): the same depth at the tip, capped by the headroom.
+        const double g = std::abs(bank_->z_response_nm_per_V(k, p.frequency_hz));
+        const double v = requested_mod_nm_[k] > 0 && g > 0 ? std::min(requested_mod_nm_[k] / g, kModulationHeadroom_V)
+                                                           : modulation_amplitude_V(k);
+        require_no_fade(k, "take a new tone from a frequency plan", p.frequency_hz, v);
+      }
       next[static_cast<std::size_t>(k)] = p;
     }
   }

@@ -482,8 +482,10 @@ class ArrayEngine {
   Eigen::ArrayXd fade_V_, fade_step_V_, was_on_;
   void arm_ramp(Eigen::Index tip);
   void retune_tone(Eigen::Index tip, double frequency_hz);  // the oscillator, ending any fade
-  // Throws std::logic_error while the tip's tone fades out, unless it is withdrawn and uncoupled.
-  void require_no_fade(Eigen::Index tip, const char* what) const;
+  // Throws std::logic_error while the tip's tone fades out, unless it is withdrawn and uncoupled,
+  // or, held with its tone sounding, if retuning it to frequency_hz at `volts` (on the command
+  // now) would ring it past kMaxModulation_nm with its modulation.
+  void require_no_fade(Eigen::Index tip, const char* what, double frequency_hz, double volts) const;
   // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along
   // the actuator's range.
   double modulation_reach_nm(Eigen::Index tip, double frequency_hz) const;

@@ -141,7 +141,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   // anything changes: a refused tone had left the amplitude changed and the calibration stale.
   p.validate(fs_);
   require_retunable(tip, "change its modulation");
-  require_no_fade(tip, "change its modulation frequency");
+  require_no_fade(tip, "change its modulation frequency", frequency_hz, amplitude_V);
   // A held tip's tone keeps sounding: moved onto an engaged mate's, that mate's loop reads it
   // as its own (a piezotube mate moved 45 pm).
   if (modulation_on_[tip] && amplitude_V > 0.0)
@@ -155,12 +155,34 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   requested_mod_nm_[tip] = tip_mod_nm_[tip];
 }
 
-void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what) const {
+void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what, double frequency_hz, double volts) const {
   // A fade runs on the tip's oscillator, so a retune ends it, and cut short it steps the
   // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
   // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
   // actuators are coupled and its ringing shakes its neighbours.
   if (loops_.mode(tip) == loop::ZMode::withdrawn && bank_->mechanical_coupling() == 0.0) return;
+  // A sounding tone goes on from the old frequency to the new with its phase, but the tip's
+  // forced motion jumps to the new response, and the difference rings the actuator: from
+  // 20-45 kHz to 2-3.45 kHz (across a piezotube's resonance) a held tip went from 0.83 to 0.52 nm,
+  // 7.3 nA on a 0.5 nA set-point (0.33 nm estimated). A ring that keeps the tip's excursion
+  // within the deepest modulation allowed (kMaxModulation_nm) is let through: a retune by tens
+  // of Hz rings a few % of the modulation, one by 3 kHz above the resonance ~0.1 nm.
+  if (loops_.mode(tip) == loop::ZMode::hold && loops_.modulates(tip) && modulation_V_[tip] > 0.0) {
+    // The forced motion's phasors before and after; what does not match, in position and in
+    // velocity over the resonance's, rings at the resonance.
+    const std::complex<double> x_old = modulation_amplitude_V(tip) * bank_->z_response_nm_per_V(tip, frequency_hz_[tip]);
+    const std::complex<double> x_new = volts * bank_->z_response_nm_per_V(tip, frequency_hz);
+    const double f_res = bank_->actuator_resonance_hz();
+    const double jump_nm = std::abs(x_new - x_old) +
+                           (f_res > 0.0 ? std::abs(frequency_hz * x_new - frequency_hz_[tip] * x_old) / f_res : 0.0);
+    if (jump_nm + tip_mod_nm_[tip] > kMaxModulation_nm)
+      throw std::logic_error(tip_msg(
+          tip, std::string("cannot ") + what + " while its tone sounds: at " + num_text(frequency_hz) +
+                   " Hz its motion would jump by up to " + num_text(jump_nm) + " nm and ring the actuator, "
+                   "which with its " + num_text(tip_mod_nm_[tip]) + " nm modulation is more than the " +
+                   num_text(kMaxModulation_nm) + " nm a tip may move; switch its modulation off first (hold "
+                   "it without, or modulation_nm = 0), let it fade out, then retune"));
+  }
   // A tone switched off (hold, withdraw) since the last sample starts its fade at the next
   // sample or the one after (stages::command reads the loops' last decision).
   const bool switched_off = (modulation_on_[tip] != 0 && !loops_.modulates(tip)) ||

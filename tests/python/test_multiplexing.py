@@ -641,3 +641,25 @@ def test_a_mems_tip_held_in_its_range_reports_and_keeps_the_volts_on_its_command
     assert e.tip_modulation_nm(0) == pytest.approx(0.05, rel=2e-3)
     e.set_modulation(0, f + 37.0, v / 2)
     assert e.tip_modulation_nm(0) == pytest.approx(0.025, rel=2e-3)
+
+
+def test_a_held_sounding_tone_is_not_retuned_across_the_resonance():
+    # From 20-45 kHz to 2-3.45 kHz the forced motion's phase flips across the 4 kHz resonance:
+    # retuned while sounding, the held tips rang from 0.83 to 0.52 nm (7.3 nA on 0.5 nA).
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, initial_gap_nm=40, noise=False)
+    with pytest.warns(UserWarning):
+        a.plan_frequencies(band_hz=(20e3, 45e3))
+    a.approach(progress=False)
+    a.engine.hold(0)
+    a.engine.hold(1)
+    before = [t.frequency_hz for t in a.tips]
+    with pytest.raises(RuntimeError, match=r"tip 0: cannot take a new tone from a frequency plan while its tone "
+                                           r"sounds: at [0-9.]+ Hz its motion would jump by up to 0\.3"):
+        a.plan_frequencies(band_hz=(2e3, 3.45e3))
+    assert [t.frequency_hz for t in a.tips] == before
+    a.engine.hold(0, False)
+    a.engine.hold(1, False)
+    a.run(0.01, progress=False)
+    a.plan_frequencies(band_hz=(2e3, 3.45e3))
+    a.run(0.1, progress=False)
+    assert min(a.bank.min_gap_nm(k) for k in range(2)) > 0.8
