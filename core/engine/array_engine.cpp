@@ -435,14 +435,22 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   // More tones than tips: a refusal then counts tips, fewer per channel meaning shared(n, k) (as
   // Array.simulated builds them), each k with the tones its own colouring needs. Past the
   // planner's most tones the request is invalid anyway.
+  // With disjoint sets, a channel holding every tip needs one tone per tip, but fewer tips per
+  // channel make several channels, which need more: counted in tones, a refusal had offered 4
+  // tips per channel to 9 tips on one channel, and 4 needed 8.
   const auto per = static_cast<int>(topo.max_tips_per_channel());
-  if (r.tips_per_channel != per && r.tips_per_channel <= mux::kMaxTonesPerChannel) {
-    for (int k = 1; k < per; ++k)
+  if ((r.tips_per_channel != per || disjoint_neighbour_channels) && r.tips_per_channel <= mux::kMaxTonesPerChannel) {
+    bool more = r.tips_per_channel != per;
+    for (int k = 1; k < per; ++k) {
       r.tones_for_tips.push_back(
           mux::tones_needed(mux::ChannelTopology::shared(n_, k), nb, disjoint_neighbour_channels));
+      more = more || r.tones_for_tips.back() != k;
+    }
     r.tones_for_tips.push_back(r.tips_per_channel);
-    r.tones_reason = disjoint_neighbour_channels ? "with disjoint_neighbour_channels"
-                                                 : "so that grid neighbours get different tones";
+    if (!more) r.tones_for_tips.clear();  // tones are tips at every size: counted as before
+    r.tones_reason = r.tones_for_tips.empty() ? ""
+                     : disjoint_neighbour_channels ? "with disjoint_neighbour_channels"
+                                                   : "so that grid neighbours get different tones";
   }
   r.sample_rate_hz = fs_;
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();

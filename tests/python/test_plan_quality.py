@@ -39,6 +39,10 @@ def test_a_refusal_with_disjoint_tone_sets_says_how_many_tips_fit_not_only_tones
     # tones (3 tips: 9, 2 tips: 8). 8 tones // 2 sets had offered 4.
     (24, 6, None, (5e3, 20e3), 2),
     (9, 3, 3, (5e3, 12e3), 1),  # 5 tones fit; 2 tips need 6 (3 sets), 1 tip 2
+    # One channel holds every tip: its tones are its tips, but fewer tips per channel make
+    # several channels, which need more (it had offered 4 tips, which needed 8 tones).
+    (9, 9, 3, (5e3, 9e3), 1),
+    (8, 8, 8, (5e3, 7e3), 1),
 ])
 def test_a_refusal_in_tips_states_a_tip_count_that_plans(n_tips, tips_per_channel, grid_cols, band_hz, fit):
     # The message's main sentences had counted tones ("Largest count that fits: 8", "To fit 10",
@@ -56,7 +60,7 @@ def test_a_refusal_in_tips_states_a_tip_count_that_plans(n_tips, tips_per_channe
     assert f"To fit {tips_per_channel} tips per channel" in m, m
     assert f"put fewer tips on each channel (at most {fit})" in m, m
     assert e.largest_feasible_tips_per_channel == fit
-    assert e.requested_count > tips_per_channel and e.largest_feasible_count >= fit  # tones
+    assert e.requested_count >= tips_per_channel and e.largest_feasible_count >= fit  # tones
     # The count stated plans, with the tones its own channels need; one more tip does not.
     plan = array(fit).plan_frequencies(**kw)
     assert len(plan.frequencies_hz) == array(fit).engine.frequency_plan_request(True).tips_per_channel
