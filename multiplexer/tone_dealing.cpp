@@ -90,4 +90,20 @@ std::vector<int> deal_tones(const ChannelTopology& topology, const Neighbours& n
   return tone;
 }
 
+std::vector<int> tones_for_tip_counts(const ChannelTopology& topology, const Neighbours& neighbours,
+                                      bool disjoint, int max_tones) {
+  const auto per = static_cast<int>(topology.max_tips_per_channel());
+  const int tones = tones_needed(topology, neighbours, disjoint);
+  if ((tones == per && !disjoint) || tones > max_tones) return {};
+  std::vector<int> out;
+  bool more = tones != per;
+  for (int k = 1; k < per; ++k) {
+    out.push_back(tones_needed(ChannelTopology::shared(topology.n_tips(), k), neighbours, disjoint));
+    more = more || out.back() != k;
+  }
+  out.push_back(tones);
+  if (!more) out.clear();
+  return out;
+}
+
 }  // namespace stmarray::mux

@@ -32,6 +32,14 @@ std::vector<int> channel_colours(const ChannelTopology& topology, const Neighbou
 // tone cannot differ between neighbours), and with `disjoint` colours x the largest channel.
 int tones_needed(const ChannelTopology& topology, const Neighbours& neighbours, bool disjoint);
 
+// For a refusal that counts tips: the tones channels of k = 1..per tips need (per the largest
+// channel), each laid out as ChannelTopology::shared(n_tips, k) lays them (as Array.simulated
+// builds them), the last the topology's own. Fewer tips per channel can need more tones: with
+// disjoint sets, 9 tips on one channel need 9, but 4 per channel need 8. Empty when every k
+// needs k tones (tones count tips), or past max_tones (the request is invalid anyway).
+std::vector<int> tones_for_tip_counts(const ChannelTopology& topology, const Neighbours& neighbours,
+                                      bool disjoint, int max_tones);
+
 // Per tip, the index of its tone among n_tones (>= the largest channel; throws
 // std::invalid_argument otherwise).
 std::vector<int> deal_tones(const ChannelTopology& topology, const Neighbours& neighbours,

@@ -100,8 +100,6 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   acc_u_ = acc_i_ = acc_a_ = acc_e_ = acc_dc_ = blk_u_ = blk_i_ = blk_a_ = blk_e_ = blk_dc_ = zeros;
   dc_tmp_ = zeros;
   null_x_ = null_y_ = null_sum_x_ = null_sum_y_ = null_sum_drive_ = zeros;
-  null_half_x_ = null_half_y_ = null_half_drive_ = null_tolerance_ = zeros;
-  null_count_ = null_half_ = null_retries_ = Eigen::ArrayXi::Zero(n_);
   null_on_ = null_clipped_ = MaskArray::Zero(n_);
   matched_dc_ = topo.is_dedicated();
   if (matched_dc_) dc_lpf_ = mux::BiquadCascadeBank(n_, 4);
@@ -333,7 +331,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   if (same_lock_in(p, lock_in_.params(tip))) return;
   require_retunable(tip, "reconfigure its lock-in");
   if (p.frequency_hz != frequency_hz_[tip])
-    require_no_fade(tip, "retune its lock-in", p.frequency_hz, modulation_amplitude_V(tip));
+    require_smooth_retune(tip, "retune its lock-in", p.frequency_hz, modulation_amplitude_V(tip));
   if (tone_sounds(tip)) require_separable(tip, p, SeparableFrom::engaged_mates);
   rebase_modulation(tip);  // the volts stay what the command has now
   lock_in_.configure(tip, p);
@@ -381,7 +379,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
         const double g = std::abs(bank_->z_response_nm_per_V(k, p.frequency_hz));
         const double v = requested_mod_nm_[k] > 0 && g > 0 ? std::min(requested_mod_nm_[k] / g, kModulationHeadroom_V)
                                                            : modulation_amplitude_V(k);
-        require_no_fade(k, "take a new tone from a frequency plan", p.frequency_hz, v);
+        require_smooth_retune(k, "take a new tone from a frequency plan", p.frequency_hz, v);
       }
       next[static_cast<std::size_t>(k)] = p;
     }
@@ -432,26 +430,11 @@ mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neig
   const mux::Neighbours nb = neighbour_lists();
   const mux::ChannelTopology& topo = bank_->topology();
   r.tips_per_channel = mux::tones_needed(topo, nb, disjoint_neighbour_channels);
-  // More tones than tips: a refusal then counts tips, fewer per channel meaning shared(n, k) (as
-  // Array.simulated builds them), each k with the tones its own colouring needs. Past the
-  // planner's most tones the request is invalid anyway.
-  // With disjoint sets, a channel holding every tip needs one tone per tip, but fewer tips per
-  // channel make several channels, which need more: counted in tones, a refusal had offered 4
-  // tips per channel to 9 tips on one channel, and 4 needed 8.
-  const auto per = static_cast<int>(topo.max_tips_per_channel());
-  if ((r.tips_per_channel != per || disjoint_neighbour_channels) && r.tips_per_channel <= mux::kMaxTonesPerChannel) {
-    bool more = r.tips_per_channel != per;
-    for (int k = 1; k < per; ++k) {
-      r.tones_for_tips.push_back(
-          mux::tones_needed(mux::ChannelTopology::shared(n_, k), nb, disjoint_neighbour_channels));
-      more = more || r.tones_for_tips.back() != k;
-    }
-    r.tones_for_tips.push_back(r.tips_per_channel);
-    if (!more) r.tones_for_tips.clear();  // tones are tips at every size: counted as before
-    r.tones_reason = r.tones_for_tips.empty() ? ""
-                     : disjoint_neighbour_channels ? "with disjoint_neighbour_channels"
-                                                   : "so that grid neighbours get different tones";
-  }
+  // More tones than tips at some channel size: a refusal then counts tips.
+  r.tones_for_tips = mux::tones_for_tip_counts(topo, nb, disjoint_neighbour_channels, mux::kMaxTonesPerChannel);
+  if (!r.tones_for_tips.empty())
+    r.tones_reason = disjoint_neighbour_channels ? "with disjoint_neighbour_channels"
+                                                 : "so that grid neighbours get different tones";
   r.sample_rate_hz = fs_;
   r.actuator_resonance_hz = bank_->actuator_resonance_hz();
   // Every 2f kept clear, whatever the actuator: an electrostatic one pushes at 2f (the V^2 law),

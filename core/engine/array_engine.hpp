@@ -485,7 +485,7 @@ class ArrayEngine {
   // Throws std::logic_error while the tip's tone fades out, unless it is withdrawn and uncoupled,
   // or, held with its tone sounding, if retuning it to frequency_hz at `volts` (on the command
   // now) would ring it past kMaxModulation_nm with its modulation.
-  void require_no_fade(Eigen::Index tip, const char* what, double frequency_hz, double volts) const;
+  void require_smooth_retune(Eigen::Index tip, const char* what, double frequency_hz, double volts) const;
   // The deepest modulation at the tip (nm) the DAC headroom gives at this tone anywhere along
   // the actuator's range.
   double modulation_reach_nm(Eigen::Index tip, double frequency_hz) const;
@@ -505,12 +505,6 @@ class ArrayEngine {
   // tip's drive, which falls by a third within 2 ms of leaving full retraction, ran ahead of
   // the reading and read as a tone of its own.
   Eigen::ArrayXd null_x_, null_y_, null_sum_x_, null_sum_y_, null_sum_drive_;
-  // The window's first half apart, to check the background is steady: its halves must agree
-  // within null_tolerance_ (X, Y units: 5 % of the detection threshold), or it is measured again
-  // (up to kNullRetries times).
-  static constexpr int kNullRetries = 4;
-  Eigen::ArrayXd null_half_x_, null_half_y_, null_half_drive_, null_tolerance_;
-  Eigen::ArrayXi null_count_, null_half_, null_retries_;
   MaskArray null_on_, null_clipped_;
   double tone_drive_V(Eigen::Index tip) const;  // the tone's amplitude on the command now (V)
   void measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept;

@@ -141,7 +141,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   // anything changes: a refused tone had left the amplitude changed and the calibration stale.
   p.validate(fs_);
   require_retunable(tip, "change its modulation");
-  require_no_fade(tip, "change its modulation frequency", frequency_hz, amplitude_V);
+  require_smooth_retune(tip, "change its modulation frequency", frequency_hz, amplitude_V);
   // A held tip's tone keeps sounding: moved onto an engaged mate's, that mate's loop reads it
   // as its own (a piezotube mate moved 45 pm).
   if (modulation_on_[tip] && amplitude_V > 0.0)
@@ -155,7 +155,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   requested_mod_nm_[tip] = tip_mod_nm_[tip];
 }
 
-void ArrayEngine::require_no_fade(Eigen::Index tip, const char* what, double frequency_hz, double volts) const {
+void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, double frequency_hz, double volts) const {
   // A fade runs on the tip's oscillator, so a retune ends it, and cut short it steps the
   // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
   // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
@@ -201,7 +201,7 @@ void ArrayEngine::retune_tone(Eigen::Index tip, double frequency_hz) {
   // The fade of an earlier tone runs on the tip's oscillator: carried to the new frequency, a
   // 58 mV fade at 23.7 kHz became 58 mV at the 4 kHz resonance and drove the tip 12 nm into
   // the surface. It ends here (only a withdrawn, uncoupled tip gets here mid-fade:
-  // require_no_fade). A tone still sounding steps from the old frequency to the new: retune a
+  // require_smooth_retune). A tone still sounding steps from the old frequency to the new: retune a
   // tip held with its modulation off, after its fade, for no step at all.
   fade_V_[tip] = 0.0;
   fade_step_V_[tip] = 0.0;
@@ -301,38 +301,19 @@ void ArrayEngine::measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept {
     if (flag[k] & loop::ZLoopBank::kNullStart) {  // a window cut short before leaves its sums
       null_sum_x_[k] = null_sum_y_[k] = null_sum_drive_[k] = 0.0;
       null_clipped_[k] = 0;
-      null_count_[k] = 0;
     }
     null_sum_x_[k] += x[k];
     null_sum_y_[k] += y[k];
     null_sum_drive_[k] += tone_drive_V(k);
     null_clipped_[k] |= channel_saturated_[k];
-    if (++null_count_[k] == null_half_[k]) {
-      null_half_x_[k] = null_sum_x_[k];
-      null_half_y_[k] = null_sum_y_[k];
-      null_half_drive_[k] = null_sum_drive_[k];
-    }
     if (flag[k] & loop::ZLoopBank::kNullFinish) {
-      const double d1 = null_half_drive_[k], d2 = null_sum_drive_[k] - d1;
-      const bool halves = null_count_[k] > null_half_[k] && d1 != 0.0 && d2 != 0.0;
-      const double drive = null_sum_drive_[k] / std::max(1, null_count_[k]);
-      const bool steady =
-          !halves || (std::abs(null_half_x_[k] / d1 - (null_sum_x_[k] - null_half_x_[k]) / d2) * std::abs(drive) <=
-                          null_tolerance_[k] &&
-                      std::abs(null_half_y_[k] / d1 - (null_sum_y_[k] - null_half_y_[k]) / d2) * std::abs(drive) <=
-                          null_tolerance_[k]);
-      if (!null_clipped_[k] && null_sum_drive_[k] != 0.0 && !steady && null_retries_[k] < kNullRetries) {
-        ++null_retries_[k];
-        loops_.redo_null(k);
-      } else if (!null_clipped_[k] && null_sum_drive_[k] != 0.0) {
+      if (!null_clipped_[k] && null_sum_drive_[k] != 0.0) {
         null_x_[k] += null_sum_x_[k] / null_sum_drive_[k];
         null_y_[k] += null_sum_y_[k] / null_sum_drive_[k];
         null_on_[k] = 1;
-        null_retries_[k] = 0;
       }
       null_sum_x_[k] = null_sum_y_[k] = null_sum_drive_[k] = 0.0;
       null_clipped_[k] = 0;
-      null_count_[k] = 0;
     }
   }
 }

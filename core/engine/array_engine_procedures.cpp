@@ -188,10 +188,6 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
     const double ramp_s = 1.0 / (ramp_step_ * fs_);
     if (!(p.null_settle_s > 0.0)) p.null_settle_s = std::min(10.0, ramp_s + lock_in_.settle_time_s(tip, 1e-3));
     if (!(p.null_window_s > 0.0)) p.null_window_s = std::min(10.0, std::max(0.02, 4.0 * lpf_settle_time_s(tip)));
-    // A = 2 |X + jY| / R (R the preamp's V per A): 5 % of the detection threshold in X, Y.
-    null_tolerance_[tip] = 0.05 * p.detect_fraction * p.didz_setpoint_A / (2.0 * inv_gain_V_per_A_[channel_of_[tip]]);
-    null_half_[tip] = static_cast<int>(std::max(1.0, std::round(0.5 * p.null_window_s * fs_)));
-    null_retries_[tip] = 0;
   }
   p.validate();
   return p;

@@ -258,13 +258,6 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
   }
 }
 
-void ZLoopBank::redo_null(Eigen::Index k) noexcept {
-  if (mode_[k] != static_cast<std::uint8_t>(ZMode::approaching)) return;
-  u_[k] = u_min_;
-  phase_[k] = kPhaseNull;
-  timer_[k] = null_samples(approach_[k], fs_);
-}
-
 void ZLoopBank::choose_clip_suspects(const Eigen::ArrayXd& ln_didz_A, Eigen::Index begin, Eigen::Index end) noexcept {
   // Only while some approaching tip sits blind on a clipped channel below its window.
   bool any = false;

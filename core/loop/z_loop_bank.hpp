@@ -268,9 +268,6 @@ class ZLoopBank {
   // and kNullFinish at its last; else 0.
   static constexpr std::uint8_t kNullMeasure = 1, kNullFinish = 2, kNullStart = 4;
   const MaskArray& null_flags() const noexcept { return null_flag_; }
-  // The background just measured was not steady (a mate's jump rang the channel during it): the
-  // tip measures it again, from the next sample.
-  void redo_null(Eigen::Index k) noexcept;
   const MaskArray& modes() const noexcept { return mode_; }
   const MaskArray& statuses() const noexcept { return status_; }
   // The loop error of the last sample: 0 for a tip in no loop (withdrawn, held, approaching).
