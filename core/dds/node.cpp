@@ -83,6 +83,7 @@ Node::Node(const NodeConfig& config) : config_(config) {
   endpoints_ = std::make_unique<Endpoints>(*domain_, config_.qos);
   telemetry_ = std::make_unique<TelemetryPublisher>(*this, config_.telemetry_rate_hz,
                                                     config_.chip.sample_rate_hz);
+  announced_at_ = std::chrono::steady_clock::now();  // before: a freeze after it is a gap
   if (endpoints_->node_writer.write(info_) != WriteStatus::ok)
     throw std::runtime_error("node " + config_.node_id + ": could not publish NodeInfo");
 }
@@ -181,15 +182,18 @@ void Node::publish_line(const scan::ScanLineRecord& r, std::uint32_t channels) {
 void Node::command_loop() {
   std::vector<JobCommandMsg> commands;
   using clock = std::chrono::steady_clock;
-  auto last = clock::now();
+  // The first gap counts from the announcement: a node frozen between it and this loop's first
+  // turn (a thread not yet scheduled on a loaded host) had stayed lost.
+  auto last = announced_at_;
   while (!stop_.load()) {
     // A node frozen past its liveliness lease (SIGSTOP, a VM pause, an overloaded host) is
     // reported lost, and regaining liveliness brings no sample: it stayed lost after it ran on.
-    // A gap that long between two turns of this loop announces the node again.
+    // A gap that long between two turns of this loop announces the node again; a write that
+    // fails is tried again on the next turn.
     const auto now = clock::now();
-    if (std::chrono::duration<double>(now - last).count() > config_.qos.liveliness_lease_s)
-      (void)endpoints_->node_writer.write(info_);
-    last = now;
+    const bool gap =
+        std::chrono::duration<double>(now - last).count() > config_.qos.liveliness_lease_s;
+    if (!gap || endpoints_->node_writer.write(info_) == WriteStatus::ok) last = now;
     if (!endpoints_->command_reader.wait_for_data(config_.poll_s)) continue;
     commands.clear();
     endpoints_->command_reader.take_all(commands);

@@ -31,6 +31,7 @@
 // disposed so the orchestrator knows the node left (rather than died).
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -125,6 +126,9 @@ class Node {
   NodeLimits limits_;
   std::unique_ptr<SimulatedChip> chip_;
   NodeInfoMsg info_;
+  // When info_ last went out: the command loop measures its first gap from here, so a node
+  // frozen before that loop's first turn is announced again too.
+  std::chrono::steady_clock::time_point announced_at_;
   std::unique_ptr<Domain> domain_;
   std::unique_ptr<Endpoints> endpoints_;
   std::unique_ptr<TelemetryPublisher> telemetry_;
