@@ -412,6 +412,8 @@ class ArrayEngine {
   loop::ApproachParams prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
                                         const loop::ApproachParams& params, double others_A = 0.0);
   void start_approach(Eigen::Index tip, const loop::ApproachParams& p);
+  // The command (V) at which the tip's static extension is z_nm, within the command range.
+  double command_at_extension_V(Eigen::Index tip, double z_nm) const;
   mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip
   // z_sensitivity_nm_per_V at stages::kModScalePoints points evenly over the command range.
   std::vector<double> sensitivity_grid(Eigen::Index k) const;  // throws if retuning would hurt a loop

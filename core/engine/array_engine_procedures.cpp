@@ -140,14 +140,7 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   // this tip (c per neighbour, times the actuator's softening near its end: ~3.7 for the MEMS
   // default).
   const double push = coupling * static_cast<double>(neighbours.size()) * range_nm * softening;
-  const auto u_at_extension = [&](double z_nm) {
-    double a = u_lo, b = u_hi;  // static extension grows with u
-    for (int it = 0; it < 60; ++it) {
-      const double m = 0.5 * (a + b);
-      (bank_->static_extension_nm(tip, m) < z_lo + z_nm ? a : b) = m;
-    }
-    return a;
-  };
+  const auto u_at_extension = [&](double z_nm) { return command_at_extension_V(tip, z_lo + z_nm); };
   // Extension: a tenth of the range. Found beyond it, the tip steps closer and finds the surface
   // again mid-range. At most 0.35 of the range, so that a coarse step of 0.6 of it lands inside.
   const double top_headroom = std::min(0.35 * range_nm, 0.1 * range_nm + push);
@@ -193,10 +186,26 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   return p;
 }
 
+double ArrayEngine::command_at_extension_V(Eigen::Index tip, double z_nm) const {
+  double a = bank_->z_command_min_V(), b = bank_->z_command_max_V();  // extension grows with u
+  for (int it = 0; it < 60; ++it) {
+    const double m = 0.5 * (a + b);
+    (bank_->static_extension_nm(tip, m) < z_nm ? a : b) = m;
+  }
+  return a;
+}
+
 void ArrayEngine::start_approach(Eigen::Index tip, const loop::ApproachParams& p) {
   bank_->clear_fault(tip);
   loops_.clear_fault(tip);
-  loops_.begin_approach(tip, p);
+  // A coupled tip held where it is sweeps on from there. Without a background for its tone, it
+  // measures one first, this far behind: tunnelling falls by e^(-2 kappa z), e^-30 at 1 eV.
+  constexpr double kOutOfReach_nm = 3.0;
+  const double u = loops_.u_V()[tip];
+  const double measure_at =
+      null_on_[tip] != 0 ? std::numeric_limits<double>::quiet_NaN()
+                         : command_at_extension_V(tip, bank_->static_extension_nm(tip, u) - kOutOfReach_nm);
+  loops_.begin_approach(tip, p, measure_at);
 }
 
 void ArrayEngine::begin_approach(Eigen::Index tip, double setpoint_A, double bias_V,

@@ -63,7 +63,7 @@ std::int64_t null_samples(const ApproachParams& p, double fs) {
 }
 }  // namespace
 
-void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
+void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p, double measure_at_u_V) {
   check(k);
   p.validate();
   approach_[k] = p;
@@ -89,10 +89,17 @@ void ZLoopBank::begin_approach(Eigen::Index k, const ApproachParams& p) {
   const bool jumps_back = u_[k] > u_min_ && retract_step_V_[k] <= 0.0;
   const std::int64_t wait = jumps_back && p.detect_holdoff_s > 0.0 ? samples_for(p.detect_holdoff_s, fs_) : 0;
   if (jumps_back) u_[k] = u_min_;
+  null_u_[k] = u_min_;
   if (nulls(p) && !(u_[k] > u_min_)) {
-    // From full retraction only: a coupled tip sweeping on from where it was held may tunnel.
+    // From full retraction: a coupled tip sweeping on from where it was held may tunnel.
     phase_[k] = kPhaseNull;
     timer_[k] = std::max(wait, samples_for(p.null_settle_s, fs_)) + null_samples(p, fs_);
+  } else if (nulls(p) && !std::isnan(measure_at_u_V)) {
+    // A coupled tip held on a tone whose background is not known (retuned while held): swept on
+    // from there, it engaged on the unsubtracted feedthrough (+14 pm at 10 fF). It ramps back,
+    // neighbours following, measures where it tunnels no more, and sweeps on from there.
+    null_u_[k] = std::clamp(measure_at_u_V, u_min_, u_[k]);
+    phase_[k] = kPhaseReturn;
   } else if (wait > 0) {
     phase_[k] = kPhaseHoldoff;
     timer_[k] = wait;
@@ -106,10 +113,11 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
   const ApproachParams& p = approach_[k];
   null_flag_[k] = 0;
   if (phase_[k] == kPhaseNull) {
-    // Held at full retraction while the engine measures the lock-in's background. A clip (a mate
-    // too close) blinds the lock-in: the tip goes on to the sweep, where it waits blind with its
-    // mates, and measures once the channel has cleared and settled (below).
-    u_[k] = u_min_;
+    // Held at full retraction (or behind where a coupled tip was held) while the engine measures
+    // the lock-in's background. A clip (a mate too close) blinds the lock-in: the tip goes on to
+    // the sweep, where it waits blind with its mates, and measures once the channel has cleared
+    // and settled (below).
+    u_[k] = null_u_[k];
     const std::int64_t window = std::max<std::int64_t>(1, samples_for(p.null_window_s, fs_));
     const std::int64_t after = samples_for(p.null_settle_s, fs_);
     if (channel_saturated[k]) {
@@ -130,12 +138,20 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
     }
     return;
   }
-  if (phase_[k] == kPhaseExtend && null_pending_[k] && u_[k] < p.min_engage_u_V &&
-      (!(u_[k] > u_min_) || retract_step_V_[k] <= 0.0) &&
+  if (phase_[k] == kPhaseReturn) {
+    // Ramped back (neighbours follow), then waits for its lock-in to settle from the tunnelling
+    // it read, and measures.
+    u_[k] = retract_step_V_[k] > 0.0 ? std::max(null_u_[k], u_[k] - retract_step_V_[k]) : null_u_[k];
+    if (!(u_[k] > null_u_[k])) {
+      phase_[k] = kPhaseNull;
+      timer_[k] = samples_for(std::max(p.null_settle_s, p.back_holdoff_s), fs_) + null_samples(p, fs_);
+    }
+    return;
+  }
+  if (phase_[k] == kPhaseExtend && null_pending_[k] && (!(u_[k] > null_u_[k]) || retract_step_V_[k] <= 0.0) &&
       unclipped_run_[k] >= samples_for(std::max(p.null_settle_s, p.back_holdoff_s), fs_)) {
-    // Settled since the clip: back to full retraction (it waited within the first 2 nm), settle,
-    // measure, settle.
-    u_[k] = u_min_;
+    // Settled since the clip, waiting where its window was cut short: settle, measure, settle.
+    u_[k] = null_u_[k];
     phase_[k] = kPhaseNull;
     timer_[k] = samples_for(p.null_settle_s, fs_) + null_samples(p, fs_);
     return;
@@ -247,6 +263,7 @@ void ZLoopBank::step_approach(Eigen::Index k, const Eigen::ArrayXd& ln_current_A
         timer_[k] = wait;
       } else if (after_back && nulls(p)) {
         // Measured again further away: a tip that started within reach read tunnelling in it.
+        null_u_[k] = u_min_;
         phase_[k] = kPhaseNull;
         timer_[k] = null_samples(p, fs_);
       } else {

@@ -92,6 +92,7 @@ ZLoopBank::ZLoopBank(Eigen::Index n, double fs, double u_min_V, double u_max_V)
   u_ = Eigen::ArrayXd::Constant(n, u_min_);
   ln_fast_until_ = Eigen::ArrayXd::Constant(n, -std::numeric_limits<double>::infinity());
   pending_step_nm_ = Eigen::ArrayXd::Zero(n);
+  null_u_ = Eigen::ArrayXd::Constant(n, u_min_);
   channel_ = Eigen::ArrayXi::Zero(n);
   unclipped_run_ = Eigen::ArrayXi::Constant(n, 1 << 30);
   clip_tried_ = clip_stepping_ = null_flag_ = null_pending_ = MaskArray::Zero(n);

@@ -212,7 +212,12 @@ class ZLoopBank {
   bool gliding(Eigen::Index k) const noexcept { return !glide_path_[static_cast<std::size_t>(k)].empty(); }
 
   // --- procedures ---
-  void begin_approach(Eigen::Index k, const ApproachParams& p);
+  // A coupled tip held above full retraction sweeps on from where it is held. Where the engine
+  // holds no lock-in background for its present tone (retuned while held), it gives measure_at_u_V,
+  // a command behind the held one out of tunnelling reach: the tip ramps back there, measures
+  // the background, and sweeps on from there. NaN = none to measure.
+  void begin_approach(Eigen::Index k, const ApproachParams& p,
+                      double measure_at_u_V = std::numeric_limits<double>::quiet_NaN());
   // Requires constant_current; throws std::logic_error otherwise.
   void begin_switch_over(Eigen::Index k, const SwitchOverParams& p);
   // Engage constant current / di/dz directly from the present u (bumpless).
@@ -317,6 +322,7 @@ class ZLoopBank {
   MaskArray null_flag_;  // null_flags()
   // Approach: the background is still to be measured (a clip cut its window short).
   MaskArray null_pending_;
+  Eigen::ArrayXd null_u_;  // approach: where the background is measured (u_min, or a held tip's)
   // Approach: the fast ramp's factor now, in [1, fast_speed_factor], and its growth a sample. It
   // drops to 1 at once when the channel carries current and grows back over kFastRecovery_s:
   // switched back at once, the ramp's own feedthrough (C dV/dt, above the threshold at full

@@ -10,7 +10,7 @@ namespace stmarray::loop::z_loop_detail {
 
 // Approach phases; switch-over phases; withdrawn: soft phase, rate-limited ramp.
 inline constexpr std::uint8_t kPhaseExtend = 0, kPhaseRetract = 1, kPhaseCoarse = 2, kPhaseHoldoff = 4,
-                               kPhaseNull = 5;
+                               kPhaseNull = 5, kPhaseReturn = 6;
 inline constexpr std::uint8_t kPhaseSettle = 0, kPhaseAverage = 1;
 inline constexpr std::uint8_t kPhaseSoft = 1, kPhaseRamp = 2;
 

@@ -599,6 +599,32 @@ def test_a_background_window_cut_short_leaves_nothing_in_the_next_one():
     assert np.abs(gaps(10e-15) - gaps(0.0)).max() < 1e-4
 
 
+@pytest.mark.parametrize("actuator", ["piezotube", "mems"])
+def test_a_coupled_tip_retuned_while_held_measures_its_new_background_before_it_engages(actuator):
+    # Coupled tips sweep on from where they are held. Retuned (which clears the background) and
+    # approached again, tip 1 engaged at once on the new tone's unsubtracted feedthrough: +14 pm
+    # (piezotube) and -5.6 pm (MEMS) at 10 fF. It now ramps back 3 nm, measures, and sweeps on.
+    def retuned(cap):
+        a = _feedthrough_case(cap, actuator, initial_gap_nm=40.0, noise=False, mechanical_coupling=1e-2)
+        a.approach(progress=False)
+        a.run(0.2, progress=False)
+        a.tips[1].hold()
+        a.tips[1].modulation_nm = 0.0
+        a.run(0.02, progress=False)
+        a.tips[1].frequency_hz -= 2100.0  # between its mates' tones
+        a.tips[1].modulation_nm = 0.05
+        report = a.approach(tips=[1], progress=False)
+        a.run(0.3, progress=False)
+        return a, report, a.run(0.1, progress=False).gap_nm.mean(axis=1)
+
+    _, _, clean = retuned(0.0)
+    a, report, gaps = retuned(10e-15)
+    assert report.engaged == [True] and report.coarse_steps == [0]
+    assert report.duration_s < 1.0  # a few nm back, not the whole range (2.1 s)
+    assert np.abs(gaps - clean).max() < 1e-3, (gaps, clean)
+    assert a.engine.feedthrough_null_A(1) > 1e-12
+
+
 def test_a_retune_right_after_switching_a_held_tone_off_is_refused_until_it_has_faded():
     # The fade starts only at the next samples: a plan applied at once took the 60-100 mV tones
     # to the new frequencies and rang the tips to 0.52 nm.
