@@ -276,11 +276,16 @@ TEST(QosBehaviour, ReliableWriterIsHeldBackWhenTheReaderIsFull) {
   EXPECT_LT(ok, 20000) << "the writer was never held back";
   EXPECT_GE(blocked_s, 0.19);
   EXPECT_LT(blocked_s, 1.5);
-  // Nothing was lost: the reader holds exactly what it has room for, in order.
-  const auto got = reader.take_all();
-  ASSERT_FALSE(got.empty());
-  EXPECT_LE(static_cast<int>(got.size()), 1024);
-  for (std::size_t k = 0; k < got.size(); ++k) EXPECT_EQ(got[k].line, k);
+  // Nothing was lost: the reader's first take is its full cache (the writer's backlog may flow in
+  // while it takes, so that take can hold a few more), and every line the writer accepted
+  // arrives, once, in order, as the reader makes room.
+  std::vector<ScanLineMsg> got = reader.take_all();
+  EXPECT_GE(static_cast<int>(got.size()), 1024);
+  const double t0 = now_s();
+  while (static_cast<int>(got.size()) < ok && now_s() - t0 < 10.0)
+    if (reader.wait_for_data(0.5)) reader.take_all(got);
+  ASSERT_EQ(static_cast<int>(got.size()), ok);
+  for (std::size_t k = 0; k < got.size(); ++k) ASSERT_EQ(got[k].line, k);
 }
 
 TEST(QosBehaviour, TransientLocalNodeInfoReachesALateJoiner) {
