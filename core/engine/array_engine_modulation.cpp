@@ -158,16 +158,20 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
 void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, double frequency_hz, double volts) const {
   // A fade runs on the tip's oscillator, so a retune ends it, and cut short it steps the
   // command: a held piezotube tip's 46 mV at 23.7 kHz, cut, rang the 4 kHz resonance 0.27 nm
-  // towards the surface and blinded its seven mates. Harmless on a withdrawn tip, unless the
-  // actuators are coupled and its ringing shakes its neighbours.
-  if (loops_.mode(tip) == loop::ZMode::withdrawn && bank_->mechanical_coupling() == 0.0) return;
+  // towards the surface and blinded its seven mates. Harmless on a withdrawn tip back at full
+  // retraction, unless the actuators are coupled and its ringing shakes its neighbours. On its
+  // way there it is not: a shared channel's soft withdraw keeps the tone on near the surface for
+  // tens of ms, and a retune from 23.7 kHz to 1 kHz rang such a tip 0.23 nm closer (8.9 nA).
+  const bool withdrawn = loops_.mode(tip) == loop::ZMode::withdrawn;
+  if (withdrawn && bank_->mechanical_coupling() == 0.0 && !(loops_.u_V()[tip] > bank_->z_command_min_V()))
+    return;
   // A sounding tone goes on from the old frequency to the new with its phase, but the tip's
   // forced motion jumps to the new response, and the difference rings the actuator: from
   // 20-45 kHz to 2-3.45 kHz (across a piezotube's resonance) a held tip went from 0.83 to 0.52 nm,
   // 7.3 nA on a 0.5 nA set-point (0.33 nm estimated). A ring that keeps the tip's excursion
   // within the deepest modulation allowed (kMaxModulation_nm) is let through: a retune by tens
   // of Hz rings a few % of the modulation, one by 3 kHz above the resonance ~0.1 nm.
-  if (loops_.mode(tip) == loop::ZMode::hold && loops_.modulates(tip) && modulation_V_[tip] > 0.0) {
+  if ((loops_.mode(tip) == loop::ZMode::hold || withdrawn) && loops_.modulates(tip) && modulation_V_[tip] > 0.0) {
     // The forced motion's phasors before and after; what does not match, in position and in
     // velocity over the resonance's, rings at the resonance.
     const std::complex<double> x_old = modulation_amplitude_V(tip) * bank_->z_response_nm_per_V(tip, frequency_hz_[tip]);
@@ -192,7 +196,7 @@ void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, doub
   const double step = starts ? std::abs(fade) * ramp_step_ : fade_step_V_[tip];
   if (fade == 0.0 || std::abs(fade) < step) return;  // or under a sample's step left
   const double left_s = std::abs(fade) / std::max(step, 1e-300) / fs_;
-  throw std::logic_error(tip_msg(tip, std::string("cannot ") + what + " while its tone is still fading out (" +
+  throw std::logic_error(tip_msg(tip, std::string("cannot ") + what + " while its tone is still ramping in or out (" +
                                           num_text(1e3 * left_s) + " ms left): a retune would cut the fade "
                                           "short and step the command; run the array that long first"));
 }
@@ -200,7 +204,7 @@ void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, doub
 void ArrayEngine::retune_tone(Eigen::Index tip, double frequency_hz) {
   // The fade of an earlier tone runs on the tip's oscillator: carried to the new frequency, a
   // 58 mV fade at 23.7 kHz became 58 mV at the 4 kHz resonance and drove the tip 12 nm into
-  // the surface. It ends here (only a withdrawn, uncoupled tip gets here mid-fade:
+  // the surface. It ends here (only a withdrawn, uncoupled tip at full retraction gets here mid-fade:
   // require_smooth_retune). A tone still sounding steps from the old frequency to the new: retune a
   // tip held with its modulation off, after its fade, for no step at all.
   fade_V_[tip] = 0.0;

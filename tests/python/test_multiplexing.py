@@ -481,7 +481,7 @@ def test_a_held_tip_is_not_retuned_while_its_tone_fades_and_is_retuned_cleanly_a
     a.run(0.001, decimation=10)
     before = a.tips[6].frequency_hz
     with pytest.raises(RuntimeError, match=r"tip 6: cannot change its modulation frequency while its tone is "
-                                           r"still fading out \(4 ms left\)"):
+                                           r"still ramping in or out \(4 ms left\)"):
         a.tips[6].frequency_hz = 4000.0
     assert a.tips[6].frequency_hz == before
     a.run(0.004, decimation=10)
@@ -635,7 +635,7 @@ def test_a_retune_right_after_switching_a_held_tone_off_is_refused_until_it_has_
     a.engine.hold(0, False)
     a.engine.hold(1, False)
     with pytest.raises(RuntimeError, match=r"tip 0: cannot take a new tone from a frequency plan while its tone is "
-                                           r"still fading out \(5 ms left\)"):
+                                           r"still ramping in or out \(5 ms left\)"):
         a.plan_frequencies(band_hz=(2e3, 3.45e3))
     a.run(0.01, progress=False)
     a.plan_frequencies(band_hz=(2e3, 3.45e3))
@@ -689,3 +689,22 @@ def test_a_held_sounding_tone_is_not_retuned_across_the_resonance():
     a.plan_frequencies(band_hz=(2e3, 3.45e3))
     a.run(0.1, progress=False)
     assert min(a.bank.min_gap_nm(k) for k in range(2)) > 0.8
+
+
+def test_a_tip_on_its_way_out_is_retuned_only_once_withdrawn():
+    # A shared channel's soft withdraw keeps the tone on near the surface for tens of ms: retuned
+    # at once from 23.7 kHz to 1 kHz, the tip rang 0.23 nm closer (8.9 nA on 0.5 nA), where a held
+    # tip's retune is refused.
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, initial_gap_nm=3.0, noise=False, seed=2)
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    a.approach(progress=False)
+    a.run(0.1, progress=False)
+    before = a.tips[0].frequency_hz
+    a.tips[0].withdraw()
+    with pytest.raises(RuntimeError, match=r"tip 0: cannot change its modulation frequency while its tone sounds"):
+        a.tips[0].frequency_hz = 1000.0
+    assert a.tips[0].frequency_hz == before
+    rec = a.run(0.5, progress=False)
+    assert rec.gap_nm[0].min() > 0.84 and a.tips[1].status == "tracking"
+    a.tips[0].frequency_hz = 1000.0  # back at full retraction: free to retune
+    assert a.tips[0].frequency_hz == 1000.0
