@@ -53,5 +53,12 @@ if(STMARRAY_WITH_BENCHMARKS)
     set_tests_properties(${name} PROPERTIES LABELS benchmark TIMEOUT 3600 RUN_SERIAL TRUE)
     add_test(NAME ${name}_smoke COMMAND ${name} --smoke --json ${bench_out}/${name}_smoke.json)
     set_tests_properties(${name}_smoke PROPERTIES LABELS smoke TIMEOUT 600)
+    # A --json file that cannot be written is refused before the run, not after minutes of it.
+    add_test(NAME ${name}_refuses_unwritable_json COMMAND ${name} --json ${bench_out}/no-such-folder/x.json)
+    set_tests_properties(${name}_refuses_unwritable_json PROPERTIES LABELS smoke TIMEOUT 60
+                         PASS_REGULAR_EXPRESSION "cannot write this file \\(is the folder")
   endforeach()
+  add_test(NAME bench_engine_refuses_a_bad_tip_count COMMAND bench_engine --n 1024x)
+  set_tests_properties(bench_engine_refuses_a_bad_tip_count PROPERTIES LABELS smoke TIMEOUT 60
+                       PASS_REGULAR_EXPRESSION "--n 1024x: the tip count must be a whole number")
 endif()

@@ -14,7 +14,28 @@ struct BenchArgs {
   std::string json;    // write machine-readable results here (empty: none)
 };
 
-// nullopt (after printing the usage line) on anything else.
+// Whether FILE can be written, checked before a run of minutes ends in "cannot write" (a file
+// that did not exist is not left behind).
+inline bool json_writable(const std::string& path) {
+  std::FILE* existing = std::fopen(path.c_str(), "r");
+  if (existing != nullptr) std::fclose(existing);
+  std::FILE* f = std::fopen(path.c_str(), "a");
+  if (f == nullptr) return false;
+  std::fclose(f);
+  if (existing == nullptr) std::remove(path.c_str());
+  return true;
+}
+
+// False (after saying why) when --json names a file that cannot be written.
+inline bool check_json_path(const char* program, const std::string& path) {
+  if (path.empty() || json_writable(path)) return true;
+  std::fprintf(stderr, "%s: --json %s: cannot write this file (is the folder there and writable?)\n",
+               program, path.c_str());
+  return false;
+}
+
+// nullopt (after printing the usage line, or why the --json file cannot be written) on anything
+// else.
 inline std::optional<BenchArgs> parse_bench_args(int argc, char** argv) {
   BenchArgs a;
   for (int i = 1; i < argc; ++i) {
@@ -27,6 +48,7 @@ inline std::optional<BenchArgs> parse_bench_args(int argc, char** argv) {
       return std::nullopt;
     }
   }
+  if (!check_json_path(argv[0], a.json)) return std::nullopt;
   return a;
 }
 

@@ -53,6 +53,7 @@ int main() {
 #include "core/dds/node_options.hpp"
 #include "core/dds/orchestrator.hpp"
 #include "core/scan/raster_schedule.hpp"
+#include "tests/benchmarks/bench_args.hpp"
 #include "tests/support/spawned_process.hpp"
 
 
@@ -474,6 +475,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  if (!stmarray::bench::check_json_path(argv[0], json)) return 2;
   SyntheticParams sp;
   sp.tips = smoke ? 64 : 1024;
   sp.line_rate_hz = realtime_line_rate(sp.tips);

@@ -32,16 +32,19 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <cstdlib>
 #include <memory>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "core/engine/array_engine.hpp"
+#include "tests/benchmarks/bench_args.hpp"
 #include "sim/surface.hpp"
 #include "tests/benchmarks/naive/naive_engine.hpp"
 #include "tests/benchmarks/naive/paired_engines.hpp"
@@ -363,12 +366,21 @@ int main(int argc, char** argv) {
     } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
       json = argv[++i];
     } else if (std::strcmp(argv[i], "--n") == 0 && i + 1 < argc) {
-      only_n = std::atoi(argv[++i]);
+      const char* text = argv[++i];
+      char* end = nullptr;
+      errno = 0;
+      const long n = std::strtol(text, &end, 10);
+      if (end == text || *end != '\0' || errno != 0 || n < 1 || n > 65536) {
+        std::fprintf(stderr, "%s: --n %s: the tip count must be a whole number in [1, 65536]\n", argv[0], text);
+        return 2;
+      }
+      only_n = static_cast<int>(n);
     } else {
       std::fprintf(stderr, "usage: %s [--smoke] [--json FILE] [--n N]\n", argv[0]);
       return 2;
     }
   }
+  if (!stmarray::bench::check_json_path(argv[0], json)) return 2;
   const std::vector<int> sizes =
       only_n > 0 ? std::vector<int>{only_n}
                  : (smoke ? std::vector<int>{1, 64} : std::vector<int>{1, 16, 64, 256, 1024, 4096});
