@@ -152,6 +152,7 @@ class SimulatedTipBank final : public TipBank {
   double actuator_resonance_hz() const noexcept override { return config_.actuator.resonance_hz; }
   std::vector<int> neighbours(Eigen::Index tip) const override;  // 4-connected grid neighbours
   double mechanical_coupling() const noexcept override { return config_.crosstalk.mechanical_coupling; }
+  double neighbour_capacitance_F() const noexcept override { return config_.crosstalk.neighbour_capacitance_F; }
   double static_extension_nm(Eigen::Index tip, double z_command_V) const override;
   double z_sensitivity_nm_per_V(Eigen::Index tip, double z_command_V) const override;
 

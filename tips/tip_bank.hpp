@@ -113,6 +113,9 @@ class TipBank {
   // of this tip, dimensionless), 0 if none or unknown: withdrawals are then rate-limited so that
   // a retracting tip does not throw its neighbours off their surfaces.
   virtual double mechanical_coupling() const noexcept { return 0.0; }
+  // Capacitance from a neighbour's actuator drive to this tip's current node (F), 0 if none or
+  // unknown: a neighbour on another channel then puts its tone on that channel.
+  virtual double neighbour_capacitance_F() const noexcept { return 0.0; }
   // Full-scale of the current ADC (V); a sample at or beyond it means the channel saturated.
   virtual double adc_full_scale_V() const noexcept { return 10.0; }
   // One step of the z-command DAC and of the current ADC (V); 0 if the bank does not quantize

@@ -224,6 +224,13 @@ class ArrayEngine {
   // With disjoint_neighbour_channels, enough tones that channels holding grid neighbours get
   // disjoint tone sets (colours x tips per channel; see apply_frequency_plan).
   mux::FrequencyPlanRequest frequency_plan_request(bool disjoint_neighbour_channels = false) const;
+  // Whether a tip's drive reaches another channel, not through any junction: capacitively, into a
+  // grid neighbour's current node there (TipBank::neighbour_capacitance_F > 0). The lock-in
+  // background each tip has taken off follows its own drive only, so where the tone a neighbour
+  // leaks is a tip's own on that channel, a change of the leaking tip's drive moves that tip
+  // (-7 pm at 5 fF). Plans for such arrays want disjoint_neighbour_channels, which keeps the leak
+  // off every tone of the channel (Array.plan_frequencies' default then).
+  bool drive_leaks_across_channels() const;
   // A plan rates each interferer against its own amplitude at the ADC; a tip whose own tone
   // reads weaker than a mate's (the preamp rolls off, the modulation is capped) sees the ratio on
   // top. This is the largest such ratio between mates of any channel, in dB, for equal currents

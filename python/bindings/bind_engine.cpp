@@ -395,6 +395,9 @@ void bind_engine(py::module_& m) {
       .def("apply_frequency_plan", &E::apply_frequency_plan, py::arg("plan"))
       .def("frequency_plan_request", &E::frequency_plan_request,
            py::arg("disjoint_neighbour_channels") = false)
+      .def("drive_leaks_across_channels", &E::drive_leaks_across_channels,
+           "Whether a tip's drive reaches a neighbour's current node on another channel "
+           "(neighbour capacitance): plans then want disjoint_neighbour_channels.")
       .def("gains", [](const E& e, Eigen::Index k) { return e.loops().gains(tip_index(e, k)); }, py::arg("tip"))
       .def("designed_gains", &E::designed_gains, py::arg("tip"))
       .def("tone_tilt_db", &E::tone_tilt_db)

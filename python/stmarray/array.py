@@ -323,7 +323,7 @@ class Array(ArrayProcedures, ArrayRunning):
         comb_base_hz: float | None = None,
         resonance_guard_hz: float | None = None,
         resonance_guard_2f: bool = True,
-        disjoint_neighbour_channels: bool = False,
+        disjoint_neighbour_channels: bool | None = None,
         apply: bool = True,
     ):
         """Assign every tip a modulation frequency: the tips of a channel get distinct tones.
@@ -334,7 +334,12 @@ class Array(ArrayProcedures, ArrayRunning):
         still meets its tone at some other tip of that channel. ``disjoint_neighbour_channels``
         plans a tone set per colour of the channel adjacency (about twice the tones for channels
         along grid rows) so that adjacent channels share no tone and a leak is rejected like any
-        other interferer. The guaranteed rejection is for interferers off a tip's tone; a
+        other interferer. None (the default) chooses it where drives leak across channels other
+        than through a junction (``engine.drive_leaks_across_channels()``: neighbour capacitance,
+        ``neighbour_capacitance_F`` of :meth:`simulated`, between tips on different channels):
+        the lock-in background each tip takes off follows its own drive only, so with rotated
+        tones a neighbour's withdraw or new amplitude moved the tip whose tone its leak met by
+        -7 pm at 5 fF; ``False`` accepts that. The guaranteed rejection is for interferers off a tip's tone; a
         neighbour on the tip's own channel still returns the tip's own tone through its junction,
         at zero offset, by about the coupling.
 
@@ -416,8 +421,14 @@ class Array(ArrayProcedures, ArrayRunning):
             raise ValueError(f"band_hz[1] = {hi:g} Hz is invalid: the band must lie below Nyquist, "
                              f"{nyquist:g} Hz at this sample rate")
         apply = _flag("apply", apply)
-        req = self.engine.frequency_plan_request(
-            _flag("disjoint_neighbour_channels", disjoint_neighbour_channels))
+        auto = disjoint_neighbour_channels is None
+        disjoint = (self.engine.drive_leaks_across_channels() if auto
+                    else _flag("disjoint_neighbour_channels", disjoint_neighbour_channels))
+        req = self.engine.frequency_plan_request(disjoint)
+        if auto and disjoint and req.tones_reason:
+            req.tones_reason = ("with disjoint tones on adjacent channels (chosen because neighbour capacitance "
+                                "leaks each drive into its neighbours' channels; "
+                                "disjoint_neighbour_channels=False accepts that leak)")
         req.band_lo_hz, req.band_hi_hz = lo, hi
         req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
         # The valid ranges are FrequencyPlanRequest.validate's (named here, with the Python names).

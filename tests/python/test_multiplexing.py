@@ -708,3 +708,31 @@ def test_a_tip_on_its_way_out_is_retuned_only_once_withdrawn():
     assert rec.gap_nm[0].min() > 0.84 and a.tips[1].status == "tracking"
     a.tips[0].frequency_hz = 1000.0  # back at full retraction: free to retune
     assert a.tips[0].frequency_hz == 1000.0
+
+
+def test_neighbour_capacitance_across_channels_gets_disjoint_tones_by_default():
+    # Tip 1 (channel 0) leaks its drive into tip 4's node (channel 1) through the neighbour
+    # capacitance. With rotated tones that leak sat on tip 3's tone, inside tip 3's background,
+    # which follows tip 3's drive only: withdrawing tip 1 moved tip 3 by -7.1 pm at 5 fF.
+    def shift(cap, disjoint):
+        a = sa.Array.simulated(n_tips=6, channels="shared", tips_per_channel=3, grid_cols=3, pitch_nm=5.0,
+                               seed=8, initial_gap_nm=40.0, noise=False,
+                               self_capacitance_F=cap, neighbour_capacitance_F=cap / 2)
+        a.plan_frequencies(band_hz=(5e3, 15e3), disjoint_neighbour_channels=disjoint)
+        a.approach(progress=False)
+        a.run(0.2, progress=False)
+        before = a.run(0.1, progress=False).gap_nm.mean(axis=1)
+        a.tips[1].withdraw()
+        a.run(0.3, progress=False)
+        return a, a.run(0.1, progress=False).gap_nm.mean(axis=1) - before
+
+    a, moved = shift(10e-15, None)
+    assert a.engine.drive_leaks_across_channels()
+    tones = [{round(a.tips[k].frequency_hz) for k in range(3 * c, 3 * c + 3)} for c in (0, 1)]
+    assert not tones[0] & tones[1]
+    _, clean = shift(0.0, True)  # the same plan, no feedthrough
+    others = [0, 2, 3, 4, 5]
+    assert np.abs(moved - clean)[others].max() < 2e-4, (moved, clean)
+    _, rotated = shift(10e-15, False)
+    _, rotated_clean = shift(0.0, False)
+    assert abs(rotated[3] - rotated_clean[3]) > 3e-3  # the leak the default keeps off
