@@ -90,6 +90,9 @@ class TipView:
 
     @gains.setter
     def gains(self, value) -> None:
+        if not isinstance(value, type(self.gains)):
+            raise TypeError(f"gains must be a LoopGains (tips[k].gains, changed, or tips[k].set_gains(...)), "
+                            f"got {type(value).__name__} {value!r}")
         self._array.engine.set_gains(self._k, value)
 
     def set_gains(self, *, cc_ki_V_per_s: float | None = None, didz_ki_V_per_s: float | None = None,

@@ -278,6 +278,9 @@ def test_lock_in_filters_that_cannot_demodulate_the_tone_and_runaway_gains_are_r
     assert 40 < m["phase_margin_deg"] < 70 and m["gain_margin"] > 2 and 20 < m["crossover_hz"] < 200
     a.tips[0].set_gains(didz_ki_V_per_s=1.4 * designed)  # faster, still stable
     assert a.tips[0].gains.didz_ki_V_per_s == 1.4 * designed
+    with pytest.raises(TypeError, match=r"gains must be a LoopGains .* got str 'x'"):
+        a.tips[0].gains = "x"
+    assert a.tips[0].gains.didz_ki_V_per_s == 1.4 * designed
 
 
 def test_an_approach_that_engages_a_loop_far_from_its_set_point_says_so(monkeypatch):
