@@ -184,8 +184,10 @@ void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, doub
           tip, std::string("cannot ") + what + " while its tone sounds: at " + num_text(frequency_hz) +
                    " Hz its motion would jump by up to " + num_text(jump_nm) + " nm and ring the actuator, "
                    "which with its " + num_text(tip_mod_nm_[tip]) + " nm modulation is more than the " +
-                   num_text(kMaxModulation_nm) + " nm a tip may move; switch its modulation off first (hold "
-                   "it without, or modulation_nm = 0), let it fade out, then retune"));
+                   num_text(kMaxModulation_nm) + " nm a tip may move; " +
+                   (withdrawn ? "let its withdrawal finish first (run the array until it is back at full retraction)"
+                              : "switch its modulation off first (hold it without, or modulation_nm = 0), let it "
+                                "fade out, then retune")));
   }
   // A tone switched off (hold, withdraw) since the last sample starts its fade at the next
   // sample or the one after (stages::command reads the loops' last decision).

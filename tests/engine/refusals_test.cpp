@@ -127,6 +127,7 @@ TEST(Retune, AFrequencyPlanIsRefusedWhileAnyTipIsEngagedAndAppliedOnceAllAreWith
   const mux::FrequencyPlan plan = mux::plan_frequencies(r);
   e.withdraw(0);
   e.withdraw(1);
+  e.run(50000);  // a shared channel's soft withdraw: back at full retraction
   const double f3 = e.modulation_frequency_hz(3);
   const std::string m = message_of([&] { e.apply_frequency_plan(plan); });
   EXPECT_NE(m.find("tip 2"), std::string::npos) << m;  // the first engaged tip
@@ -136,6 +137,11 @@ TEST(Retune, AFrequencyPlanIsRefusedWhileAnyTipIsEngagedAndAppliedOnceAllAreWith
   EXPECT_EQ(e.loops().mode(3), loop::ZMode::constant_didz);
   e.withdraw(2);
   e.withdraw(3);
+  // On their way out the tones still sound near the surface: not yet.
+  const std::string w = message_of([&] { e.apply_frequency_plan(plan); });
+  EXPECT_NE(w.find("tip 2: cannot take a new tone from a frequency plan while its tone sounds"), std::string::npos) << w;
+  EXPECT_EQ(e.modulation_frequency_hz(3), f3);
+  e.run(50000);
   EXPECT_NO_THROW(e.apply_frequency_plan(plan));
   for (Eigen::Index k = 0; k < 4; ++k)
     EXPECT_EQ(e.modulation_frequency_hz(k), plan.frequencies_hz[static_cast<std::size_t>(k)]);

@@ -701,7 +701,8 @@ def test_a_tip_on_its_way_out_is_retuned_only_once_withdrawn():
     a.run(0.1, progress=False)
     before = a.tips[0].frequency_hz
     a.tips[0].withdraw()
-    with pytest.raises(RuntimeError, match=r"tip 0: cannot change its modulation frequency while its tone sounds"):
+    with pytest.raises(RuntimeError, match=r"tip 0: cannot change its modulation frequency while its tone sounds"
+                                           r".*let its withdrawal finish first"):
         a.tips[0].frequency_hz = 1000.0
     assert a.tips[0].frequency_hz == before
     rec = a.run(0.5, progress=False)
