@@ -271,7 +271,8 @@ class ArrayEngine {
   loop::LoopGains designed_gains(Eigen::Index tip) const;
   void set_threads(int threads);
   int threads() const noexcept { return threads_; }
-  // Threads a run actually uses: at most threads(), one per shard of whole channels, and only
+  // Threads a run actually uses: at most threads() and the machine's hardware threads, one per
+  // shard of whole channels, and only
   // when each thread gets at least config().min_tips_per_thread tips (min_tips_per_thread_
   // sample_by_sample when the run cannot use time blocks).
   int effective_threads(bool sample_by_sample = false,

@@ -11,9 +11,9 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <thread>
 
 #include "sim/units.hpp"
-#include <thread>
 
 #include "core/engine/engine_stages.hpp"
 #include "core/engine/sample_barrier.hpp"
@@ -76,7 +76,11 @@ std::vector<ArrayEngine::Shard> ArrayEngine::run_shards(bool long_blocks) const 
   const int per =
       long_blocks ? config_.min_tips_per_thread : config_.min_tips_per_thread_sample_by_sample;
   const int by_size = static_cast<int>(std::max<Eigen::Index>(1, n_ / per));
-  return make_shards(std::min(threads_, by_size));
+  // No more threads than the machine runs at once: the threads meet every block (every sample
+  // stepping sample by sample), and one waiting for a core there made 3 threads on 2 cores 22x
+  // slower than 2. The results do not depend on the count.
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return make_shards(std::min({threads_, by_size, cores}));
 }
 
 bool ArrayEngine::long_blocks(bool blocks, std::int64_t decimation) const noexcept {

@@ -121,7 +121,9 @@ class Array(ArrayProcedures, ArrayRunning):
         hand-off costs more than the second core gives). With neighbour crosstalk, which
         steps every tip one sample at a time, or when recording every < 16 samples, the
         threshold is ``EngineConfig.min_tips_per_thread_sample_by_sample`` (512) instead;
-        ``min_tips_per_thread_sample_by_sample=`` sets it. Results do not depend on either.
+        ``min_tips_per_thread_sample_by_sample=`` sets it. Never more than the machine's hardware
+        threads (the threads meet every block: one waiting for a core there made 3 threads on 2
+        cores 22x slower). Results do not depend on any of these.
         """
         n_tips = _int("n_tips", n_tips, lo=1, hi=_INT32_MAX)
         first_tip_id = _int("first_tip_id", first_tip_id, lo=0, hi=_INT32_MAX - n_tips)
