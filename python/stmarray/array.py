@@ -402,7 +402,9 @@ class Array(ArrayProcedures, ArrayRunning):
           It bounds the steady state, averaged: the mean reading over a window long against the
           LPF's settling, once a change has settled. A tone switched off or on fades over 5 ms
           (so its step does not ring the actuator), and the loops answer that within a few of
-          their time constants: for tens of ms the mates move more than the bound (fm to pm).
+          their time constants: for tens of ms the mates move more than the bound (fm to pm), and
+          for tenths of a second with a narrow LPF (30 Hz: a mate's 0.1-0.4 s mean still read
+          -118.7 dB against a -123 dB bound, every later one met it).
           Where an undithered ADC sets the bound (``noise=False``), its error is a zero-mean
           fluctuation: 3 of 10 means over 0.25 s fell up to 7 dB short of it, every 2 s mean met it.
           With noise on (the default), removing a tone also changes the noise a mate reads, so a
