@@ -179,11 +179,15 @@ void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, doub
     const double f_res = bank_->actuator_resonance_hz();
     const double jump_nm = std::abs(x_new - x_old) +
                            (f_res > 0.0 ? std::abs(frequency_hz * x_new - frequency_hz_[tip] * x_old) / f_res : 0.0);
-    if (jump_nm + tip_mod_nm_[tip] > kMaxModulation_nm)
+    // The ring comes on top of the modulation at the new tone: the volts are kept, so a MEMS tip
+    // retuned from 37 kHz to 5 kHz went from 0.05 to 0.15 nm, and with the ring came 0.25 nm
+    // closer (3.5 nA on a 0.5 nA set-point) where the old modulation had let it through.
+    const double mod_new_nm = std::abs(x_new);
+    if (jump_nm + mod_new_nm > kMaxModulation_nm)
       throw std::logic_error(tip_msg(
           tip, std::string("cannot ") + what + " while its tone sounds: at " + num_text(frequency_hz) +
                    " Hz its motion would jump by up to " + num_text(jump_nm) + " nm and ring the actuator, "
-                   "which with its " + num_text(tip_mod_nm_[tip]) + " nm modulation is more than the " +
+                   "which with its " + num_text(mod_new_nm) + " nm modulation there is more than the " +
                    num_text(kMaxModulation_nm) + " nm a tip may move; " +
                    (withdrawn ? "let its withdrawal finish first (run the array until it is back at full retraction)"
                               : "switch its modulation off first (hold it without, or modulation_nm = 0), let it "

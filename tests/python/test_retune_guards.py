@@ -192,3 +192,24 @@ def test_a_tip_on_its_way_out_is_retuned_only_once_withdrawn():
     assert rec.gap_nm[0].min() > 0.84 and a.tips[1].status == "tracking"
     a.tips[0].frequency_hz = 1000.0  # back at full retraction: free to retune
     assert a.tips[0].frequency_hz == 1000.0
+
+
+@pytest.mark.filterwarnings("ignore:1 tip\\(s\\) lost modulation amplitude")
+@pytest.mark.parametrize("how", ["hold", "withdraw"])
+def test_a_retune_that_deepens_the_modulation_counts_the_new_depth_under_its_ring(how):
+    # The volts are kept: a MEMS tip retuned from 37 kHz to 5 or 8 kHz went from 0.05 to 0.15 nm
+    # of modulation, and with the ring came 0.25 nm closer (3.5 nA on a 0.5 nA set-point). The
+    # guard had added the old depth to the ring and let it through.
+    a = sa.Array.simulated(n_tips=2, channels="shared", tips_per_channel=2, initial_gap_nm=3.0, noise=False,
+                           seed=2, actuator="mems")
+    a.plan_frequencies(band_hz=(20e3, 45e3))
+    a.approach(progress=False)
+    a.run(0.1, progress=False)
+    before = a.tips[0].frequency_hz
+    getattr(a.tips[0], how)()
+    for f in (5000.0, 8000.0):
+        with pytest.raises(RuntimeError, match=r"tip 0: cannot change its modulation frequency while its tone sounds"
+                                               r".* with its 0\.1[45]\d* nm modulation there"):
+            a.tips[0].frequency_hz = f
+    assert a.tips[0].frequency_hz == before
+    assert a.run(0.02, progress=False).gap_nm[0].min() > 0.8
