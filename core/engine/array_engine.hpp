@@ -403,9 +403,11 @@ class ArrayEngine {
   void require_no_constant_current_mate(Eigen::Index tip, const char* what) const;
   // Throws std::invalid_argument naming `what` when the tip holding dc_A (at its peaks with a
   // modulation of modulation_nm at the tip, if > 0) plus others_A plus its mates' held currents
-  // would pass 80 % of its channel's ADC full scale.
+  // would pass 80 % of its channel's ADC full scale. leaves_its_gap: what is asked takes the tip
+  // back from where it is (an approach), so its own share of the channel's current now is
+  // unknown, as a withdrawn tip's.
   void require_channel_headroom(Eigen::Index tip, double dc_A, double modulation_nm, double others_A,
-                                const std::string& what) const;
+                                const std::string& what, bool leaves_its_gap = false) const;
   // Throws std::invalid_argument ("tip k: what: |bias_V| must be at least ...") below
   // kMinApproachBias_V: the junction carries too little current there for a loop to read.
   void require_tunnelling_bias(Eigen::Index tip, double bias_V, const std::string& what) const;

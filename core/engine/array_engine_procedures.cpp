@@ -64,7 +64,8 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   if (setpoint_A > 0.0 && setpoint_A < 1e-6)  // p.validate() names a set-point out of range
     require_channel_headroom(tip, setpoint_A, p.detection == loop::Detection::tone ? tip_mod_nm_[tip] : 0.0, others_A,
                              "an approach to " + num_text(setpoint_A) + " A" +
-                                 (others_A > 0.0 ? " (with the mates approached with it)" : ""));
+                                 (others_A > 0.0 ? " (with the mates approached with it)" : ""),
+                             /*leaves_its_gap=*/true);
   const double gain = z_gain_nm_per_V_[tip];
   // Current detection reacts within the preamp's delay; tone detection within the lock-in's
   // settling, so near the surface the fine extension may advance only ~0.1 nm (under the

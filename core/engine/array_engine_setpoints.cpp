@@ -49,7 +49,7 @@ double ArrayEngine::held_current_A(Eigen::Index tip) const {
 }
 
 void ArrayEngine::require_channel_headroom(Eigen::Index tip, double dc_A, double modulation_nm, double others_A,
-                                           const std::string& what) const {
+                                           const std::string& what, bool leaves_its_gap) const {
   const int c = channel_of_[tip];
   double peak_A = dc_A;
   const bool modulated = modulation_nm > 0.0;
@@ -64,9 +64,12 @@ void ArrayEngine::require_channel_headroom(Eigen::Index tip, double dc_A, double
   // The channel's current now (notch-filtered, at the last sample) may show more than the
   // mates' set-points say: a held mate carries whatever its gap gives (3.5 nA, counted as its
   // 0.5 nA set-point). Only where this tip's own share is known: a withdrawn one may be the very
-  // tip that clips the channel (started too close, which its approach is there to step back).
+  // tip that clips the channel (started too close, which its approach is there to step back), and
+  // so may a held one that is approached (the surface rose under it: 9.5 nA of its own had been
+  // counted as its withdrawn mates').
   const loop::ZMode own = loops_.mode(tip);
-  if (bank_->topology().tips_on(c).size() > 1 && own != loop::ZMode::withdrawn && own != loop::ZMode::approaching) {
+  if (bank_->topology().tips_on(c).size() > 1 && own != loop::ZMode::withdrawn && own != loop::ZMode::approaching &&
+      !leaves_its_gap) {
     const double now_A = std::exp(ln_current_A_[tip]) - held_current_A(tip);
     if (std::isfinite(now_A) && now_A > mates_A) mates_A = now_A;
   }

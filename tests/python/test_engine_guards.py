@@ -190,3 +190,22 @@ def test_a_held_mate_counts_with_the_current_it_held_not_its_old_set_point():
     assert e.held_current_A(0) == pytest.approx(3.5e-9, rel=1e-6)
     with pytest.raises(ValueError, match=r"plus 4\.5\d*e-09 A of its channel mates'"):  # not 1.5e-09
         a.tips[1].didz_setpoint_A = 2.5e-9 * raw_per_A
+
+
+def test_a_held_tip_whose_own_current_clips_its_channel_can_be_approached_back():
+    # The sample rose 0.75 nm under a held tip: its own current clipped the channel and blinded
+    # its mates, and its approach (which steps it back) was refused for 9.5 nA "of its channel
+    # mates'", all of them withdrawn.
+    surface = lambda h: sa.Surface.corrugated(step_x_nm=7.5, step_nm=h)  # noqa: E731
+    a = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, grid_cols=3, pitch_nm=5.0, seed=8,
+                           initial_gap_nm=40.0, noise=False, surface=surface(0.0))
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    a.approach(progress=False)
+    a.run(0.2, progress=False)
+    a.tips[2].hold()
+    a.bank.set_surface(surface(0.75))  # under tip 2 only (x = 10 nm)
+    a.run(1.0, progress=False)
+    assert [t.status for t in a.tips[:2]] == ["channel_blinded"] * 2 and a.bank.gap_nm[2] < 0.2
+    report = a.approach(tips=[2], progress=False)
+    assert report.engaged == [True] and report.coarse_steps == [1]
+    assert a.bank.gap_nm[2] > 0.6
