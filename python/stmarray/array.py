@@ -9,6 +9,7 @@ from typing import Iterable
 import numpy as np
 
 from . import _core
+from ._core import InfeasiblePlanError
 from . import scan as _scan
 from .surfaces import Surface
 from ._args import (
@@ -358,8 +359,9 @@ class Array(ArrayProcedures, ArrayRunning):
         :class:`InfeasiblePlanError` (a ValueError) with ``largest_feasible_count`` (tones per
         channel) when the request cannot fit, and ``suggested_changes``: {FrequencyPlanRequest
         field: value}, each of which the planner accepted applied alone (``band_lo_hz`` /
-        ``band_hi_hz`` are the ends of ``band_hz``); the message names them and the knobs that do
-        not help. Where a channel needs more tones than it has tips (disjoint sets, or 2 tones for
+        ``band_hi_hz`` are the ends of ``band_hz``; ``disjoint_neighbour_channels: False`` where
+        the disjoint tones chosen by default were refused and rotated ones fit); the message names
+        them and the knobs that do not help. Where a channel needs more tones than it has tips (disjoint sets, or 2 tones for
         dedicated channels with neighbours) the message counts tips, and
         ``largest_feasible_tips_per_channel`` is the most tips per channel (``tips_per_channel``
         of :meth:`simulated`, each count with the tones its own channels need) the planner
@@ -430,9 +432,8 @@ class Array(ArrayProcedures, ArrayRunning):
                     else _flag("disjoint_neighbour_channels", disjoint_neighbour_channels))
         req = self.engine.frequency_plan_request(disjoint)
         if auto and disjoint and req.tones_reason:
-            req.tones_reason = ("with disjoint tones on adjacent channels (chosen because neighbour capacitance "
-                                "leaks each drive into its neighbours' channels; "
-                                "disjoint_neighbour_channels=False accepts that leak)")
+            req.tones_reason = ("with disjoint tones on adjacent channels, chosen because neighbour capacitance "
+                                "leaks each drive into its neighbours' channels")
         req.band_lo_hz, req.band_hi_hz = lo, hi
         req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
         # The valid ranges are FrequencyPlanRequest.validate's (named here, with the Python names).
@@ -450,7 +451,12 @@ class Array(ArrayProcedures, ArrayRunning):
         req.resonance_guard_hz = (max(500.0, req.lpf_cutoff_hz) if resonance_guard_hz is None
                                   else _real("resonance_guard_hz", resonance_guard_hz))
         req.resonance_guard_2f = _flag("resonance_guard_2f", resonance_guard_2f)
-        plan = _core.plan_frequencies(req)
+        try:
+            plan = _core.plan_frequencies(req)
+        except InfeasiblePlanError as e:
+            if auto and disjoint:
+                self._say_whether_rotated_tones_plan(e, req)
+            raise
         if apply:
             before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]
             self.engine.apply_frequency_plan(plan)
@@ -470,6 +476,24 @@ class Array(ArrayProcedures, ArrayRunning):
                     "responding less there. Their di/dz set-points follow the smaller modulation; a band "
                     "closer to the actuator's resonance (but clear of its guard) keeps it", stacklevel=2)
         return plan
+
+    def _say_whether_rotated_tones_plan(self, error, req) -> None:
+        # A refusal of the disjoint tones chosen by default says whether rotated ones would plan.
+        alt = self.engine.frequency_plan_request(False)
+        for name in ("band_lo_hz", "band_hi_hz", "lpf_cutoff_hz", "lpf_order", "lpf_kind", "harmonics",
+                     "intermod_order", "min_rejection_db", "periodic_comb", "comb_base_hz",
+                     "resonance_guard_hz", "resonance_guard_2f"):
+            setattr(alt, name, getattr(req, name))
+        said = str(error.args[0]).rstrip(".")
+        try:
+            _core.plan_frequencies(alt)
+        except InfeasiblePlanError:
+            error.args = (f"{said}. Rotated tones (disjoint_neighbour_channels=False) do not fit "
+                          "either",)
+            return
+        error.args = (f"{said}. Rotated tones fit (disjoint_neighbour_channels=False), leaving each "
+                      "neighbour's capacitive leak on a tone of its channel",)
+        error.suggested_changes["disjoint_neighbour_channels"] = False
 
     # ------------------------------------------------------------------ scanning (core/scan)
     def scan(

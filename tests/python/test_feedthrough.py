@@ -131,3 +131,20 @@ def test_neighbour_capacitance_across_channels_gets_disjoint_tones_by_default():
     _, rotated = shift(10e-15, False)
     _, rotated_clean = shift(0.0, False)
     assert abs(rotated[3] - rotated_clean[3]) > 3e-3  # the leak the default keeps off
+
+
+def test_a_refusal_of_the_default_disjoint_tones_says_whether_rotated_ones_fit():
+    # The refusal had advised disjoint_neighbour_channels=False where it did not help (dedicated
+    # channels need the same 2 tones either way), and left it out where it planned at once.
+    a = sa.Array.simulated(n_tips=6, channels="shared", tips_per_channel=3, grid_cols=3, neighbour_capacitance_F=5e-15)
+    with pytest.raises(sa.InfeasiblePlanError, match=r"chosen because neighbour capacitance leaks each drive.*"
+                                                     r"Rotated tones fit \(disjoint_neighbour_channels=False\)") as e:
+        a.plan_frequencies(band_hz=(2e3, 9e3))
+    assert e.value.suggested_changes["disjoint_neighbour_channels"] is False
+    assert a.frequency_plan is None
+    a.plan_frequencies(band_hz=(2e3, 9e3), disjoint_neighbour_channels=False)  # as it says
+    d = sa.Array.simulated(n_tips=4, grid_cols=2, neighbour_capacitance_F=5e-15)
+    with pytest.raises(sa.InfeasiblePlanError, match=r"Rotated tones \(disjoint_neighbour_channels=False\) do not "
+                                                     r"fit either$") as e:
+        d.plan_frequencies(band_hz=(5e3, 5.6e3))
+    assert "disjoint_neighbour_channels" not in e.value.suggested_changes
