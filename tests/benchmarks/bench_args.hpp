@@ -26,8 +26,12 @@ inline bool json_writable(const std::string& path) {
   return true;
 }
 
-// False (after saying why) when --json names a file that cannot be written.
-inline bool check_json_path(const char* program, const std::string& path) {
+// False (after saying why) when --json (given) names no file or one that cannot be written.
+inline bool check_json_path(const char* program, const std::string& path, bool given) {
+  if (given && path.empty()) {
+    std::fprintf(stderr, "%s: --json needs a file name\n", program);
+    return false;
+  }
   if (path.empty() || json_writable(path)) return true;
   std::fprintf(stderr, "%s: --json %s: cannot write this file (is the folder there and writable?)\n",
                program, path.c_str());
@@ -38,17 +42,19 @@ inline bool check_json_path(const char* program, const std::string& path) {
 // else.
 inline std::optional<BenchArgs> parse_bench_args(int argc, char** argv) {
   BenchArgs a;
+  bool json_given = false;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--smoke") == 0) {
       a.smoke = true;
     } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
       a.json = argv[++i];
+      json_given = true;
     } else {
       std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
       return std::nullopt;
     }
   }
-  if (!check_json_path(argv[0], a.json)) return std::nullopt;
+  if (!check_json_path(argv[0], a.json, json_given)) return std::nullopt;
   return a;
 }
 

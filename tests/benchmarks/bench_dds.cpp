@@ -465,17 +465,19 @@ int main(int argc, char** argv) {
   if (argc > 2 && std::strcmp(argv[1], kChildFlag) == 0) return run_child(argc, argv);
   bool smoke = false;
   std::string json;
+  bool json_given = false;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--smoke") == 0) {
       smoke = true;
     } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
       json = argv[++i];
+      json_given = true;
     } else {
       std::fprintf(stderr, "usage: %s [--smoke] [--json FILE]\n", argv[0]);
       return 2;
     }
   }
-  if (!stmarray::bench::check_json_path(argv[0], json)) return 2;
+  if (!stmarray::bench::check_json_path(argv[0], json, json_given)) return 2;
   SyntheticParams sp;
   sp.tips = smoke ? 64 : 1024;
   sp.line_rate_hz = realtime_line_rate(sp.tips);

@@ -359,18 +359,20 @@ std::string num(double x, const char* fmt = "%.6g") {
 int main(int argc, char** argv) {
   bool smoke = false;
   std::string json;
+  bool json_given = false;
   int only_n = 0;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--smoke") == 0) {
       smoke = true;
     } else if (std::strcmp(argv[i], "--json") == 0 && i + 1 < argc) {
       json = argv[++i];
+      json_given = true;
     } else if (std::strcmp(argv[i], "--n") == 0 && i + 1 < argc) {
       const char* text = argv[++i];
       char* end = nullptr;
       errno = 0;
       const long n = std::strtol(text, &end, 10);
-      if (end == text || *end != '\0' || errno != 0 || n < 1 || n > 65536) {
+      if (!(*text >= '0' && *text <= '9') || *end != '\0' || errno != 0 || n < 1 || n > 65536) {
         std::fprintf(stderr, "%s: --n %s: the tip count must be a whole number in [1, 65536]\n", argv[0], text);
         return 2;
       }
@@ -380,7 +382,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (!stmarray::bench::check_json_path(argv[0], json)) return 2;
+  if (!stmarray::bench::check_json_path(argv[0], json, json_given)) return 2;
   const std::vector<int> sizes =
       only_n > 0 ? std::vector<int>{only_n}
                  : (smoke ? std::vector<int>{1, 64} : std::vector<int>{1, 16, 64, 256, 1024, 4096});
