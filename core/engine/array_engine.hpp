@@ -422,6 +422,9 @@ class ArrayEngine {
   loop::ApproachParams prepare_approach(Eigen::Index tip, double setpoint_A, double bias_V,
                                         const loop::ApproachParams& params, double others_A = 0.0);
   void start_approach(Eigen::Index tip, const loop::ApproachParams& p);
+  // Throws std::logic_error when the tip's sweep could push a coupled neighbour held where it
+  // tunnels (and not approached with it, `approached`) by more than 0.1 nm.
+  void require_no_held_neighbour_in_reach(Eigen::Index tip, const std::vector<bool>& approached) const;
   // The command (V) at which the tip's static extension is z_nm, within the command range.
   double command_at_extension_V(Eigen::Index tip, double z_nm) const;
   mux::Neighbours neighbour_lists() const;  // TipBank::neighbours of every tip

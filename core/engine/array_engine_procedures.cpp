@@ -187,6 +187,28 @@ loop::ApproachParams ArrayEngine::prepare_approach(Eigen::Index tip, double setp
   return p;
 }
 
+void ArrayEngine::require_no_held_neighbour_in_reach(Eigen::Index tip, const std::vector<bool>& approached) const {
+  // A sweep pushes a coupled neighbour by c S per nm; an engaged one follows (prepare_approach
+  // caps the speed for it), a held one does not: held 1.67 nm out, a neighbour stepped back and
+  // swept 95 nm at c 0.01 and drove it to 0.69 nm (9.3 nA), blinding the channel.
+  constexpr double kHeldPush_nm = 0.1;
+  const double c = bank_->mechanical_coupling();
+  if (!(c > 0.0)) return;
+  const double u_lo = bank_->z_command_min_V(), u_hi = bank_->z_command_max_V();
+  const double range_nm = bank_->static_extension_nm(tip, u_hi) - bank_->static_extension_nm(tip, u_lo);
+  for (int j : bank_->neighbours(tip)) {
+    if (approached[static_cast<std::size_t>(j)] || loops_.mode(j) != loop::ZMode::hold || !(held_dc_A_[j] > 0.0))
+      continue;
+    const double push_nm = c * range_nm * bank_->static_compliance_gain(j, u_hi);
+    if (push_nm > kHeldPush_nm)
+      throw std::logic_error(tip_msg(
+          tip, "approach: its sweep can push its neighbour tip " + std::to_string(j) + ", held where it tunnels, by up to " +
+                   num_text(push_nm) + " nm (mechanical coupling " + num_text(c) +
+                   "), and a held tip does not follow the push: engage tip " + std::to_string(j) +
+                   " again, withdraw it, or approach it together with this one"));
+  }
+}
+
 double ArrayEngine::command_at_extension_V(Eigen::Index tip, double z_nm) const {
   double a = bank_->z_command_min_V(), b = bank_->z_command_max_V();  // extension grows with u
   for (int it = 0; it < 60; ++it) {
@@ -238,6 +260,7 @@ void ArrayEngine::begin_approach(const std::vector<Eigen::Index>& tips, double s
     const Eigen::Index k = tips[i];
     const int mates = joining[static_cast<std::size_t>(channel_of_[k])] - (loops_.mode(k) == loop::ZMode::withdrawn ? 1 : 0);
     ready.push_back(prepare_approach(k, setpoint_A, bias_V, params[params.size() == 1 ? 0 : i], mates * setpoint_A));
+    require_no_held_neighbour_in_reach(k, seen);
   }
   // Every tip passed: set the biases (put back as they were if the bank refuses one), then start.
   std::vector<double> before;

@@ -209,3 +209,25 @@ def test_a_held_tip_whose_own_current_clips_its_channel_can_be_approached_back()
     report = a.approach(tips=[2], progress=False)
     assert report.engaged == [True] and report.coarse_steps == [1]
     assert a.bank.gap_nm[2] > 0.6
+
+
+def test_an_approach_that_would_push_a_held_coupled_neighbour_is_refused():
+    # A held tip does not follow a coupled neighbour's sweep: held 1.67 nm out, it was driven to
+    # 0.69 nm (9.3 nA) while its neighbour stepped back and swept 95 nm at c 0.01.
+    a = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, grid_cols=3, pitch_nm=5.0, seed=8,
+                           initial_gap_nm=40.0, noise=False, mechanical_coupling=0.01)
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    a.approach(progress=False)
+    a.run(0.2, progress=False)
+    a.tips[1].hold()
+    a.tips[2].withdraw()
+    a.run(3.0, progress=False)
+    with pytest.raises(RuntimeError, match=r"tip 2: approach: its sweep can push its neighbour tip 1, held where it "
+                                           r"tunnels, by up to 9\.\d+ nm \(mechanical coupling 0\.01\)"):
+        a.approach(tips=[2], progress=False)
+    assert a.tips[2].mode == "withdrawn" and a.tips[1].mode == "hold"
+    report = a.approach(tips=[1, 2], progress=False)  # together: both sweep and engage
+    assert report.engaged == [True, True]
+    a.tips[1].withdraw()  # a withdrawn neighbour is not pushed into anything
+    a.run(3.0, progress=False)
+    a.approach(tips=[1], progress=False)
