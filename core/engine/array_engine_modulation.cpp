@@ -215,7 +215,10 @@ void ArrayEngine::retune_tone(Eigen::Index tip, double frequency_hz) {
   // tip held with its modulation off, after its fade, for no step at all.
   fade_V_[tip] = 0.0;
   fade_step_V_[tip] = 0.0;
-  osc_.set_frequency(tip, frequency_hz);
+  // From the phase it has: restarted from phase 0, a tone still sounding jumped in phase, and a
+  // +30 Hz retune rang a held piezotube tip at 14.8 kHz 0.46 nm towards the surface (its mates
+  // blinded), by the instant of the retune.
+  osc_.set_frequency(tip, frequency_hz, osc_.exact_phase_rad(tip));
   clear_null(tip);  // feedthrough goes with the frequency (C dV/dt, the drive's response)
 }
 

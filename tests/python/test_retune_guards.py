@@ -213,3 +213,26 @@ def test_a_retune_that_deepens_the_modulation_counts_the_new_depth_under_its_rin
             a.tips[0].frequency_hz = f
     assert a.tips[0].frequency_hz == before
     assert a.run(0.02, progress=False).gap_nm[0].min() > 0.8
+
+
+@pytest.mark.parametrize("how", ["by hand", "by a plan"])
+def test_a_sounding_tone_retuned_goes_on_from_its_phase(how):
+    # The oscillator restarted from phase 0 on a retune: the tone jumped in phase, and by the
+    # instant of the retune a held tip at 14.8 kHz rang 0.46 nm towards the surface (+30 Hz), its
+    # three mates blinded; a plan applied to held tips took one to 0.428 nm.
+    a = sa.Array.simulated(n_tips=4, channels="shared", tips_per_channel=4, initial_gap_nm=3.0, noise=False, seed=2)
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    a.approach(progress=False)
+    a.run(0.1, progress=False)
+    a.tips[3].hold()
+    a.run(0.01, progress=False)
+    before = a.run(0.02, decimation=1, progress=False).gap_nm[3].min()
+    if how == "by hand":
+        a.tips[3].frequency_hz += 30.0
+    else:
+        for k in (0, 1, 2):
+            a.tips[k].hold()
+        a.plan_frequencies(band_hz=(5.3e3, 15.3e3))
+    after = a.run(0.05, decimation=1, progress=False).gap_nm[3].min()
+    assert after > before - 0.02, (before, after)
+    assert "channel_blinded" not in [t.status for t in a.tips]
