@@ -366,8 +366,23 @@ void ArrayEngine::withdraw(Eigen::Index tip) {
 
 void ArrayEngine::hold(Eigen::Index tip) {
   check_idle(tip, "hold");
-  held_dc_A_[tip] = loops_.mode(tip) == loop::ZMode::hold ? held_dc_A_[tip] : held_current_A(tip);
+  held_dc_A_[tip] = held_dc_when_held(tip);
   loops_.hold(tip);
+}
+
+double ArrayEngine::held_dc_when_held(Eigen::Index tip) const {
+  // What a loop held when it was put on hold. An approaching or withdrawn tip held none: its
+  // set-point is no current it carries (a tip held 40 nm out mid-approach had counted as
+  // holding 0.5 nA, and its neighbours' approaches were refused as pushing a tunnelling tip).
+  switch (loops_.mode(tip)) {
+    case loop::ZMode::hold:
+      return held_dc_A_[tip];
+    case loop::ZMode::approaching:
+    case loop::ZMode::withdrawn:
+      return 0.0;
+    default:
+      return held_current_A(tip);
+  }
 }
 
 void ArrayEngine::require_tone_may_start(Eigen::Index tip) const {
@@ -392,7 +407,7 @@ void ArrayEngine::hold(Eigen::Index tip, bool modulation_on) {
                                  num_text(held_current_A(tip)) + " A it holds");
   }
   if (modulation_on) arm_ramp(tip);
-  held_dc_A_[tip] = loops_.mode(tip) == loop::ZMode::hold ? held_dc_A_[tip] : held_current_A(tip);
+  held_dc_A_[tip] = held_dc_when_held(tip);
   loops_.hold(tip, modulation_on);
 }
 

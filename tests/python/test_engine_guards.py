@@ -231,3 +231,16 @@ def test_an_approach_that_would_push_a_held_coupled_neighbour_is_refused():
     a.tips[1].withdraw()  # a withdrawn neighbour is not pushed into anything
     a.run(3.0, progress=False)
     a.approach(tips=[1], progress=False)
+
+
+def test_a_tip_held_mid_approach_far_out_does_not_count_as_tunnelling():
+    # Held 40 nm out during its approach, it had counted as holding its 0.5 nA set-point, and a
+    # neighbour's approach was refused as pushing a tunnelling tip.
+    a = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, grid_cols=3, pitch_nm=5.0, seed=8,
+                           initial_gap_nm=40.0, noise=False, mechanical_coupling=0.01)
+    a.plan_frequencies(band_hz=(5e3, 15e3))
+    a.engine.begin_approach([1], 0.5e-9, -2.5, [sa._core.ApproachParams()])
+    a.run(0.05, progress=False)
+    a.tips[1].hold()
+    assert a.bank.gap_nm[1] > 30.0
+    assert a.approach(tips=[0], progress=False).engaged == [True]
