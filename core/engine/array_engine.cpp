@@ -336,10 +336,9 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   rebase_modulation(tip);  // the volts stay what the command has now
   lock_in_.configure(tip, p);
   clear_null(tip);  // measured in the old lock-in's frame
-  if (p.frequency_hz != frequency_hz_[tip])
-    retune_tone(tip, p.frequency_hz);
-  else
-    osc_.set_frequency(tip, p.frequency_hz);
+  // The same tone goes on untouched: set again, the oscillator restarted from phase 0, and a held
+  // tip's sounding tone stepped and rang it up to 0.33 nm (10 nA on its channel) on a new LPF.
+  if (p.frequency_hz != frequency_hz_[tip]) retune_tone(tip, p.frequency_hz);
   frequency_hz_[tip] = p.frequency_hz;
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);

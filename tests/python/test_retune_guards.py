@@ -236,3 +236,24 @@ def test_a_sounding_tone_retuned_goes_on_from_its_phase(how):
     after = a.run(0.05, decimation=1, progress=False).gap_nm[3].min()
     assert after > before - 0.02, (before, after)
     assert "channel_blinded" not in [t.status for t in a.tips]
+
+
+def test_a_new_lpf_on_the_same_tone_leaves_the_sounding_tone_untouched():
+    # set_lock_in with the tone unchanged set the oscillator again, from phase 0: by the instant,
+    # a held piezotube tip rang up to 0.33 nm below its held mean (10 nA on its channel) and its
+    # tracking mates moved 24-33 pm.
+    for wait in (1, 2, 3, 5):
+        a = sa.Array.simulated(n_tips=3, channels="shared", tips_per_channel=3, initial_gap_nm=3.0, seed=1,
+                               noise=False, quantization=False)
+        a.plan_frequencies(band_hz=(10e3, 19e3), lpf_cutoff_hz=150)
+        a.approach(progress=False)
+        a.run(0.05, progress=False)
+        a.tips[0].hold()
+        held = a.run(0.02, decimation=1, progress=False).gap_nm[0]
+        a.run(wait * 1e-5, decimation=1, progress=False)
+        p = a.engine.lock_in_params(0)
+        p.lpf_cutoff_hz = 1000.0
+        a.engine.set_lock_in(0, p)
+        after = a.run(0.05, decimation=1, progress=False).gap_nm[0]
+        assert held.mean() - after.min() < 0.06, (wait, held.mean() - after.min())
+        assert [t.status for t in a.tips[1:]] == ["tracking"] * 2
