@@ -422,3 +422,18 @@ def test_a_mems_approach_at_a_speed_asked_for_keeps_it_along_the_range():
     a = sa.Array.simulated(n_tips=1, actuator="mems", seed=1, initial_gap_nm=40.0)
     report = a.approach(speed_nm_per_s=20, progress=False)
     assert report.duration_s < 3.0
+
+
+def test_no_more_threads_than_the_machine_runs_and_the_same_results():
+    # The threads meet every block: 3 threads on 2 cores ran 22x slower than 2.
+    import os
+    out = []
+    for threads in (1, 8):
+        a = sa.Array.simulated(n_tips=12, channels="shared", tips_per_channel=3, seed=4, noise=True, threads=threads,
+                               min_tips_per_thread=1, min_tips_per_thread_sample_by_sample=1)
+        assert a.engine.effective_threads() == min(threads, os.cpu_count() or 1, 4)  # 4 channels
+        a.plan_frequencies(band_hz=(5e3, 15e3))
+        a.approach(progress=False)
+        out.append(a.run(0.05, decimation=1, progress=False))
+    np.testing.assert_array_equal(out[0].gap_nm, out[1].gap_nm)
+    np.testing.assert_array_equal(out[0].didz_raw_A, out[1].didz_raw_A)
