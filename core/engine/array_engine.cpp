@@ -334,6 +334,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
     require_smooth_retune(tip, "retune its lock-in", p.frequency_hz, modulation_amplitude_V(tip));
   if (tone_sounds(tip)) require_separable(tip, p, SeparableFrom::engaged_mates);
   rebase_modulation(tip);  // the volts stay what the command has now
+  const double per_A_before = predicted_didz_raw_A(tip, 1.0);
   lock_in_.configure(tip, p);
   clear_null(tip);  // measured in the old lock-in's frame
   // The same tone goes on untouched: set again, the oscillator restarted from phase 0, and a held
@@ -344,6 +345,7 @@ void ArrayEngine::set_lock_in(Eigen::Index tip, const mux::LockInParams& params)
   update_calibration(tip);
   requested_mod_nm_[tip] = tip_mod_nm_[tip];
   configure_matched_lpf(tip);
+  rescale_held_setpoint(tip, per_A_before);
 }
 
 void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
@@ -404,6 +406,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       const mux::LockInParams& p = next[static_cast<std::size_t>(k)];
       const double a_nm = requested_mod_nm_[k];  // not what an earlier plan may have capped
       rebase_modulation(k);
+      const double per_A_before = predicted_didz_raw_A(k, 1.0);
       lock_in_.configure(k, p);
       retune_tone(k, p.frequency_hz);
       frequency_hz_[k] = p.frequency_hz;
@@ -411,6 +414,7 @@ void ArrayEngine::apply_frequency_plan(const mux::FrequencyPlan& plan) {
       if (a_nm > 0 && g > 0) modulation_V_[k] = std::min(a_nm / g, kModulationHeadroom_V);
       update_calibration(k);
       configure_matched_lpf(k);
+      rescale_held_setpoint(k, per_A_before);
     }
     refresh_notches(static_cast<int>(c));
   }

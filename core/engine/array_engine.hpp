@@ -423,6 +423,9 @@ class ArrayEngine {
                                         const loop::ApproachParams& params, double others_A = 0.0);
   void start_approach(Eigen::Index tip, const loop::ApproachParams& p);
   double held_dc_when_held(Eigen::Index tip) const;  // held_dc_A_ for a tip put on hold now
+  // A held tip's di/dz set-point moved to its new tone's reading (per_A_before: the predicted
+  // reading per ampere before the change).
+  void rescale_held_setpoint(Eigen::Index tip, double per_A_before);
   // Throws std::logic_error when the tip's sweep could push a coupled neighbour held where it
   // tunnels (and not approached with it, `approached`) by more than 0.1 nm.
   void require_no_held_neighbour_in_reach(Eigen::Index tip, const std::vector<bool>& approached) const;

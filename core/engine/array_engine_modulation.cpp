@@ -146,6 +146,7 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   // as its own (a piezotube mate moved 45 pm).
   if (modulation_on_[tip] && amplitude_V > 0.0)
     require_separable(tip, p, SeparableFrom::engaged_mates);
+  const double per_A_before = predicted_didz_raw_A(tip, 1.0);
   modulation_V_[tip] = amplitude_V;
   lock_in_.configure(tip, p);
   retune_tone(tip, frequency_hz);
@@ -153,6 +154,16 @@ void ArrayEngine::set_modulation(Eigen::Index tip, double frequency_hz, std::opt
   refresh_notches(channel_of_[tip]);
   update_calibration(tip);
   requested_mod_nm_[tip] = tip_mod_nm_[tip];
+  rescale_held_setpoint(tip, per_A_before);
+}
+
+void ArrayEngine::rescale_held_setpoint(Eigen::Index tip, double per_A_before) {
+  // A held tip keeps its di/dz set-point for its gap; read at a new tone (the preamp's response
+  // and the depth at the tip change with it) it meant another gap: engaged again with the value
+  // it reported, a tip retuned by 1.5 kHz moved 33 pm. (Out of the loop's range: left as it is.)
+  if (loops_.mode(tip) != loop::ZMode::hold || !(per_A_before > 0.0)) return;
+  const double sp = loops_.didz_setpoint_A(tip) * predicted_didz_raw_A(tip, 1.0) / per_A_before;
+  if (std::isfinite(sp) && sp > 0.0 && sp < 1e-6) loops_.set_didz_setpoint_A(tip, sp);
 }
 
 void ArrayEngine::require_smooth_retune(Eigen::Index tip, const char* what, double frequency_hz, double volts) const {

@@ -257,3 +257,23 @@ def test_a_new_lpf_on_the_same_tone_leaves_the_sounding_tone_untouched():
         after = a.run(0.05, decimation=1, progress=False).gap_nm[0]
         assert held.mean() - after.min() < 0.06, (wait, held.mean() - after.min())
         assert [t.status for t in a.tips[1:]] == ["tracking"] * 2
+
+
+@pytest.mark.parametrize("actuator, band, df", [("piezotube", (10e3, 19e3), 1500.0), ("mems", (20e3, 30e3), 800.0)])
+def test_a_held_tips_setpoint_follows_its_tone_to_what_an_approach_there_would_hold(actuator, band, df):
+    # Retuned while held, it kept the set-point of its old tone: engaged again with the value it
+    # reported, it moved 33 pm. It now reports the set-point for the same current at the new
+    # tone, as an approach there predicts it.
+    a = sa.Array.simulated(n_tips=3, actuator=actuator, channels="shared", tips_per_channel=3, initial_gap_nm=3.0,
+                           seed=1, noise=False, quantization=False)
+    a.plan_frequencies(band_hz=band, lpf_cutoff_hz=150)
+    a.approach(progress=False)
+    a.run(0.05, progress=False)
+    old = a.engine.didz_setpoint_A(0)
+    assert old == pytest.approx(a.engine.predicted_didz_raw_A(0, 0.5e-9), rel=1e-9)
+    a.tips[0].hold()
+    a.run(0.02, progress=False)
+    a.tips[0].frequency_hz += df
+    new = a.engine.didz_setpoint_A(0)
+    assert new == pytest.approx(a.engine.predicted_didz_raw_A(0, 0.5e-9), rel=1e-9)
+    assert abs(new / old - 1.0) > 0.2  # the tone's reading differs that much
