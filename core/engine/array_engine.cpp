@@ -428,14 +428,6 @@ mux::Neighbours ArrayEngine::neighbour_lists() const {
   return nb;
 }
 
-bool ArrayEngine::drive_leaks_across_channels() const {
-  if (!(bank_->neighbour_capacitance_F() > 0.0)) return false;
-  for (Eigen::Index k = 0; k < n_; ++k)
-    for (int j : bank_->neighbours(k))
-      if (channel_of_[j] != channel_of_[k]) return true;
-  return false;
-}
-
 mux::FrequencyPlanRequest ArrayEngine::frequency_plan_request(bool disjoint_neighbour_channels) const {
   mux::FrequencyPlanRequest r;
   const mux::Neighbours nb = neighbour_lists();

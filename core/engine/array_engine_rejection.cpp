@@ -101,4 +101,12 @@ RejectionFloors ArrayEngine::rejection_floors() const {
   return f;
 }
 
+bool ArrayEngine::drive_leaks_across_channels() const {
+  if (!(bank_->neighbour_capacitance_F() > 0.0)) return false;
+  for (Eigen::Index k = 0; k < n_; ++k)
+    for (int j : bank_->neighbours(k))
+      if (channel_of_[j] != channel_of_[k]) return true;
+  return false;
+}
+
 }  // namespace stmarray::engine
