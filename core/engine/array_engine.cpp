@@ -99,7 +99,7 @@ ArrayEngine::ArrayEngine(std::shared_ptr<tips::TipBank> bank, const EngineConfig
   chan_sat_ = MaskArray::Zero(n_channels_);
   acc_u_ = acc_i_ = acc_a_ = acc_e_ = acc_dc_ = blk_u_ = blk_i_ = blk_a_ = blk_e_ = blk_dc_ = zeros;
   dc_tmp_ = zeros;
-  null_x_ = null_y_ = null_sum_x_ = null_sum_y_ = null_sum_drive_ = zeros;
+  null_x_ = null_y_ = null_sum_x_ = null_sum_y_ = null_sum_drive_ = drive_V_ = zeros;
   null_on_ = null_clipped_ = MaskArray::Zero(n_);
   matched_dc_ = topo.is_dedicated();
   if (matched_dc_) dc_lpf_ = mux::BiquadCascadeBank(n_, 4);

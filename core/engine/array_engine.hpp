@@ -524,6 +524,7 @@ class ArrayEngine {
   // tip's drive, which falls by a third within 2 ms of leaving full retraction, ran ahead of
   // the reading and read as a tone of its own.
   Eigen::ArrayXd null_x_, null_y_, null_sum_x_, null_sum_y_, null_sum_drive_;
+  Eigen::ArrayXd drive_V_;  // the tone's drive on the command this sample (stages::ToneRamp::drive_V)
   MaskArray null_on_, null_clipped_;
   double tone_drive_V(Eigen::Index tip) const;  // the tone's amplitude on the command now (V)
   void measure_nulls(Eigen::Index t0, Eigen::Index t1) noexcept;

@@ -96,8 +96,11 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
   const Eigen::Index t0 = sh.t0, t1 = sh.t1, c0 = sh.c0, c1 = sh.c1;
   if (trajectory) trajectory->positions(sample_ + ahead, t0, t1, x_nm_, y_nm_);
   const int* ch = channel_of_.data();
-  const stages::ToneRamp ramp{envelope_.data(), fade_V_.data(), fade_step_V_.data(),
-                              was_on_.data(), ramp_step_};
+  // Tips with a lock-in background need the tone's drive this sample (subtract_null, below).
+  std::int64_t any_null = 0;
+  for (Eigen::Index k = t0; k < t1; ++k) any_null |= null_on_[k];
+  const stages::ToneRamp ramp{envelope_.data(), fade_V_.data(), fade_step_V_.data(), was_on_.data(), ramp_step_,
+                              any_null != 0 ? drive_V_.data() : nullptr};
   if (mod_response_.empty())
     stages::command(u_.data(), modulation_on_.data(), modulation_V_.data(), osc_.sin().data(),
                     ramp, u_cmd_.data(), t0, t1);
@@ -122,13 +125,9 @@ void ArrayEngine::step_shard(const Shard& sh, LateralTrajectory* trajectory,
   stages::fan_out(channel_V_.data(), chan_sat_.data(), ch, lock_in_in_.data(),
                   channel_saturated_.data(), t0, t1);
   // Each lock-in reads its input less its background, where one was measured.
-  std::int64_t any_null = 0;
-  for (Eigen::Index k = t0; k < t1; ++k) any_null |= null_on_[k];
   if (any_null != 0)
     stages::subtract_null(lock_in_in_.data(), osc_.sin().data(), osc_.cos().data(), null_x_.data(), null_y_.data(),
-                          modulation_on_.data(), envelope_.data(), modulation_V_.data(), fade_V_.data(), u_.data(),
-                          mod_response_.empty() ? nullptr : mod_response_.data(), bank_->z_command_min_V(),
-                          bank_->z_command_max_V(), t0, t1);
+                          drive_V_.data(), t0, t1);
   lock_in_.step(lock_in_in_, osc_.sin(), osc_.cos(), t0, t1);
   osc_.step(t0, t1);
   const double* lx = lock_in_.x().data();

@@ -28,11 +28,13 @@ inline ToneStep tone_step(std::int64_t on, double was, double e, double a, doubl
 
 // command's loop, with every array a restrict parameter (restrict locals copied from the
 // ToneRamp's members do not let GCC 12 vectorise it).
+template <bool kDrive>
 [[gnu::noinline]] void command_lanes(const double* __restrict u, const std::uint8_t* __restrict mod_on,
                                      const double* __restrict mod_V, const double* __restrict sin,
                                      double* __restrict envelope, double* __restrict fade,
                                      double* __restrict fade_step, double* __restrict was_on,
-                                     double de, double* __restrict u_cmd, long t0, long t1) noexcept {
+                                     double de, double* __restrict u_cmd, double* __restrict drive,
+                                     long t0, long t1) noexcept {
   // The flag widened to 64 bits first, and the last sample's kept as a double: with bytes
   // beside doubles GCC 12 leaves the loop scalar.
   for (long k = t0; k < t1; ++k) {
@@ -42,6 +44,7 @@ inline ToneStep tone_step(std::int64_t on, double was, double e, double a, doubl
     const ToneStep t = tone_step(on, was, envelope[k], envelope[k] * mod_V[k], fade[k],
                                  fade_step[k], de, e_next, f_next, st_next);
     u_cmd[k] = u[k] + (t.on_part + t.fade) * sin[k];
+    if constexpr (kDrive) drive[k] = t.on_part + t.fade;
     envelope[k] = e_next;
     fade[k] = f_next;
     fade_step[k] = st_next;
@@ -62,10 +65,11 @@ inline ToneStep tone_step(std::int64_t on, double was, double e, double a, doubl
   return changed == 0;
 }
 
+template <bool kDrive>
 [[gnu::noinline]] void steady_command(const double* __restrict u, const std::uint8_t* __restrict mod_on,
                                       const double* __restrict mod_V, const double* __restrict sin,
                                       double* __restrict envelope, double de, double* __restrict u_cmd,
-                                      long t0, long t1) noexcept {
+                                      double* __restrict drive, long t0, long t1) noexcept {
   // Everything computed, then selected: written with the products inside the conditional, GCC
   // 12 does not vectorise it.
   for (long k = t0; k < t1; ++k) {
@@ -74,6 +78,7 @@ inline ToneStep tone_step(std::int64_t on, double was, double e, double a, doubl
     const double a = e * mod_V[k];
     const double tone = (on ? a : 0.0) + 0.0;
     u_cmd[k] = u[k] + tone * sin[k];
+    if constexpr (kDrive) drive[k] = tone;
     const double e_up = e + de;
     const double capped = e_up < 1.0 ? e_up : 1.0;
     envelope[k] = on ? capped : e;
@@ -83,11 +88,17 @@ inline ToneStep tone_step(std::int64_t on, double was, double e, double a, doubl
 
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
              const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept {
-  if (steady_tones(mod_on, ramp.fade_V, ramp.was_on, t0, t1))
-    steady_command(u, mod_on, mod_V, sin, ramp.envelope, ramp.de, u_cmd, t0, t1);
+  const bool steady = steady_tones(mod_on, ramp.fade_V, ramp.was_on, t0, t1);
+  if (steady && ramp.drive_V == nullptr)
+    steady_command<false>(u, mod_on, mod_V, sin, ramp.envelope, ramp.de, u_cmd, nullptr, t0, t1);
+  else if (steady)
+    steady_command<true>(u, mod_on, mod_V, sin, ramp.envelope, ramp.de, u_cmd, ramp.drive_V, t0, t1);
+  else if (ramp.drive_V == nullptr)
+    command_lanes<false>(u, mod_on, mod_V, sin, ramp.envelope, ramp.fade_V, ramp.fade_step_V, ramp.was_on,
+                         ramp.de, u_cmd, nullptr, t0, t1);
   else
-    command_lanes(u, mod_on, mod_V, sin, ramp.envelope, ramp.fade_V, ramp.fade_step_V, ramp.was_on,
-                  ramp.de, u_cmd, t0, t1);
+    command_lanes<true>(u, mod_on, mod_V, sin, ramp.envelope, ramp.fade_V, ramp.fade_step_V, ramp.was_on,
+                        ramp.de, u_cmd, ramp.drive_V, t0, t1);
 }
 
 void command_scaled(const double* u, const std::uint8_t* mod_on, const double* mod_V,
@@ -104,6 +115,7 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
                                  ramp.fade_V[k], ramp.fade_step_V[k], ramp.de, e_next, f_next,
                                  st_next);
     u_cmd[k] = u[k] + (t.on_part + t.fade) * s * sin[k];
+    if (ramp.drive_V != nullptr) ramp.drive_V[k] = (t.on_part + t.fade) * s;
     ramp.envelope[k] = e_next;
     ramp.fade_V[k] = f_next;
     ramp.fade_step_V[k] = st_next;
@@ -111,21 +123,12 @@ void command_scaled(const double* u, const std::uint8_t* mod_on, const double* m
   }
 }
 
-[[gnu::noinline]] STMARRAY_WIDE_SIMD void subtract_null(
-    double* __restrict in, const double* __restrict sin, const double* __restrict cos,
-    const double* __restrict nx, const double* __restrict ny, const std::uint8_t* __restrict mod_on,
-    const double* __restrict envelope, const double* __restrict mod_V, const double* __restrict fade,
-    const double* __restrict u, const double* __restrict response, double u_lo, double u_hi, long t0,
-    long t1) noexcept {
-  constexpr int P = kModScalePoints;
-  const double to_x = (P - 1) / (u_hi - u_lo);
-  for (long k = t0; k < t1; ++k) {
-    const std::int64_t on = mod_on[k];
-    const double a = envelope[k] * mod_V[k];
-    double d = (on ? a : 0.0) + fade[k];
-    if (response != nullptr) d *= modulation_scale_at(response + static_cast<long>(P) * k, u[k], u_lo, to_x);
-    in[k] -= 2.0 * d * (nx[k] * sin[k] + ny[k] * cos[k]);
-  }
+[[gnu::noinline]] STMARRAY_WIDE_SIMD void subtract_null(double* __restrict in, const double* __restrict sin,
+                                                       const double* __restrict cos, const double* __restrict nx,
+                                                       const double* __restrict ny,
+                                                       const double* __restrict drive, long t0,
+                                                       long t1) noexcept {
+  for (long k = t0; k < t1; ++k) in[k] -= 2.0 * drive[k] * (nx[k] * sin[k] + ny[k] * cos[k]);
 }
 
 [[gnu::noinline]] STMARRAY_WIDE_SIMD void channel_stage(const double* __restrict channel_V,

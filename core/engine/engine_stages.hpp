@@ -30,6 +30,9 @@ struct ToneRamp {
   double* fade_step_V;
   double* was_on;  // 1 or 0 (a double, so the stage vectorises)
   double de;
+  // Where not null, the tone's amplitude on the command this sample per tip, ((on ? e a : 0) + f)
+  // (times s(u) in command_scaled): what subtract_null takes the background off with.
+  double* drive_V = nullptr;
 };
 void command(const double* u, const std::uint8_t* mod_on, const double* mod_V, const double* sin,
              const ToneRamp& ramp, double* u_cmd, long t0, long t1) noexcept;
@@ -69,12 +72,10 @@ void fan_out(const double* channel_V, const std::uint8_t* chan_sat, const int* c
 
 // Per tip: its lock-in input less its background, in -= 2 d (nx sin + ny cos), which the lock-in
 // reads as (X, Y) = (nx, ny) d (its correction undoes the AC coupling's gain and phase at the
-// tone), d the tone's drive on the command now, ((mod_on ? e a : 0) + f) s(u) (s = 1 without
-// `response`, as in command). A tip with no background (nx = ny = 0) keeps its bits.
+// tone), d the tone's drive on the command this sample (ToneRamp::drive_V). A tip with no
+// background (nx = ny = 0) keeps its bits.
 void subtract_null(double* in, const double* sin, const double* cos, const double* nx, const double* ny,
-                   const std::uint8_t* mod_on, const double* envelope, const double* mod_V,
-                   const double* fade, const double* u, const double* response, double u_lo,
-                   double u_hi, long t0, long t1) noexcept;
+                   const double* drive, long t0, long t1) noexcept;
 
 // Per tip: ln of the raw lock-in amplitude A = 2 |X + jY| (A, floored at 1e-300 before the
 // channel's gain is removed), and its channel's ln|i|.
