@@ -430,32 +430,39 @@ class Array(ArrayProcedures, ArrayRunning):
         auto = disjoint_neighbour_channels is None
         disjoint = (self.engine.drive_leaks_across_channels() if auto
                     else _flag("disjoint_neighbour_channels", disjoint_neighbour_channels))
-        req = self.engine.frequency_plan_request(disjoint)
+        # The valid ranges are FrequencyPlanRequest.validate's (named here, with the Python names).
+        lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
+        if not isinstance(lpf_kind, str):
+            raise TypeError(f"lpf_kind must be 'butterworth' or 'rc_cascade', got {lpf_kind!r}")
+        fields = dict(
+            band_lo_hz=lo, band_hi_hz=hi, lpf_cutoff_hz=lpf_cutoff_hz,
+            lpf_order=_int("lpf_order", lpf_order, lo=1, hi=8), lpf_kind=lpf_kind,
+            harmonics=_int("harmonics", harmonics, lo=1, hi=100),
+            intermod_order=_int("intermod_order", intermod_order, lo=0, hi=10),
+            min_rejection_db=_real("min_rejection_db", min_rejection_db),
+            periodic_comb=_flag("periodic_comb", periodic_comb),
+            resonance_guard_hz=(max(500.0, lpf_cutoff_hz) if resonance_guard_hz is None
+                                else _real("resonance_guard_hz", resonance_guard_hz)),
+            resonance_guard_2f=_flag("resonance_guard_2f", resonance_guard_2f))
+        # 0 is the planner's choice, as None (and as a refusal's advice "set comb_base_hz to 0").
+        if comb_base_hz is not None and _real("comb_base_hz", comb_base_hz) != 0:
+            fields["comb_base_hz"] = _positive("comb_base_hz", comb_base_hz)
+
+        def request(disjoint_tones: bool):
+            r = self.engine.frequency_plan_request(disjoint_tones)
+            for name, value in fields.items():
+                setattr(r, name, value)
+            return r
+
+        req = request(disjoint)
         if auto and disjoint and req.tones_reason:
             req.tones_reason = ("with disjoint tones on adjacent channels, chosen because neighbour capacitance "
                                 "leaks each drive into its neighbours' channels")
-        req.band_lo_hz, req.band_hi_hz = lo, hi
-        req.lpf_cutoff_hz = _positive("lpf_cutoff_hz", lpf_cutoff_hz)
-        # The valid ranges are FrequencyPlanRequest.validate's (named here, with the Python names).
-        req.lpf_order = _int("lpf_order", lpf_order, lo=1, hi=8)
-        if not isinstance(lpf_kind, str):
-            raise TypeError(f"lpf_kind must be 'butterworth' or 'rc_cascade', got {lpf_kind!r}")
-        req.lpf_kind = lpf_kind
-        req.harmonics = _int("harmonics", harmonics, lo=1, hi=100)
-        req.intermod_order = _int("intermod_order", intermod_order, lo=0, hi=10)
-        req.min_rejection_db = _real("min_rejection_db", min_rejection_db)
-        req.periodic_comb = _flag("periodic_comb", periodic_comb)
-        # 0 is the planner's choice, as None (and as a refusal's advice "set comb_base_hz to 0").
-        if comb_base_hz is not None and _real("comb_base_hz", comb_base_hz) != 0:
-            req.comb_base_hz = _positive("comb_base_hz", comb_base_hz)
-        req.resonance_guard_hz = (max(500.0, req.lpf_cutoff_hz) if resonance_guard_hz is None
-                                  else _real("resonance_guard_hz", resonance_guard_hz))
-        req.resonance_guard_2f = _flag("resonance_guard_2f", resonance_guard_2f)
         try:
             plan = _core.plan_frequencies(req)
         except InfeasiblePlanError as e:
             if auto and disjoint:
-                self._say_whether_rotated_tones_plan(e, req)
+                _say_whether_rotated_tones_plan(e, request(False))
             raise
         if apply:
             before = [self.engine.requested_modulation_nm(k) for k in range(self.n_tips)]
@@ -476,24 +483,6 @@ class Array(ArrayProcedures, ArrayRunning):
                     "responding less there. Their di/dz set-points follow the smaller modulation; a band "
                     "closer to the actuator's resonance (but clear of its guard) keeps it", stacklevel=2)
         return plan
-
-    def _say_whether_rotated_tones_plan(self, error, req) -> None:
-        # A refusal of the disjoint tones chosen by default says whether rotated ones would plan.
-        alt = self.engine.frequency_plan_request(False)
-        for name in ("band_lo_hz", "band_hi_hz", "lpf_cutoff_hz", "lpf_order", "lpf_kind", "harmonics",
-                     "intermod_order", "min_rejection_db", "periodic_comb", "comb_base_hz",
-                     "resonance_guard_hz", "resonance_guard_2f"):
-            setattr(alt, name, getattr(req, name))
-        said = str(error.args[0]).rstrip(".")
-        try:
-            _core.plan_frequencies(alt)
-        except InfeasiblePlanError:
-            error.args = (f"{said}. Rotated tones (disjoint_neighbour_channels=False) do not fit "
-                          "either",)
-            return
-        error.args = (f"{said}. Rotated tones fit (disjoint_neighbour_channels=False), leaving each "
-                      "neighbour's capacitive leak on a tone of its channel",)
-        error.suggested_changes["disjoint_neighbour_channels"] = False
 
     # ------------------------------------------------------------------ scanning (core/scan)
     def scan(
@@ -580,3 +569,16 @@ class Array(ArrayProcedures, ArrayRunning):
 
     def __repr__(self) -> str:
         return f"Array({self.n_tips} tips, {self.bank!r}, t={self.time_s:.4f} s)"
+
+
+def _say_whether_rotated_tones_plan(error, rotated) -> None:
+    # A refusal of the disjoint tones chosen by default says whether rotated ones would plan.
+    said = str(error.args[0]).rstrip(".")
+    try:
+        _core.plan_frequencies(rotated)
+    except InfeasiblePlanError:
+        error.args = (f"{said}. Rotated tones (disjoint_neighbour_channels=False) do not fit either",)
+        return
+    error.args = (f"{said}. Rotated tones fit (disjoint_neighbour_channels=False), leaving each "
+                  "neighbour's capacitive leak on a tone of its channel",)
+    error.suggested_changes["disjoint_neighbour_channels"] = False
