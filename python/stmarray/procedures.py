@@ -56,7 +56,8 @@ class ArrayProcedures:
         surface in reach, mostly capacitive feedthrough of its drive (18 pA at 8 fF on a MEMS tip,
         above the detection threshold); that background is taken off its lock-in from then on,
         scaled with the drive (``engine.feedthrough_null_A(k)``), and measured again after a step
-        back. A new tone or lock-in clears it.
+        back. A new tone or lock-in clears it; a mechanically coupled tip held where it is then
+        measures it 3 nm behind (out of tunnelling reach) before it sweeps on.
 
         Every argument and every tip is checked before any tip moves: a tip that is engaged or
         busy (only withdrawn or held tips can approach) raises RuntimeError and no tip starts.

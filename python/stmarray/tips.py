@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import _core
 from ._args import _real
 
 if TYPE_CHECKING:
@@ -90,7 +91,7 @@ class TipView:
 
     @gains.setter
     def gains(self, value) -> None:
-        if not isinstance(value, type(self.gains)):
+        if not isinstance(value, _core.LoopGains):
             raise TypeError(f"gains must be a LoopGains (tips[k].gains, changed, or tips[k].set_gains(...)), "
                             f"got {type(value).__name__} {value!r}")
         self._array.engine.set_gains(self._k, value)
